@@ -111,7 +111,7 @@ def platoon(*, rate_hz: float = RATE_HZ, duration: float = 6.0, ego_speed: float
     lateral_offset : float [m]
         Lateral offset of the target's centre line from the ego's (road Y, positive left; 0 = centred in the same
         lane, as 000). With L = D and no offset, TX1 is exactly ahead of RX1 and moves along its bearing: AoA1 then
-        sees no parallax and its Fisher information is singular (see ``tracking.bounds_study``).
+        sees no parallax and its Fisher information is singular (see ``tracking.studies.bounds``).
     L, D : float [m]
         Receiver and transmitter separations (1.6 m).
     fov_deg : float [deg]

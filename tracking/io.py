@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TrackingError
+from tracking.errors import TrackingError
 
 
 def check_writable(path, what: str = "output path") -> Path:

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from tracking.filters import FilterConfig, run_filter
-from tracking.methods import observation_function
-from tracking.motion import NX, ProcessModel, sample_trajectory
+from tracking.filters.adapter import FilterConfig, run_filter
+from tracking.methods.registry import observation_function
+from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
 
 N = 1000
 REPEATS = 5

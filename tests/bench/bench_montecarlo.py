@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 from distributed import LocalCluster
 
-from tracking.montecarlo import compute_run, run_monte_carlo
-from tracking.study import StudyConfig, VarianceCache
+from tracking.studies.montecarlo import compute_run, run_monte_carlo
+from tracking.studies.run import StudyConfig, VarianceCache
 
 RUNS = 40
 REPEATS = 3

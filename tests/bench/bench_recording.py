@@ -16,8 +16,8 @@ import time
 import pytest
 
 from scenarios.registry import get
-from tracking import recording
-from tracking.study import StudyConfig, VarianceCache, run_study
+from tracking.studies.run import StudyConfig, VarianceCache, run_study
+from tracking.views import recording
 
 REPEATS = 5
 MAX_RATIO_UNCACHED = 1.0

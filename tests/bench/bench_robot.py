@@ -4,7 +4,8 @@ Run: ``pytest tests/bench/bench_robot.py --benchmark-only -s``.
 
 * ``test_kernel_cost``: one h + H evaluation (12 photodiodes) by the filters' kernel against the validated
   ``measurement.rss.simo_rss`` + ``simo_rss_jacobian`` pair.
-* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.run_filter`, the 2-D state padded to 6)
+* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.adapter.run_filter`, the 2-D state padded
+to 6)
   over 1000 steps of the ``robot`` diagonal against bare filterpy on the 4-state model with the same kernel
   (EKF; UKF with κ = 2, the padded filter's exact equivalent). The padding costs the adapter two inert states.
 * ``test_real_time_factor``: a whole ``robot`` run (12 s, 2401 steps, scenario truth): measurement draw, the
@@ -25,9 +26,9 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from measurement.rss import simo_rss, simo_rss_jacobian
-from tracking.filters import FilterConfig, run_filter
-from tracking.robot import RobotNoise, RobotProcessModel, SimoObservation, robot_receiver, run_robot_study
-from tracking.study import StudyConfig, _scenario
+from tracking.filters.adapter import FilterConfig, run_filter
+from tracking.studies.robot import RobotNoise, RobotProcessModel, SimoObservation, robot_receiver, run_robot_study
+from tracking.studies.run import StudyConfig, _scenario
 
 N = 1000
 REPEATS = 5

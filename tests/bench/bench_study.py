@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from tracking.study import StudyConfig, VarianceCache, run_study
+from tracking.studies.run import StudyConfig, VarianceCache, run_study
 
 REPEATS = 5
 TARGET = {"ekf": 50.0, "ukf": 15.0}

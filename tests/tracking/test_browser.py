@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tracking import recording
-from tracking.study import StudyConfig, run_study
+from tracking.studies.run import StudyConfig, run_study
+from tracking.views import recording
 
 CHROMIUM = Path("/usr/bin/chromium")
 WAIT_S = 25.0

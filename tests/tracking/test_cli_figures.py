@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from tracking import figures
-from tracking.figures import FIGURES, FigureUnavailableError, make_all
+from tracking.views.figures import catalogue as figures
+from tracking.views.figures.catalogue import FIGURES, FigureUnavailableError, make_all
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -114,21 +114,21 @@ def test_only_writes_the_named_figures(tmp_path):
 
 def test_unavailable_figure_is_skipped_with_its_reason(tmp_path, monkeypatch):
     def missing(quick):
-        raise FigureUnavailableError("tracking.study is not installed")
+        raise FigureUnavailableError("tracking.studies.run is not installed")
 
     monkeypatch.setitem(figures.FIGURES, "tracking-join-aoa1", missing)
     lines = []
     written = make_all(tmp_path, quick=True, only=["002-fig6", "tracking-join-aoa1"], log=lines.append)
     assert [p.name for p, _ in written] == ["002-fig6.png"]
     index = json.loads((tmp_path / "index.json").read_text())
-    assert index["skipped"] == [{"name": "tracking-join-aoa1", "reason": "tracking.study is not installed"}]
-    assert "tracking-join-aoa1: tracking.study is not installed" in (tmp_path / "captions.md").read_text()
+    assert index["skipped"] == [{"name": "tracking-join-aoa1", "reason": "tracking.studies.run is not installed"}]
+    assert "tracking-join-aoa1: tracking.studies.run is not installed" in (tmp_path / "captions.md").read_text()
     assert any(line.startswith("skipped tracking-join-aoa1") for line in lines)
 
 
 def test_missing_procedure_skips_that_method_with_a_note(monkeypatch):
-    import tracking.bounds_study as bs
-    from tracking.figures_vehicle import scenario_bounds_figure
+    from tracking.studies import bounds as bs
+    from tracking.views.figures.vehicle import scenario_bounds_figure
 
     real = bs.get_procedure
 

@@ -9,10 +9,10 @@ import os
 import numpy as np
 import pytest
 
-from tracking.cli import main
-from tracking.commands.mc import JSON_KEYS
-from tracking.montecarlo import run_monte_carlo
-from tracking.study import StudyConfig
+from tracking.cli.main import main
+from tracking.cli.mc import JSON_KEYS
+from tracking.studies.montecarlo import run_monte_carlo
+from tracking.studies.run import StudyConfig
 
 SHORT = ["--duration", "0.25", "--trials", "20", "--no-progress"]
 BASE = ["mc", "--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "3"] + SHORT

@@ -1,7 +1,7 @@
 """``vlp-track run``: the default run (summary, JSON keys, recording), every method / fusion / filter / scenario,
 and bad input (exit 2, one stderr line, nothing written, nothing computed).
 
-Most cases call ``tracking.cli.main`` in-process (fast); one runs the console entry point in a subprocess to see
+Most cases call ``tracking.cli.main.main`` in-process (fast); one runs the console entry point in a subprocess to see
 exit status and stderr exactly as a shell does. The matrix uses ``--duration`` windows and few variance trials in
 the default run; the full-length matrix is marked ``slow``.
 """
@@ -19,9 +19,9 @@ import pytest
 
 from scenarios.registry import get
 from tracking import cli
-from tracking.commands import run as run_cmd
-from tracking.methods import check_scenario
-from tracking.study import valid_windows
+from tracking.cli import run as run_cmd
+from tracking.methods.registry import check_scenario
+from tracking.studies.run import valid_windows
 
 KEYS = ("scenario", "method", "noise", "filter", "seed", "n_steps", "rate_hz", "rmse_x", "rmse_y", "mean_sigma_x",
         "mean_sigma_y", "mean_sqrt_crlb_x", "mean_sqrt_crlb_y", "nees_mean", "nis_mean", "invalid_steps", "rrd")
@@ -244,7 +244,7 @@ def test_bad_input_is_one_line_exit_2_and_no_work(tmp_path, monkeypatch, capsys,
         called.append(1)
         raise AssertionError("the study must not start on bad input")
 
-    monkeypatch.setattr("tracking.study.run_study", spy)
+    monkeypatch.setattr("tracking.studies.run.run_study", spy)
     try:
         rc = vlp_run(*args)
     except SystemExit as exc:          # argparse's own errors
@@ -283,7 +283,7 @@ def test_consistency_summary_matches_scipy(tmp_path):
     """The per-step fraction inside the χ² interval, recomputed independently."""
     from scipy.stats import chi2
 
-    from tracking.study import StudyConfig, run_study
+    from tracking.studies.run import StudyConfig, run_study
     r = run_study(StudyConfig(duration=0.5, trials=8))
     c = run_cmd.consistency(r, 0.9)
     ok = np.isfinite(r.nis) & (r.nis_dof > 0)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.stats import binom, chi2
 
-from tracking.consistency import anees, anis, chi2_interval, efficiency, nees, nis, time_averaged
 from tracking.errors import TrackingError
-from tracking.motion import IPSI
+from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency, nees, nis, time_averaged
+from tracking.models.vehicle import IPSI
 
 
 def random_spd(rng, n):

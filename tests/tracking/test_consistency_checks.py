@@ -4,11 +4,11 @@ efficient estimator (99.9 %), no divergence.
 
 Design of the checks (all tolerances derived from the number of runs, none tuned):
 
-* truth: the matched study of :mod:`tracking.study` (scenario path + process-model deviation with the scenario's
+* truth: the matched study of :mod:`tracking.studies.run` (scenario path + process-model deviation with the scenario's
   manoeuvre as a known input), measurements from the signal-level procedures (fast path) at the truth geometry, R
   from K-trial variances sampled at that geometry;
 * window: the first interval where the method's procedures are valid on the scenario geometry
-  (:func:`tracking.study.valid_windows`), so the filter starts with its prior there (a long predict-only phase
+  (:func:`tracking.studies.run.valid_windows`), so the filter starts with its prior there (a long predict-only phase
   followed by a very informative nonlinear update is a different, known EKF weakness: reported, not tested here);
 * ANEES: the exact single-step test at the last step, M · ANEES ~ χ²(M n_x);
 * ANIS: the time average over all steps and runs, Σ NIS ~ χ²(Σ dof) (innovations of a consistent filter are
@@ -38,9 +38,9 @@ import numpy as np
 import pytest
 from scipy.stats import binom, norm
 
-from tracking.consistency import anees, anis, chi2_interval, efficiency
-from tracking.methods import check_scenario
-from tracking.study import StudyConfig, VarianceCache, run_study, valid_windows
+from tracking.methods.registry import check_scenario
+from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
+from tracking.studies.run import StudyConfig, VarianceCache, run_study, valid_windows
 
 ENTROPY = 20261214                     # the suite's seed (tests/conftest.py), fixed before any result was seen
 CONFIDENCE = 0.95

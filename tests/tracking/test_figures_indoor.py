@@ -14,8 +14,8 @@ from scipy.optimize import minimize_scalar
 
 from measurement import layouts, rss
 from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM
-from tracking import figures_indoor as fi
-from tracking.figures import png_bytes
+from tracking.views.figures import indoor as fi
+from tracking.views.figures.catalogue import png_bytes
 
 ROOM = KOKDOGAN_ROOM
 L_T = np.array(ROOM.led_position)

@@ -11,10 +11,10 @@ import pytest
 from matplotlib.image import imread
 from scipy.stats import chi2
 
-from tracking.consistency import chi2_interval
 from tracking.errors import TrackingError
-from tracking.figures import png_bytes
-from tracking.figures_tracking import (
+from tracking.metrics.consistency import chi2_interval
+from tracking.views.figures.catalogue import png_bytes
+from tracking.views.figures.tracking import (
     matched_runs,
     method_tracking_figure,
     nees_statistics,
@@ -127,7 +127,7 @@ def test_tracking_figure_panels_and_png(efficient, rng):
 
 
 def test_matched_runs_are_reproducible_and_equal_single_runs():
-    from tracking.study import StudyConfig, run_study
+    from tracking.studies.run import StudyConfig, run_study
 
     cfg = StudyConfig(scenario="platoon", method="rtof", truth="matched", trials=10, duration=0.1)
     a = matched_runs(cfg, runs=3, seed=5)

@@ -13,7 +13,7 @@ from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, MerweScaledSigma
 from scipy.stats import chi2
 
 from tracking.errors import TrackingError
-from tracking.filters import (
+from tracking.filters.adapter import (
     FilterConfig,
     RobustSqrt,
     Tracker,
@@ -22,8 +22,8 @@ from tracking.filters import (
     repair_covariance,
     run_filter,
 )
-from tracking.methods import MethodSpec, observation_function, pdoa_parameters
-from tracking.motion import IPSI, NX, ProcessModel, sample_trajectory
+from tracking.methods.registry import MethodSpec, observation_function, pdoa_parameters
+from tracking.models.vehicle import IPSI, NX, ProcessModel, sample_trajectory
 
 L = D = 1.6
 P0 = np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from tracking.consistency import anees
 from tracking.errors import TrackingError
-from tracking.loose import _WhitenedFix
-from tracking.methods import observation_function
-from tracking.study import StudyConfig, run_study
+from tracking.filters.loose import _WhitenedFix
+from tracking.methods.registry import observation_function
+from tracking.metrics.consistency import anees
+from tracking.studies.run import StudyConfig, run_study
 
 RUNS = 20
 

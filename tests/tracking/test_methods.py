@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from measurement.geometry import AoA1, AoA2, PDoA, RToF
 from tracking.errors import TrackingError
-from tracking.methods import (
+from tracking.methods.registry import (
     BUILTIN_METHODS,
     aoa1_parameters,
     check_scenario,
@@ -21,7 +21,7 @@ from tracking.methods import (
     pdoa_parameters,
     two_tx_parameters,
 )
-from tracking.motion import IPSI, NX
+from tracking.models.vehicle import IPSI, NX
 
 L = D = 1.6
 DT = 0.005

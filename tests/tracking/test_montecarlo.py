@@ -16,9 +16,9 @@ import pytest
 from distributed import LocalCluster
 from scipy.stats import chi2
 
-import tracking.study as study
 from tracking.errors import TrackingError
-from tracking.montecarlo import (
+from tracking.studies import run as study
+from tracking.studies.montecarlo import (
     MANIFEST,
     Aggregates,
     RunRecord,
@@ -27,7 +27,7 @@ from tracking.montecarlo import (
     config_hash,
     run_monte_carlo,
 )
-from tracking.study import StudyConfig, VarianceCache, run_study
+from tracking.studies.run import StudyConfig, VarianceCache, run_study
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
 MATCHED = CFG.with_(truth="matched", filter="ukf")
@@ -371,7 +371,7 @@ def test_progress_bar_on_stderr(capsys):
 def test_robot_runs_through_the_study_function():
     # the runner only calls tracking.study.run_study, which hands the robot's method to its tracker: a 4- and a
     # 6-entry robot state are aggregated like a vehicle's
-    from tracking.robot import run_robot_study
+    from tracking.studies.robot import run_robot_study
     for scenario, nx in (("robot", 4), ("robot-3d", 6)):
         cfg = StudyConfig(scenario=scenario, method="rss", filter="ekf", truth="matched", duration=0.25)
         res = run_monte_carlo(cfg, 3, seed=1, progress=False)

@@ -14,7 +14,7 @@ from scipy.stats import chi2
 
 import scenarios
 from tracking.errors import TrackingError
-from tracking.motion import (
+from tracking.models.vehicle import (
     IOMEGA,
     IPSI,
     IVX,

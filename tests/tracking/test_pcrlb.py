@@ -7,8 +7,8 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from tracking.errors import TrackingError
-from tracking.motion import NX, ProcessModel
-from tracking.pcrlb import measurement_information, pcrlb, pcrlb_information_form
+from tracking.metrics.pcrlb import measurement_information, pcrlb, pcrlb_information_form
+from tracking.models.vehicle import NX, ProcessModel
 
 P0 = np.diag([0.2, 0.2, 0.5, 0.5, 0.05, 0.02]) ** 2
 

@@ -22,10 +22,10 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from scenarios.registry import get
-from tracking import recording
 from tracking.errors import TrackingError
-from tracking.motion import IPSI, IX, IY, tx_from_state
-from tracking.study import StudyConfig, run_study
+from tracking.models.vehicle import IPSI, IX, IY, tx_from_state
+from tracking.studies.run import StudyConfig, run_study
+from tracking.views import recording
 
 RrdReader = pytest.importorskip("rerun.chunk").RrdReader
 
@@ -511,7 +511,7 @@ def test_room_3d_rejects_bad_shapes(rng):
 
 @pytest.mark.parametrize("scenario", ["robot", "robot-3d"])
 def test_robot_run_recording(tmp_path, scenario):
-    from tracking.robot import run_robot_study
+    from tracking.studies.robot import run_robot_study
     result = run_robot_study(StudyConfig(scenario=scenario, method="rss", duration=0.5))
     path = tmp_path / "robot.rrd"
     recording.write_recording(result, path)

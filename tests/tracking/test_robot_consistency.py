@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from tracking.consistency import anees, anis, chi2_interval, efficiency
-from tracking.robot import run_robot_study
-from tracking.study import StudyConfig
+from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
+from tracking.studies.robot import run_robot_study
+from tracking.studies.run import StudyConfig
 
 CONFIDENCE = 0.95
 FAMILY_ALPHA = 1e-3

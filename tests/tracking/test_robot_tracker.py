@@ -26,10 +26,10 @@ from measurement.rss import (
 )
 from scenarios.indoor import CustomLayout, UniformCircular
 from tracking.errors import TrackingError
-from tracking.filters import FilterConfig, run_filter
-from tracking.motion import NX, cwna_block
-from tracking.pcrlb import pcrlb
-from tracking.robot import (
+from tracking.filters.adapter import FilterConfig, run_filter
+from tracking.metrics.pcrlb import pcrlb
+from tracking.models.vehicle import NX, cwna_block
+from tracking.studies.robot import (
     RobotNoise,
     RobotProcessModel,
     RobotRunResult,
@@ -43,7 +43,7 @@ from tracking.robot import (
     snapshot_bounds,
     snapshot_fix,
 )
-from tracking.study import RunResult, StudyConfig, _scenario
+from tracking.studies.run import RunResult, StudyConfig, _scenario
 
 BETA_STAR = math.radians(26.68)
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import scenarios
-from tracking.bounds_study import bound_sweep
+from tracking.studies.bounds import bound_sweep
 
 K = 100  # 000 Section IV samples σ_w² from repeated runs; K = 100 is the project's default
 

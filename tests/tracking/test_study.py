@@ -13,11 +13,11 @@ from measurement.bounds import position_crlb_std
 from measurement.link import link_geometry
 from measurement.presets import vehicle_preset
 from measurement.procedures import get_procedure
-from tracking.consistency import nees
 from tracking.errors import TrackingError
-from tracking.methods import check_scenario, observation_function
-from tracking.motion import IOMEGA, IPSI, IVX, state_from_scenario
-from tracking.study import (
+from tracking.methods.registry import check_scenario, observation_function
+from tracking.metrics.consistency import nees
+from tracking.models.vehicle import IOMEGA, IPSI, IVX, state_from_scenario
+from tracking.studies.run import (
     RunResult,
     StudyConfig,
     VarianceCache,
@@ -196,7 +196,7 @@ def test_unknown_names_list_the_valid_ones():
 
 
 def test_matched_truth_respects_method_assumptions():
-    from tracking.methods import get_method
+    from tracking.methods.registry import get_method
     x0 = np.array([0.0, 8.0, 0.1, 2.0, 0.05, 0.02])
     model, x, notes = matched_process([get_method("pdoa")], x0, 0.005)
     assert model.q_yaw == 0 and x[IPSI] == 0 and x[IOMEGA] == 0 and not notes

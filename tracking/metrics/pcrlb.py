@@ -6,7 +6,8 @@ the posterior bound E[(x̂_k − x_k)(x̂_k − x_k)ᵀ] ≥ J_k⁻¹ obeys (Tic
     J_{k+1} = D22_k − D21_k (J_k + D11_k)⁻¹ D12_k,
     D11 = E[F̃ᵀ Q⁻¹ F̃],  D12 = D21ᵀ = −E[F̃ᵀ] Q⁻¹,  D22 = Q⁻¹ + E[H̃ᵀ R⁻¹ H̃]
 
-with F̃ = ∂f/∂x and H̃ = ∂h/∂x at the true state. For the linear process of :mod:`tracking.motion` (F̃ = F constant)
+with F̃ = ∂f/∂x and H̃ = ∂h/∂x at the true state. For the linear process of :mod:`tracking.models.vehicle` (F̃ = F
+constant)
 the matrix-inversion lemma turns this into the covariance form used here, which also holds for a singular Q
 (e.g. q_yaw = 0):
 
@@ -16,7 +17,8 @@ J_z,k is the per-step measurement information, evaluated on the truth with the t
 that step (:func:`measurement_information`); a step without a valid measurement (predict-only) adds none. The
 expectation over the truth is approximated by the truth of the run (a conditional bound) or by the average over
 the Monte Carlo truths (pass the mean J_z). The recursion starts from the prior J_0⁻ = P_0⁻¹ and applies J_z,0
-at step 0 without a prediction, exactly as :func:`tracking.filters.run_filter` does, so that on a linear-Gaussian
+at step 0 without a prediction, exactly as :func:`tracking.filters.adapter.run_filter` does, so that on a
+linear-Gaussian
 model the bound equals the Kalman filter's covariance.
 """
 
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgesv, dpotrf, dpotri
 
-from .errors import TrackingError
+from tracking.errors import TrackingError
 
 
 def measurement_information(H, variances) -> np.ndarray:

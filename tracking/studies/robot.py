@@ -2,8 +2,8 @@ r"""The indoor robot tracker: SIMO RSS of 001's receiver, per-photodiode noise f
 
 One LED at l_T = (0, 0, 3) m facing down (001 Chapter 4: m = 1, P_T = 3 W), a robot carrying the SIMO receiver of
 001 (N photodiodes of 25 mm², FOV 75°, layout from the scenario, by default N = 12, R = 5 cm, β* = 26.68°).
-:func:`run_robot_study` is the robot counterpart of :func:`tracking.study.run_study` (same arguments, returns a
-:class:`RobotRunResult`, a subclass of :class:`tracking.study.RunResult`).
+:func:`run_robot_study` is the robot counterpart of :func:`tracking.studies.run.run_study` (same arguments, returns a
+:class:`RobotRunResult`, a subclass of :class:`tracking.studies.run.RunResult`).
 
 State and process model
 -----------------------
@@ -16,9 +16,10 @@ Nearly-constant velocity, continuous white-noise acceleration (Bar-Shalom et al.
     x_{k+1} = F x_k (+ u_k) + w_k,   F = [[I, dt I], [0, I]],   Q = [[dt³/3 Σ, dt²/2 Σ], [dt²/2 Σ, dt Σ]]
 
 with Σ = diag(q_h, q_h[, q_z]) [m²/s³] (isotropic horizontally: the robot turns; the blocks are
-:func:`tracking.motion.cwna_block`). :class:`RobotProcessModel`.
+:func:`tracking.models.vehicle.cwna_block`). :class:`RobotProcessModel`.
 
-The shared filter adapter (:mod:`tracking.filters`) is written for a 6-entry state (``tracking.motion.NX``). The
+The shared filter adapter (:mod:`tracking.filters.adapter`) is written for a 6-entry state
+(``tracking.models.vehicle.NX``). The
 3-D state has 6 entries; the 2-D state is *padded* to 6 with two inert entries (F = 1, Q = 0, prior variance 1, not
 observed): the EKF on the padded state is exactly the 4-state EKF (the inert block never couples), and the UKF on
 the padded state is exactly the 4-state UKF with κ_eff = κ + 2 (with α = 1: the four inert sigma points map to
@@ -63,7 +64,7 @@ How the filter and the bound treat the state-dependent variance
 ---------------------------------------------------------------
 * **Measurements** are drawn with σ_n² at the *true* power f_n(l_R).
 * **The filter** plugs in the *predicted* power: R_k = diag σ_n²(f_n(x̂_k⁻)) at its own prior x̂_k⁻ = F x̂_{k−1}
-  (+ u_k). :func:`tracking.filters.run_filter` takes R for the whole sequence up front, so this is computed as a
+  (+ u_k). :func:`tracking.filters.adapter.run_filter` takes R for the whole sequence up front, so this is computed as a
   fixed point (:func:`filter_with_predicted_noise`): pass 1 uses the signal-independent σ_T² part only (no state
   needed, nothing from the truth), every further pass uses the priors of the previous one, until the R used equals
   σ²(f(x̂⁻)) of the run's own priors to ``rtol`` = 1e-9 (relative). Pass 2 changes R by <= 9.1e-4 (the RSN share),
@@ -78,19 +79,19 @@ How the filter and the bound treat the state-dependent variance
 Studies
 -------
 ``truth="matched"``: x_k = x̄_k + δ_k with x̄ the scenario's path (a known input u_k = x̄_k − F x̄_{k−1} that the
-filter also applies, as in :mod:`tracking.study`) and δ a draw of the filter's own process model from δ₀ = 0. The
+filter also applies, as in :mod:`tracking.studies.run`) and δ a draw of the filter's own process model from δ₀ = 0. The
 truth is kept inside the room by construction: the horizontal part of x̄ is scaled towards the room centre by the
 largest s ≤ 1 for which x̄ ± 4 σ_δ(t) (σ_δ(t)² = q_h t³/3, the deviation's variance) keeps every photodiode
 (layout radius) inside the walls at every step; s is reported (``matched_scale``; 1 whenever the envelope fits,
 e.g. the loop, or short windows). Nothing is rejected or reflected (that would break the match); a drawn truth that
 still reaches a wall is counted in the notes. Default q_h = q_z = 1e-5 m²/s³ (velocity wander 3 mm/s per √s:
 4 σ_δ = 0.10 m after 12 s, 0.21 m after 20 s).
-``truth="scenario"``: the scenario's analytic path, with the rule of :func:`tracking.study.scenario_process`:
+``truth="scenario"``: the scenario's analytic path, with the rule of :func:`tracking.studies.run.scenario_process`:
 q_h = max(a_h,peak² τ, 0.01), q_z = max(a_z,peak² τ, 0.01) [m²/s³], τ = 1 s, a_peak the largest horizontal /
 vertical acceleration (finite differences of the analytic velocity). ``robot``: a_peak = 0.785 m/s²
 (raised-cosine ramps), q_h = 0.617; ``robot-loop``: q_h = 0.025; ``robot-3d``: q_h = 0.025, q_z = 0.01.
 
-Configuration mapping (:class:`tracking.study.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
+Configuration mapping (:class:`tracking.studies.run.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
 ``q_lat`` → q_z (default: q_h), ``q_yaw`` unused; ``initial_sigma`` left at the vehicle default means
 :data:`ROBOT_INITIAL_SIGMA_2D` / :data:`ROBOT_INITIAL_SIGMA_3D`, otherwise its entries are read in the robot state
 order (2-D: the first four); ``noise``, ``trials``, ``path``, ``variance_seed`` do not apply (the noise model is
@@ -116,14 +117,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from .errors import TrackingError
-from .filters import FilterRun, run_filter
-from .motion import NX, cwna_block, cwna_block_cholesky
-from .pcrlb import measurement_information, pcrlb
-from .study import RunResult
+from tracking.errors import TrackingError
+from tracking.filters.adapter import FilterRun, run_filter
+from tracking.metrics.pcrlb import measurement_information, pcrlb
+from tracking.models.vehicle import NX, cwna_block, cwna_block_cholesky
+from tracking.studies.run import RunResult
 
 ROBOT_METHOD = "rss"
-"""The method name that :func:`tracking.study.run_study` dispatches to :func:`run_robot_study`."""
+"""The method name that :func:`tracking.studies.run.run_study` dispatches to :func:`run_robot_study`."""
 
 DEFAULT_WINDOW_S = 5e-3
 """T, the averaging window of one RSS sample [s] (one 200 Hz step)."""
@@ -304,7 +305,7 @@ class RobotProcessModel:
         return out
 
     def filter_model(self) -> _AdapterProcess:
-        """F, Q, dt of the padded state for :func:`tracking.filters.run_filter`."""
+        """F, Q, dt of the padded state for :func:`tracking.filters.adapter.run_filter`."""
         F = np.eye(NX)
         Q = np.zeros((NX, NX))
         F[: self.nx, : self.nx] = self.F
@@ -330,7 +331,7 @@ class RobotProcessModel:
 
 @dataclass(frozen=True)
 class _AdapterProcess:
-    """What :class:`tracking.filters.Tracker` reads from a process model: F, Q (6 × 6) and dt."""
+    """What :class:`tracking.filters.adapter.Tracker` reads from a process model: F, Q (6 × 6) and dt."""
 
     F: np.ndarray
     Q: np.ndarray
@@ -383,7 +384,8 @@ def rss_kernel(L, l_T, offsets, normals, c, m: float, cos_fov: float):
 class SimoObservation:
     """The tracker's measurement function h(x) = [f_1(l_R(x)), …, f_N(l_R(x))] [W] on the adapter's 6-entry state.
 
-    Duck-types :class:`tracking.methods.ObservationFunction` for :mod:`tracking.filters` (``n_obs``, ``angular``,
+    Duck-types :class:`tracking.methods.registry.ObservationFunction` for :mod:`tracking.filters.adapter` (``n_obs``,
+    ``angular``,
     ``any_angular``, ``name``, ``h_and_jacobian``, ``h_batch``) and adds the noise model.
 
     Parameters
@@ -576,7 +578,7 @@ def rss_measurement_information(obs: SimoObservation, X_true, observed, exact: b
 
     J_z = Hᵀ diag(w) H with H = ∂f/∂x (position columns), w_n = 1/σ_n² (+ ½ slope²/σ_n⁴ if ``exact``), σ_n² at
     the true power; photodiodes not observed at a step (``observed`` False) add nothing
-    (:func:`tracking.pcrlb.measurement_information`).
+    (:func:`tracking.metrics.pcrlb.measurement_information`).
 
     Parameters
     ----------
@@ -631,7 +633,8 @@ def _priors(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndarray, inpu
 def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
                                 inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES
                                 ) -> PredictedNoiseRun:
-    """EKF / UKF (:func:`tracking.filters.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the filter's own priors.
+    """EKF / UKF (:func:`tracking.filters.adapter.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the filter's own
+    priors.
 
     Fixed point (module docstring): pass 1 with the signal-independent σ_T² part, then R from the previous pass's
     priors, until max |R_new − R_used| / R_new <= ``rtol`` and the set of photodiodes used is unchanged (or
@@ -733,7 +736,7 @@ def snapshot_fix(obs: SimoObservation, z_row, start=(0.0, 0.0, 0.0)) -> tuple[np
 
 @dataclass(frozen=True)
 class RobotRunResult(RunResult):
-    """A tracked robot run: :class:`tracking.study.RunResult` (tracked point = the receiver, l_R) plus the
+    """A tracked robot run: :class:`tracking.studies.run.RunResult` (tracked point = the receiver, l_R) plus the
     robot's extras. State arrays (``x_true``, ``x_est``, ``P_est``, ``pcrlb``) are on the physical state
     [x, y, vx, vy] or [x, y, z, vx, vy, vz]; ``z``, ``R``, ``residual`` are per photodiode [W, W²] (``z``
     NaN: outside the FOV at the truth; ``R`` NaN: not used by the filter, i.e. that or outside the FOV at its prior);
@@ -786,7 +789,7 @@ class RobotRunResult(RunResult):
 
 
 def _initial_sigma(config, dim: int) -> np.ndarray:
-    from .study import DEFAULT_INITIAL_SIGMA
+    from tracking.studies.run import DEFAULT_INITIAL_SIGMA
     sig = tuple(float(s) for s in config.initial_sigma)
     if sig == tuple(DEFAULT_INITIAL_SIGMA):
         return np.array(ROBOT_INITIAL_SIGMA_2D if dim == 2 else ROBOT_INITIAL_SIGMA_3D)
@@ -795,8 +798,8 @@ def _initial_sigma(config, dim: int) -> np.ndarray:
 
 def scenario_process_robot(scenario, dt: float, window=slice(None), dim: int = 2) -> RobotProcessModel:
     """q_h, q_z from the scenario's peak accelerations (module docstring; the rule of
-    :func:`tracking.study.scenario_process`)."""
-    from .study import SCENARIO_Q_FLOOR, SCENARIO_Q_TAU
+    :func:`tracking.studies.run.scenario_process`)."""
+    from tracking.studies.run import SCENARIO_Q_FLOOR, SCENARIO_Q_TAU
     v = np.asarray(scenario.velocity, dtype=float)[window]
     if v.shape[0] >= 2:
         a = np.gradient(v, dt, axis=0)
@@ -875,7 +878,7 @@ def noise_survey(obs: SimoObservation, half_width: float | None = None, n_grid: 
 
 
 def recording_geometry(result) -> dict:
-    """Keyword arguments of :func:`tracking.recording.log_room_3d` from a robot run: led, room, pd_offsets,
+    """Keyword arguments of :func:`tracking.views.recording.log_room_3d` from a robot run: led, room, pd_offsets,
     pd_normals."""
     return {"led": np.asarray(result.led), "room": np.asarray(result.room), "pd_offsets": np.asarray(result.pd_offsets),
             "pd_normals": np.asarray(result.pd_normals)}
@@ -884,7 +887,7 @@ def recording_geometry(result) -> dict:
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
                     noise: RobotNoise | None = None, initialise: str = "mle") -> RobotRunResult:
     """One tracked robot run with the SIMO RSS tracker (module docstring); the signature of
-    :func:`tracking.study.run_study`.
+    :func:`tracking.studies.run.run_study`.
 
     Parameters
     ----------
@@ -893,7 +896,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         docstring.
     seed : int or numpy.random.SeedSequence, optional
         The run's seed (``config.seed`` if None). Children 0, 1, 2 of its SeedSequence draw the matched deviation,
-        the initial error and the measurement noise (as in :func:`tracking.study.run_study`).
+        the initial error and the measurement noise (as in :func:`tracking.studies.run.run_study`).
     cache, registry
         Accepted for the common signature; unused (the robot's σ_n² are analytic, its method is fixed).
     window_s : float [s], optional
@@ -918,8 +921,8 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         A method other than ``rss``, a vehicle scenario, a known height that varies, or a matched window too long
         for its q (module docstring).
     """
-    from .consistency import nees as nees_fn
-    from .study import _child, _scenario, _seed_sequence, _window
+    from tracking.metrics.consistency import nees as nees_fn
+    from tracking.studies.run import _child, _scenario, _seed_sequence, _window
 
     t_start = time.perf_counter()
     if initialise not in INITIALISATIONS:

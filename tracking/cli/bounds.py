@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from ..io import atomic_write_json, check_writable
+from tracking.io import atomic_write_json, check_writable
 
 SCENARIOS = ("platoon", "join", "lane-change")
 METHODS = ("pdoa", "rtof", "aoa2", "aoa1")
@@ -36,9 +36,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     import scenarios
-
-    from ..bounds_study import applicability, bound_sweep
-    from ..errors import TrackingError
+    from tracking.errors import TrackingError
+    from tracking.studies.bounds import applicability, bound_sweep
 
     if args.trials < 2:
         raise TrackingError(f"--trials must be >= 2, got {args.trials}")
@@ -59,7 +58,7 @@ def run(args) -> int:
         atomic_write_json(args.json, sweep_json(sweep))
         print(f"wrote {args.json}")
     if args.png:
-        from ..figures_vehicle import bounds_figure, save_figure
+        from tracking.views.figures.vehicle import bounds_figure, save_figure
 
         save_figure(bounds_figure(scenario, {args.noise: [sweep]}), args.png)
         print(f"wrote {args.png}")

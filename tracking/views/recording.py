@@ -1,6 +1,6 @@
 """Rerun recordings (.rrd) of one tracked run: what a researcher opens to look at a run.
 
-:func:`write_recording` builds the recording of a :class:`tracking.study.RunResult` in memory (an explicit
+:func:`write_recording` builds the recording of a :class:`tracking.studies.run.RunResult` in memory (an explicit
 ``rerun.RecordingStream`` with ``memory_recording()``), stores the layout (a blueprint, :func:`run_blueprint`) in
 the same file and writes it atomically (:func:`tracking.io.atomic_write_bytes`), so an interrupted run leaves no
 half file. Opening the file (``rerun FILE``) shows, on the timeline ``time`` (seconds, one row per filter step,
@@ -15,7 +15,7 @@ half file. Opening the file (``rerun FILE``) shows, on the timeline ``time`` (se
 * the **TX1 error plane** (``/error``: estimate − truth, with the filter's and the PCRLB's n-σ ellipses): the
   truth sits at the origin, so whether the origin lies inside the filter ellipse is visible at any zoom;
 * time series per axis of the error, ±filter σ, ±√CRLB (snapshot, 000 eq. 15-17) and ±√PCRLB; NEES and NIS with
-  their per-step two-sided χ² bounds (:func:`tracking.consistency.chi2_interval` with one run, at
+  their per-step two-sided χ² bounds (:func:`tracking.metrics.consistency.chi2_interval` with one run, at
   ``confidence``); per-observation residuals (innovations) against ±σ_w = ±√R_jj; received power and SNR per
   receiver, with the invalid steps marked and the reason logged when it changes (``/log/validity``).
 
@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TrackingError
+from tracking.errors import TrackingError
 
 APP_ID = "vlp-track"
 """Rerun application id of every recording (the viewer groups recordings and blueprints by it)."""
@@ -442,7 +442,7 @@ def _is_robot(result) -> bool:
 
 def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None:
     """Error, ±σ, ±√CRLB, ±√PCRLB per axis; NEES, NIS with χ² bounds; residuals vs ±σ_w (``/series``)."""
-    from .consistency import chi2_interval
+    from tracking.metrics.consistency import chi2_interval
 
     t = np.asarray(result.t, dtype=float)
     point = _point_name(result)
@@ -589,8 +589,7 @@ class _VehicleGeometry:
 
 def _vehicle_geometry(result, scn) -> _VehicleGeometry:
     from scenarios.registry import parameters
-
-    from .motion import IPSI, IX, IY, tx_from_state
+    from tracking.models.vehicle import IPSI, IX, IY, tx_from_state
 
     t = np.asarray(result.t, dtype=float)
     k0 = int(np.searchsorted(scn.t, t[0] - 1e-9))
@@ -914,7 +913,7 @@ def run_blueprint(result, trails=(), n_sigma: float = DEFAULT_N_SIGMA, confidenc
 def _scenario_of(result):
     try:
         # the study's per-process memo: the run just built this scenario (scenarios are read-only)
-        from .study import _scenario
+        from tracking.studies.run import _scenario
     except ImportError:
         from scenarios.registry import get
         return get(result.config.scenario, **dict(result.config.scenario_overrides))
@@ -949,9 +948,9 @@ def log_run(rec, result, scenario=None, n_sigma: float = DEFAULT_N_SIGMA, confid
 
 
 def _log_robot(rec, result, scn, n_sigma, robot_geometry) -> list[str]:
-    """The room view (:func:`log_room_3d`) and the error plane of a robot run (:mod:`tracking.robot`)."""
+    """The room view (:func:`log_room_3d`) and the error plane of a robot run (:mod:`tracking.studies.robot`)."""
     if robot_geometry is None:
-        from .robot import recording_geometry
+        from tracking.studies.robot import recording_geometry
         robot_geometry = recording_geometry(result)
     t = np.asarray(result.t, dtype=float)
     k0 = int(np.searchsorted(scn.t, t[0] - 1e-9))
@@ -1006,7 +1005,7 @@ def write_recording(result, path, *, scenario=None, n_sigma: float = DEFAULT_N_S
                     confidence: float = DEFAULT_CONFIDENCE, recording_id=None, robot_geometry=None
                     ) -> RecordingInfo:
     """Build the run's recording in memory and write it atomically to ``path`` (:func:`recording_bytes`)."""
-    from .io import atomic_write_bytes, check_writable
+    from tracking.io import atomic_write_bytes, check_writable
 
     p = check_writable(path, "recording path")
     t_import = time.perf_counter()

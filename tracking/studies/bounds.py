@@ -21,9 +21,8 @@ from measurement.geometry import METHODS as MODEL_CLASSES
 from measurement.presets import vehicle_preset
 from measurement.procedures import METHODS, get_procedure
 from measurement.procedures.base import StepMeasurements, measure
-
-from .compose import link_from_scenario, true_parameters
-from .errors import TrackingError
+from tracking.errors import TrackingError
+from tracking.studies.compose import link_from_scenario, true_parameters
 
 NOT_APPLICABLE = {
     ("pdoa", "join"): "PDoA assumes longitudinally parallel vehicles; in 'join' they are not (000 Sec. IV-B)",

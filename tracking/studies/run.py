@@ -7,9 +7,10 @@ the seed, and a run's numbers do not depend on which process computes it.
 Pipeline of a run
 -----------------
 1. **Truth.** ``truth="scenario"``: the Ackermann ground truth of ``scenarios.get(name)`` (state from
-   :func:`tracking.motion.state_from_scenario`). ``truth="matched"``: a trajectory drawn from the filter's own process
+   :func:`tracking.models.vehicle.state_from_scenario`). ``truth="matched"``: a trajectory drawn from the filter's own
+   process
    model. With ``matched_input=True`` (default) it is x_k = x̄_k + δ_k, x̄ the scenario's state path and δ a draw of
-   the process model from δ₀ = 0 (:func:`tracking.motion.sample_trajectory`); equivalently
+   the process model from δ₀ = 0 (:func:`tracking.models.vehicle.sample_trajectory`); equivalently
    x_{k+1} = F x_k + u_k + w_k with the known input u_k = x̄_{k+1} − F x̄_k (the scenario's manoeuvre), which the
    filter also applies in its prediction — the filter is exactly matched and the truth stays within process-noise
    distance of the scenario's geometry. With ``matched_input=False`` the truth is a free draw from x̄₀ (no input);
@@ -33,10 +34,11 @@ Pipeline of a run
    so that this stays below their resolution (``tests/tracking/test_consistency_checks.py``).
 3. **Measurement**: one draw ``procedure.sample(link, params, rng, n_draws=1)`` at the truth geometry with the
    run's own generator; NaN at invalid steps.
-4. **Filter** (:func:`tracking.filters.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
+4. **Filter** (:func:`tracking.filters.adapter.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
    P₀ = diag(``initial_sigma``²).
 5. **Bounds and consistency**: NEES against the truth; the snapshot CRLB of (x11, y11) at each step from the same
-   step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.pcrlb`) with J_z on the
+   step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.metrics.pcrlb`) with J_z on
+   the
    truth.
 
 Scenario Q tuning (``truth="scenario"``, unless ``q_long`` / ``q_lat`` / ``q_yaw`` are given)
@@ -70,10 +72,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TrackingError
-from .filters import FILTER_KINDS, FilterConfig, run_filter
-from .methods import BUILTIN_METHODS, MethodSpec, check_scenario, get_method, method_names, observation_function
-from .motion import (
+from tracking.errors import TrackingError
+from tracking.filters.adapter import FILTER_KINDS, FilterConfig, run_filter
+from tracking.methods.registry import (
+    BUILTIN_METHODS,
+    MethodSpec,
+    check_scenario,
+    get_method,
+    method_names,
+    observation_function,
+)
+from tracking.metrics.pcrlb import measurement_information, pcrlb
+from tracking.models.vehicle import (
     IOMEGA,
     IPSI,
     IVX,
@@ -87,12 +97,11 @@ from .motion import (
     state_from_scenario,
     tx_from_state,
 )
-from .pcrlb import measurement_information, pcrlb
 
 TRUTH_KINDS = ("scenario", "matched")
 COUPLINGS = ("tight", "loose")
 """tight: the filter updates with the measured parameters G; loose: with a per-step position fix, R = its CRLB
-(:mod:`tracking.loose`)."""
+(:mod:`tracking.filters.loose`)."""
 MATCHED_VARIANCES = ("nominal", "truth")
 
 DEFAULT_INITIAL_SIGMA = (0.1, 0.1, 0.3, 0.3, 0.02, 0.01)
@@ -243,7 +252,7 @@ class StudyConfig:
 
 @dataclass(frozen=True)
 class RunResult:
-    """A tracked run, time-major (n steps, m observations, state of :data:`tracking.motion.STATE_NAMES`).
+    """A tracked run, time-major (n steps, m observations, state of :data:`tracking.models.vehicle.STATE_NAMES`).
 
     Errors are estimate − truth. The tracked point is TX1 (x11, y11).
 
@@ -440,7 +449,7 @@ class VarianceCache:
     def put(self, key: str, value: SampledVariances, cache_dir: str | None = None) -> None:
         self._put_mem(key, value)
         if cache_dir is not None:
-            from .io import atomic_write_bytes, check_writable_dir
+            from tracking.io import atomic_write_bytes, check_writable_dir
             check_writable_dir(cache_dir, "cache_dir")
             buf = io.BytesIO()
             np.savez(buf, variances=value.variances, bias=value.bias, valid=value.valid,
@@ -757,7 +766,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     cache : VarianceCache, optional
         Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
     registry : mapping
-        Method registry (default :data:`tracking.methods.BUILTIN_METHODS`).
+        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
 
     Returns
     -------
@@ -771,7 +780,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     """
     if config.method == "rss":
         # the robot's SIMO RSS tracker (001 receiver, 002 noise): same calling convention, same RunResult type
-        from .robot import run_robot_study
+        from tracking.studies.robot import run_robot_study
 
         return run_robot_study(config, seed, cache, registry)
 
@@ -902,7 +911,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
         offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
         offsets[0] = 0.0
     if config.coupling == "loose":
-        from .loose import run_loose_filter
+        from tracking.filters.loose import run_loose_filter
 
         fr = run_loose_filter(obs, process, config.filter_config(), x_hat0, P0, z, R, inputs)
         notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS is the "
@@ -914,7 +923,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
         residual, residual_var = fr.innovation, fr.innovation_var
 
     # --- consistency and bounds
-    from .consistency import nees as nees_fn
+    from tracking.metrics.consistency import nees as nees_fn
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
     crlb_xy = snapshot_crlb(obs, X_true, R, valid)

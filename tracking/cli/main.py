@@ -10,8 +10,8 @@ import importlib
 import os
 import sys
 
-from . import __version__
-from .commands import COMMANDS
+from tracking import __version__
+from tracking.cli.common import COMMANDS
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -30,9 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name in COMMANDS:
         try:
-            module = importlib.import_module(f".commands.{name}", __package__)
+            module = importlib.import_module(f"tracking.cli.{name}")
         except ModuleNotFoundError as exc:
-            if exc.name != f"{__package__}.commands.{name}":
+            if exc.name != f"tracking.cli.{name}":
                 raise
             continue
         module.add_parser(sub)

@@ -6,12 +6,12 @@ The plotting functions take plain arrays, so they draw any Monte Carlo study (ou
   any estimator that uses the whole measurement history and the motion model) and the snapshot √CRLB of the same
   step's measurement alone (000 eq. 15). The shaded band is where the RMSE of an *efficient* estimator with Gaussian
   errors falls with probability ``confidence``: M·MSE/PCRLB ~ χ²(M), so RMSE ∈ √PCRLB · √(χ²_{α/2, 1−α/2}(M)/M)
-  (:func:`tracking.consistency.efficiency`).
+  (:func:`tracking.metrics.consistency.efficiency`).
 * :func:`plot_nees` — the average NEES over runs at each step against its two-sided χ² interval: for a consistent
   filter M·ANEES_k ~ χ²(M n_x), so ANEES_k ∈ χ²_{α/2, 1−α/2}(M_k n_x)/M_k with M_k the runs with a finite NEES at
-  step k (Bar-Shalom, Li & Kirubarajan 2001, §5.4; :func:`tracking.consistency.chi2_interval`).
+  step k (Bar-Shalom, Li & Kirubarajan 2001, §5.4; :func:`tracking.metrics.consistency.chi2_interval`).
 
-:func:`matched_runs` is the small driver: M runs of :func:`tracking.study.run_study` (serially) with per-run seeds
+:func:`matched_runs` is the small driver: M runs of :func:`tracking.studies.run.run_study` (serially) with per-run seeds
 from ``SeedSequence(seed).spawn(M)``, stacked into :class:`MonteCarloTracks`; :func:`method_tracking_figure` draws
 one method's figure from it.
 """
@@ -27,8 +27,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy.stats import chi2
 
-from .consistency import efficiency
-from .errors import TrackingError
+from tracking.errors import TrackingError
+from tracking.metrics.consistency import efficiency
 
 CM = 100.0
 
@@ -270,7 +270,7 @@ class MonteCarloTracks:
 
 
 def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
-    """Run :func:`tracking.study.run_study` ``runs`` times serially and stack the results.
+    """Run :func:`tracking.studies.run.run_study` ``runs`` times serially and stack the results.
 
     Parameters
     ----------
@@ -280,7 +280,7 @@ def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
     seed : int
         Root seed (>= 0).
     """
-    from .study import run_study
+    from tracking.studies.run import run_study
 
     if isinstance(runs, bool) or int(runs) != runs or int(runs) < 2:
         raise TrackingError(f"runs must be an integer >= 2, got {runs!r}")
@@ -314,24 +314,24 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
     """RMSE vs √PCRLB vs √CRLB and NEES of one method over M matched Monte Carlo runs.
 
     Matched truth (the filter's own process model around the scenario's path, the manoeuvre a known input;
-    :mod:`tracking.study`), so a consistent, efficient filter should sit inside both bands.
+    :mod:`tracking.studies.run`), so a consistent, efficient filter should sit inside both bands.
 
     Raises
     ------
     tracking.figures.FigureUnavailableError
         If the tracking study or the method's procedure cannot be imported here.
     """
-    from .figures import FigureResult, FigureUnavailableError, attach_caption, fmt
+    from tracking.views.figures.catalogue import FigureResult, FigureUnavailableError, attach_caption, fmt
 
     try:
-        from .study import StudyConfig
+        from tracking.studies.run import StudyConfig
         config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filter, truth="matched",
                              trials=TRACKING_TRIALS[bool(quick)])
         mc = matched_runs(config, TRACKING_RUNS[bool(quick)], seed)
     except (ImportError, AttributeError) as exc:
         raise FigureUnavailableError(f"tracking study for {method} in {scenario} not available "
                                 f"({type(exc).__name__}: {exc})") from None
-    from .figures_vehicle import METHOD_STYLE
+    from tracking.views.figures.vehicle import METHOD_STYLE
     label = METHOD_STYLE.get(method, {"label": method})["label"]
     fig, stats = tracking_figure(mc.t, mc.errors, mc.sqrt_pcrlb, mc.sqrt_crlb, mc.nees, mc.dof, confidence,
                                  title=f"{label} in '{scenario}': {filter.upper()}, {noise} noise, {mc.runs} matched "

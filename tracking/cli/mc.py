@@ -6,13 +6,14 @@ Serial by default; ``--workers W`` starts a local Dask cluster of W single-threa
 ``--out DIR`` every finished run is saved there as it finishes and a rerun with the same DIR and settings resumes
 (only the missing runs are computed); other settings in the same DIR are refused, naming what differs. A progress
 bar (runs done, rate, ETA) goes to stderr (``--no-progress`` to hide it). Definitions of every number:
-:mod:`tracking.montecarlo`.
+:mod:`tracking.studies.montecarlo`.
 
 ``--json PATH`` keys: ``scenario``, ``method``, ``filter``, ``truth``, ``runs``, ``anees``, ``anees_interval``
 ([lo, hi]), ``anis``, ``anis_interval``, ``rmse_x``, ``rmse_y``, ``sqrt_pcrlb_x``, ``sqrt_pcrlb_y`` (m,
 time-averaged; x, y of the tracked point: TX1 for vehicles, the receiver for the robot), ``diverged`` (count), and
 the per-step arrays ``t``, ``nees``, ``nis``, ``rmse_x_t``, ``sqrt_pcrlb_x_t``; extras (noise, seed, the per-step
-intervals, the y arrays, efficiency ratios, timing, ...) from :meth:`tracking.montecarlo.MonteCarloResult.summary`.
+intervals, the y arrays, efficiency ratios, timing, ...) from
+:meth:`tracking.studies.montecarlo.MonteCarloResult.summary`.
 
 Bad input — an unknown scenario, method, filter, noise or truth name (the valid ones are listed), ``--runs`` < 1,
 ``--workers`` < 1, both ``--workers`` and ``--scheduler``, an unwritable ``--out`` or ``--json``, a ``--out`` that
@@ -30,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import TrackingError
-from ..io import atomic_write_json, check_writable
-from . import VEHICLE_METHODS, check_method, choice
+from tracking.cli.common import VEHICLE_METHODS, check_method, choice
+from tracking.errors import TrackingError
+from tracking.io import atomic_write_json, check_writable
 
 NOISE = ("low", "high")
 FILTERS = ("ekf", "ukf")
@@ -94,8 +95,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def build_config(args):
     """Validate every option before any work; returns the StudyConfig. Raises TrackingError."""
     import scenarios
-
-    from ..study import StudyConfig
+    from tracking.studies.run import StudyConfig
 
     valid_scenarios = tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.ROBOT_SCENARIOS)
     scenario = choice("--scenario", args.scenario, valid_scenarios)
@@ -128,7 +128,7 @@ def build_config(args):
             raise TrackingError("--workers / --scheduler need dask[distributed]: pip install 'vlp-track[dask]'"
                                 ) from None
     if args.out is not None:
-        from ..montecarlo import check_out_dir
+        from tracking.studies.montecarlo import check_out_dir
         check_out_dir(args.out)
     if args.json:
         check_writable(args.json, "--json")
@@ -141,7 +141,7 @@ def build_config(args):
 
 
 def run(args) -> int:
-    from ..montecarlo import run_monte_carlo
+    from tracking.studies.montecarlo import run_monte_carlo
 
     config = build_config(args)
     t0 = time.perf_counter()

@@ -1,6 +1,7 @@
 """``vlp-track figures --out DIR [--quick] [--only NAME ...] [--json PATH]``: every reproduced seed figure.
 
-Writes one PNG per figure of :data:`tracking.figures.FIGURES` (000 Figs. 4-6, 001 Figs. 4.1-4.6, 002 Figs. 2-6 and
+Writes one PNG per figure of :data:`tracking.views.figures.catalogue.FIGURES` (000 Figs. 4-6, 001 Figs. 4.1-4.6, 002
+Figs. 2-6 and
 the tracking figures), plus ``captions.md`` and ``index.json`` in DIR. Each figure is computed by vlp-track itself;
 its caption (in the image and in captions.md) names the seed figure, its set-up and where our numbers differ.
 
@@ -18,11 +19,11 @@ import argparse
 import time
 from pathlib import Path
 
-from ..io import atomic_write_json, check_writable, check_writable_dir
+from tracking.io import atomic_write_json, check_writable, check_writable_dir
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from ..figures import figure_names
+    from tracking.views.figures.catalogue import figure_names
 
     p = sub.add_parser(
         "figures", help="every reproduced seed figure and the tracking figures (PNG + captions.md + index.json)",
@@ -46,7 +47,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from ..figures import check_names, make_all
+    from tracking.views.figures.catalogue import check_names, make_all
 
     names = check_names(args.only)                   # unknown names: error before anything is created
     existed = Path(args.out).exists()

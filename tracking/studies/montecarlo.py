@@ -4,7 +4,8 @@ saved run by run and resumable.
 Seeds and scheduling
 --------------------
 Run i always gets child i of ``numpy.random.SeedSequence(seed).spawn(runs)`` and is computed by
-``tracking.study.run_study(config, child_i, cache=...)``, a plain function of (config, seed): the numbers of a run do
+``tracking.studies.run.run_study(config, child_i, cache=...)``, a plain function of (config, seed): the numbers of a
+run do
 not depend on where or when it is computed (serially in this process, on a local Dask cluster of single-threaded
 worker processes, or on an existing cluster), and the aggregates are always taken over the runs in index order, so
 a study gives bitwise identical arrays whichever way it is scheduled. Children of ``spawn(k)`` are the first k of
@@ -25,7 +26,7 @@ keeps every run that finished. An unreadable run file (e.g. a disk that filled u
 Sampled variances
 -----------------
 When the variances σ_w² are shared by all runs (scenario truth, or matched truth with ``matched_variances=
-"nominal"``: :mod:`tracking.study`), they are computed once per study: serially through one
+"nominal"``: :mod:`tracking.studies.run`), they are computed once per study: serially through one
 :class:`~tracking.study.VarianceCache` (and, with ``out_dir`` on this machine, its disk cache
 ``out_dir/variances/``, so a resumed study does not recompute them either); on Dask the first missing run is
 computed alone and the cache it filled is broadcast to every worker (``Client.scatter(..., broadcast=True)``)
@@ -39,15 +40,16 @@ Aggregates (:func:`aggregate_runs`, confidence 95 % two-sided by default)
 -----------------------------------------------------------------------
 With M runs, run m, step k:
 
-* **ANEES** (:func:`tracking.consistency.anees`): per step ANEES_k = mean over runs of NEES_mk, M · ANEES_k ~
+* **ANEES** (:func:`tracking.metrics.consistency.anees`): per step ANEES_k = mean over runs of NEES_mk, M · ANEES_k ~
   χ²(M n_x). ``anees`` is the time average over every (run, step) with a finite NEES; ``anees_interval`` is the
   M-run interval of one step, chi2.ppf([α/2, 1 − α/2], M n_x) / M, with M the fewest runs contributing at a step
   (the runs used). Estimation errors are correlated in time, so the time average is not χ²(n M n_x)/(n M) (that
   interval is too narrow); it is an average of equally distributed per-step values, no more dispersed than one of
-  them (Jensen), so the one-step interval is conservative for it — the argument :mod:`tracking.consistency`
+  them (Jensen), so the one-step interval is conservative for it — the argument :mod:`tracking.metrics.consistency`
   makes for the efficiency ratio. The exact one-step test at the last step (``anees_final``) and the fraction of
   steps inside their own intervals are given too.
-* **ANIS** (:func:`tracking.consistency.anis`): innovations of a consistent filter are white, so Σ_{m,k} NIS_mk ~
+* **ANIS** (:func:`tracking.metrics.consistency.anis`): innovations of a consistent filter are white, so Σ_{m,k}
+NIS_mk ~
   χ²(Σ_{m,k} n_z,mk) exactly: ``anis`` = that sum over the number of (run, step) pairs with an attempted update
   (gated updates included), ``anis_interval`` = chi2.ppf([α/2, 1 − α/2], Σ n_z) / count; read it against the
   mean dof ``anis_dof``.
@@ -55,7 +57,8 @@ With M runs, run m, step k:
   √(mean_k RMSE_k²) over the steps where it is defined. **√PCRLB** per step = √(mean_m PCRLB_mk) (the bound is
   evaluated on each run's truth), time-averaged the same way, √(mean_k PCRLB_k), so that (RMSE / √PCRLB)² is the
   ratio of the summed mean square error to the summed bound. The time-averaged normalised ratio
-  √(mean e²/PCRLB) with the sampling range of an efficient estimator (:func:`tracking.consistency.efficiency`) is
+  √(mean e²/PCRLB) with the sampling range of an efficient estimator (:func:`tracking.metrics.consistency.efficiency`)
+  is
   given as well.
 * **Invalid steps** (the method's procedure invalid, or measurement dropped: predict-only) keep their estimate,
   NEES, error and PCRLB (prediction only) and so count in ANEES, RMSE and √PCRLB; they have no NIS (NaN, dof 0)
@@ -82,7 +85,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TrackingError
+from tracking.errors import TrackingError
 
 MANIFEST = "study.json"
 """Name of the manifest file in ``out_dir``."""
@@ -188,7 +191,7 @@ class RunRecord:
 
     @classmethod
     def from_result(cls, index: int, result, variance_computations: int = 0) -> RunRecord:
-        """The record of a :class:`tracking.study.RunResult` (or the robot's subclass)."""
+        """The record of a :class:`tracking.studies.run.RunResult` (or the robot's subclass)."""
         arrays = {name: np.array(getattr(result, name), copy=True) for name in _ARRAYS}
         arrays["nis_dof"] = arrays["nis_dof"].astype(np.int64)
         arrays["valid"] = arrays["valid"].astype(bool)
@@ -286,7 +289,7 @@ class Aggregates:
     rmse_x, rmse_y, sqrt_pcrlb_x, sqrt_pcrlb_y : float [m]
         Time averages √(mean_k of squares).
     efficiency_x, efficiency_y : Efficiency or None
-        :func:`tracking.consistency.efficiency` of each axis (None without a PCRLB).
+        :func:`tracking.metrics.consistency.efficiency` of each axis (None without a PCRLB).
     rmse_z_t, sqrt_pcrlb_z_t, rmse_z, sqrt_pcrlb_z, efficiency_z : optional
         Height axis of a 3-D robot study (None otherwise).
     diverged : int
@@ -348,7 +351,7 @@ def _rms_over_steps(per_step: np.ndarray) -> float:
 
 
 def _nan_interval(confidence: float):
-    from .consistency import ChiSquareInterval
+    from tracking.metrics.consistency import ChiSquareInterval
     return ChiSquareInterval(float("nan"), float("nan"), float("nan"), 0, confidence)
 
 
@@ -366,7 +369,7 @@ def aggregate_runs(records, confidence: float = CONFIDENCE) -> Aggregates:
     -------
     Aggregates
     """
-    from .consistency import anees, anis, chi2_interval, efficiency
+    from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
 
     records = list(records)
     if not records:
@@ -543,9 +546,9 @@ class MonteCarloResult:
 
 
 def _is_robot(config) -> bool:
-    from .methods import method_names
+    from tracking.methods.registry import method_names
     try:
-        from .robot import ROBOT_METHOD
+        from tracking.studies.robot import ROBOT_METHOD
     except ImportError:                   # pragma: no cover - robot module unavailable
         ROBOT_METHOD = "rss"
     return method_names(config.method) == (ROBOT_METHOD,)
@@ -553,7 +556,7 @@ def _is_robot(config) -> bool:
 
 def config_identity(config) -> dict:
     """The JSON form of ``config`` that identifies a study's numbers (every field but :data:`HASH_EXCLUDED`)."""
-    from .io import to_jsonable
+    from tracking.io import to_jsonable
     d = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name not in HASH_EXCLUDED}
     # through JSON text so that a stored and a fresh identity compare equal (tuples become lists, ...)
     return json.loads(json.dumps(to_jsonable(d), sort_keys=True, allow_nan=False))
@@ -579,7 +582,7 @@ def _differences(stored: dict, current: dict) -> list[str]:
 
 def shares_variances(config) -> bool:
     """Whether all runs of the study use the same sampled variances (scenario truth or nominal matched
-    variances, :mod:`tracking.study`); the robot's variances are analytic (nothing to share)."""
+    variances, :mod:`tracking.studies.run`); the robot's variances are analytic (nothing to share)."""
     if _is_robot(config):
         return False
     return config.truth == "scenario" or config.matched_variances == "nominal"
@@ -671,8 +674,8 @@ class _Store:
         return out
 
     def write_manifest(self) -> None:
-        from . import __version__
-        from .io import atomic_write_json
+        from tracking import __version__
+        from tracking.io import atomic_write_json
         self.dir.mkdir(parents=True, exist_ok=True)
         atomic_write_json(self.dir / MANIFEST, {
             "format": FORMAT_VERSION, "config": config_identity(self.config), "seed": self.seed, "runs": self.runs,
@@ -681,7 +684,7 @@ class _Store:
         self.manifest_written = True
 
     def save(self, record: RunRecord) -> None:
-        from .io import atomic_write_bytes
+        from tracking.io import atomic_write_bytes
         if not self.manifest_written:
             self.write_manifest()
         meta = {"config_hash": self.digest, "seed": self.seed, "index": record.index, "format": FORMAT_VERSION}
@@ -693,12 +696,12 @@ class _Store:
 
 
 def compute_run(config, seed_sequence, index: int, cache=None, return_cache: bool = False):
-    """Run ``index`` of a study: ``tracking.study.run_study(config, seed_sequence, cache)`` → :class:`RunRecord`.
+    """Run ``index`` of a study: ``tracking.studies.run.run_study(config, seed_sequence, cache)`` → :class:`RunRecord`.
 
     This is the task a Dask worker executes. ``cache`` None: a fresh :class:`~tracking.study.VarianceCache`.
     With ``return_cache`` the (filled) cache is returned too: ``(record, cache)``.
     """
-    from . import study
+    from tracking.studies import run as study
     cache = study.VarianceCache() if cache is None else cache
     misses = cache.misses
     result = study.run_study(config, seed_sequence, cache=cache)
@@ -707,16 +710,15 @@ def compute_run(config, seed_sequence, index: int, cache=None, return_cache: boo
 
 
 def _compute_run_worker_memo(config, seed_sequence, index: int):
-    """A Dask task that uses the worker process's own memo (``tracking.study.DEFAULT_CACHE``)."""
-    from . import study
+    """A Dask task that uses the worker process's own memo (``tracking.studies.run.DEFAULT_CACHE``)."""
+    from tracking.studies import run as study
     return compute_run(config, seed_sequence, index, study.DEFAULT_CACHE)
 
 
 def _preload() -> None:
     """Import the study pipeline in a worker process (run on every worker before the first task)."""
     import scenarios  # noqa: F401
-
-    from . import study  # noqa: F401
+    from tracking.studies import run as study  # noqa: F401
 
 
 @contextlib.contextmanager
@@ -765,7 +767,7 @@ def _progress_bar(progress: bool, total: int, initial: int, label: str):
 
 
 def _validate(config, runs, seed, workers, scheduler, confidence, timeout) -> None:
-    from .study import StudyConfig
+    from tracking.studies.run import StudyConfig
     if not isinstance(config, StudyConfig):
         raise TrackingError(f"config must be a tracking.study.StudyConfig, got {type(config).__name__}")
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
@@ -789,7 +791,7 @@ def _validate(config, runs, seed, workers, scheduler, confidence, timeout) -> No
 
 def _precheck(config) -> None:
     """Refuse a vehicle method outside its assumptions before starting any worker (run_study would, later)."""
-    from .methods import BUILTIN_METHODS, check_scenario, method_names
+    from tracking.methods.registry import BUILTIN_METHODS, check_scenario, method_names
     if config.allow_invalid or not all(m in BUILTIN_METHODS for m in method_names(config.method)):
         return
     ok, why = check_scenario(config.method, config.scenario)
@@ -820,7 +822,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     progress : bool
         tqdm progress bar (runs done, rate, ETA) on stderr.
     cache : tracking.study.VarianceCache, optional
-        Variance memo of a serial study (default: the per-process ``tracking.study.DEFAULT_CACHE``).
+        Variance memo of a serial study (default: the per-process ``tracking.studies.run.DEFAULT_CACHE``).
     broadcast_variances : bool
         On Dask, compute shared variances once and broadcast them (default); False: each worker's own memo.
     confidence : float
@@ -838,7 +840,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         Bad arguments, an ``out_dir`` holding a different study or not writable, an unreachable scheduler, a
         method outside its assumptions (unless ``config.allow_invalid``) or any error of ``run_study``.
     """
-    from . import study
+    from tracking.studies import run as study
 
     t_call = time.perf_counter()
     _validate(config, runs, seed, workers, scheduler, confidence, timeout)

@@ -1,6 +1,6 @@
 """Matplotlib figures of the vehicle studies: 000 Figs. 4-6 (relative trajectory + √CRLB of x11, y11).
 
-:func:`bounds_figure` draws any set of :class:`tracking.bounds_study.BoundSweep` (used by ``vlp-track bounds
+:func:`bounds_figure` draws any set of :class:`tracking.studies.bounds.BoundSweep` (used by ``vlp-track bounds
 --png``); :func:`scenario_bounds_figure` computes every applicable method of a scenario in both noise conditions
 (000 Section IV: PDoA only in ``platoon``, AoA1 not in ``lane-change``) and returns the figure with a caption that
 compares our numbers with the paper's conclusions. "cm-level" is read as a 2-D bound √(CRLB_x11 + CRLB_y11) below
@@ -18,8 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from scenarios.plotting import plot_relative_trajectory
-
-from .io import atomic_write_bytes
+from tracking.io import atomic_write_bytes
 
 METHOD_STYLE = {
     "pdoa": {"color": "tab:purple", "label": "PDoA"},
@@ -91,7 +90,7 @@ def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
     title = f"{scenario.name}: bounds from sampled σ_w² (reproduces {SEED_FIGURE.get(scenario.name, '000')})"
     fig.suptitle(title, fontsize=10)
     if caption:
-        from .figures import attach_caption
+        from tracking.views.figures.catalogue import attach_caption
         attach_caption(fig, caption)
     return fig
 
@@ -154,8 +153,7 @@ def singular_direction(sweep, L: float = 1.6, D: float = 1.6):
     None if no step was singular or its variances are not finite.
     """
     from measurement.bounds import fisher_information
-
-    from .bounds_study import observation_model
+    from tracking.studies.bounds import observation_model
 
     idx = np.flatnonzero(sweep.reason == "singular Fisher information")
     for k in idx:
@@ -243,9 +241,8 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
     tracking.figures.FigureResult
     """
     import scenarios
-
-    from .bounds_study import applicability, bound_sweep
-    from .figures import FigureResult
+    from tracking.studies.bounds import applicability, bound_sweep
+    from tracking.views.figures.catalogue import FigureResult
 
     scenario = scenarios.get(scenario_name)
     methods = [m for m in METHOD_STYLE if not applicability(m, scenario_name)]

@@ -1,6 +1,7 @@
 """Loosely coupled tracking: a two-step position fix per step, fed to the filter with R = its CRLB (issue 5 option).
 
-The tightly coupled trackers (:mod:`tracking.filters`) update with the measured parameters G themselves. The loose
+The tightly coupled trackers (:mod:`tracking.filters.adapter`) update with the measured parameters G themselves. The
+loose
 alternative runs 000's two-step estimator (Fig. 2) at every step — a weighted least-squares position fix
 P̂ from the measured G with weights 1/σ_w² (:func:`measurement.estimators.position_fix`) — and hands the filter
 P̂ as a measurement of P(x) with covariance R = F(P̂)⁻¹, the CRLB of 000 eq. (15)/(17) from the same sampled σ_w².
@@ -16,7 +17,8 @@ so the loose filter matches the tight one (the test shows it); where it is not, 
 the observations that the state's prior makes informative — AoA1 in ``platoon`` is an example).
 
 Limits: one method at a time (a fusion would need a joint fix over the members' parameter vectors); the known
-previous-state offset of AoA1 in matched studies (:func:`tracking.filters.run_filter`'s ``offsets``) is not used.
+previous-state offset of AoA1 in matched studies (:func:`tracking.filters.adapter.run_filter`'s ``offsets``) is not
+used.
 """
 
 from __future__ import annotations
@@ -27,9 +29,8 @@ import numpy as np
 
 from measurement.errors import MeasurementError
 from measurement.estimators import position_fix
-
-from .errors import TrackingError
-from .filters import FilterConfig, FilterRun, Tracker, nis_divergence
+from tracking.errors import TrackingError
+from tracking.filters.adapter import FilterConfig, FilterRun, Tracker, nis_divergence
 
 
 class _WhitenedFix:
@@ -61,7 +62,8 @@ class _WhitenedFix:
 def run_loose_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None) -> FilterRun:
     """Filter a measurement sequence through per-step position fixes (module docstring).
 
-    Parameters are those of :func:`tracking.filters.run_filter` (``z``, ``variances``: (n, m) measured G and σ_w²).
+    Parameters are those of :func:`tracking.filters.adapter.run_filter` (``z``, ``variances``: (n, m) measured G and
+    σ_w²).
     Returns a :class:`~tracking.filters.FilterRun` whose ``innovation`` / ``innovation_var`` hold the whitened
     fix residuals (n, p) and whose ``nis_dof`` is p at updated steps. A step whose fix fails (no convergence, a
     singular FIM) is predict-only.

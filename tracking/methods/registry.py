@@ -2,8 +2,9 @@
 
 A tracker is *tightly coupled*: its measurement function is the method's observation model G (000 eq. 6, 8, 10,
 12-13, in :mod:`measurement.geometry`) evaluated at the parameter vector P(x) built from the tracking state x of
-:mod:`tracking.motion`, so h(x) = G(P(x)) and H = ∂G/∂P · ∂P/∂x. R at each step is diag(σ_w²) from the procedure's
-sampled variances (:mod:`tracking.study`).
+:mod:`tracking.models.vehicle`, so h(x) = G(P(x)) and H = ∂G/∂P · ∂P/∂x. R at each step is diag(σ_w²) from the
+procedure's
+sampled variances (:mod:`tracking.studies.run`).
 
 State → P maps (x = [x11, y11, vx, vy, ψ, ω], TX2 = TX1 + D (cos ψ, sin ψ))
 --------------------------------------------------------------------------
@@ -12,7 +13,7 @@ State → P maps (x = [x11, y11, vx, vy, ψ, ω], TX2 = TX1 + D (cos ψ, sin ψ)
 ``rtof``, ``aoa2``  P = [x11, y11, x12, y12] = [x11, y11, x11 + D cos ψ, y11 + D sin ψ] (000 eq. 20b).
 ``aoa1``  P = [x11(t−Δt), y11(t−Δt), x11(t), y11(t), x12(t−Δt), y12(t−Δt)] (000 eq. 24b with the paper's t → t−Δt
           and t+Δt → t: the tracker's current step is the later instant). The previous instant comes from the
-          deterministic back-step x(t−Δt) ≈ F⁻¹ x(t) (:meth:`tracking.motion.ProcessModel.backstep`):
+          deterministic back-step x(t−Δt) ≈ F⁻¹ x(t) (:meth:`tracking.models.vehicle.ProcessModel.backstep`):
           x11(t−Δt) = x11 − vx Δt, y11(t−Δt) = y11 − vy Δt, ψ(t−Δt) = ψ − ω Δt, and
           TX2(t−Δt) = TX1(t−Δt) + D (cos ψ(t−Δt), sin ψ(t−Δt)).
           With this map, α = atan2(vx, vy) and d_tr = |v| Δt: the odometry rows observe the relative velocity.
@@ -49,8 +50,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .errors import TrackingError
-from .motion import IOMEGA, IPSI, IVX, IVY, IX, IY, NX, wrap
+from tracking.errors import TrackingError
+from tracking.models.vehicle import IOMEGA, IPSI, IVX, IVY, IX, IY, NX, wrap
 
 
 def _as_states(X) -> tuple[np.ndarray, bool]:
@@ -283,7 +284,7 @@ class MethodSpec:
         P holds positions at the previous step (AoA1): the true P takes them from the previous true state.
     snapshot_columns : tuple[int, ...]
         Where P sits in the common snapshot vector S = [x11(t−Δt), y11(t−Δt), x11(t), y11(t), x12(t−Δt),
-        y12(t−Δt), x12(t), y12(t)] used to add Fisher informations of a fusion (:mod:`tracking.study`).
+        y12(t−Δt), x12(t), y12(t)] used to add Fisher informations of a fusion (:mod:`tracking.studies.run`).
     kernel : callable (x (6,), L, D, dt) -> (h (m,), H (m, 6)), optional
         Fast single-state h and H (the EKF's per-step call); the model composition is used if None.
     batch_h : callable (X (n, 6), L, D, dt) -> (n, m), optional

@@ -42,9 +42,9 @@ from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, Unscen
 from scipy.linalg.lapack import dpotrf
 from scipy.stats import chi2
 
-from .errors import TrackingError
-from .methods import ObservationFunction
-from .motion import ProcessModel
+from tracking.errors import TrackingError
+from tracking.methods.registry import ObservationFunction
+from tracking.models.vehicle import ProcessModel
 
 FILTER_KINDS = ("ekf", "ukf")
 
@@ -209,7 +209,7 @@ class _SigmaPoints(MerweScaledSigmaPoints):
 class _UKF(UnscentedKalmanFilter):
     """filterpy's UKF with the process function and the cross covariance evaluated on all sigma points at once.
 
-    The process model is linear (:class:`tracking.motion.ProcessModel`), so the transformed sigma points are
+    The process model is linear (:class:`tracking.models.vehicle.ProcessModel`), so the transformed sigma points are
     χ Fᵀ (+ uᵀ with a known input, passed as ``predict(u=u)``). ``cross_variance`` is filterpy's
     Σ Wc (χ − x)(Z − z̄)ᵀ with the angle-aware residual.
     """
@@ -304,7 +304,7 @@ class Tracker:
     Parameters
     ----------
     obs : ObservationFunction
-        h(x) and H(x) (:func:`tracking.methods.observation_function`). Any object with ``n_obs``, ``angular``
+        h(x) and H(x) (:func:`tracking.methods.registry.observation_function`). Any object with ``n_obs``, ``angular``
         ((m,) bool), ``any_angular``, ``h_and_jacobian(x, offset=None)`` and ``h_batch(X, offset=None)`` works (the
         robot's SIMO tracker can reuse the adapter with its own state).
     process : ProcessModel
@@ -412,7 +412,7 @@ class Tracker:
                offset: np.ndarray | None = None) -> tuple[float, bool]:
         """Update with measurement z and R = diag(variances); ``mask`` selects the observations to use; ``offset``
         is the known previous-state offset of methods that observe the previous instant (AoA1, see
-        :meth:`tracking.methods.ObservationFunction.h_batch`).
+        :meth:`tracking.methods.registry.ObservationFunction.h_batch`).
 
         Returns
         -------

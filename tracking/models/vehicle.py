@@ -44,7 +44,7 @@ Cholesky factor used by :func:`sample_trajectory` (exact also for zero q's)::
 
 The relative motion in the rotating ego frame is not exactly nearly-constant-velocity when the ego turns (the
 frame's rotation adds ω_e × p terms); this enters a scenario study as model error, absorbed by the Q tuning of
-:mod:`tracking.study`.
+:mod:`tracking.studies.run`.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import TrackingError
+from tracking.errors import TrackingError
 
 STATE_NAMES = ("x11", "y11", "vx", "vy", "psi", "omega")
 """Names of the state entries, in order."""
@@ -179,7 +179,8 @@ class ProcessModel:
     def backstep(self, X) -> np.ndarray:
         """F⁻¹ x: the deterministic previous state (constant velocity / turn rate back one step); (6,) or (n, 6).
 
-        Used for AoA1's previous-instant positions (:mod:`tracking.methods`). For a state drawn from this model,
+        Used for AoA1's previous-instant positions (:mod:`tracking.methods.registry`). For a state drawn from this
+        model,
         x_{k−1} = F⁻¹ x_k − F⁻¹ w_{k−1}; the position part of F⁻¹ w has covariance dt³/3 · Σ_a (it is
         w_p − dt w_v), the approximation error of the back-step.
         """

@@ -25,9 +25,8 @@ import numpy as np
 from scenarios.indoor import CustomLayout, RobotScenario, UniformCircular
 from scenarios.registry import ROBOT_SCENARIOS, get, names
 from scenarios.vehicles import VehicleScenario
-
-from ..errors import TrackingError
-from ..io import atomic_write_bytes, atomic_write_json, check_writable
+from tracking.errors import TrackingError
+from tracking.io import atomic_write_bytes, atomic_write_json, check_writable
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

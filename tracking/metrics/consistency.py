@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from .errors import TrackingError
-from .motion import ANGULAR_STATE, wrap
+from tracking.errors import TrackingError
+from tracking.models.vehicle import ANGULAR_STATE, wrap
 
 
 def _check_confidence(confidence: float) -> float:
@@ -104,7 +104,7 @@ def nees(x_true, x_est, P, angular=None) -> np.ndarray:
     P : (n, nx, nx) or (..., n, nx, nx)
     angular : (nx,) bool, optional
         Entries whose errors wrap to (−π, π]; default: the vehicle state's heading
-        (:data:`tracking.motion.ANGULAR_STATE`) when nx = 6, none otherwise.
+        (:data:`tracking.models.vehicle.ANGULAR_STATE`) when nx = 6, none otherwise.
 
     Returns
     -------

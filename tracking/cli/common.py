@@ -5,7 +5,7 @@ COMMANDS = ("scenario", "bounds", "run", "mc", "figures")
 
 def choice(option: str, value, valid) -> str:
     """``value`` normalised (stripped, lower case) if it is one of ``valid``; else a TrackingError listing them."""
-    from ..errors import TrackingError
+    from tracking.errors import TrackingError
 
     v = str(value).strip().lower()
     if v not in valid:
@@ -23,8 +23,8 @@ def check_method(method: str, scenario: str, robot: bool, allow_invalid: bool) -
     Unknown members are listed with the valid names; the robot takes only ``rss`` and vehicles never do; a vehicle
     method outside its assumptions (000 Section IV) is refused with the reason unless ``allow_invalid``.
     """
-    from ..errors import TrackingError
-    from ..methods import check_scenario, method_names
+    from tracking.errors import TrackingError
+    from tracking.methods.registry import check_scenario, method_names
 
     members = method_names(method)
     valid = VEHICLE_METHODS + ROBOT_METHODS

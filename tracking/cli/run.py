@@ -13,7 +13,7 @@ for the robot; lengths in m; ``rrd`` is null with ``--no-rrd``), plus ``truth``,
 inside their intervals, step counts and wall times.
 
 Robot scenarios (``robot``, ``robot-loop``; ``robot-3d`` with an unknown receiver height and a 3-D state) run the
-SIMO RSS tracker of :mod:`tracking.robot` (``--method rss``, the default there); ``--noise``, ``--trials`` and
+SIMO RSS tracker of :mod:`tracking.studies.robot` (``--method rss``, the default there); ``--noise``, ``--trials`` and
 ``--path`` do not apply to it (its noise model is analytic, 002 eq. 5) and are ignored with a note. A 3-D run adds
 ``rmse_z``, ``mean_sigma_z``, ``mean_sqrt_crlb_z``, ``mean_sqrt_pcrlb_z`` to the table and the JSON.
 
@@ -40,9 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import TrackingError
-from ..io import atomic_write_json, check_writable
-from . import VEHICLE_METHODS, check_method, choice
+from tracking.cli.common import VEHICLE_METHODS, check_method, choice
+from tracking.errors import TrackingError
+from tracking.io import atomic_write_json, check_writable
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
@@ -159,7 +159,7 @@ def run(args) -> int:
     run_wall = time.perf_counter() - t0
     rec_info = None
     if s["rrd"] is not None:
-        from ..recording import write_recording
+        from tracking.views.recording import write_recording
         rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
     print(summary_table(result, cons, run_wall, rec_info))
@@ -193,7 +193,7 @@ def _start_time(text: str):
 
 
 def _run_study(args, s):
-    from ..study import StudyConfig
+    from tracking.studies.run import StudyConfig
     config = StudyConfig(scenario=s["scenario"], method=s["method"], noise=s["noise"], filter=s["filter"],
                          truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
                          # outside the method's assumptions no step may be valid: study the bias from t = 0
@@ -201,9 +201,9 @@ def _run_study(args, s):
                          coupling=args.coupling,
                          allow_invalid=args.allow_invalid, seed=args.seed)
     if s["robot"]:
-        from ..robot import run_robot_study  # the SIMO RSS tracker (001 receiver, 002 noise with RSN)
+        from tracking.studies.robot import run_robot_study  # the SIMO RSS tracker (001 receiver, 002 noise with RSN)
         return run_robot_study(config)
-    from ..study import run_study
+    from tracking.studies.run import run_study
     return run_study(config)
 
 
@@ -220,12 +220,12 @@ def consistency(result, confidence: float = CONFIDENCE) -> dict:
     """Time-averaged NEES / NIS with their χ² intervals, and the fraction of steps inside the per-step ones.
 
     The NIS interval χ²(Σ n_z)/n is exact for a consistent filter (white innovations); the NEES one, χ²(n n_x)/n,
-    is too narrow because estimation errors are correlated in time (:mod:`tracking.consistency`): read it
+    is too narrow because estimation errors are correlated in time (:mod:`tracking.metrics.consistency`): read it
     together with the per-step fraction, which should be near ``confidence``.
     """
     from scipy.stats import chi2
 
-    from ..consistency import time_averaged
+    from tracking.metrics.consistency import time_averaged
 
     nx = int(np.asarray(result.x_est).shape[1])
     out = {"confidence": confidence}

@@ -2,7 +2,8 @@ r"""Indoor figures of the seeds, recomputed: 001 (Kökdoğan, SIMO RSS) Figs. 4.
 RSS ranging with received-signal shot noise) Figs. 2-6.
 
 Every curve comes from :mod:`measurement.rss` (closed forms, generic FIM, MLE) and :mod:`measurement.noise`; no
-seed data is digitised. Each function returns a :class:`tracking.figures.FigureResult` whose caption states the
+seed data is digitised. Each function returns a :class:`tracking.views.figures.catalogue.FigureResult` whose caption
+states the
 seed figure, the set-up and where our numbers differ from the seed's text, with the numbers computed here (so a
 change in the physics changes the caption, never silently the figure alone).
 
@@ -29,8 +30,7 @@ from matplotlib.figure import Figure
 from measurement import layouts, rss
 from measurement.noise import amini_noise_components
 from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM
-
-from .figures import FigureResult, attach_caption, fmt
+from tracking.views.figures.catalogue import FigureResult, attach_caption, fmt
 
 ROOM = KOKDOGAN_ROOM
 L_T = np.asarray(ROOM.led_position, dtype=float)

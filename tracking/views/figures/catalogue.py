@@ -35,8 +35,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import TrackingError
-from .io import atomic_write_bytes, atomic_write_json, check_writable_dir
+from tracking.errors import TrackingError
+from tracking.io import atomic_write_bytes, atomic_write_json, check_writable_dir
 
 
 @dataclass(frozen=True)
@@ -99,21 +99,21 @@ def fmt(x: float, digits: int = 3) -> str:
 
 def _vehicle(name):
     def build(quick: bool):
-        from .figures_vehicle import scenario_bounds_figure
+        from tracking.views.figures.vehicle import scenario_bounds_figure
         return [scenario_bounds_figure(name, trials=20 if quick else 100)]
     return build
 
 
 def _indoor(func_name):
     def build(quick: bool):
-        from . import figures_indoor
+        from tracking.views.figures import indoor as figures_indoor
         return [getattr(figures_indoor, func_name)(quick=quick)]
     return build
 
 
 def _tracking(scenario, method):
     def build(quick: bool):
-        from .figures_tracking import method_tracking_figure
+        from tracking.views.figures.tracking import method_tracking_figure
         return [method_tracking_figure(scenario, method, quick=quick)]
     return build
 

@@ -1,0 +1,7 @@
+"""``python -m tracking.cli``: the ``vlp-track`` command."""
+
+import sys
+
+from tracking.cli.main import main
+
+sys.exit(main())
