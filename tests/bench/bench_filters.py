@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from tracking.filters.adapter import FilterConfig, run_filter
-from tracking.methods.registry import observation_function
+from tracking.filters.protocol import FilterConfig
+from tracking.filters.run import run_filter
+from tracking.methods.observation import observation_function
 from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
 
 N = 1000

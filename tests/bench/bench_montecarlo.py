@@ -26,8 +26,9 @@ import numpy as np
 import pytest
 from distributed import LocalCluster
 
+from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import compute_run, run_monte_carlo
-from tracking.studies.run import StudyConfig, VarianceCache
+from tracking.studies.variances import VarianceCache
 
 RUNS = 40
 REPEATS = 3

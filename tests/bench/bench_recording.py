@@ -16,7 +16,9 @@ import time
 import pytest
 
 from scenarios.registry import get
-from tracking.studies.run import StudyConfig, VarianceCache, run_study
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
 from tracking.views import recording
 
 REPEATS = 5

@@ -26,9 +26,13 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from measurement.rss import simo_rss, simo_rss_jacobian
-from tracking.filters.adapter import FilterConfig, run_filter
-from tracking.studies.robot import RobotNoise, RobotProcessModel, SimoObservation, robot_receiver, run_robot_study
-from tracking.studies.run import StudyConfig, _scenario
+from tracking.filters.protocol import FilterConfig
+from tracking.filters.run import run_filter
+from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver
+from tracking.models.robot import RobotProcessModel
+from tracking.studies.common import scenario_by_name as _scenario
+from tracking.studies.config import StudyConfig
+from tracking.studies.robot_run import run_robot_study
 
 N = 1000
 REPEATS = 5

@@ -16,7 +16,9 @@ import time
 
 import pytest
 
-from tracking.studies.run import StudyConfig, VarianceCache, run_study
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
 
 REPEATS = 5
 TARGET = {"ekf": 50.0, "ukf": 15.0}

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tracking.studies.run import StudyConfig, run_study
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
 from tracking.views import recording
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -127,7 +127,7 @@ def test_unavailable_figure_is_skipped_with_its_reason(tmp_path, monkeypatch):
 
 
 def test_missing_procedure_skips_that_method_with_a_note(monkeypatch):
-    from tracking.studies import bounds as bs
+    from tracking.methods import vehicle as bs  # the procedure factories of the registered vehicle methods
     from tracking.views.figures.vehicle import scenario_bounds_figure
 
     real = bs.get_procedure

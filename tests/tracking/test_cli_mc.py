@@ -11,8 +11,8 @@ import pytest
 
 from tracking.cli.main import main
 from tracking.cli.mc import JSON_KEYS
+from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
-from tracking.studies.run import StudyConfig
 
 SHORT = ["--duration", "0.25", "--trials", "20", "--no-progress"]
 BASE = ["mc", "--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "3"] + SHORT

@@ -21,7 +21,7 @@ from scenarios.registry import get
 from tracking import cli
 from tracking.cli import run as run_cmd
 from tracking.methods.registry import check_scenario
-from tracking.studies.run import valid_windows
+from tracking.studies.vehicle_run import valid_windows
 
 KEYS = ("scenario", "method", "noise", "filter", "seed", "n_steps", "rate_hz", "rmse_x", "rmse_y", "mean_sigma_x",
         "mean_sigma_y", "mean_sqrt_crlb_x", "mean_sqrt_crlb_y", "nees_mean", "nis_mean", "invalid_steps", "rrd")
@@ -283,7 +283,8 @@ def test_consistency_summary_matches_scipy(tmp_path):
     """The per-step fraction inside the χ² interval, recomputed independently."""
     from scipy.stats import chi2
 
-    from tracking.studies.run import StudyConfig, run_study
+    from tracking.studies.config import StudyConfig
+    from tracking.studies.run import run_study
     r = run_study(StudyConfig(duration=0.5, trials=8))
     c = run_cmd.consistency(r, 0.9)
     ok = np.isfinite(r.nis) & (r.nis_dof > 0)

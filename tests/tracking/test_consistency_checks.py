@@ -40,7 +40,10 @@ from scipy.stats import binom, norm
 
 from tracking.methods.registry import check_scenario
 from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
-from tracking.studies.run import StudyConfig, VarianceCache, run_study, valid_windows
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
+from tracking.studies.vehicle_run import valid_windows
 
 ENTROPY = 20261214                     # the suite's seed (tests/conftest.py), fixed before any result was seen
 CONFIDENCE = 0.95

@@ -13,16 +13,13 @@ from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, MerweScaledSigma
 from scipy.stats import chi2
 
 from tracking.errors import TrackingError
-from tracking.filters.adapter import (
-    FilterConfig,
-    RobustSqrt,
-    Tracker,
-    gate_thresholds,
-    nis_divergence,
-    repair_covariance,
-    run_filter,
-)
-from tracking.methods.registry import MethodSpec, observation_function, pdoa_parameters
+from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.numerics import RobustSqrt, gate_thresholds, nis_divergence, repair_covariance
+from tracking.filters.protocol import FilterConfig
+from tracking.filters.run import run_filter
+from tracking.methods.observation import observation_function
+from tracking.methods.spec import MethodSpec
+from tracking.methods.vehicle import pdoa_parameters
 from tracking.models.vehicle import IPSI, NX, ProcessModel, sample_trajectory
 
 L = D = 1.6
@@ -213,7 +210,7 @@ def test_ukf_counts_a_non_pd_prior_and_reports_divergence(rng):
     process, obs, X, z, var = linear_problem(rng, n=20)
     bad = P0.copy()
     bad[0, 1] = bad[1, 0] = 0.02                              # |ρ| > 1 between x and y: indefinite
-    tracker = Tracker(obs, process, FilterConfig(kind="ukf"), X0, P0)
+    tracker = FilterpyUKF(obs, process, FilterConfig(kind="ukf"), X0, P0)
     tracker.f.P = bad
     tracker.predict()
     assert tracker.sqrt.eigen_clips >= 1
@@ -278,7 +275,7 @@ def test_bad_configuration():
     process = ProcessModel()
     obs = observation_function("rtof", L, D, process.dt)
     with pytest.raises(TrackingError, match="P0 must be positive definite"):
-        Tracker(obs, process, FilterConfig(), X0, -P0)
+        FilterpyEKF(obs, process, FilterConfig(), X0, -P0)
     with pytest.raises(TrackingError, match=r"shape \(n, 4\)"):
         run_filter(obs, process, FilterConfig(), X0, P0, np.zeros((3, 3)), np.ones((3, 3)))
 

@@ -5,9 +5,10 @@ import pytest
 
 from tracking.errors import TrackingError
 from tracking.filters.loose import _WhitenedFix
-from tracking.methods.registry import observation_function
+from tracking.methods.observation import observation_function
 from tracking.metrics.consistency import anees
-from tracking.studies.run import StudyConfig, run_study
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
 
 RUNS = 20
 

@@ -10,17 +10,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from measurement.geometry import AoA1, AoA2, PDoA, RToF
+from measurement.procedures import METHODS as PROCEDURES
 from tracking.errors import TrackingError
-from tracking.methods.registry import (
-    BUILTIN_METHODS,
-    aoa1_parameters,
-    check_scenario,
-    get_method,
-    method_names,
-    observation_function,
-    pdoa_parameters,
-    two_tx_parameters,
-)
+from tracking.methods.observation import observation_function
+from tracking.methods.registry import check_scenario, fusion_members, get_method, method_names
+from tracking.methods.vehicle import aoa1_parameters, pdoa_parameters, two_tx_parameters
 from tracking.models.vehicle import IPSI, NX
 
 L = D = 1.6
@@ -149,7 +143,8 @@ def test_residual_wraps_angles_only():
 
 
 def test_registry_and_validity_table():
-    assert set(BUILTIN_METHODS) == set(METHODS)
+    assert set(method_names("vehicle")) == set(PROCEDURES)
+    assert method_names("robot") == ("rss",)
     ok, why = check_scenario("pdoa", "join")
     assert not ok and "parallel" in why
     ok, why = check_scenario("aoa1", "lane-change")
@@ -165,9 +160,9 @@ def test_bad_names_list_the_valid_ones():
     with pytest.raises(TrackingError, match=r"aoa1.*aoa2.*pdoa.*rtof"):
         get_method("tdoa")
     with pytest.raises(TrackingError, match="distinct"):
-        method_names("rtof+rtof")
+        fusion_members("rtof+rtof")
     with pytest.raises(TrackingError, match="non-empty"):
-        method_names("rtof+")
+        fusion_members("rtof+")
     with pytest.raises(TrackingError, match="L must"):
         observation_function("rtof", 0.0, D, DT)
     with pytest.raises(TrackingError, match="state must"):

@@ -18,6 +18,7 @@ from scipy.stats import chi2
 
 from tracking.errors import TrackingError
 from tracking.studies import run as study
+from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import (
     MANIFEST,
     Aggregates,
@@ -27,7 +28,8 @@ from tracking.studies.montecarlo import (
     config_hash,
     run_monte_carlo,
 )
-from tracking.studies.run import StudyConfig, VarianceCache, run_study
+from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
 MATCHED = CFG.with_(truth="matched", filter="ukf")
@@ -371,7 +373,7 @@ def test_progress_bar_on_stderr(capsys):
 def test_robot_runs_through_the_study_function():
     # the runner only calls tracking.study.run_study, which hands the robot's method to its tracker: a 4- and a
     # 6-entry robot state are aggregated like a vehicle's
-    from tracking.studies.robot import run_robot_study
+    from tracking.studies.robot_run import run_robot_study
     for scenario, nx in (("robot", 4), ("robot-3d", 6)):
         cfg = StudyConfig(scenario=scenario, method="rss", filter="ekf", truth="matched", duration=0.25)
         res = run_monte_carlo(cfg, 3, seed=1, progress=False)

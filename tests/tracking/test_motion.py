@@ -23,13 +23,12 @@ from tracking.models.vehicle import (
     IY,
     NX,
     ProcessModel,
-    cwna_block,
-    cwna_block_cholesky,
     sample_trajectory,
     state_error,
     state_from_scenario,
     tx_from_state,
 )
+from tracking.models.white_noise import cwna_block, cwna_block_cholesky
 
 q_values = st.floats(min_value=0.0, max_value=10.0, allow_nan=False)
 

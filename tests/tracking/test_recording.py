@@ -24,7 +24,8 @@ from scipy.stats import chi2
 from scenarios.registry import get
 from tracking.errors import TrackingError
 from tracking.models.vehicle import IPSI, IX, IY, tx_from_state
-from tracking.studies.run import StudyConfig, run_study
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
 from tracking.views import recording
 
 RrdReader = pytest.importorskip("rerun.chunk").RrdReader
@@ -511,7 +512,7 @@ def test_room_3d_rejects_bad_shapes(rng):
 
 @pytest.mark.parametrize("scenario", ["robot", "robot-3d"])
 def test_robot_run_recording(tmp_path, scenario):
-    from tracking.studies.robot import run_robot_study
+    from tracking.studies.robot_run import run_robot_study
     result = run_robot_study(StudyConfig(scenario=scenario, method="rss", duration=0.5))
     path = tmp_path / "robot.rrd"
     recording.write_recording(result, path)

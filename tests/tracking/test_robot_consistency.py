@@ -24,8 +24,8 @@ import pytest
 from scipy.stats import chi2
 
 from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
-from tracking.studies.robot import run_robot_study
-from tracking.studies.run import StudyConfig
+from tracking.studies.config import StudyConfig
+from tracking.studies.robot_run import run_robot_study
 
 CONFIDENCE = 0.95
 FAMILY_ALPHA = 1e-3

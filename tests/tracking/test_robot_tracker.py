@@ -1,5 +1,5 @@
 """The SIMO RSS robot tracker (tracking/robot.py): noise model, observation function and Jacobian, process model,
-the padded state, the predicted-state R, FOV handling, bounds and the RunResult contract."""
+the unpadded state, the predicted-state R, FOV handling, bounds and the RunResult contract."""
 
 from __future__ import annotations
 
@@ -26,24 +26,16 @@ from measurement.rss import (
 )
 from scenarios.indoor import CustomLayout, UniformCircular
 from tracking.errors import TrackingError
-from tracking.filters.adapter import FilterConfig, run_filter
+from tracking.filters.protocol import FilterConfig
+from tracking.filters.run import run_filter
+from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver, rss_kernel
+from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.pcrlb import pcrlb
-from tracking.models.vehicle import NX, cwna_block
-from tracking.studies.robot import (
-    RobotNoise,
-    RobotProcessModel,
-    RobotRunResult,
-    SimoObservation,
-    filter_with_predicted_noise,
-    noise_survey,
-    robot_receiver,
-    rss_kernel,
-    rss_measurement_information,
-    run_robot_study,
-    snapshot_bounds,
-    snapshot_fix,
-)
-from tracking.studies.run import RunResult, StudyConfig, _scenario
+from tracking.models.robot import RobotProcessModel
+from tracking.models.white_noise import cwna_block
+from tracking.studies.common import scenario_by_name as _scenario
+from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.robot_run import RobotRunResult, filter_with_predicted_noise, noise_survey, run_robot_study
 
 BETA_STAR = math.radians(26.68)
 
@@ -186,13 +178,14 @@ def test_fast_kernel_equals_measurement_simo_rss_and_jacobian(N, R, beta, shift,
 @given(known=st.booleans(), N=st.integers(3, 12), R=st.floats(0.01, 0.15), beta=st.floats(-0.6, 0.6),
        x=st.floats(-2.0, 2.0), y=st.floats(-2.0, 2.0), z=st.floats(0.0, 2.0))
 def test_filter_jacobian_matches_central_differences(known, N, R, beta, x, y, z):
-    """H of h_and_jacobian (the EKF's) vs central differences of the validated h, on the adapter's 6-entry state;
-    velocity and padding columns are zero. Geometries within 1e-4 rad of a FOV edge are skipped (f jumps there)."""
+    """H of h_and_jacobian (the EKF's) vs central differences of the validated h, on the robot state (4 entries with
+    a known height, 6 without); the velocity columns are zero. Geometries within 1e-4 rad of a FOV edge are
+    skipped (f jumps there)."""
     off, nor = uniform_circular(N, R, beta)
     room = KOKDOGAN_ROOM
     r = SimoReceiver(np.array(room.led_position), off, nor, 1.0, room.tx_power_w, room.pd_area_m2, room.fov_rad)
     obs = SimoObservation(r, RobotNoise(), known, z if known else 0.5)
-    X = np.array([x, y, z, 0.3, -0.2, 0.1]) if not known else np.array([x, y, 0.3, -0.2, 0.0, 0.0])
+    X = np.array([x, y, z, 0.3, -0.2, 0.1]) if not known else np.array([x, y, 0.3, -0.2])
     L = obs.position(X)
     u = r.l_T - L - r.offsets
     cosang = np.einsum("ij,ij->i", u, r.normals) / np.linalg.norm(u, axis=1)
@@ -201,8 +194,9 @@ def test_filter_jacobian_matches_central_differences(known, N, R, beta, x, y, z)
     np.testing.assert_allclose(f, obs.h(X), rtol=1e-12, atol=1e-20)
     eps = 1e-6
     num = np.zeros_like(H)
-    for j in range(NX):
-        e = np.zeros(NX)
+    assert H.shape == (N, X.shape[0])
+    for j in range(X.shape[0]):
+        e = np.zeros(X.shape[0])
         e[j] = eps
         num[:, j] = (obs.h(X + e) - obs.h(X - e)) / (2 * eps)
     np.testing.assert_allclose(H, num, rtol=1e-5, atol=1e-6 * max(np.abs(H).max(), 1e-12))
@@ -225,7 +219,7 @@ def test_kernel_refuses_a_photodiode_above_the_led():
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# process model and the padded state
+# process model
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -257,23 +251,23 @@ def _robot_sequence(rng, n=60):
 
 
 @pytest.mark.parametrize("kind", ["ekf", "ukf"])
-def test_padded_adapter_state_equals_a_bare_4_state_filterpy_filter(rng, kind):
-    """The 2-D state padded to the adapter's 6 entries is exact: EKF = bare filterpy 4-state EKF; UKF (κ = 0) = bare
-    filterpy 4-state UKF with κ = 2 (module docstring of tracking.robot)."""
+def test_robot_state_is_filtered_as_it_is_by_bare_filterpy(rng, kind):
+    """The 4-entry robot state goes to the registered filters unpadded: EKF = bare filterpy 4-state EKF, UKF
+    (κ = 0, the configured value) = bare filterpy 4-state UKF with κ = 0."""
     obs, scn, z, R = _robot_sequence(rng)
     pm = RobotProcessModel(dim=2, q_h=0.05, dt=0.005)
     x0 = np.array([*scn.receiver[200, :2] + 0.003, 0.3, 0.3])
     P0 = np.diag([0.01, 0.01, 0.3, 0.3]) ** 2
-    fr = run_filter(obs, pm.filter_model(), FilterConfig(kind=kind, gate_probability=None), pm.pad(x0),
-                    pm.pad_covariance(P0), z, R)
+    fr = run_filter(obs, pm, FilterConfig(kind=kind, gate_probability=None), x0, P0, z, R)
+    assert fr.x.shape == (z.shape[0], 4) and fr.P.shape == (z.shape[0], 4, 4)
 
     def hx(x):
-        return obs.h_batch(pm.pad(np.atleast_2d(x)))[0]
+        return obs.h_batch(np.atleast_2d(x))[0]
 
     if kind == "ekf":
         f = ExtendedKalmanFilter(dim_x=4, dim_z=z.shape[1])
     else:
-        pts = MerweScaledSigmaPoints(4, alpha=1.0, beta=2.0, kappa=2.0)
+        pts = MerweScaledSigmaPoints(4, alpha=1.0, beta=2.0, kappa=0.0)
         f = UnscentedKalmanFilter(dim_x=4, dim_z=z.shape[1], dt=pm.dt, hx=hx, fx=lambda x, dt: pm.F @ x, points=pts)
     f.x, f.P, f.F, f.Q = x0.copy(), P0.copy(), pm.F, pm.Q
     if kind == "ukf":
@@ -282,13 +276,11 @@ def test_padded_adapter_state_equals_a_bare_4_state_filterpy_filter(rng, kind):
         if k:
             f.predict()
         if kind == "ekf":
-            f.update(z[k], lambda x: obs.h_and_jacobian(pm.pad(x))[1][:, :4], hx, R=np.diag(R[k]))
+            f.update(z[k], lambda x: obs.h_and_jacobian(x)[1], hx, R=np.diag(R[k]))
         else:
             f.update(z[k], R=np.diag(R[k]))
-        np.testing.assert_allclose(fr.x[k, :4], f.x, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(fr.P[k, :4, :4], f.P, rtol=1e-6, atol=1e-14)
-    np.testing.assert_allclose(fr.P[:, 4:, 4:], np.broadcast_to(np.eye(2), (z.shape[0], 2, 2)), atol=1e-15)
-    assert np.max(np.abs(fr.P[:, :4, 4:])) < 1e-20          # the inert block never couples (rounding only)
+        np.testing.assert_allclose(fr.x[k], f.x, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(fr.P[k], f.P, rtol=1e-6, atol=1e-14)
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -14,21 +14,17 @@ from measurement.link import link_geometry
 from measurement.presets import vehicle_preset
 from measurement.procedures import get_procedure
 from tracking.errors import TrackingError
-from tracking.methods.registry import check_scenario, observation_function
+from tracking.methods.observation import observation_function
+from tracking.methods.registry import check_scenario
+from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, state_from_scenario
-from tracking.studies.run import (
-    RunResult,
-    StudyConfig,
-    VarianceCache,
-    cached_variances,
-    matched_odometry,
-    matched_process,
-    run_study,
-    sampled_variances,
-    snapshot_crlb,
-    valid_windows,
-)
+from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.run import run_study
+from tracking.studies.snapshot import snapshot_bound
+from tracking.studies.variances import VarianceCache, cached_variances, sampled_variances
+from tracking.studies.vehicle_process import matched_odometry, matched_process
+from tracking.studies.vehicle_run import valid_windows
 
 SHORT = dict(duration=0.25)
 
@@ -163,7 +159,9 @@ def test_snapshot_crlb_is_nan_where_rank_deficient():
     assert r.valid.any()
     assert np.all(np.isnan(r.sqrt_crlb_y))
     obs = observation_function("aoa1", 1.6, 1.6, 0.005)
-    assert np.all(np.isnan(snapshot_crlb(obs, r.x_true, r.R, np.zeros(r.n_steps, bool))))
+    members = [(spec.snapshot_names, model, spec.truth(r.x_true, obs.D, obs.dt), r.R[:, sl])
+               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+    assert np.all(np.isnan(snapshot_bound(members, np.zeros(r.n_steps, bool)).sqrt_diag(TX1_NOW)))
 
 
 def test_method_outside_its_assumptions_is_refused_or_reported():

@@ -8,9 +8,9 @@ import time
 import numpy as np
 
 from tracking.io import atomic_write_json, check_writable
+from tracking.methods.registry import method_names
 
 SCENARIOS = ("platoon", "join", "lane-change")
-METHODS = ("pdoa", "rtof", "aoa2", "aoa1")
 
 
 def add_parser(sub) -> None:
@@ -21,7 +21,8 @@ def add_parser(sub) -> None:
                     "000 eq. (15)/(17) at the true geometry.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--scenario", required=True, choices=SCENARIOS, help="driving scenario of 000 Section IV")
-    p.add_argument("--method", required=True, choices=METHODS, help="VLP method whose bound is evaluated")
+    p.add_argument("--method", required=True, choices=method_names("vehicle"),
+                   help="VLP method whose bound is evaluated (a registered vehicle method)")
     p.add_argument("--noise", required=True, choices=("low", "high"), help="channel condition of 000 Table I")
     p.add_argument("--trials", type=int, default=100, help="K, procedure runs per step used to sample sigma_w^2")
     p.add_argument("--seed", type=int, default=0, help="seed of the variance draw")

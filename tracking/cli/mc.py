@@ -31,12 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tracking.cli.common import VEHICLE_METHODS, check_method, choice
+from tracking.cli.common import check_method, choice
 from tracking.errors import TrackingError
+from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable
+from tracking.methods.registry import method_names
 
 NOISE = ("low", "high")
-FILTERS = ("ekf", "ukf")
 TRUTHS = ("scenario", "matched")
 
 JSON_KEYS = ("scenario", "method", "filter", "truth", "runs", "anees", "anees_interval", "anis", "anis_interval",
@@ -58,7 +59,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, metavar="S",
                    help="platoon, join, lane-change (vehicles) or robot, robot-loop, robot-3d")
     p.add_argument("--method", required=True, metavar="M",
-                   help=f"one of {', '.join(VEHICLE_METHODS)} or a fusion joined by '+' (e.g. rtof+aoa2); "
+                   help=f"one of {', '.join(method_names('vehicle'))} or a fusion joined by '+' (e.g. rtof+aoa2); "
                         "rss for the robot")
     p.add_argument("--filter", required=True, metavar="F", help="ekf or ukf (filterpy)")
     p.add_argument("--runs", required=True, type=int, metavar="R", help="number of Monte Carlo runs M (>= 1)")
@@ -84,6 +85,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="length of the scenario window [s] (default: to the scenario's end)")
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow)")
+    p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
+                   help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
+                        "filter; the bounds keep sigma_w^2")
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -95,13 +99,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def build_config(args):
     """Validate every option before any work; returns the StudyConfig. Raises TrackingError."""
     import scenarios
-    from tracking.studies.run import StudyConfig
+    from tracking.studies.config import StudyConfig
 
     valid_scenarios = tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.ROBOT_SCENARIOS)
     scenario = choice("--scenario", args.scenario, valid_scenarios)
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
-    filt = choice("--filter", args.filter, FILTERS)
+    filt = choice("--filter", args.filter, filter_names())
     noise = choice("--noise", args.noise, NOISE)
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
@@ -115,6 +119,8 @@ def build_config(args):
         raise TrackingError("--scheduler must be a Dask scheduler address such as tcp://host:8786, got ''")
     if args.seed < 0:
         raise TrackingError(f"--seed must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
+        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
     if args.trials < 2:
         raise TrackingError(f"--trials must be >= 2, got {args.trials}")
     if not (math.isfinite(args.start) and args.start >= 0):
@@ -137,7 +143,7 @@ def build_config(args):
             raise TrackingError(f"--json {args.json!r} would overwrite the study manifest in --out")
     return StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
-                       seed=args.seed)
+                       seed=args.seed, r_scale=args.r_scale)
 
 
 def run(args) -> int:

@@ -40,9 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tracking.cli.common import VEHICLE_METHODS, check_method, choice
+from tracking.cli.common import check_method, choice
 from tracking.errors import TrackingError
+from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable
+from tracking.methods.registry import method_names
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
@@ -50,7 +54,6 @@ SCENARIOS = VEHICLE_SCENARIOS + ROBOT_SCENARIOS
 """Scenario names accepted by ``--scenario`` (``robot-3d``: unknown receiver height, a 3-D state)."""
 
 NOISE = ("low", "high")
-FILTERS = ("ekf", "ukf")
 TRUTHS = ("scenario", "matched")
 DEFAULT_RRD = "vlp-track-run.rrd"
 CONFIDENCE = 0.95
@@ -73,7 +76,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="platoon", metavar="NAME",
                    help=f"one of: {', '.join(SCENARIOS)} (default: platoon)")
     p.add_argument("--method", default=None, metavar="M",
-                   help=f"one of {', '.join(VEHICLE_METHODS)}, or a fusion joined by '+' (e.g. rtof+aoa2); "
+                   help=f"one of {', '.join(method_names('vehicle'))}, or a fusion joined by '+' (e.g. rtof+aoa2); "
                         "'rss' (SIMO RSS) for the robot (default: rtof; robot: rss)")
     p.add_argument("--noise", default=None, metavar="LEVEL",
                    help="channel condition of 000 Table I: low or high (default: low; the robot's noise is the "
@@ -107,6 +110,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true",
                    help="also open the native rerun viewer on the recording (a warning where no display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
+    p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
+                   help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
+                        "filter; the bounds keep sigma_w^2")
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")
@@ -123,11 +129,13 @@ def validate(args) -> dict:
     method = args.method if args.method is not None else ("rss" if robot else "rtof")
     method = check_method(method, scenario, robot, args.allow_invalid)
     noise = choice("--noise", "low" if args.noise is None else args.noise, NOISE)
-    filt = choice("--filter", args.filter, FILTERS)
+    filt = choice("--filter", args.filter, filter_names())
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
     if args.seed < 0:
         raise TrackingError(f"--seed must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
+        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
     if args.trials is not None and args.trials < 2:
         raise TrackingError(f"--trials must be >= 2, got {args.trials}")
     ignored = [opt for opt, v in (("--noise", args.noise), ("--trials", args.trials)) if robot and v is not None]
@@ -193,17 +201,12 @@ def _start_time(text: str):
 
 
 def _run_study(args, s):
-    from tracking.studies.run import StudyConfig
     config = StudyConfig(scenario=s["scenario"], method=s["method"], noise=s["noise"], filter=s["filter"],
                          truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
                          # outside the method's assumptions no step may be valid: study the bias from t = 0
                          start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
-                         coupling=args.coupling,
+                         coupling=args.coupling, r_scale=args.r_scale,
                          allow_invalid=args.allow_invalid, seed=args.seed)
-    if s["robot"]:
-        from tracking.studies.robot import run_robot_study  # the SIMO RSS tracker (001 receiver, 002 noise with RSN)
-        return run_robot_study(config)
-    from tracking.studies.run import run_study
     return run_study(config)
 
 

@@ -30,7 +30,9 @@ import numpy as np
 from measurement.errors import MeasurementError
 from measurement.estimators import position_fix
 from tracking.errors import TrackingError
-from tracking.filters.adapter import FilterConfig, FilterRun, Tracker, nis_divergence
+from tracking.filters.numerics import gate_thresholds, nis_divergence
+from tracking.filters.protocol import FilterConfig, FilterRun
+from tracking.filters.registry import get_filter
 
 
 class _WhitenedFix:
@@ -73,14 +75,15 @@ def run_loose_filter(obs, process, config: FilterConfig, x0, P0, z, variances, i
     z = np.asarray(z, dtype=float)
     variances = np.asarray(variances, dtype=float)
     n = z.shape[0]
-    tracker = Tracker(wobs, process, config, x0, P0)
+    tracker = get_filter(config.kind)(wobs, process, config, x0, P0)
+    gate = gate_thresholds(config.gate_probability, p)
     usable = (np.isfinite(z) & np.isfinite(variances) & (variances > 0)).all(axis=1)
     nx = tracker.nx
     xs, Ps = np.full((n, nx), np.nan), np.full((n, nx, nx), np.nan)
     innov, innov_var, nis = np.full((n, p), np.nan), np.full((n, p), np.nan), np.full(n, np.nan)
     dof = np.zeros(n, dtype=int)
     updated, gated, not_pd = (np.zeros(n, dtype=bool) for _ in range(3))
-    ones = np.ones(p)
+    eye = np.eye(p)
     failed_fixes = 0
     t0 = time.perf_counter()
     for k in range(n):
@@ -97,14 +100,20 @@ def run_loose_filter(obs, process, config: FilterConfig, x0, P0, z, variances, i
                 failed_fixes += 1
             else:
                 wobs.W = L.T
-                value, ok = tracker.update(wobs.W @ fix.P_hat, ones)
+                x_prior, P_prior = tracker.x, tracker.P
+                tracker.update(wobs.W @ fix.P_hat, R=eye)
+                y = tracker.y
+                value = float(y @ tracker.SI @ y)
+                ok = value <= gate[p]
+                if not ok:
+                    tracker.x, tracker.P = x_prior, P_prior
                 nis[k], dof[k] = value, p
-                innov[k] = tracker.f.y
-                innov_var[k] = np.diagonal(tracker.f.S)
+                innov[k] = y
+                innov_var[k] = np.diagonal(tracker.S)
                 updated[k], gated[k] = ok, not ok
-                if ok and np.any(np.linalg.eigvalsh(tracker.f.P) <= 0):
+                if ok and np.any(np.linalg.eigvalsh(tracker.P) <= 0):
                     not_pd[k] = True
-        xs[k], Ps[k] = tracker.f.x, tracker.f.P
+        xs[k], Ps[k] = tracker.x, tracker.P
     wall = time.perf_counter() - t0
     k_div = nis_divergence(nis, dof, config.divergence_window, config.divergence_probability)
     reason = ""
@@ -117,6 +126,5 @@ def run_loose_filter(obs, process, config: FilterConfig, x0, P0, z, variances, i
     return FilterRun(
         x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
         gated=gated, not_pd=not_pd,
-        cholesky_fallbacks=tracker.sqrt.fallbacks if tracker.sqrt is not None else 0,
-        eigen_clips=tracker.sqrt.eigen_clips if tracker.sqrt is not None else 0,
+        cholesky_fallbacks=tracker.cholesky_fallbacks, eigen_clips=tracker.eigen_clips,
         diverged=k_div >= 0, divergence_step=k_div, divergence_reason=reason, wall_time=wall)

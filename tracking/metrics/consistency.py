@@ -32,8 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from measurement.link import wrap_angle as wrap
 from tracking.errors import TrackingError
-from tracking.models.vehicle import ANGULAR_STATE, wrap
+from tracking.models.vehicle import ANGULAR_STATE
 
 
 def _check_confidence(confidence: float) -> float:

@@ -54,7 +54,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from measurement.link import wrap_angle
 from tracking.errors import TrackingError
+from tracking.models.white_noise import cwna_block, cwna_block_cholesky
 
 STATE_NAMES = ("x11", "y11", "vx", "vy", "psi", "omega")
 """Names of the state entries, in order."""
@@ -78,16 +80,6 @@ def _check_nonneg(name: str, value: float) -> float:
     if not (math.isfinite(value) and value >= 0.0):
         raise TrackingError(f"{name} must be finite and >= 0, got {value!r}")
     return value
-
-
-def cwna_block(dt: float) -> np.ndarray:
-    """The 2 × 2 continuous white-noise block [[dt³/3, dt²/2], [dt²/2, dt]] [s³, s², s] (unit PSD)."""
-    return np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
-
-
-def cwna_block_cholesky(dt: float) -> np.ndarray:
-    """Lower Cholesky factor of :func:`cwna_block`: [[√(dt³/3), 0], [√(3 dt)/2, √(dt/4)]]."""
-    return np.array([[math.sqrt(dt**3 / 3.0), 0.0], [math.sqrt(3.0 * dt) / 2.0, math.sqrt(dt / 4.0)]])
 
 
 @dataclass(frozen=True)
@@ -280,13 +272,8 @@ def state_from_scenario(scenario) -> np.ndarray:
     return X
 
 
-def wrap(a) -> np.ndarray:
-    """Wrap angles to (−π, π]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
-
-
 def state_error(x_true, x_est) -> np.ndarray:
     """x_true − x_est with the heading error wrapped to (−π, π]; shapes (..., 6) broadcast."""
     e = np.asarray(x_true, dtype=float) - np.asarray(x_est, dtype=float)
-    e[..., IPSI] = wrap(e[..., IPSI])
+    e[..., IPSI] = wrap_angle(e[..., IPSI])
     return e

@@ -4,8 +4,9 @@ For every step of a scenario, the method's measurement procedure is simulated K 
 observation (000 Section IV: "run this multiple times, and sample the output variance"), and the snapshot
 CRLB of 000 eq. (15)/(17) is evaluated with those variances at the true parameters.
 
-Method/scenario applicability follows 000 Section IV: PDoA needs longitudinally parallel vehicles (only
-``platoon``), AoA1 a constant relative heading (not ``lane-change``). Outside it, the study is refused unless
+Method/scenario applicability is the registered method's (000 Section IV: PDoA needs longitudinally parallel
+vehicles, only ``platoon``; AoA1 a constant relative heading, not ``lane-change``). Outside it, the study is refused
+unless
 ``allow_invalid`` asks for it; steps where the procedure is invalid (link out of FOV, SNR collapsed, assumption
 violated) or the Fisher information is singular get NaN bounds with a reason.
 """
@@ -16,36 +17,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from measurement.bounds import crlb, fim_rank, fisher_information
-from measurement.geometry import METHODS as MODEL_CLASSES
 from measurement.presets import vehicle_preset
-from measurement.procedures import METHODS, get_procedure
 from measurement.procedures.base import StepMeasurements, measure
 from tracking.errors import TrackingError
-from tracking.studies.compose import link_from_scenario, true_parameters
-
-NOT_APPLICABLE = {
-    ("pdoa", "join"): "PDoA assumes longitudinally parallel vehicles; in 'join' they are not (000 Sec. IV-B)",
-    ("pdoa", "lane-change"): "PDoA assumes longitudinally parallel vehicles; in 'lane-change' they are not "
-                             "(000 Sec. IV-C)",
-    ("aoa1", "lane-change"): "AoA1 assumes a constant relative heading; in 'lane-change' it varies (000 Sec. IV-C)",
-}
-"""(method, scenario) pairs outside the method's assumptions, with the reason (000 Section IV)."""
+from tracking.methods.registry import check_scenario, get_method
+from tracking.methods.registry import fusion_members as method_names
+from tracking.studies.compose import link_from_scenario
+from tracking.studies.snapshot import snapshot_bound
 
 
 def applicability(method: str, scenario: str) -> str:
-    """'' if ``method`` may be studied in ``scenario``, else the reason it may not."""
-    return NOT_APPLICABLE.get((method, scenario), "")
+    """'' if ``method`` may be studied in ``scenario``, else the reason it may not (from the method registry)."""
+    ok, why = check_scenario(method, scenario)
+    return "" if ok else why
 
 
 def observation_model(method: str, L: float, D: float):
-    """The observation model of ``method`` for receiver / transmitter separations L, D."""
-    cls = MODEL_CLASSES[method]
-    if method == "pdoa":
-        return cls(L=L, D=D)
-    if method == "aoa1":
-        return cls()
-    return cls(L=L)
+    """The observation model of a registered vehicle ``method`` for receiver / transmitter separations L, D."""
+    return get_method(method).model_factory(L, D)
 
 
 @dataclass(frozen=True)
@@ -93,23 +82,6 @@ class BoundSweep:
         return self.sqrt_crlb[:, 1]
 
 
-def snapshot_crlb(model, P: np.ndarray, variances: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """√CRLB per step (NaN where not ``valid`` or where the FIM is singular) and the singular-step mask."""
-    n, p = P.shape
-    out = np.full((n, p), np.nan)
-    singular = np.zeros(n, dtype=bool)
-    idx = np.flatnonzero(valid)
-    if idx.size == 0:
-        return out, singular
-    F = fisher_information(model.jacobian(P[idx]), variances[idx])
-    full = np.atleast_1d(fim_rank(F)) == p
-    singular[idx[~full]] = True
-    if np.any(full):
-        C = crlb(F[full])
-        out[idx[full]] = np.sqrt(np.diagonal(C, axis1=-2, axis2=-1))
-    return out, singular
-
-
 def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, seed: int = 0,
                 path: str = "fast", allow_invalid: bool = False, procedure_options: dict | None = None) -> BoundSweep:
     """Sample σ_w² at every step of ``scenario`` and evaluate the snapshot CRLB of ``method``.
@@ -131,25 +103,28 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
     allow_invalid : bool
         Study a method outside its assumptions (the bound then describes a biased estimator: see the bias).
     """
-    if method not in METHODS:
-        raise TrackingError(f"method must be one of {list(METHODS)}, got {method!r}")
-    reason = applicability(method, scenario.name)
+    spec = get_method(method)
+    if spec.platform != "vehicle" or "+" in method:
+        raise TrackingError(f"method must be one of {', '.join(method_names('vehicle'))}, got {method!r}")
+    reason = applicability(spec.name, scenario.name)
     if reason and not allow_invalid:
         raise TrackingError(f"method {method!r} is not valid in scenario {scenario.name!r}: {reason} "
                             "(pass allow_invalid to study the resulting bias)")
     params = vehicle_preset(noise)
-    procedure = get_procedure(method, **(procedure_options or {}))
+    procedure = spec.procedure_factory(**(procedure_options or {}))
     link = link_from_scenario(scenario)
     meas = measure(procedure, link, params, np.random.default_rng(seed), trials=trials, path=path)
-    P, ok = true_parameters(method, scenario.tx, scenario.D)
+    P, ok = spec.parameters_from_tx(scenario.tx, scenario.D)
     valid = meas.valid & ok
-    model = observation_model(method, scenario.L, scenario.D)
-    sqrt_crlb, singular = snapshot_crlb(model, P, meas.variances, valid)
+    model = spec.model_factory(scenario.L, scenario.D)
+    bound = snapshot_bound([(tuple(model.parameter_names), model, P, meas.variances)], valid)
+    sqrt_crlb = np.sqrt(np.diagonal(bound.crlb, axis1=-2, axis2=-1))
+    singular = bound.singular
     reasons = meas.reason.astype(object).copy()
     reasons[~ok & (reasons == "")] = "no previous step (AoA1 needs two instants)"
     reasons[singular] = "singular Fisher information"
     return BoundSweep(
-        scenario=scenario.name, method=method, noise=noise, trials=int(trials),
+        scenario=scenario.name, method=spec.name, noise=noise, trials=int(trials),
         parameter_names=tuple(model.parameter_names), observation_names=tuple(model.observation_names),
         t=scenario.t, P=P, variances=meas.variances, sqrt_crlb=sqrt_crlb, valid=valid & ~singular,
         reason=reasons.astype(str), measurements=meas)

@@ -546,9 +546,9 @@ class MonteCarloResult:
 
 
 def _is_robot(config) -> bool:
-    from tracking.methods.registry import method_names
+    from tracking.methods.registry import fusion_members as method_names
     try:
-        from tracking.studies.robot import ROBOT_METHOD
+        from tracking.methods.rss import ROBOT_METHOD
     except ImportError:                   # pragma: no cover - robot module unavailable
         ROBOT_METHOD = "rss"
     return method_names(config.method) == (ROBOT_METHOD,)
@@ -767,7 +767,7 @@ def _progress_bar(progress: bool, total: int, initial: int, label: str):
 
 
 def _validate(config, runs, seed, workers, scheduler, confidence, timeout) -> None:
-    from tracking.studies.run import StudyConfig
+    from tracking.studies.config import StudyConfig
     if not isinstance(config, StudyConfig):
         raise TrackingError(f"config must be a tracking.study.StudyConfig, got {type(config).__name__}")
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
@@ -791,7 +791,9 @@ def _validate(config, runs, seed, workers, scheduler, confidence, timeout) -> No
 
 def _precheck(config) -> None:
     """Refuse a vehicle method outside its assumptions before starting any worker (run_study would, later)."""
-    from tracking.methods.registry import BUILTIN_METHODS, check_scenario, method_names
+    from tracking.methods.registry import METHODS as BUILTIN_METHODS
+    from tracking.methods.registry import check_scenario
+    from tracking.methods.registry import fusion_members as method_names
     if config.allow_invalid or not all(m in BUILTIN_METHODS for m in method_names(config.method)):
         return
     ok, why = check_scenario(config.method, config.scenario)

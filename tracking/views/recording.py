@@ -913,7 +913,7 @@ def run_blueprint(result, trails=(), n_sigma: float = DEFAULT_N_SIGMA, confidenc
 def _scenario_of(result):
     try:
         # the study's per-process memo: the run just built this scenario (scenarios are read-only)
-        from tracking.studies.run import _scenario
+        from tracking.studies.common import scenario_by_name as _scenario
     except ImportError:
         from scenarios.registry import get
         return get(result.config.scenario, **dict(result.config.scenario_overrides))
@@ -950,7 +950,7 @@ def log_run(rec, result, scenario=None, n_sigma: float = DEFAULT_N_SIGMA, confid
 def _log_robot(rec, result, scn, n_sigma, robot_geometry) -> list[str]:
     """The room view (:func:`log_room_3d`) and the error plane of a robot run (:mod:`tracking.studies.robot`)."""
     if robot_geometry is None:
-        from tracking.studies.robot import recording_geometry
+        from tracking.studies.robot_run import recording_geometry
         robot_geometry = recording_geometry(result)
     t = np.asarray(result.t, dtype=float)
     k0 = int(np.searchsorted(scn.t, t[0] - 1e-9))

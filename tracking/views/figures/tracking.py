@@ -324,7 +324,7 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
     from tracking.views.figures.catalogue import FigureResult, FigureUnavailableError, attach_caption, fmt
 
     try:
-        from tracking.studies.run import StudyConfig
+        from tracking.studies.config import StudyConfig
         config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filter, truth="matched",
                              trials=TRACKING_TRIALS[bool(quick)])
         mc = matched_runs(config, TRACKING_RUNS[bool(quick)], seed)

@@ -1,4 +1,4 @@
-r"""The indoor robot tracker: SIMO RSS of 001's receiver, per-photodiode noise from 002 eq. (5) with RSN.
+r"""One tracked robot run (method ``rss``): SIMO RSS of 001's receiver, per-photodiode noise from 002 eq. (5) with RSN.
 
 One LED at l_T = (0, 0, 3) m facing down (001 Chapter 4: m = 1, P_T = 3 W), a robot carrying the SIMO receiver of
 001 (N photodiodes of 25 mm², FOV 75°, layout from the scenario, by default N = 12, R = 5 cm, β* = 26.68°).
@@ -108,29 +108,27 @@ default therefore starts like a practitioner would: the position is the snapshot
 prior). ``initialise="prior"`` gives the vehicles' x̂₀ = x₀ + e, e ~ N(0, P₀).
 """
 
+
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2
 
+from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
-from tracking.filters.adapter import FilterRun, run_filter
-from tracking.metrics.pcrlb import measurement_information, pcrlb
-from tracking.models.vehicle import NX, cwna_block, cwna_block_cholesky
-from tracking.studies.run import RunResult
-
-ROBOT_METHOD = "rss"
-"""The method name that :func:`tracking.studies.run.run_study` dispatches to :func:`run_robot_study`."""
-
-DEFAULT_WINDOW_S = 5e-3
-"""T, the averaging window of one RSS sample [s] (one 200 Hz step)."""
-
-MATCHED_Q_ROBOT = 1e-5
-"""Default q_h = q_z of matched studies [m²/s³] (module docstring)."""
+from tracking.filters.protocol import FilterRun
+from tracking.filters.run import run_filter
+from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_receiver
+from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
+from tracking.metrics.consistency import nees as nees_fn
+from tracking.metrics.pcrlb import pcrlb
+from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
+from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
+from tracking.studies.config import DEFAULT_INITIAL_SIGMA, SCENARIO_Q_FLOOR, SCENARIO_Q_TAU, RunResult
 
 WALL_SIGMAS = 4.0
 """Width of the matched deviation envelope kept inside the room, in σ_δ."""
@@ -152,459 +150,10 @@ R_RTOL = 1e-9
 
 MAX_R_PASSES = 4
 
-_PAD_VARIANCE = 1.0
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # noise
-
-
-def _default_noise_params():
-    from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM
-    return AMINI_TABLE_1.with_(area_m2=KOKDOGAN_ROOM.pd_area_m2)
-
-
-@dataclass(frozen=True)
-class RobotNoise:
-    """Per-photodiode variance of a window-averaged RSS sample, 002 eq. (5) with RSN (module docstring).
-
-    Parameters
-    ----------
-    params : AminiParams
-        Receiver noise parameters; default 002 Table 1 with 001's S = 25 mm².
-    window_s : float [s]
-        Averaging window T (> 0); 5 ms = one step at 200 Hz.
-    """
-
-    params: object = field(default_factory=_default_noise_params)
-    window_s: float = DEFAULT_WINDOW_S
-
-    def __post_init__(self) -> None:
-        from measurement.presets import AminiParams
-        if not isinstance(self.params, AminiParams):
-            raise TrackingError(f"params must be a measurement.presets.AminiParams, got {type(self.params).__name__}")
-        w = float(self.window_s)
-        if not (math.isfinite(w) and w > 0):
-            raise TrackingError(f"window_s must be finite and > 0 s, got {self.window_s!r}")
-        object.__setattr__(self, "window_s", w)
-
-    @property
-    def averaging(self) -> float:
-        """2 B T: the factor by which the window mean reduces the per-sample variance."""
-        return 2.0 * self.params.bandwidth_hz * self.window_s
-
-    @property
-    def slope(self) -> float:
-        """∂σ_n²/∂f_n = 2 q B R_p / (2 B T) / R_p² = q / (R_p T) [W]."""
-        return self.params.q / (self.params.responsivity_a_per_w * self.window_s)
-
-    def variance(self, powers) -> np.ndarray:
-        """σ_n² [W²] of the window mean at received optical powers ``powers`` [W] (>= 0, any shape)."""
-        from measurement.rss import simo_noise_variance
-        return simo_noise_variance(powers, self.params) / self.averaging
-
-    def constant_variance(self) -> float:
-        """The signal-independent part σ_T² / (2BT) / R_p² [W²] (RSN left out)."""
-        return float(self.variance(0.0)) - self.params.p_diff_w * self.slope
-
-    def components(self, powers) -> dict:
-        """Windowed σ² of each 002 eq. (5) term [W²]: ``thermal``, ``background``, ``dark``, ``signal`` (RSN),
-        ``constant``, ``total`` (:func:`measurement.noise.amini_noise_components` / (2BT R_p²))."""
-        from measurement.noise import amini_noise_components
-        p = self.params
-        comps = amini_noise_components(p.responsivity_a_per_w * np.asarray(powers, dtype=float), p)
-        scale = self.averaging * p.responsivity_a_per_w**2
-        return {k: np.asarray(v, dtype=float) / scale for k, v in comps.items()}
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# process model
-
-
-def _nonneg(name, value) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value >= 0):
-        raise TrackingError(f"{name} must be finite and >= 0, got {value!r}")
-    return value
-
-
-@dataclass(frozen=True)
-class RobotProcessModel:
-    """Nearly-constant-velocity model of the receiver reference point (module docstring).
-
-    Parameters
-    ----------
-    dim : int
-        2 (known height: [x, y, vx, vy]) or 3 ([x, y, z, vx, vy, vz]).
-    q_h : float [m²/s³]
-        PSD of the horizontal acceleration, each axis (>= 0).
-    q_z : float [m²/s³]
-        PSD of the vertical acceleration (3-D only, >= 0).
-    dt : float [s]
-        Step (> 0).
-    """
-
-    dim: int = 2
-    q_h: float = MATCHED_Q_ROBOT
-    q_z: float = MATCHED_Q_ROBOT
-    dt: float = 1.0 / 200.0
-
-    def __post_init__(self) -> None:
-        if self.dim not in (2, 3):
-            raise TrackingError(f"dim must be 2 (known height) or 3, got {self.dim!r}")
-        dt = float(self.dt)
-        if not (math.isfinite(dt) and dt > 0):
-            raise TrackingError(f"dt must be finite and > 0 s, got {self.dt!r}")
-        object.__setattr__(self, "dt", dt)
-        object.__setattr__(self, "q_h", _nonneg("q_h", self.q_h))
-        object.__setattr__(self, "q_z", _nonneg("q_z", self.q_z))
-
-    @property
-    def nx(self) -> int:
-        return 2 * self.dim
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return ("x", "y", "vx", "vy") if self.dim == 2 else ("x", "y", "z", "vx", "vy", "vz")
-
-    @property
-    def accel_psd(self) -> np.ndarray:
-        """Σ = diag(q_h, q_h[, q_z]) [m²/s³]."""
-        return np.diag([self.q_h, self.q_h] + ([self.q_z] if self.dim == 3 else []))
-
-    @property
-    def F(self) -> np.ndarray:
-        """(nx, nx) transition."""
-        return np.kron(np.array([[1.0, self.dt], [0.0, 1.0]]), np.eye(self.dim))
-
-    @property
-    def Q(self) -> np.ndarray:
-        """(nx, nx) process noise covariance [m², m²/s, m²/s²]."""
-        return np.kron(cwna_block(self.dt), self.accel_psd)
-
-    def noise_factor(self) -> np.ndarray:
-        """G with G Gᵀ = Q, exact for zero q's too (closed-form Cholesky blocks)."""
-        return np.kron(cwna_block_cholesky(self.dt), np.sqrt(self.accel_psd))
-
-    # the adapter's 6-entry view (module docstring)
-    def pad(self, X) -> np.ndarray:
-        """Physical state(s) (..., nx) → the adapter's (..., 6) (inert zeros appended in 2-D)."""
-        X = np.asarray(X, dtype=float)
-        if self.nx == NX:
-            return X.copy()
-        return np.concatenate([X, np.zeros(X.shape[:-1] + (NX - self.nx,))], axis=-1)
-
-    def pad_covariance(self, P) -> np.ndarray:
-        P = np.asarray(P, dtype=float)
-        if self.nx == NX:
-            return P.copy()
-        out = np.zeros(P.shape[:-2] + (NX, NX))
-        out[..., : self.nx, : self.nx] = P
-        idx = np.arange(self.nx, NX)
-        out[..., idx, idx] = _PAD_VARIANCE
-        return out
-
-    def filter_model(self) -> _AdapterProcess:
-        """F, Q, dt of the padded state for :func:`tracking.filters.adapter.run_filter`."""
-        F = np.eye(NX)
-        Q = np.zeros((NX, NX))
-        F[: self.nx, : self.nx] = self.F
-        Q[: self.nx, : self.nx] = self.Q
-        return _AdapterProcess(F=F, Q=Q, dt=self.dt)
-
-    def sample(self, x0, n: int, rng: np.random.Generator) -> np.ndarray:
-        """A trajectory x_0 = ``x0``, x_{k+1} = F x_k + w_k, w_k ~ N(0, Q), shape (n, nx)."""
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
-            raise TrackingError(f"x0 must be a finite vector of shape ({self.nx},), got {x0.tolist()!r}")
-        if not isinstance(n, (int, np.integer)) or n < 1:
-            raise TrackingError(f"n must be an integer >= 1, got {n!r}")
-        d = self.dim
-        W = rng.standard_normal((n - 1, self.nx)) @ self.noise_factor().T
-        X = np.empty((n, self.nx))
-        X[0] = x0
-        # velocities are random walks; positions integrate the previous velocity plus their own noise
-        X[1:, d:] = x0[d:] + np.cumsum(W[:, d:], axis=0)
-        X[1:, :d] = x0[:d] + np.cumsum(self.dt * X[:-1, d:] + W[:, :d], axis=0)
-        return X
-
-
-@dataclass(frozen=True)
-class _AdapterProcess:
-    """What :class:`tracking.filters.adapter.Tracker` reads from a process model: F, Q (6 × 6) and dt."""
-
-    F: np.ndarray
-    Q: np.ndarray
-    dt: float
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# observation function
-
-
-def rss_kernel(L, l_T, offsets, normals, c, m: float, cos_fov: float):
-    """f_n (001 eq. 3.3, with the FOV indicator of 2.1) and ∂f_n/∂l_R (3.7-3.9) without validation (the filters'
-    per-step call; :func:`measurement.rss.simo_rss` is the validated reference it is tested against).
-
-    Parameters
-    ----------
-    L : (3,) or (n, 3) [m]
-        Receiver reference point(s).
-    l_T : (3,) [m]
-    offsets, normals : (N, 3)
-        Layout (unit normals).
-    c : (N,) [W·m²]
-        (m + 1) P_T S_n / (2π).
-    m : float
-    cos_fov : float
-        cos θ_FOV (minus the FOV tolerance of :mod:`measurement.rss`).
-
-    Returns
-    -------
-    (f, grad, visible) : (…, N) [W], (…, N, 3) [W/m], (…, N) bool
-    """
-    u = (l_T - L)[..., None, :] - offsets
-    u3 = u[..., 2]
-    if u3.min() <= 0.0:
-        raise TrackingError(f"l_R = {np.asarray(L).tolist()!r}: a photodiode is at or above the LED "
-                            f"(height must stay below {float(l_T[2])} m minus the PD offsets)")
-    d2 = np.einsum("...ij,...ij->...i", u, u)
-    nu = np.einsum("...ij,ij->...i", u, normals)
-    visible = nu >= cos_fov * np.sqrt(d2)
-    # c u3^m / d^(m+3), zero outside the FOV; then f = that · nᵀu and ∂f/∂l_R = −∂f/∂u (3.7-3.9)
-    cu = (c * (u3 if m == 1.0 else u3**m)) * d2 ** (-0.5 * (m + 3.0)) * visible
-    f = cu * nu
-    grad = (cu / d2)[..., None] * ((m + 3.0) * nu[..., None] * u - d2[..., None] * normals)
-    if m > 0:
-        grad[..., 2] -= (m / u3) * f
-    return f, grad, visible
-
-
-@dataclass(frozen=True)
-class SimoObservation:
-    """The tracker's measurement function h(x) = [f_1(l_R(x)), …, f_N(l_R(x))] [W] on the adapter's 6-entry state.
-
-    Duck-types :class:`tracking.methods.registry.ObservationFunction` for :mod:`tracking.filters.adapter` (``n_obs``,
-    ``angular``,
-    ``any_angular``, ``name``, ``h_and_jacobian``, ``h_batch``) and adds the noise model.
-
-    Parameters
-    ----------
-    receiver : measurement.rss.SimoReceiver
-        LED, layout, photodiodes (001 Chapter 2).
-    noise : RobotNoise
-    known_height : bool
-        True: x = [x, y, vx, vy, ·, ·] and l_R = (x, y, height); False: x = [x, y, z, vx, vy, vz].
-    height : float [m]
-        The known height (ignored when ``known_height`` is False).
-    """
-
-    receiver: object
-    noise: RobotNoise
-    known_height: bool
-    height: float = 0.5
-
-    name = ROBOT_METHOD
-    methods = (ROBOT_METHOD,)
-
-    def __post_init__(self) -> None:
-        from measurement.rss import FOV_TOLERANCE
-        r = self.receiver
-        object.__setattr__(self, "known_height", bool(self.known_height))
-        h = float(self.height)
-        if self.known_height and not (math.isfinite(h) and h < float(r.l_T[2])):
-            raise TrackingError(f"height must be finite and below the LED ({float(r.l_T[2])} m), got {self.height!r}")
-        object.__setattr__(self, "height", h)
-        c = (float(r.m) + 1.0) * float(r.P_T) * np.asarray(r.areas, dtype=float) / (2.0 * math.pi)
-        object.__setattr__(self, "_c", c)
-        object.__setattr__(self, "_cos_fov", math.cos(float(r.fov)) - FOV_TOLERANCE)
-        object.__setattr__(self, "_npos", 2 if self.known_height else 3)
-
-    @property
-    def n_obs(self) -> int:
-        return int(self.receiver.n_pd)
-
-    @property
-    def n_position(self) -> int:
-        """Estimated position coordinates: 2 (known height) or 3."""
-        return self._npos
-
-    @property
-    def observation_names(self) -> tuple[str, ...]:
-        return tuple(f"pd{i + 1}" for i in range(self.n_obs))
-
-    @property
-    def angular(self) -> np.ndarray:
-        return np.zeros(self.n_obs, dtype=bool)
-
-    @property
-    def any_angular(self) -> bool:
-        return False
-
-    def position(self, X) -> np.ndarray:
-        """l_R (…, 3) [m] from states (…, ≥ n_position) whose first entries are the position."""
-        X = np.asarray(X, dtype=float)
-        if not self.known_height:
-            return X[..., :3].copy()
-        return np.concatenate([X[..., :2], np.full(X.shape[:-1] + (1,), self.height)], axis=-1)
-
-    def _terms(self, L):
-        r = self.receiver
-        return rss_kernel(L, r.l_T, r.offsets, r.normals, self._c, float(r.m), self._cos_fov)
-
-    def h(self, X) -> np.ndarray:
-        """RSS (…, N) [W] through :func:`measurement.rss.simo_rss` (validated)."""
-        return self.receiver.h(self.position(X))
-
-    def jacobian(self, X) -> np.ndarray:
-        """∂h/∂x (…, N, 6) [W/m, W/(m/s)] of the adapter state (validated path, :func:`simo_rss_jacobian`)."""
-        g = self.receiver.jacobian(self.position(X))
-        out = np.zeros(g.shape[:-1] + (NX,))
-        out[..., : self._npos] = g[..., : self._npos]
-        return out
-
-    def h_and_jacobian(self, x, offset=None) -> tuple[np.ndarray, np.ndarray]:
-        """(h (N,), H (N, 6)) at one state by the fast kernel (the EKF's per-step call). ``offset`` (the adapter's
-        previous-instant offset, for AoA1) does not apply to the RSS and is ignored."""
-        f, g, _ = self._terms(self.position(x))
-        H = np.zeros((f.shape[0], NX))
-        H[:, : self._npos] = g[:, : self._npos]
-        return f, H
-
-    def h_batch(self, X, offset=None) -> np.ndarray:
-        """h on a stack of states (n, 6) → (n, N) by the fast kernel (the UKF's sigma points); ``offset`` ignored."""
-        return self._terms(self.position(X))[0]
-
-    def in_fov(self, X) -> np.ndarray:
-        return self.receiver.in_fov(self.position(X))
-
-    def variances(self, X) -> np.ndarray:
-        """σ_n² (…, N) [W²] at the power received at state(s) X (RSN included)."""
-        return self.noise.variance(self._terms(self.position(X))[0])
-
-
-def layout_arrays(layout) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets and unit normals (N, 3) of a :mod:`scenarios.indoor` layout specification (room-frame axes)."""
-    from measurement import layouts
-    from scenarios.indoor import Concentric, CustomLayout, UniformCircular
-    if isinstance(layout, UniformCircular):
-        lay = layouts.uniform_circular(layout.N, layout.R, layout.beta, shift=layout.shift)
-    elif isinstance(layout, Concentric):
-        lay = layouts.concentric(layout.radii, layout.counts, layout.beta, layout.circle_shifts)
-    elif isinstance(layout, CustomLayout):
-        lay = layouts.custom(layout.offsets, layout.normals)
-    else:
-        raise TrackingError(f"layout must be a scenarios.indoor layout specification, got {type(layout).__name__}")
-    return np.asarray(lay.offsets, dtype=float), np.asarray(lay.normals, dtype=float)
-
-
-def robot_receiver(scenario, room=None):
-    """The :class:`measurement.rss.SimoReceiver` of a robot scenario: its LED and layout, 001 Chapter 4's
-    photodiodes and LED (``room``: a :class:`measurement.presets.RoomParams`, default KOKDOGAN_ROOM)."""
-    from measurement.presets import KOKDOGAN_ROOM
-    from measurement.rss import SimoReceiver
-    room = KOKDOGAN_ROOM if room is None else room
-    offsets, normals = layout_arrays(scenario.layout)
-    return SimoReceiver(np.asarray(scenario.led, dtype=float), offsets, normals, room.lambertian_order,
-                        room.tx_power_w, room.pd_area_m2, room.fov_rad)
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# bounds
-
-
-@dataclass(frozen=True)
-class SnapshotBounds:
-    """Snapshot CRLB of l_R at each step (001 eq. 3.4-3.10 / 3.12) on the true state.
-
-    Attributes
-    ----------
-    crlb : (n, k, k) [m²]
-        Inverse of the exact FIM (with ½ tr(C⁻¹∂C C⁻¹∂C)); NaN where singular. k = 2 (known height) or 3.
-    crlb_variance_only : (n, k, k) [m²]
-        Inverse of 001 eq. (3.6) with σ_n² at the true power (variance treated as known).
-    fim, fim_variance_term : (n, k, k) [1/m²]
-        The 001 eq. (3.6) FIM and the added variance term.
-    """
-
-    crlb: np.ndarray
-    crlb_variance_only: np.ndarray
-    fim: np.ndarray
-    fim_variance_term: np.ndarray
-
-    def sqrt_diag(self, exact: bool = True) -> np.ndarray:
-        """√ of the diagonal, (n, k) [m]."""
-        C = self.crlb if exact else self.crlb_variance_only
-        return np.sqrt(np.diagonal(C, axis1=1, axis2=2))
-
-
-def _safe_inverse(F: np.ndarray) -> np.ndarray:
-    out = np.full(F.shape, np.nan)
-    eig = np.linalg.eigvalsh(F)
-    ok = (eig[:, -1] > 0) & (eig[:, 0] > 1e-12 * eig[:, -1])
-    if np.any(ok):
-        inv = np.linalg.inv(F[ok])
-        out[ok] = 0.5 * (inv + np.swapaxes(inv, 1, 2))
-    return out
-
-
-def snapshot_bounds(obs: SimoObservation, L_true) -> SnapshotBounds:
-    """Snapshot CRLB on the truth, with and without the variance term (:class:`SnapshotBounds`).
-
-    The 001 eq. (3.6) part is :func:`measurement.rss.simo_fim` with σ_n² at the true power; the variance term
-    ½ Σ_n ∂σ_n²/∂θ_i ∂σ_n²/∂θ_j / σ_n⁴ = Σ_n ∂f_n/∂θ_i ∂f_n/∂θ_j · ½ slope² / σ_n⁴ is the same sum with the
-    weights ½ slope² / σ_n⁴, i.e. :func:`simo_fim` with σ² → 2 σ_n⁴ / slope². Photodiodes outside their FOV add
-    nothing to either.
-
-    Parameters
-    ----------
-    obs : SimoObservation
-    L_true : (n, 3) [m]
-        True receiver positions.
-    """
-    from measurement.rss import simo_fim
-    r = obs.receiver
-    L_true = np.atleast_2d(np.asarray(L_true, dtype=float))
-    v = obs.noise.variance(r.h(L_true))
-    args = (L_true, r.l_T, r.offsets, r.normals, r.m, r.P_T, r.areas)
-    F1 = simo_fim(*args, v, obs.known_height, r.fov)
-    F2 = simo_fim(*args, 2.0 * v**2 / obs.noise.slope**2, obs.known_height, r.fov)
-    return SnapshotBounds(crlb=_safe_inverse(F1 + F2), crlb_variance_only=_safe_inverse(F1), fim=F1,
-                          fim_variance_term=F2)
-
-
-def rss_measurement_information(obs: SimoObservation, X_true, observed, exact: bool = True) -> np.ndarray:
-    """J_z,k of the PCRLB on the truth, (n, nx, nx) on the physical state.
-
-    J_z = Hᵀ diag(w) H with H = ∂f/∂x (position columns), w_n = 1/σ_n² (+ ½ slope²/σ_n⁴ if ``exact``), σ_n² at
-    the true power; photodiodes not observed at a step (``observed`` False) add nothing
-    (:func:`tracking.metrics.pcrlb.measurement_information`).
-
-    Parameters
-    ----------
-    obs : SimoObservation
-    X_true : (n, nx)
-        Physical true states.
-    observed : (n, N) bool
-    exact : bool
-        Include the variance term ½ tr(C⁻¹∂C C⁻¹∂C).
-    """
-    X_true = np.asarray(X_true, dtype=float)
-    nx = X_true.shape[1]
-    L = obs.position(X_true)
-    f, g, _ = obs._terms(L)
-    v = obs.noise.variance(f)
-    H = np.zeros(g.shape[:-1] + (nx,))
-    H[..., : obs.n_position] = g[..., : obs.n_position]
-    var = np.where(observed, v, np.nan)
-    J = measurement_information(H, var)
-    if exact:
-        J = J + measurement_information(H, np.where(observed, 2.0 * v**2 / obs.noise.slope**2, np.nan))
-    return J
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# the filter with R at the predicted state
 
 
 @dataclass(frozen=True)
@@ -620,7 +169,7 @@ class PredictedNoiseRun:
     converged: bool
 
 
-def _priors(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndarray, inputs) -> np.ndarray:
+def predicted_states(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndarray, inputs) -> np.ndarray:
     """x̂_k⁻ = F x̂_{k−1} (+ u_k), x̂_0⁻ = x0 (physical states, (n, nx))."""
     prior = np.empty_like(x_post)
     prior[0] = x0
@@ -631,9 +180,9 @@ def _priors(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndarray, inpu
 
 
 def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
-                                inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES
-                                ) -> PredictedNoiseRun:
-    """EKF / UKF (:func:`tracking.filters.adapter.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the filter's own
+                                inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
+                                r_scale: float = 1.0) -> PredictedNoiseRun:
+    """A registered filter (:func:`tracking.filters.run.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the filter's own
     priors.
 
     Fixed point (module docstring): pass 1 with the signal-independent σ_T² part, then R from the previous pass's
@@ -647,32 +196,31 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
     ----------
     obs : SimoObservation
     process : RobotProcessModel
-    fconfig : tracking.filters.FilterConfig
+    fconfig : tracking.filters.protocol.FilterConfig
     x0, P0 : (nx,), (nx, nx)
         Prior at step 0 (physical state).
     z : (n, N) [W]
         RSS, NaN where a photodiode gives no observation.
     inputs : (n, nx), optional
         Known input u_k of the process (row 0 unused).
+    r_scale : float
+        The filter's R is ``r_scale`` × σ_n² (a mistuned filter; the fixed point is on σ_n²).
     """
     z = np.asarray(z, dtype=float)
     observed = np.isfinite(z)
     used = observed.copy()
     x0 = np.asarray(x0, dtype=float)
-    pad_inputs = None if inputs is None else process.pad(inputs)
     R = np.where(used, obs.noise.constant_variance(), np.nan)
-    adapter = process.filter_model()
-    x0p, P0p = process.pad(x0), process.pad_covariance(P0)
     mismatch, passes, converged = math.inf, 0, False
-    nx = process.nx
     for passes in range(1, int(max_passes) + 1):
-        fr = run_filter(obs, adapter, fconfig, x0p, P0p, np.where(used, z, np.nan), R, pad_inputs)
-        prior = _priors(process, fr.x[:, :nx], x0, inputs)
+        R_filter = R * r_scale if r_scale != 1.0 else R
+        fr = run_filter(obs, process, fconfig, x0, P0, np.where(used, z, np.nan), R_filter, inputs)
+        prior = predicted_states(process, fr.x, x0, inputs)
         good = np.all(np.isfinite(prior), axis=1)
         R_new = R.copy()
         used_new = used.copy()
         if np.any(good):
-            f_prior, _, vis_prior = obs._terms(obs.position(prior[good]))
+            f_prior, _, vis_prior = obs.terms(obs.position(prior[good]))
             R_new[good] = obs.noise.variance(f_prior)
             used_new[good] = observed[good] & vis_prior
         R_new = np.where(used_new, R_new, np.nan)
@@ -684,54 +232,6 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
         if passes < max_passes:
             R, used = R_new, used_new
     return PredictedNoiseRun(run=fr, R=R, used=used, passes=passes, mismatch=mismatch, converged=converged)
-
-
-def snapshot_fix(obs: SimoObservation, z_row, start=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray] | None:
-    """Position from one RSS snapshot: the MLE of 001 eq. (4.5) and its CRLB, or None if it fails.
-
-    :func:`measurement.rss.simo_mle` (from ``start``, 001's [0, 0, 0]; the known height if ``obs.known_height``)
-    on the photodiodes observed in ``z_row``, weighted by σ_n² at the measured powers; the covariance is the inverse
-    of the exact FIM (variance term included) of those photodiodes at the estimate. At this SNR the MLE is
-    efficient (:mod:`measurement.rss`, 001 Fig. 4.6), so its error is ≈ N(0, that covariance).
-
-    Parameters
-    ----------
-    obs : SimoObservation
-    z_row : (N,) [W]
-        RSS of one step, NaN where not observed.
-    start : (3,) [m]
-        Initial point of the optimiser.
-
-    Returns
-    -------
-    (position (k,), covariance (k, k)) [m, m²] with k = obs.n_position, or None (fewer observed photodiodes than
-    unknowns, no convergence, or a singular FIM).
-    """
-    from measurement.rss import simo_mle
-    z_row = np.asarray(z_row, dtype=float)
-    seen = np.isfinite(z_row)
-    k = obs.n_position
-    if np.count_nonzero(seen) < k:
-        return None
-    r = obs.receiver
-    sol = simo_mle(z_row[seen], r.l_T, r.offsets[seen], r.normals[seen], r.m, r.P_T, r.areas[seen],
-                   obs.noise.variance(np.maximum(z_row[seen], 0.0)), x0=np.asarray(start, dtype=float),
-                   height=obs.height if obs.known_height else None, fov=r.fov)
-    if not bool(sol.success):
-        return None
-    x = np.zeros(2 * k)
-    x[:k] = sol.estimate[:k]
-    try:
-        J = rss_measurement_information(obs, x[None], seen[None])[0][:k, :k]
-        C = np.linalg.inv(J)
-        np.linalg.cholesky(C)
-    except (np.linalg.LinAlgError, TrackingError, ValueError):
-        return None
-    return sol.estimate[:k].copy(), 0.5 * (C + C.T)
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# study
 
 
 @dataclass(frozen=True)
@@ -788,8 +288,9 @@ class RobotRunResult(RunResult):
     noise_model: RobotNoise
 
 
-def _initial_sigma(config, dim: int) -> np.ndarray:
-    from tracking.studies.run import DEFAULT_INITIAL_SIGMA
+def initial_sigma(config, dim: int) -> np.ndarray:
+    """σ of the initial error on the robot state: the robot defaults unless ``config.initial_sigma`` was changed
+    from the vehicle default, then its entries in the robot state order (2-D: the first four)."""
     sig = tuple(float(s) for s in config.initial_sigma)
     if sig == tuple(DEFAULT_INITIAL_SIGMA):
         return np.array(ROBOT_INITIAL_SIGMA_2D if dim == 2 else ROBOT_INITIAL_SIGMA_3D)
@@ -799,7 +300,6 @@ def _initial_sigma(config, dim: int) -> np.ndarray:
 def scenario_process_robot(scenario, dt: float, window=slice(None), dim: int = 2) -> RobotProcessModel:
     """q_h, q_z from the scenario's peak accelerations (module docstring; the rule of
     :func:`tracking.studies.run.scenario_process`)."""
-    from tracking.studies.run import SCENARIO_Q_FLOOR, SCENARIO_Q_TAU
     v = np.asarray(scenario.velocity, dtype=float)[window]
     if v.shape[0] >= 2:
         a = np.gradient(v, dt, axis=0)
@@ -921,27 +421,24 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         A method other than ``rss``, a vehicle scenario, a known height that varies, or a matched window too long
         for its q (module docstring).
     """
-    from tracking.metrics.consistency import nees as nees_fn
-    from tracking.studies.run import _child, _scenario, _seed_sequence, _window
 
     t_start = time.perf_counter()
     if initialise not in INITIALISATIONS:
         raise TrackingError(f"initialise must be one of {list(INITIALISATIONS)}, got {initialise!r}")
     if config.method != ROBOT_METHOD:
         raise TrackingError(f"method must be {ROBOT_METHOD!r} for the robot tracker, got {config.method!r}")
-    from scenarios.registry import ROBOT_SCENARIOS
     if config.scenario not in ROBOT_SCENARIOS:
         raise TrackingError(f"method {ROBOT_METHOD!r} needs a robot scenario ({', '.join(ROBOT_SCENARIOS)}), got "
                             f"{config.scenario!r}")
-    ss = _seed_sequence(config.seed if seed is None else seed)
+    ss = seed_sequence(config.seed if seed is None else seed)
     notes: list[str] = []
-    scn = _scenario(config.scenario, tuple(config.scenario_overrides))
+    scn = scenario_by_name(config.scenario, tuple(config.scenario_overrides))
     if bool(dict(scn.parameters).get("rotates_with_robot", False)):
         raise TrackingError("a layout that turns with the robot is not supported: tracking.filters.run_filter does "
                             "not pass the step index to the measurement function")
     dt = 1.0 / float(scn.rate_hz)
     # every photodiode observes from the first step: "valid" starts at t = 0
-    win = _window(scn, 0.0 if config.start == "valid" else config.start, config.duration)
+    win = scenario_window(scn, 0.0 if config.start == "valid" else config.start, config.duration)
     t = scn.t[win].copy()
     n = t.shape[0]
     known = bool(scn.known_height)
@@ -980,7 +477,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         if scale < 1.0:
             notes.append(f"matched truth: mean path scaled by {scale:.4f} towards the room centre to keep the "
                          f"{WALL_SIGMAS:g}σ deviation envelope inside the walls")
-        X_true = base + process.sample(np.zeros(process.nx), n, _child(ss, 0))
+        X_true = base + process.sample(np.zeros(process.nx), n, child_generator(ss, 0))
         inputs = np.zeros((n, process.nx))
         inputs[1:] = base[1:] - base[:-1] @ process.F.T
         beyond = np.max(np.abs(X_true[:, :2]) - (half - layout_radius), axis=1) > 0
@@ -991,9 +488,9 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
 
     # --- measurements at the truth
     t_meas = time.perf_counter()
-    f_true, _, visible = obs._terms(L_true)
+    f_true, _, visible = obs.terms(L_true)
     R_true = noise.variance(f_true)
-    z = f_true + np.sqrt(R_true) * _child(ss, 2).standard_normal(f_true.shape)
+    z = f_true + np.sqrt(R_true) * child_generator(ss, 2).standard_normal(f_true.shape)
     z = np.where(visible, z, np.nan)
     R_true_obs = np.where(visible, R_true, np.nan)
     measurement_wall = time.perf_counter() - t_meas
@@ -1009,12 +506,12 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         notes.append(f"{n_invalid} of {n} steps with photodiodes outside the FOV; first: {reason[~valid][0]}")
 
     # --- filter (R at the predicted state)
-    sig0 = _initial_sigma(config, dim)
+    sig0 = initial_sigma(config, dim)
     if sig0.shape != (process.nx,) or not np.all(np.isfinite(sig0) & (sig0 > 0)):
         raise TrackingError(f"initial_sigma must give {process.nx} values > 0 for the robot state "
                             f"{process.state_names}, got {config.initial_sigma!r}")
     P0 = np.diag(sig0**2)
-    draw = sig0 * _child(ss, 1).standard_normal(process.nx)
+    draw = sig0 * child_generator(ss, 1).standard_normal(process.nx)
     x_hat0 = X_true[0] + draw
     P0_bound = P0
     z_filter = z
@@ -1036,7 +533,8 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
             z_filter[0] = np.nan
             # the bound sees the same data: z_0 as a measurement, an uninformative position prior
             P0_bound = np.diag(np.concatenate([np.full(dim, MLE_BOUND_PRIOR_SIGMA**2), sig0[dim:] ** 2]))
-    pr = filter_with_predicted_noise(obs, process, config.filter_config(), x_hat0, P0, z_filter, inputs)
+    pr = filter_with_predicted_noise(obs, process, config.filter_config(), x_hat0, P0, z_filter, inputs,
+                                     r_scale=config.r_scale)
     fr = pr.run
     extra = int(np.count_nonzero(np.isfinite(z_filter) & ~pr.used))
     if extra:
@@ -1046,8 +544,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         notes.append(f"predicted-state R fixed point not converged after {pr.passes} passes (relative mismatch "
                      f"{pr.mismatch:.3g})")
     nx = process.nx
-    x_est = fr.x[:, :nx]
-    P_est = fr.P[:, :nx, :nx]
+    x_est, P_est = fr.x, fr.P
 
     # --- consistency and bounds (truth)
     nees = nees_fn(X_true, x_est, P_est, angular=np.zeros(nx, dtype=bool))

@@ -1,0 +1,156 @@
+"""The filter protocol (filterpy's names), the filter settings and the output of a filtered sequence.
+
+A filter is any object with filterpy's attribute names (rlabbe/filterpy; STYLE.md):
+
+* ``x`` (nx,), ``P`` (nx, nx): the state estimate and its covariance (readable and assignable: the χ² gate of
+  :func:`tracking.filters.run.run_filter` restores the prior by assigning them);
+* ``predict(u=None)``: x = F x (+ u), P = F P Fᵀ + Q;
+* ``update(z, R=R)``: the measurement update with a per-step R (VLC noise depends on the received power); when
+  only some observations are used or a known previous-state offset applies, ``update(z, R=R, mask=mask,
+  offset=offset)``, z and R restricted to ``mask``;
+* after an update: ``y`` (the innovation), ``S`` (its covariance) and, optionally, ``SI`` = S⁻¹ (filterpy keeps
+  it; S is inverted otherwise).
+
+A *factory* builds one from ``(obs, process, config, x0, P0)``: the observation function (``n_obs``, ``angular``,
+``any_angular``, ``h_and_jacobian(x, offset=None)``, ``h_batch(X, offset=None)``), the process model (``F``,
+``Q``, ``dt``; its state dimension is F's: nothing is padded), the :class:`FilterConfig`, the prior mean and
+covariance. Factories are registered by name (:mod:`tracking.filters.registry`); the built-in ``ekf`` and ``ukf``
+wrap filterpy (:mod:`tracking.filters.filterpy_adapter`), and a user's own filterpy object, or a filter that
+advances several runs at once, plugs in through the same names.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from tracking.errors import TrackingError
+from tracking.filters.registry import filter_names
+
+
+@runtime_checkable
+class Filter(Protocol):
+    """What :func:`tracking.filters.run.run_filter` needs of a filter (module docstring)."""
+
+    x: np.ndarray
+    P: np.ndarray
+
+    def predict(self, u=None) -> None:
+        """Advance one step (``u``: known additive input, or None)."""
+
+    def update(self, z, R=None, **kwargs) -> None:
+        """Measurement update with ``z`` (m,) and ``R`` (m, m); sets ``y`` and ``S``."""
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Filter choice and its numerical / consistency settings.
+
+    Parameters
+    ----------
+    kind : str
+        Name of a registered filter (:func:`tracking.filters.registry.filter_names`: ``"ekf"``, ``"ukf"`` and any
+        filter registered with :func:`~tracking.filters.registry.register_filter`).
+    ukf_alpha, ukf_beta, ukf_kappa : float
+        Van der Merwe scaled sigma points (α ∈ (0, 1], β ≥ 0, n + κ > 0). Default α = 1, β = 2, κ = 0: the
+        central weight W₀ᵐ = 0 and the points sit at ±√n σ, avoiding the large negative W₀ of small α.
+    gate_probability : float or None
+        NIS gate: χ²(dof) quantile in (0, 1); None disables gating.
+    divergence_window : int
+        Attempted updates per window of the NIS divergence test (>= 1).
+    divergence_probability : float
+        False-alarm probability per window of the NIS divergence test, in (0, 1).
+    eig_floor : float
+        Relative eigenvalue floor of the covariance repair (> 0).
+    """
+
+    kind: str = "ekf"
+    ukf_alpha: float = 1.0
+    ukf_beta: float = 2.0
+    ukf_kappa: float = 0.0
+    gate_probability: float | None = 0.9999
+    divergence_window: int = 200
+    divergence_probability: float = 1e-6
+    eig_floor: float = 1e-12
+
+    def __post_init__(self) -> None:
+        if self.kind not in filter_names():
+            raise TrackingError(f"filter must be one of {', '.join(filter_names())}, got {self.kind!r}")
+        if not 0.0 < self.ukf_alpha <= 1.0:
+            raise TrackingError(f"ukf_alpha must lie in (0, 1], got {self.ukf_alpha!r}")
+        if not (math.isfinite(self.ukf_beta) and self.ukf_beta >= 0.0):
+            raise TrackingError(f"ukf_beta must be finite and >= 0, got {self.ukf_beta!r}")
+        if not math.isfinite(self.ukf_kappa):
+            raise TrackingError(f"ukf_kappa must be finite, got {self.ukf_kappa!r}")
+        if self.gate_probability is not None and not 0.0 < self.gate_probability < 1.0:
+            raise TrackingError(f"gate_probability must lie in (0, 1) or be None, got {self.gate_probability!r}")
+        if not isinstance(self.divergence_window, (int, np.integer)) or self.divergence_window < 1:
+            raise TrackingError(f"divergence_window must be an integer >= 1, got {self.divergence_window!r}")
+        if not 0.0 < self.divergence_probability < 1.0:
+            raise TrackingError(f"divergence_probability must lie in (0, 1), got {self.divergence_probability!r}")
+        if not (math.isfinite(self.eig_floor) and self.eig_floor > 0):
+            raise TrackingError(f"eig_floor must be finite and > 0, got {self.eig_floor!r}")
+
+
+
+@dataclass(frozen=True)
+class FilterRun:
+    """Output of :func:`run_filter`, time-major.
+
+    Attributes
+    ----------
+    x : (n, nx)
+        Posterior state (the prior at predict-only / gated steps).
+    P : (n, nx, nx)
+        Its covariance.
+    innovation : (n, m)
+        y = z − ẑ (angles wrapped) at attempted updates; NaN elsewhere (and for observations left out).
+    innovation_var : (n, m)
+        diag(S), the innovation variances; NaN where ``innovation`` is.
+    nis : (n,)
+        yᵀ S⁻¹ y at attempted updates (gated ones included); NaN at predict-only steps.
+    nis_dof : (n,) int
+        Observations used (0 at predict-only steps).
+    updated : (n,) bool
+        The measurement was applied.
+    gated : (n,) bool
+        An update was attempted and rejected by the NIS gate.
+    not_pd : (n,) bool
+        P after the update was not positive definite and was repaired.
+    cholesky_fallbacks, eigen_clips : int
+        UKF square-root fallbacks (symmetrise-and-retry, eigenvalue clipping).
+    diverged : bool
+    divergence_step : int
+        First step where divergence was detected (−1 if none).
+    divergence_reason : str
+    wall_time : float [s]
+        Time spent in the filter loop.
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+    innovation: np.ndarray
+    innovation_var: np.ndarray
+    nis: np.ndarray
+    nis_dof: np.ndarray
+    updated: np.ndarray
+    gated: np.ndarray
+    not_pd: np.ndarray
+    cholesky_fallbacks: int
+    eigen_clips: int
+    diverged: bool
+    divergence_step: int
+    divergence_reason: str
+    wall_time: float
+
+    @property
+    def n_gated(self) -> int:
+        return int(np.count_nonzero(self.gated))
+
+    @property
+    def n_updates(self) -> int:
+        return int(np.count_nonzero(self.updated))
+

@@ -1,0 +1,156 @@
+"""Filter a whole measurement sequence with a registered filter: predict-only steps, partial updates, the χ² gate,
+covariance checks and the divergence test, the same for every filter (:mod:`tracking.filters.protocol`)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.linalg.lapack import dpotrf
+
+from tracking.errors import TrackingError
+from tracking.filters.numerics import gate_thresholds, nis_divergence, repair_covariance
+from tracking.filters.protocol import FilterConfig, FilterRun
+from tracking.filters.registry import get_filter
+
+
+def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None) -> FilterRun:
+    """Filter a whole measurement sequence: update at step 0, then predict + update at every step.
+
+    The filter is the registered factory ``config.kind`` (:func:`tracking.filters.registry.get_filter`). The χ²
+    gate is applied here, for every filter alike: an update whose NIS = yᵀ S⁻¹ y exceeds
+    ``chi2.ppf(gate_probability, dof)`` is undone (x and P are set back to the prior) and counted.
+
+    Parameters
+    ----------
+    obs
+        Observation function (:class:`tracking.methods.observation.ObservationFunction` or any object with its
+        names: ``name``, ``n_obs``, ``angular``, ``h_and_jacobian``, ``h_batch``).
+    process
+        ``F``, ``Q``, ``dt`` of any state dimension nx.
+    config : FilterConfig
+    x0 : (nx,)
+        Prior mean at step 0.
+    P0 : (nx, nx)
+        Prior covariance at step 0.
+    z : (n, m)
+        Measurements [m or rad]; NaN entries are missing (a row of NaN gives a predict-only step).
+    variances : (n, m)
+        σ_w² per observation, R = diag(variances); entries that are not finite and > 0 are left out too.
+    inputs : (n, nx), optional
+        Known additive input of the process model: the prediction to step k is F x + inputs[k] (row 0 unused).
+    offsets : (n, nx), optional
+        Known previous-state offsets per step for methods observing the previous instant (AoA1): with a known
+        input, x_{k−1} = F⁻¹ x_k − F⁻¹ u_k (+ noise), so ``offsets[k] = F⁻¹ inputs[k]``.
+
+    Returns
+    -------
+    FilterRun
+    """
+    z = np.asarray(z, dtype=float)
+    variances = np.asarray(variances, dtype=float)
+    m = obs.n_obs
+    if z.ndim != 2 or z.shape[1] != m or variances.shape != z.shape:
+        raise TrackingError(f"z and variances must have shape (n, {m}) for method {obs.name!r}, got {z.shape} and "
+                            f"{variances.shape}")
+    n = z.shape[0]
+    nx = int(np.shape(process.F)[0])
+    if inputs is not None:
+        inputs = np.asarray(inputs, dtype=float)
+        if inputs.shape != (n, nx) or not np.all(np.isfinite(inputs[1:])):
+            raise TrackingError(f"inputs must be a finite array of shape ({n}, {nx}), got shape {inputs.shape}")
+    if offsets is not None:
+        offsets = np.asarray(offsets, dtype=float)
+        if offsets.shape != (n, nx) or not np.all(np.isfinite(offsets)):
+            raise TrackingError(f"offsets must be a finite array of shape ({n}, {nx}), got shape {offsets.shape}")
+    filt = get_filter(config.kind)(obs, process, config, x0, P0)
+    gate = gate_thresholds(config.gate_probability, m)
+    R_full = np.zeros((m, m))
+    usable = np.isfinite(z) & np.isfinite(variances) & (variances > 0)
+    full = usable.all(axis=1)
+    some = usable.any(axis=1) & ~full
+
+    xs = np.full((n, nx), np.nan)
+    Ps = np.full((n, nx, nx), np.nan)
+    innov = np.full((n, m), np.nan)
+    innov_var = np.full((n, m), np.nan)
+    nis = np.full(n, np.nan)
+    dof = np.where(full, m, usable.sum(axis=1) * some)
+    updated = np.zeros(n, dtype=bool)
+    gated = np.zeros(n, dtype=bool)
+    not_pd = np.zeros(n, dtype=bool)
+    divergence_step, reason = -1, ""
+    attempt = (full | some).tolist()
+    full_l = full.tolist()
+    diag = slice(None, None, m + 1)
+    stopped = -1
+    has_si = None
+    t0 = time.perf_counter()
+    for k in range(n):
+        try:
+            if k:
+                filt.predict(None if inputs is None else inputs[k])
+            if attempt[k]:
+                off = None if offsets is None else offsets[k]
+                x_prior, P_prior = filt.x, filt.P
+                if full_l[k]:
+                    R_full.flat[diag] = variances[k]     # the filters read R within update and keep no reference
+                    if off is None:
+                        filt.update(z[k], R=R_full)
+                    else:
+                        filt.update(z[k], R=R_full, offset=off)
+                    zdim = m
+                else:
+                    mask = usable[k]
+                    zz = z[k][mask]
+                    filt.update(zz, R=np.diag(variances[k][mask]), mask=mask, offset=off)
+                    zdim = zz.shape[0]
+                y, S = filt.y, filt.S
+                if has_si is None:
+                    has_si = getattr(filt, "SI", None) is not None
+                value = float(y @ (filt.SI if has_si else np.linalg.inv(S)) @ y)
+                if full_l[k]:
+                    innov[k] = y
+                    innov_var[k] = S.ravel()[diag]
+                else:
+                    innov[k, mask] = y
+                    innov_var[k, mask] = np.diagonal(S)
+                nis[k] = value
+                if value <= gate[zdim]:                 # also rejects a NaN NIS
+                    updated[k] = True
+                    P = filt.P
+                    if dpotrf(P, lower=1, clean=0)[1] != 0:
+                        not_pd[k] = True
+                        filt.P = repair_covariance(P, config.eig_floor)
+                        if divergence_step < 0:
+                            divergence_step, reason = k, "covariance P lost positive definiteness (repaired)"
+                else:
+                    filt.x, filt.P = x_prior, P_prior
+                    gated[k] = True
+        except (ValueError, np.linalg.LinAlgError) as exc:   # scipy's inv refuses NaN / inf
+            stopped = k
+            reason = f"filter failed at step {k} ({type(exc).__name__}: {exc}); filtering stopped"
+            break
+        xs[k] = filt.x
+        Ps[k] = filt.P
+    wall = time.perf_counter() - t0
+    finite = np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))
+    if stopped < 0 and not finite.all():
+        stopped = int(np.argmin(finite))
+        reason = f"non-finite state or covariance from step {stopped}"
+    if stopped >= 0:
+        xs[stopped:], Ps[stopped:] = np.nan, np.nan
+        divergence_step = stopped if divergence_step < 0 else min(divergence_step, stopped)
+    clips = int(getattr(filt, "eigen_clips", 0))
+    if clips and divergence_step < 0:
+        divergence_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
+    k_nis = nis_divergence(nis, dof, config.divergence_window, config.divergence_probability)
+    if k_nis >= 0 and (divergence_step < 0 or k_nis < divergence_step):
+        divergence_step = k_nis
+        reason = (f"NIS persistently excessive: its sum over {config.divergence_window} updates exceeds the "
+                  f"{1 - config.divergence_probability:.6g} quantile of chi2(sum dof)")
+    return FilterRun(
+        x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
+        gated=gated, not_pd=not_pd,
+        cholesky_fallbacks=int(getattr(filt, "cholesky_fallbacks", 0)), eigen_clips=clips,
+        diverged=divergence_step >= 0, divergence_step=divergence_step, divergence_reason=reason, wall_time=wall)

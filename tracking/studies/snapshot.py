@@ -1,0 +1,100 @@
+"""Snapshot bounds: the CRLB of one step's parameters from that step's sampled σ_w² (000 eq. 15-17), for one
+method or a fusion, and the measurement information J_z of the posterior bound.
+
+A fusion's snapshot vector is the union of its members' :attr:`~tracking.methods.spec.MethodSpec.snapshot_names`
+in the order of :data:`tracking.methods.vehicle.SNAPSHOT_ORDER` (names outside it follow in order of appearance);
+each member's FIM J_iᵀ diag(1/σ²) J_i is placed at its names and the FIMs add (independent noise: 000 eq. 17 sums
+over observations). Each member keeps its own model (AoA1 with its constant-heading TX2), so the fused bound is never
+above a member's alone (the Schur complement of an added PSD information is PSD).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from measurement.bounds import crlb, fim_rank, fisher_information
+from tracking.methods.vehicle import SNAPSHOT_ORDER
+from tracking.metrics.pcrlb import measurement_information
+from tracking.models.vehicle import NX
+
+
+def snapshot_layout(name_lists) -> tuple[str, ...]:
+    """The union of several members' snapshot names, in :data:`SNAPSHOT_ORDER` first, others after."""
+    seen: list[str] = []
+    for names in name_lists:
+        seen += [n for n in names if n not in seen]
+    known = [n for n in SNAPSHOT_ORDER if n in seen]
+    return tuple(known + [n for n in seen if n not in SNAPSHOT_ORDER])
+
+
+@dataclass(frozen=True)
+class SnapshotBound:
+    """Per-step snapshot CRLB over the union of the members' parameters.
+
+    Attributes
+    ----------
+    names : tuple[str, ...]
+        The snapshot vector's entries (:func:`snapshot_layout`).
+    crlb : (n, k, k)
+        F⁻¹ where the step is valid and F has full rank, NaN elsewhere.
+    usable : (n,) bool
+        Valid, with finite and positive σ_w² for every member.
+    singular : (n,) bool
+        Usable, but F is rank-deficient.
+    """
+
+    names: tuple[str, ...]
+    crlb: np.ndarray
+    usable: np.ndarray
+    singular: np.ndarray
+
+    def sqrt_diag(self, names) -> np.ndarray:
+        """√ of the CRLB's diagonal entries ``names``, (n, len(names)) [m]; NaN where not bounded."""
+        ix = [self.names.index(n) for n in names]
+        return np.sqrt(np.stack([self.crlb[:, i, i] for i in ix], axis=1))
+
+
+def snapshot_bound(members, valid) -> SnapshotBound:
+    """The fused snapshot CRLB (module docstring).
+
+    Parameters
+    ----------
+    members : sequence of (snapshot_names, model, P (n, p), variances (n, m))
+        Each member's names of its P entries, observation model (``jacobian``), true P and sampled σ_w².
+    valid : (n,) bool
+        Steps where every member's measurement is valid.
+    """
+    ok = np.asarray(valid, dtype=bool).copy()
+    n = ok.shape[0]
+    names = snapshot_layout([m[0] for m in members])
+    k = len(names)
+    F = np.zeros((n, k, k))
+    for member_names, model, P, var in members:
+        cols = np.array([names.index(c) for c in member_names])
+        good = ok & np.all(np.isfinite(var) & (var > 0), axis=1)
+        ok &= good
+        if not np.any(good):
+            continue
+        F[np.ix_(np.flatnonzero(good), cols, cols)] += fisher_information(model.jacobian(P[good]), var[good])
+    C = np.full((n, k, k), np.nan)
+    singular = np.zeros(n, dtype=bool)
+    rows = np.flatnonzero(ok)
+    if rows.size:
+        Fk = F[rows]
+        full = np.atleast_1d(fim_rank(Fk)) == k
+        singular[rows[~full]] = True
+        if np.any(full):
+            C[rows[full]] = crlb(Fk[full])
+    return SnapshotBound(names=names, crlb=C, usable=ok, singular=singular)
+
+
+def true_measurement_information(obs, X_true: np.ndarray, variances: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """J_z,k = H(x_k)ᵀ R_k⁻¹ H(x_k) on the truth (validated models), zero at invalid steps, (n, nx, nx)."""
+    var = np.where(np.asarray(valid, dtype=bool)[:, None], variances, np.nan)
+    H = np.zeros((X_true.shape[0], obs.n_obs, NX))
+    good = np.all(np.isfinite(var), axis=1)
+    if np.any(good):
+        H[good] = obs.jacobian(X_true[good])
+    return measurement_information(H, var)

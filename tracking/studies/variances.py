@@ -1,0 +1,150 @@
+"""Sampled variances σ_w² of a procedure over a link geometry (K trials per step), and their cache.
+
+They are the CRLB input of 000 eq. (17) and the filter's R; they depend only on the geometry, the condition, K,
+the seed of the draw and the sampling path, so a scenario study computes them once for all its runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from measurement.procedures.base import residual as procedure_residual
+from tracking.io import atomic_write_bytes, check_writable_dir
+
+
+@dataclass(frozen=True)
+class SampledVariances:
+    """K-trial statistics of a procedure over a link geometry (what :class:`VarianceCache` stores), with the
+    geometry-only link budget (received power [W], SNR), which the run reports."""
+
+    variances: np.ndarray
+    bias: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    trials: int
+    received_power: np.ndarray
+    snr: np.ndarray
+
+
+class VarianceCache:
+    """Memo of :func:`sampled_variances` in memory (LRU, ``max_entries``) and optionally on disk (``.npz``).
+
+    The values depend only on the key (procedure, preset, K, variance seed, path, geometry digest), so the cache
+    changes no number: a hit returns exactly what a recomputation would. Disk files are written atomically.
+    """
+
+    def __init__(self, max_entries: int = 64) -> None:
+        self.max_entries = int(max_entries)
+        self._mem: OrderedDict[str, SampledVariances] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: str, cache_dir: str | None = None) -> SampledVariances | None:
+        if key in self._mem:
+            self._mem.move_to_end(key)
+            self.hits += 1
+            return self._mem[key]
+        if cache_dir is not None:
+            path = Path(cache_dir) / f"variances-{key}.npz"
+            if path.exists():
+                with np.load(path, allow_pickle=False) as f:
+                    value = SampledVariances(f["variances"], f["bias"], f["valid"], f["reason"], int(f["trials"]),
+                                             f["received_power"], f["snr"])
+                self._put_mem(key, value)
+                self.hits += 1
+                return value
+        self.misses += 1
+        return None
+
+    def put(self, key: str, value: SampledVariances, cache_dir: str | None = None) -> None:
+        self._put_mem(key, value)
+        if cache_dir is not None:
+            check_writable_dir(cache_dir, "cache_dir")
+            buf = io.BytesIO()
+            np.savez(buf, variances=value.variances, bias=value.bias, valid=value.valid,
+                     reason=value.reason.astype(str), trials=np.int64(value.trials),
+                     received_power=value.received_power, snr=value.snr)
+            atomic_write_bytes(Path(cache_dir) / f"variances-{key}.npz", buf.getvalue())
+
+    def _put_mem(self, key, value) -> None:
+        self._mem[key] = value
+        self._mem.move_to_end(key)
+        while len(self._mem) > self.max_entries:
+            self._mem.popitem(last=False)
+
+    def clear(self) -> None:
+        self._mem.clear()
+
+
+DEFAULT_CACHE = VarianceCache()
+"""Per-process memo used when no cache is passed (a memo of a pure function: it cannot change results)."""
+
+
+def geometry_digest(link) -> str:
+    """Hex digest of everything in a LinkGeometry the procedures read."""
+    h = hashlib.blake2b(digest_size=16)
+    for arr in (link.t, link.tx, link.rx, link.relative_heading, link.ego_step_distance, link.target_step_distance):
+        a = np.ascontiguousarray(arr, dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def variance_key(procedure, params, trials: int, seed_entropy, path: str, link) -> str:
+    """Cache key of the sampled variances (hex)."""
+    text = repr((type(procedure).__module__, repr(procedure), repr(params), int(trials), repr(seed_entropy), path,
+                 geometry_digest(link)))
+    return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+
+def sampled_variances(procedure, link, params, rng: np.random.Generator, trials: int, path: str = "fast",
+                      max_elements: int = 4_000_000) -> SampledVariances:
+    """σ_w² (ddof = 1) and the bias of K = ``trials`` draws per step; NaN where the procedure is invalid.
+
+    Draws are made in blocks of steps (bounded memory); a block after the first starts one step early and drops
+    that row, so procedures that use the previous step (AoA1) see it.
+    """
+    truth = procedure.truth(link)
+    validity = procedure.validity(link, params)
+    n, m = truth.shape
+    var = np.full((n, m), np.nan)
+    bias = np.full((n, m), np.nan)
+    rows = max(1, int(max_elements) // (int(trials) * m))
+    for a in range(0, n, rows):
+        b = min(n, a + rows)
+        lo = max(a - 1, 0)
+        sub = link.select(slice(lo, b))
+        draws = procedure.sample(sub, params, rng, int(trials), path=path)[a - lo:]
+        err = procedure_residual(procedure, draws, truth[a:b, None, :])
+        var[a:b] = np.var(err, axis=1, ddof=1)
+        bias[a:b] = np.mean(err, axis=1)
+    bad = ~validity.valid | ~np.all(np.isfinite(var) & (var > 0), axis=1)
+    var[bad] = np.nan
+    bias[bad] = np.nan
+    reason = np.asarray(validity.reason, dtype=str).copy()
+    extra = bad & validity.valid
+    if np.any(extra):
+        reason = reason.astype(object)
+        reason[extra] = "sampled variance not finite and positive"
+        reason = reason.astype(str)
+    return SampledVariances(var, bias, ~bad, reason, int(trials), procedure.received_power(link, params),
+                            procedure.snr(link, params))
+
+
+def cached_variances(procedure, link, params, trials: int, seed_entropy, path: str, cache: VarianceCache,
+                     cache_dir: str | None) -> SampledVariances:
+    """:func:`sampled_variances` through ``cache`` (the variance generator is built from ``seed_entropy``)."""
+    key = variance_key(procedure, params, trials, seed_entropy, path, link)
+    hit = cache.get(key, cache_dir)
+    if hit is not None:
+        return hit
+    rng = np.random.default_rng(np.random.SeedSequence(seed_entropy))
+    value = sampled_variances(procedure, link, params, rng, trials, path)
+    cache.put(key, value, cache_dir)
+    return value

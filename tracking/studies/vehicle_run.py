@@ -1,0 +1,306 @@
+"""One tracked vehicle run: scenario or matched truth → signal-level measurements → EKF / UKF → consistency and bounds.
+
+:func:`run_study` is a plain function of (:class:`StudyConfig`, seed) returning a :class:`RunResult`, so a Monte
+Carlo runner can map it over ``SeedSequence.spawn`` children (serially or on Dask): everything random comes from
+the seed, and a run's numbers do not depend on which process computes it.
+
+Pipeline of a run
+-----------------
+1. **Truth.** ``truth="scenario"``: the Ackermann ground truth of ``scenarios.get(name)`` (state from
+   :func:`tracking.models.vehicle.state_from_scenario`). ``truth="matched"``: a trajectory drawn from the filter's own
+   process
+   model. With ``matched_input=True`` (default) it is x_k = x̄_k + δ_k, x̄ the scenario's state path and δ a draw of
+   the process model from δ₀ = 0 (:func:`tracking.models.vehicle.sample_trajectory`); equivalently
+   x_{k+1} = F x_k + u_k + w_k with the known input u_k = x̄_{k+1} − F x̄_k (the scenario's manoeuvre), which the
+   filter also applies in its prediction — the filter is exactly matched and the truth stays within process-noise
+   distance of the scenario's geometry. With ``matched_input=False`` the truth is a free draw from x̄₀ (no input);
+   over a manoeuvre it drifts away from the scenario's geometry. The method's assumptions are imposed on the model
+   (:func:`matched_process`): PDoA (parallel vehicles) gets ψ = ω = 0 and q_yaw = 0; AoA1 (constant heading,
+   vehicles moving along their headings) gets ω = 0, q_yaw = 0 and q_lat = 0 about the start heading. A drawn truth
+   that leaves a method's validity (FOV, far field, SNR, ...) is *reported*: the procedure's validity at the truth
+   marks those steps invalid (predict-only), with the reason.
+2. **Sampled variances σ_w²** (the CRLB input of 000 eq. 17 and the filter's R): K = ``trials`` draws of the
+   procedure per step, ddof = 1, also the sample bias. They depend only on the geometry and the condition, so they
+   are cached (:class:`VarianceCache`) under a key made of the procedure (with its options), the noise preset, K,
+   the seed of the variance draw, the sampling path and a digest of the link geometry. A scenario study reuses them
+   across all Monte Carlo runs (variance seed = ``variance_seed``, not the run seed). A matched study samples them,
+   by default (``matched_variances="truth"``), at each run's own truth geometry (exact; K draws per run, shared by
+   the EKF and UKF runs of the same seed through the cache). ``"nominal"`` reuses the scenario geometry's variances
+   at the same step instead: cheap, but approximate — the angle and range variances scale with distance, and a
+   truth that drifts 0.5 m in range at 6 m (q_long = 0.1 m²/s³ over 2 s) has 15-35 % larger AoA variances than
+   the nominal ones (measured: normalised measurement-error variances 1.03-1.35), which shows in the NIS.
+   R is itself an estimate: with K trials of Gaussian errors E[σ²/σ̂²] = (K − 1)/(K − 3), so a filter whose R is
+   the sampled variance has its NIS biased up by ≈ 2/(K − 3) (2 % at K = 100); the consistency checks choose K
+   so that this stays below their resolution (``tests/tracking/test_consistency_checks.py``).
+3. **Measurement**: one draw ``procedure.sample(link, params, rng, n_draws=1)`` at the truth geometry with the
+   run's own generator; NaN at invalid steps.
+4. **Filter** (:func:`tracking.filters.adapter.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
+   P₀ = diag(``initial_sigma``²).
+5. **Bounds and consistency**: NEES against the truth; the snapshot CRLB of (x11, y11) at each step from the same
+   step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.metrics.pcrlb`) with J_z on
+   the
+   truth.
+
+Scenario Q tuning (``truth="scenario"``, unless ``q_long`` / ``q_lat`` / ``q_yaw`` are given)
+-------------------------------------------------------------------------------------------
+The Ackermann truth is deterministic; the white-noise model covers its manoeuvres with the rule
+(:func:`scenario_process`)::
+
+    q_axis = max(a_peak,axis² · τ, q_floor,axis),   τ = 1 s,
+
+where a_peak,axis is the largest relative acceleration of TX1 along the axis (ego-frame x = lateral, y =
+longitudinal; finite differences of the scenario's analytic relative velocity) and the yaw term uses the peak
+relative yaw acceleration. τ = 1 s is the time scale of the manoeuvres of 000 Section IV (the 6 s bump of
+``platoon``, the 2 s steer of ``lane-change``): over τ a white noise of PSD q changes the velocity by √(q τ) ≈ a_peak τ,
+the change the manoeuvre produces. Floors: q_long = q_lat = 0.01 m²/s³, q_yaw = 1e-4 rad²/s³ (a straight
+constant-speed ``join`` has zero relative acceleration: the floor keeps the filter responsive). The resulting
+values are stored in the result (``process``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+import scenarios
+from measurement.link import link_geometry, wrap_angle
+from measurement.presets import vehicle_preset
+from measurement.procedures.base import residual as procedure_residual
+from tracking.errors import TrackingError
+from tracking.filters.loose import run_loose_filter
+from tracking.filters.run import run_filter
+from tracking.methods.observation import observation_function
+from tracking.methods.registry import METHODS, check_scenario, method_specs
+from tracking.methods.spec import MethodSpec
+from tracking.methods.vehicle import TX1_NOW
+from tracking.metrics.consistency import nees as nees_fn
+from tracking.metrics.pcrlb import pcrlb
+from tracking.models.vehicle import (
+    IPSI,
+    IX,
+    IY,
+    NX,
+    ProcessModel,
+    sample_trajectory,
+    state_error,
+    state_from_scenario,
+    tx_from_state,
+)
+from tracking.studies.common import child_generator, method_entropy, scenario_by_name, scenario_window, seed_sequence
+from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.snapshot import snapshot_bound, true_measurement_information
+from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
+from tracking.studies.vehicle_process import matched_odometry, matched_process, scenario_process
+
+
+def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
+                  overrides: tuple = ()) -> list[tuple[float, float]]:
+    """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
+
+    Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
+    window where the method applies (e.g. AoA1 in ``platoon`` needs a relative speed that the scenario reaches
+    only after its start).
+    """
+    scn = scenario_by_name(scenario, tuple(overrides))
+    link = link_geometry(scn.t, scn.tx, scn.relative_heading, scn.L, scn.ego_step_distance,
+                         scn.target_step_distance)
+    params = vehicle_preset(noise)
+    ok = np.ones(scn.n_steps, dtype=bool)
+    for spec in method_specs(method, registry):
+        ok &= spec.procedure_factory().validity(link, params).valid
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+    return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def link_from_states(X, t, L, D, ego_step, target_step):
+    """The link geometry of a state sequence (TX from the rigid body, ψ from the state)."""
+    return link_geometry(t, tx_from_state(X, D), X[:, IPSI], L, ego_step, target_step)
+
+
+def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
+                      registry: Mapping[str, MethodSpec] = METHODS) -> RunResult:
+    """One tracked run (module docstring).
+
+    Parameters
+    ----------
+    config : StudyConfig
+    seed : int or numpy.random.SeedSequence, optional
+        The run's seed (``config.seed`` if None). Children 0..3 of its SeedSequence draw the matched truth, the
+        initial error, the measurement and (``matched_variances="truth"``) the variances.
+    cache : VarianceCache, optional
+        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
+    registry : mapping
+        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    TrackingError
+        Bad configuration, or a method outside its assumptions in the scenario (000 Section IV) unless
+        ``config.allow_invalid``.
+    """
+    t_start = time.perf_counter()
+    ss = seed_sequence(config.seed if seed is None else seed)
+    cache = DEFAULT_CACHE if cache is None else cache
+    notes: list[str] = []
+
+    ok, why = check_scenario(config.method, config.scenario, registry)
+    if not ok:
+        if not config.allow_invalid:
+            raise TrackingError(f"method {config.method!r} is not valid in scenario {config.scenario!r}: {why} "
+                                f"(allow_invalid=True studies the resulting bias)")
+        notes.append(f"allowed outside its assumptions: {why}")
+
+    scn = scenario_by_name(config.scenario, tuple(config.scenario_overrides))
+    if not hasattr(scn, "tx1_relative_velocity"):
+        raise TrackingError(f"scenario {config.scenario!r} is not a vehicle scenario (valid: "
+                            f"{list(scenarios.VEHICLE_SCENARIOS)})")
+    dt = 1.0 / float(scn.rate_hz)
+    start = config.start
+    if start == "valid":
+        windows = valid_windows(config.scenario, config.method, config.noise, registry,
+                                tuple(config.scenario_overrides))
+        if not windows:
+            raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
+                                f"{config.scenario!r} ({config.noise} noise)")
+        start = windows[0][0]
+    win = scenario_window(scn, start, config.duration)
+    t = scn.t[win].copy()
+    n = t.shape[0]
+    obs = observation_function(config.method, scn.L, scn.D, dt, registry)
+    params = vehicle_preset(config.noise)
+    procedures = [spec.procedure_factory() for spec in obs.specs]
+
+    nominal_link = link_geometry(t, scn.tx[win], scn.relative_heading[win], scn.L, scn.ego_step_distance[win],
+                                 scn.target_step_distance[win])
+    X_nominal = state_from_scenario(scn)[win]
+
+    # --- truth and process model
+    if config.truth == "scenario":
+        X_true = X_nominal
+        link = nominal_link
+        if None in (config.q_long, config.q_lat, config.q_yaw):
+            tuned = scenario_process(scn, dt, win)
+            process = ProcessModel(dt=dt,
+                                   q_long=tuned.q_long if config.q_long is None else config.q_long,
+                                   q_lat=tuned.q_lat if config.q_lat is None else config.q_lat,
+                                   q_yaw=tuned.q_yaw if config.q_yaw is None else config.q_yaw)
+        else:
+            process = ProcessModel(dt=dt, q_long=config.q_long, q_lat=config.q_lat, q_yaw=config.q_yaw)
+        inputs = None
+    else:
+        process, x0, more = matched_process(obs.specs, X_nominal[0], dt, config.q_long, config.q_lat, config.q_yaw)
+        notes += more
+        if config.matched_input:
+            base = X_nominal.copy()
+            base[0] = x0
+            dev = sample_trajectory(np.zeros(NX), n, child_generator(ss, 0), process)
+            X_true = base + dev
+            inputs = np.zeros((n, NX))
+            inputs[1:] = base[1:] - process.predict_state(base[:-1])
+        else:
+            X_true = sample_trajectory(x0, n, child_generator(ss, 0), process)
+            inputs = None
+        d_rr, d_tt = matched_odometry(X_true, scn.ego_step_distance[win])
+        link = link_from_states(X_true, t, scn.L, scn.D, d_rr, d_tt)
+
+    # --- variances (R), validity and the measurement
+    t_meas = time.perf_counter()
+    R_parts, bias_parts, z_parts, valid, reasons = [], [], [], np.ones(n, dtype=bool), []
+    member_snr, power = [], None
+    meas_rng = child_generator(ss, 2)
+    for i, (spec, proc) in enumerate(zip(obs.specs, procedures)):
+        on_run_link = config.truth == "scenario" or config.matched_variances == "truth"
+        if config.truth == "matched" and config.matched_variances == "truth":
+            entropy = [int(e) for e in np.atleast_1d(ss.entropy)] + list(ss.spawn_key) + [3, i]
+            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None)
+        else:
+            sv = cached_variances(proc, nominal_link, params, config.trials, method_entropy(config.variance_seed,
+                                  spec.name), config.path, cache, config.cache_dir)
+        if config.truth == "matched":
+            validity = proc.validity(link, params)
+            member_valid = validity.valid & sv.valid
+            member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
+                                     validity.reason)
+        else:
+            member_valid, member_reason = sv.valid, sv.reason
+        draws = proc.sample(link, params, meas_rng, 1, path=config.path)[:, 0, :]
+        truth_G = proc.truth(link)
+        zi = truth_G + procedure_residual(proc, draws, truth_G)
+        ang = np.asarray(proc.angular, dtype=bool)
+        if ang.any():
+            zi[:, ang] = wrap_angle(zi[:, ang])
+        Ri = np.where(member_valid[:, None], sv.variances, np.nan)
+        zi = np.where(member_valid[:, None], zi, np.nan)
+        R_parts.append(Ri)
+        bias_parts.append(np.where(member_valid[:, None], sv.bias, np.nan))
+        z_parts.append(zi)
+        valid &= member_valid
+        prefix = f"{spec.name}: " if len(obs.specs) > 1 else ""
+        reasons.append(np.where(member_valid, "", np.char.add(prefix, np.asarray(member_reason, dtype=str))))
+        member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
+        if power is None:
+            power = sv.received_power if on_run_link else proc.received_power(link, params)
+    R = np.concatenate(R_parts, axis=1)
+    z = np.concatenate(z_parts, axis=1)
+    bias = np.concatenate(bias_parts, axis=1)
+    reason = reasons[0]
+    for r in reasons[1:]:
+        reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
+    measurement_wall = time.perf_counter() - t_meas
+    n_invalid = int(np.count_nonzero(~valid))
+    if config.truth == "matched" and n_invalid:
+        notes.append(f"matched truth: {n_invalid} of {n} steps outside the method's validity (predict-only); "
+                     f"first reason: {reason[~valid][0]}")
+
+    # --- filter
+    P0 = np.diag(np.square(config.initial_sigma))
+    x_hat0 = X_true[0] + np.linalg.cholesky(P0) @ child_generator(ss, 1).standard_normal(NX)
+    offsets = None
+    if inputs is not None and any(spec.previous_instant for spec in obs.specs):
+        offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
+        offsets[0] = 0.0
+    R_filter = R * config.r_scale if config.r_scale != 1.0 else R
+    if config.coupling == "loose":
+        fr = run_loose_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs)
+        notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS is the "
+                     "fixes' (dof = len(P)); per-observation residuals are not available")
+        residual = np.full_like(z, np.nan)
+        residual_var = np.full_like(z, np.nan)
+    else:
+        fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets)
+        residual, residual_var = fr.innovation, fr.innovation_var
+
+    # --- consistency and bounds
+    nees = nees_fn(X_true, fr.x, fr.P)
+    err = -state_error(X_true, fr.x)
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+    crlb_xy = snapshot_bound(members, valid).sqrt_diag(TX1_NOW)
+    if config.compute_pcrlb:
+        Jz = true_measurement_information(obs, X_true, R, valid)
+        pb = pcrlb(process.F, process.Q, P0, Jz)
+        pc = pb.bound
+        sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
+    else:
+        pc, sp = None, np.full((n, 2), np.nan)
+    wall = time.perf_counter() - t_start
+    return RunResult(
+        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,
+        x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis,
+        nis_dof=fr.nis_dof, error_x=err[:, IX], error_y=err[:, IY],
+        sigma_x=np.sqrt(fr.P[:, IX, IX]), sigma_y=np.sqrt(fr.P[:, IY, IY]),
+        sqrt_crlb_x=crlb_xy[:, 0], sqrt_crlb_y=crlb_xy[:, 1], sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1],
+        pcrlb=pc, z=z, R=R, bias=bias, residual=residual, residual_var=residual_var,
+        observation_names=obs.observation_names, angular=obs.angular.copy(), valid=valid, reason=reason,
+        received_power=power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
+        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero(fr.nis_dof == 0)), n_gated=fr.n_gated,
+        n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
+        eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
+        divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
+        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall)
