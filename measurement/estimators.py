@@ -30,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import least_squares
 
+from .angles import wrap_angle
 from .bounds import crlb, fisher_information
 from .errors import MeasurementError, SingularGeometryError, require_finite, require_positive
 from .geometry import AoA1, AoA2, PDoA, RToF
@@ -163,7 +164,7 @@ def position_fix(model, z, variances, P0=None, *, max_nfev: int = 200) -> Positi
 
     def fun(P):
         r = z - model.h(P)
-        r[ang] = np.pi - np.mod(np.pi - r[ang], 2.0 * np.pi)
+        r[ang] = wrap_angle(r[ang])
         return -r * inv_sigma            # G(P) − z, so that its Jacobian is +J/σ
 
     def jac(P):

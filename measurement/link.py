@@ -16,7 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .angles import wrap_angle
 from .errors import MeasurementError, require_finite, require_positive
+
+__all__ = ["MIN_LINK_DISTANCE", "LinkGeometry", "link_geometry", "wrap_angle"]  # wrap_angle: re-export of angles
 
 
 @dataclass(frozen=True)
@@ -75,11 +78,6 @@ class LinkGeometry:
 
 MIN_LINK_DISTANCE = 1e-6
 """Smallest TX–RX distance [m] accepted by :func:`link_geometry` (a TX at a receiver has no bearing)."""
-
-
-def wrap_angle(a):
-    """Wrap angles to (−π, π]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def link_geometry(t, tx, relative_heading, L, ego_step_distance=None, target_step_distance=None) -> LinkGeometry:

@@ -70,9 +70,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..angles import wrap_angle
 from ..errors import MeasurementError, require_positive
 from ..geometry import AoA1
-from ..link import LinkGeometry, wrap_angle
+from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .aoa import aoa_link_conditions, aoa_variance, sample_angles, second_order
 from .base import Validity

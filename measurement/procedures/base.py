@@ -13,8 +13,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..angles import wrap_angle
 from ..errors import MeasurementError
-from ..link import LinkGeometry, wrap_angle
+from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 
 PATHS = ("fast", "waveform")

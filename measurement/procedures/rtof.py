@@ -84,10 +84,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..angles import wrap_angle
 from ..constants import C_LIGHT
 from ..errors import MeasurementError, require_positive
 from ..geometry import RToF
-from ..link import LinkGeometry, wrap_angle
+from ..link import LinkGeometry
 from ..noise import soner_noise_variance
 from ..presets import VehicleVLCParams
 from .base import PATHS, Validity
