@@ -21,13 +21,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import MeasurementError, SingularGeometryError, require_finite, require_positive
+from .errors import MeasurementError, SingularGeometryError, as_real_array, require_finite, require_positive
 
-__all__ = ["DEFAULT_RCOND", "SingularGeometryError", "crlb", "crlb_std", "fim_rank", "fisher_information",
-           "fused_fisher_information", "position_crlb_std"]
+__all__ = ["DEFAULT_RCOND", "MIN_INVERTIBLE", "SingularGeometryError", "crlb", "crlb_std", "fim_rank",
+           "fisher_information", "fused_fisher_information", "position_crlb_std"]
 
 DEFAULT_RCOND = 1e-12
 """Relative eigenvalue threshold of the rank check: λ ≤ DEFAULT_RCOND · λ_max counts as zero."""
+
+MIN_INVERTIBLE = 1.0 / np.finfo(float).max
+"""Smallest eigenvalue (or variance) whose reciprocal is finite in double precision (≈ 5.6e-309): below it the
+inverse overflows, so such an eigenvalue counts as zero whatever ``rcond`` says (the rank check is scale-aware)."""
 
 _SYMMETRY_RTOL = 1e-9
 _PSD_RTOL = 1e-8
@@ -51,14 +55,22 @@ def fisher_information(J, variances) -> np.ndarray:
     J = require_finite("J", J)
     if J.ndim not in (2, 3):
         raise MeasurementError(f"J must have shape (m, p) or (n, m, p), got shape {J.shape}")
-    var = np.asarray(variances, dtype=float)
+    var = as_real_array("variances", variances)
     try:
         var = np.broadcast_to(var, J.shape[:-1])
     except ValueError:
         raise MeasurementError(f"variances must have shape {J.shape[-2:-1]} or {J.shape[:-1]} to match J of shape "
                                f"{J.shape}, got shape {var.shape}") from None
     require_positive("variances", var)
+    small = var < MIN_INVERTIBLE
+    if np.any(small):
+        raise MeasurementError(f"variances must be >= {MIN_INVERTIBLE:.3g} (1/σ² must be finite), got "
+                               f"{float(var[small].ravel()[0])!r}")
     F = np.einsum("...hm,...h,...hn->...mn", J, 1.0 / var, J)
+    if not np.all(np.isfinite(F)):
+        raise MeasurementError(f"J and variances give a Fisher information Jᵀ diag(1/σ²) J that overflows (max |J| = "
+                               f"{float(np.max(np.abs(J)))!r}, min variance = {float(np.min(var))!r}); every "
+                               f"|J|² / σ² must stay below {np.finfo(float).max:.3g}")
     return 0.5 * (F + np.swapaxes(F, -1, -2))
 
 
@@ -77,7 +89,8 @@ def _as_fim(F, name: str = "F") -> np.ndarray:
 
 def _rank_from_eigenvalues(w: np.ndarray, rcond: float) -> np.ndarray:
     wmax = w[..., -1]
-    return np.sum(w > rcond * np.maximum(wmax, 0.0)[..., None], axis=-1) * (wmax > 0)
+    keep = (w > rcond * np.maximum(wmax, 0.0)[..., None]) & (w >= MIN_INVERTIBLE)
+    return np.sum(keep, axis=-1) * (wmax > 0)
 
 
 def fim_rank(F, rcond: float = DEFAULT_RCOND):
@@ -139,8 +152,13 @@ def crlb(F, rcond: float = DEFAULT_RCOND) -> np.ndarray:
         where = f" at step {k} ({int(np.sum(rank < p))} of {rank.size} steps singular)" if F.ndim == 3 else ""
         raise SingularGeometryError(
             f"F is rank-deficient: numerical rank {int(rank[k])} of {p}{where}; condition number {cond:.3g} > "
-            f"1/rcond = {1.0 / rcond:.3g}; no finite CRLB exists")
-    C = np.einsum("...ik,...k,...jk->...ij", V, 1.0 / w, V)
+            f"1/rcond = {1.0 / rcond:.3g} or an eigenvalue below {MIN_INVERTIBLE:.3g} (its inverse overflows); "
+            f"no finite CRLB exists")
+    with np.errstate(over="ignore", invalid="ignore"):
+        C = np.einsum("...ik,...k,...jk->...ij", V, 1.0 / w, V)
+    if not np.all(np.isfinite(C)):
+        raise SingularGeometryError(f"F is numerically singular: its inverse overflows (smallest eigenvalue "
+                                    f"{float(np.min(w))!r}); no finite CRLB exists")
     return 0.5 * (C + np.swapaxes(C, -1, -2))
 
 

@@ -36,6 +36,12 @@ STEER_CHECK_OVERSAMPLING = 16
 """The steering limit is checked on a grid this many times finer than the output time base (plus breakpoints)."""
 
 
+MAX_STEPS = 10_000_000
+"""Most time steps a scenario may have: 14 h at 200 Hz. A vehicle scenario keeps a few dozen float arrays per step
+(poses, lights, ego-frame geometry), so 1e7 steps is already ~2-4 GB; a request beyond it is refused before any
+allocation (``rate_hz=1e12`` would otherwise ask numpy for terabytes and die with a MemoryError)."""
+
+
 def time_base(rate_hz: float, duration: float) -> np.ndarray:
     """Sample times t_k = k / rate for k = 0 … n−1, n = ⌊duration · rate⌋ + 1 (no accumulated dt).
 
@@ -53,7 +59,11 @@ def time_base(rate_hz: float, duration: float) -> np.ndarray:
     rate_hz = require_positive("rate_hz", rate_hz)
     duration = require_positive("duration", duration)
     # the 1e-9 guards durations that are an integer number of periods up to rounding (6.0 s · 200 Hz = 1200)
-    n = int(math.floor(duration * rate_hz + 1e-9)) + 1
+    steps = math.floor(duration * rate_hz + 1e-9) + 1
+    if not steps <= MAX_STEPS:
+        raise ScenarioError(f"rate_hz = {rate_hz!r} Hz with duration = {duration!r} s gives {steps:.6g} time steps; "
+                            f"rate_hz · duration must stay below MAX_STEPS = {MAX_STEPS} steps (memory)")
+    n = int(steps)
     if n < 2:
         raise ScenarioError(f"duration must span at least one sample period 1/rate_hz = {1.0 / rate_hz!r} s, "
                             f"got {duration!r}")

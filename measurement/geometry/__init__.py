@@ -37,11 +37,11 @@ displacement (α undefined).
 from __future__ import annotations
 
 from .aoa1 import AoA1
-from .base import MIN_DISTANCE, ObservationModel
+from .base import MAX_COORDINATE, MIN_DISTANCE, ObservationModel
 from .pdoa import PDoA
 from .per_link import AoA2, RToF
 
-__all__ = ["METHODS", "MIN_DISTANCE", "AoA1", "AoA2", "ObservationModel", "PDoA", "RToF"]
+__all__ = ["MAX_COORDINATE", "METHODS", "MIN_DISTANCE", "AoA1", "AoA2", "ObservationModel", "PDoA", "RToF"]
 
 METHODS = {"pdoa": PDoA, "rtof": RToF, "aoa2": AoA2, "aoa1": AoA1}
 """Model class per method name (as used by the procedures and the CLI)."""

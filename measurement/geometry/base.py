@@ -12,15 +12,36 @@ from typing import ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from ..angles import wrap_angle
-from ..errors import MeasurementError, require_finite
+from ..errors import MeasurementError, as_real_array, require_finite, require_positive
 
-__all__ = ["MIN_DISTANCE", "ModelBase", "ObservationModel", "as_points", "as_tx", "bearing_and_gradient",
-           "check_distance", "range_and_gradient"]
+__all__ = ["MAX_COORDINATE", "MIN_DISTANCE", "ModelBase", "ObservationModel", "as_points", "as_tx",
+           "bearing_and_gradient", "check_distance", "check_length", "range_and_gradient"]
 
 MIN_DISTANCE = 1e-9
 """Smallest TX–RX distance (and AoA1 relative displacement) [m] accepted by the models; below it the bearing
 and the range are not differentiable. The far-field limit of 000 (1 m, A4) is a validity question for the
 procedures, not a mathematical singularity of G, and is not enforced here."""
+
+MAX_COORDINATE = 1e9
+"""Largest |coordinate| and receiver / light separation [m] accepted by the models. Up to it the squared range
+ρ² ≤ ~1e19 m² and its reciprocal stay far from overflow and underflow, so G and ∂G/∂P are computed without loss;
+at ~1e154 m ρ² overflows and 1/ρ² silently became 0 (a zero Jacobian). VLC links are shorter than 1 km."""
+
+
+def check_length(name: str, value) -> float:
+    """A separation such as L or D [m]: finite, > 0 and <= :data:`MAX_COORDINATE`, as a float."""
+    require_positive(name, value)
+    value = float(value)
+    if value > MAX_COORDINATE:
+        raise MeasurementError(f"{name} must be finite, > 0 and <= {MAX_COORDINATE:g} m, got {value!r}")
+    return value
+
+
+def _check_coordinates(name: str, arr: np.ndarray) -> None:
+    big = np.abs(arr) > MAX_COORDINATE
+    if np.any(big):
+        raise MeasurementError(f"{name} coordinates must satisfy |x| <= {MAX_COORDINATE:g} m (MAX_COORDINATE), got "
+                               f"{float(arr[big].ravel()[0])!r}")
 
 
 @runtime_checkable
@@ -39,8 +60,8 @@ class ObservationModel(Protocol):
 
 
 def as_points(P, n_params: int, name: str = "P") -> tuple[np.ndarray, bool]:
-    """``P`` as an (n, p) float array and whether it was a single vector."""
-    arr = np.asarray(P, dtype=float)
+    """``P`` as an (n, p) float array and whether it was a single vector (finite, |P| <= MAX_COORDINATE)."""
+    arr = as_real_array(name, P)
     if arr.ndim == 1 and arr.shape[0] == n_params:
         single = True
         arr = arr[None, :]
@@ -49,6 +70,7 @@ def as_points(P, n_params: int, name: str = "P") -> tuple[np.ndarray, bool]:
     else:
         raise MeasurementError(f"{name} must have shape ({n_params},) or (n, {n_params}), got shape {arr.shape}")
     require_finite(name, arr)
+    _check_coordinates(name, arr)
     return arr, single
 
 
@@ -101,8 +123,8 @@ class ModelBase:
         z, G : array_like, (..., m) [m or rad]
             Measured and predicted observations.
         """
-        z = np.asarray(z, dtype=float)
-        G = np.asarray(G, dtype=float)
+        z = as_real_array("z", z)
+        G = as_real_array("G", G)
         m = self.n_observations
         if z.shape[-1:] != (m,) or G.shape[-1:] != (m,):
             raise MeasurementError(f"z and G must end in dimension {m}, got shapes {z.shape} and {G.shape}")
@@ -114,11 +136,12 @@ class ModelBase:
 
 
 def as_tx(tx, name: str = "tx") -> tuple[np.ndarray, bool]:
-    arr = np.asarray(tx, dtype=float)
+    arr = as_real_array(name, tx)
     single = arr.ndim == 2
     if single:
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[1:] != (2, 2):
         raise MeasurementError(f"{name} must have shape (2, 2) or (n, 2, 2) [TX j, (x, y)], got {np.shape(tx)}")
     require_finite(name, arr)
+    _check_coordinates(name, arr)
     return arr, single

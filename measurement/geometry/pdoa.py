@@ -7,8 +7,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import GeometryValidityError, require_positive
-from .base import ModelBase, as_points, as_tx, check_distance, range_and_gradient
+from ..errors import GeometryValidityError
+from .base import ModelBase, as_points, as_tx, check_distance, check_length, range_and_gradient
 
 __all__ = ["PDoA"]
 
@@ -41,10 +41,8 @@ class PDoA(ModelBase):
     free_tx2_parameter_names: ClassVar[tuple[str, ...]] = ("x11", "y11", "x12", "y12")
 
     def __post_init__(self) -> None:
-        require_positive("L", self.L)
-        require_positive("D", self.D)
-        object.__setattr__(self, "L", float(self.L))
-        object.__setattr__(self, "D", float(self.D))
+        object.__setattr__(self, "L", check_length("L", self.L))
+        object.__setattr__(self, "D", check_length("D", self.D))
 
     def _terms(self, P):
         pts, single = as_points(P, 2)

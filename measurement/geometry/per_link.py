@@ -8,8 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import require_positive
-from .base import ModelBase, as_points, as_tx, bearing_and_gradient, check_distance, range_and_gradient
+from .base import ModelBase, as_points, as_tx, bearing_and_gradient, check_distance, check_length, range_and_gradient
 
 __all__ = ["AoA2", "RToF"]
 
@@ -27,8 +26,7 @@ class _PerLinkModel(ModelBase):
     parameter_names: ClassVar[tuple[str, ...]] = ("x11", "y11", "x12", "y12")
 
     def __post_init__(self) -> None:
-        require_positive("L", self.L)
-        object.__setattr__(self, "L", float(self.L))
+        object.__setattr__(self, "L", check_length("L", self.L))
 
     def _terms(self, P):
         pts, single = as_points(P, 4)

@@ -122,6 +122,7 @@ from .closed_forms import (
 from .mle import SimoMLEResult, simo_mle
 from .ranging import (
     RANGE_BOUNDS,
+    RANGE_MAX_DISTANCE,
     range_crlb_std,
     range_fisher_information,
     range_mle,
@@ -142,7 +143,8 @@ from .simo import (
 from .tilt import fov_tilt_interval, room_max_horizontal_distance, tilt_for_position, tilt_for_room
 
 __all__ = [
-    "DEFAULT_FOV", "FOV_TOLERANCE", "RANGE_BOUNDS", "SimoMLEResult", "SimoReceiver", "crlb_circular_far_from_axis",
+    "DEFAULT_FOV", "FOV_TOLERANCE", "RANGE_BOUNDS", "RANGE_MAX_DISTANCE", "SimoMLEResult", "SimoReceiver",
+    "crlb_circular_far_from_axis",
     "crlb_circular_near_axis", "crlb_known_height_vertical", "crlb_uniform_circular",
     "crlb_vertical_circular_far_from_axis", "crlb_vertical_circular_near_axis",
     "crlb_vertical_concentric_far_from_axis", "crlb_vertical_concentric_radius_gradient",

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from ..errors import MeasurementError, require_finite, require_positive
+from ..errors import MeasurementError, require_finite, require_positive, require_real
 from ..presets import KOKDOGAN_ROOM
 
-__all__ = ["DEFAULT_FOV", "FOV_TOLERANCE", "SINGULAR_RTOL", "check_fov", "check_m", "per_pd"]
+__all__ = ["DEFAULT_FOV", "FOV_TOLERANCE", "SINGULAR_RTOL", "check_fov", "check_m", "finite_scalar", "per_pd"]
 
 
 DEFAULT_FOV = KOKDOGAN_ROOM.fov_rad
@@ -24,7 +24,7 @@ SINGULAR_RTOL = 1e-12
 
 
 def check_fov(fov) -> float:
-    fov = float(fov)
+    fov = require_real("fov", fov)
     if not (math.isfinite(fov) and 0.0 < fov <= 0.5 * math.pi):
         raise MeasurementError(f"fov must lie in (0, pi/2] rad, got {fov!r}")
     return fov
@@ -42,7 +42,15 @@ def per_pd(name: str, value, N: int) -> np.ndarray:
 
 
 def check_m(m) -> float:
-    m = float(m)
+    m = require_real("m", m)
     if not (math.isfinite(m) and m >= 0.0):
         raise MeasurementError(f"m (Lambertian order) must be finite and >= 0, got {m!r}")
     return m
+
+
+def finite_scalar(name: str, value) -> float:
+    """A finite real scalar as a float (strings, complex, None, booleans, arrays and NaN / inf refused)."""
+    value = require_real(name, value)
+    if not math.isfinite(value):
+        raise MeasurementError(f"{name} must be a finite real number, got {value!r}")
+    return value

@@ -11,8 +11,15 @@ import math
 
 import numpy as np
 
-from ..errors import MeasurementError, SingularGeometryError, require_finite, require_positive
-from .checks import SINGULAR_RTOL, check_m, per_pd
+from ..errors import (
+    MeasurementError,
+    SingularGeometryError,
+    as_real_array,
+    require_finite,
+    require_positive,
+    require_real,
+)
+from .checks import SINGULAR_RTOL, check_m, finite_scalar, per_pd
 
 __all__ = ["crlb_circular_far_from_axis", "crlb_circular_near_axis", "crlb_known_height_vertical",
            "crlb_uniform_circular", "crlb_vertical_circular_far_from_axis", "crlb_vertical_circular_near_axis",
@@ -70,15 +77,15 @@ def crlb_known_height_vertical(l_R, l_T, offsets, m, P_T, areas, sigma2) -> floa
 
 
 def _circular_args(H, N, R, beta, m, P_T, S, sigma2, n_min=3):
-    H = float(H)
+    H = require_real("H", H)
     if not (math.isfinite(H) and H > 0):
         raise MeasurementError(f"H (LED height above the receiver) must be finite and > 0 m, got {H!r}")
     if isinstance(N, bool) or int(N) != N or int(N) < n_min:
         raise MeasurementError(f"N must be an integer >= {n_min} for this closed form (Table 3.1), got {N!r}")
-    R = float(R)
+    R = require_real("R", R)
     if not (math.isfinite(R) and R >= 0):
         raise MeasurementError(f"R must be finite and >= 0 m, got {R!r}")
-    beta = float(beta)
+    beta = require_real("beta", beta)
     if not (math.isfinite(beta) and abs(beta) < 0.5 * math.pi):
         raise MeasurementError(f"beta must lie in (-pi/2, pi/2) rad, got {beta!r}")
     m = check_m(m)
@@ -114,9 +121,9 @@ def fim_uniform_circular(d_x, d_y, H, N, R, beta, m, P_T, S, sigma2, shift=0.0) 
         ã [[Σ A_n², Σ A_n B_n], [Σ A_n B_n, Σ B_n²]]. No FOV indicator: the LED is assumed in every FOV.
     """
     H, N, R, beta, m, a_tilde = _circular_args(H, N, R, beta, m, P_T, S, sigma2, n_min=1)
-    d_x = float(require_finite("d_x", d_x))
-    d_y = float(require_finite("d_y", d_y))
-    psi = float(require_finite("shift", shift)) + 2.0 * np.pi * np.arange(N) / N
+    d_x = finite_scalar("d_x", d_x)
+    d_y = finite_scalar("d_y", d_y)
+    psi = finite_scalar("shift", shift) + 2.0 * np.pi * np.arange(N) / N
     u1, u2, u3 = -d_x - R * np.cos(psi), -d_y - R * np.sin(psi), H
     d = np.sqrt(u1**2 + u2**2 + u3**2)                                            # (3.21)
     nu = math.sin(beta) * (np.cos(psi) * u1 + np.sin(psi) * u2) + math.cos(beta) * u3
@@ -172,8 +179,8 @@ def fim_circular_far_from_axis(d_x, d_y, H, N, R, beta, m, P_T, S, sigma2) -> np
     ndarray (2, 2) [1/m²]
     """
     H, N, R, beta, m, a_tilde = _circular_args(H, N, R, beta, m, P_T, S, sigma2, n_min=7)
-    dx = float(require_finite("d_x", d_x))
-    dy = float(require_finite("d_y", d_y))
+    dx = finite_scalar("d_x", d_x)
+    dy = finite_scalar("d_y", d_y)
     s, c, s2b, k = math.sin(beta), math.cos(beta), math.sin(2.0 * beta), m + 3.0
     D2 = dx * dx + dy * dy
     d2 = H * H + D2
@@ -225,7 +232,7 @@ def crlb_vertical_circular_far_from_axis(D, H, N, R, m, P_T, S, sigma2) -> float
         As in :func:`fim_uniform_circular` (N >= 3, R > 0).
     """
     H, N, R, _, m, _ = _circular_args(H, N, R, 0.0, m, P_T, S, sigma2)
-    D = float(D)
+    D = require_real("D", D)
     if not (math.isfinite(D) and D >= 0):
         raise MeasurementError(f"D must be finite and >= 0 m, got {D!r}")
     if R <= 0:
@@ -236,14 +243,14 @@ def crlb_vertical_circular_far_from_axis(D, H, N, R, m, P_T, S, sigma2) -> float
 
 def _concentric_terms(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2):
     radii = require_finite("radii", radii).ravel()
-    counts = np.broadcast_to(np.asarray(per_circle, dtype=float), radii.shape)
+    counts = np.broadcast_to(as_real_array("per_circle", per_circle), radii.shape)
     if np.any(counts < 3) or np.any(counts != np.round(counts)):
         raise MeasurementError(f"per_circle must be integers >= 3 (Table 3.1), got {np.asarray(per_circle)!r}")
     if np.any(radii < 0):
         raise MeasurementError(f"radii must be >= 0 m, got {radii.tolist()!r}")
     H, _, _, _, m, _ = _circular_args(H, 3, 0.0, 0.0, m, P_T, S, sigma2)
-    dx = float(require_finite("d_x", d_x))
-    dy = float(require_finite("d_y", d_y))
+    dx = finite_scalar("d_x", d_x)
+    dy = finite_scalar("d_y", d_y)
     N = float(np.sum(counts))
     alpha = (m + 1.0) ** 2 * P_T**2 * (m + 3.0) ** 2 * H ** (2.0 * m + 2.0) / (4.0 * math.pi**2)   # (3.16)
     c_hat = alpha * S**2 / sigma2 / (H * H + dx * dx + dy * dy) ** (m + 5.0)                       # (3.68), (3.73)

@@ -9,7 +9,7 @@ from scipy.optimize import least_squares
 
 from ..errors import MeasurementError, require_finite
 from ..layouts import custom
-from .checks import DEFAULT_FOV, per_pd
+from .checks import DEFAULT_FOV, finite_scalar, per_pd
 from .simo import simo_core, simo_model
 
 __all__ = ["SimoMLEResult", "simo_mle"]
@@ -79,7 +79,7 @@ def simo_mle(P_R, l_T, offsets, normals, m, P_T, areas, sigma2, x0=(0.0, 0.0, 0.
         raise MeasurementError(f"x0 must have shape (3,), got shape {x0.shape}")
     z_max = float(l_T[2] - np.max(offsets[:, 2])) - 1e-6
     if height is not None:
-        height = float(require_finite("height", height))
+        height = finite_scalar("height", height)
         if height >= z_max:
             raise MeasurementError(f"height must be < {z_max} m (PDs below the LED), got {height!r}")
     M = simo_model(l_T, offsets, normals, m, P_T, areas, fov)

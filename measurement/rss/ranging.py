@@ -13,11 +13,17 @@ from ..errors import MeasurementError, require_finite, require_positive
 from ..noise import amini_noise_components
 from ..presets import AMINI_TABLE_1, AminiParams
 
-__all__ = ["RANGE_BOUNDS", "range_crlb_std", "range_fisher_information", "range_mle", "range_received_current",
+__all__ = ["RANGE_BOUNDS", "RANGE_MAX_DISTANCE", "range_crlb_std",
+           "range_fisher_information", "range_mle", "range_received_current",
            "range_received_current_derivative"]
 
 
 RANGE_BOUNDS = ("rsn", "rsn_variance_only", "constant")
+
+RANGE_MAX_DISTANCE = 1e4
+"""Largest d and h [m] accepted by the ranging functions: 10 km, far beyond any VLC link (< 100 m), and small enough
+that d^(m+4) stays finite for Lambertian orders up to m ≈ 70; a bound that is still not finite (e.g. a received
+current that underflows to 0) is refused, not returned as inf."""
 
 
 def _range_args(d, h, params):
@@ -27,6 +33,10 @@ def _range_args(d, h, params):
     d = require_finite("d", d)
     h = require_finite("h", h)
     require_positive("h", h)
+    for name, value in (("d", d), ("h", h)):
+        if np.any(value > RANGE_MAX_DISTANCE):
+            raise MeasurementError(f"{name} must be <= RANGE_MAX_DISTANCE = {RANGE_MAX_DISTANCE:g} m, got "
+                                   f"{float(np.max(value))!r}")
     d, h = np.broadcast_arrays(d, h)
     if np.any(d < h):
         i = np.argmax(d < h)
@@ -49,8 +59,16 @@ def range_received_current(d, h, params: AminiParams | None = None) -> np.ndarra
     """
     d, h, p = _range_args(d, h, params)
     m = p.lambertian_order
-    return (p.responsivity_a_per_w * p.tx_power_w * (m + 1.0) * p.area_m2 / (2.0 * math.pi)
-            * h ** (m + 1.0) / d ** (m + 3.0))
+    with np.errstate(all="ignore"):
+        P0 = (p.responsivity_a_per_w * p.tx_power_w * (m + 1.0) * p.area_m2 / (2.0 * math.pi)
+              * h ** (m + 1.0) / d ** (m + 3.0))
+    bad = ~(np.isfinite(P0) & (P0 > 0))
+    if np.any(bad):
+        i = int(np.argmax(bad.ravel()))
+        raise MeasurementError(
+            f"d = {float(d.ravel()[i])!r} m, h = {float(h.ravel()[i])!r} m: the received current P0 = "
+            f"{float(P0.ravel()[i])!r} A under- or overflows; d and h must give a finite P0 > 0 (002 eq. 4)")
+    return P0
 
 
 def range_received_current_derivative(d, h, params: AminiParams | None = None) -> np.ndarray:
@@ -95,6 +113,14 @@ def range_fisher_information(d, h, params: AminiParams | None = None, bound: str
     F = dP0**2 / var
     if bound == "rsn":
         F = F + dP0**2 * 2.0 * (p.q * p.bandwidth_hz) ** 2 / var**2
+    bad = ~(np.isfinite(F) & (F > 0))
+    if np.any(bad):
+        i = int(np.argmax(bad.ravel()))
+        raise MeasurementError(
+            f"d = {float(d.ravel()[i])!r} m, h = {float(h.ravel()[i])!r} m: the Fisher information is "
+            f"{float(F.ravel()[i])!r}"
+            f" (the received current P0 = {float(range_received_current(d, h, p).ravel()[i])!r} A under- or "
+            f"overflows); d and h must give a finite, non-zero ∂P0/∂d")
     return F
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import MeasurementError, SingularGeometryError, require_finite, require_positive
+from ..errors import MeasurementError, SingularGeometryError, require_bool, require_finite, require_positive
 from ..layouts import custom
 from ..noise import amini_noise_components
 from ..presets import AMINI_TABLE_1, AminiParams
@@ -74,11 +74,22 @@ def simo_core(l_R: np.ndarray, M: SimoModel):
     return f, grad, visible
 
 
+def _finite_terms(terms, l_R: np.ndarray):
+    """Refuse an RSS or gradient that overflowed (far-away or extreme inputs) instead of returning inf / NaN."""
+    f, grad, _ = terms
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(grad))):
+        raise MeasurementError(f"l_R = {np.asarray(l_R).tolist()!r} [m] (with these LED / PD parameters) makes the RSS "
+                               f"f_n or its gradient overflow; l_R must keep d_n^(m+5) and u_n(3)^m finite")
+    return terms
+
+
 def _simo_terms(l_R, l_T, offsets, normals, m, P_T, areas, fov):
     l_R = require_finite("l_R", l_R)
     if l_R.shape[-1:] != (3,):
         raise MeasurementError(f"l_R must have shape (3,) or (n, 3) [m], got shape {l_R.shape}")
-    return simo_core(l_R, simo_model(l_T, offsets, normals, m, P_T, areas, fov))
+    with np.errstate(over="ignore", invalid="ignore"):
+        terms = simo_core(l_R, simo_model(l_T, offsets, normals, m, P_T, areas, fov))
+    return _finite_terms(terms, l_R)
 
 
 def simo_rss(l_R, l_T, offsets, normals, m, P_T, areas, fov=DEFAULT_FOV) -> np.ndarray:
@@ -159,8 +170,19 @@ def simo_fim(l_R, l_T, offsets, normals, m, P_T, areas, sigma2, known_height, fo
     N = grad.shape[-2]
     if sigma2.ndim > 0 and sigma2.shape[-1] != N:
         raise MeasurementError(f"sigma2 must be a scalar or have N = {N} entries per point, got shape {sigma2.shape}")
-    weights = np.broadcast_to(1.0 / sigma2, grad.shape[:-1])
-    return _fim_from_gradient(grad, weights, bool(known_height))
+    known_height = require_bool("known_height", known_height)
+    with np.errstate(over="ignore", divide="ignore"):
+        inv = 1.0 / sigma2
+    if not np.all(np.isfinite(inv)):
+        raise MeasurementError(f"sigma2 must be >= {1.0 / np.finfo(float).max:.3g} W² (1/σ² finite), got "
+                               f"{float(np.min(sigma2))!r}")
+    weights = np.broadcast_to(inv, grad.shape[:-1])
+    F = _fim_from_gradient(grad, weights, known_height)
+    if not np.all(np.isfinite(F)):
+        raise MeasurementError(f"l_R, sigma2: the FIM Σ_n ∇f_n ∇f_nᵀ / σ_n² overflows (min sigma2 = "
+                               f"{float(np.min(sigma2))!r} W²); |∇f_n|² / σ_n² must stay below "
+                               f"{np.finfo(float).max:.3g}")
+    return F
 
 
 def _crlb_trace(F: np.ndarray, l_R) -> np.ndarray:
@@ -258,7 +280,7 @@ def simo_fim_signal_dependent(l_R, l_T, offsets, normals, m, P_T, areas, known_h
     if variance_derivative:
         slope = 2.0 * p.q * p.bandwidth_hz / p.responsivity_a_per_w          # ∂v/∂f [W]
         weights = weights + 0.5 * slope**2 / v**2
-    return _fim_from_gradient(grad, np.where(visible, weights, 0.0), bool(known_height))
+    return _fim_from_gradient(grad, np.where(visible, weights, 0.0), require_bool("known_height", known_height))
 
 
 def simo_crlb_signal_dependent(l_R, l_T, offsets, normals, m, P_T, areas, known_height, params=None,
@@ -316,7 +338,9 @@ class SimoReceiver:
         l_R = require_finite("l_R", l_R)
         if l_R.shape[-1:] != (3,):
             raise MeasurementError(f"l_R must have shape (3,) or (n, 3) [m], got shape {l_R.shape}")
-        return simo_core(l_R, self._model)
+        with np.errstate(over="ignore", invalid="ignore"):
+            terms = simo_core(l_R, self._model)
+        return _finite_terms(terms, l_R)
 
     def h(self, l_R) -> np.ndarray:
         """RSS f_n [W], shape (N,) or (n, N) (:func:`simo_rss`)."""
