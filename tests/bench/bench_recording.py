@@ -17,7 +17,7 @@ import pytest
 
 from scenarios.registry import get
 from tracking.studies.run import StudyConfig, VarianceCache, run_study
-from tracking.views import recording
+from tracking.views import rerun as recording
 
 REPEATS = 5
 MAX_RATIO_UNCACHED = 1.0

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from tracking.studies.run import StudyConfig, run_study
-from tracking.views import recording
+from tracking.views import rerun as recording
 
 CHROMIUM = Path("/usr/bin/chromium")
 WAIT_S = 25.0

@@ -25,7 +25,8 @@ from scenarios.registry import get
 from tracking.errors import TrackingError
 from tracking.models.vehicle import IPSI, IX, IY, tx_from_state
 from tracking.studies.run import StudyConfig, run_study
-from tracking.views import recording
+from tracking.views import rerun as recording
+from tracking.views.rerun import writer
 
 RrdReader = pytest.importorskip("rerun.chunk").RrdReader
 
@@ -421,7 +422,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path, platoon_run, monkeypat
     def boom(*a, **k):
         raise RuntimeError("logging failed")
 
-    monkeypatch.setattr(recording, "log_time_series", boom)
+    monkeypatch.setattr(writer, "log_time_series", boom)
     with pytest.raises(RuntimeError, match="logging failed"):
         recording.write_recording(platoon_run, tmp_path / "x.rrd")
     assert list(tmp_path.iterdir()) == []

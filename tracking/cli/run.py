@@ -159,7 +159,7 @@ def run(args) -> int:
     run_wall = time.perf_counter() - t0
     rec_info = None
     if s["rrd"] is not None:
-        from tracking.views.recording import write_recording
+        from tracking.views.rerun import write_recording
         rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
     print(summary_table(result, cons, run_wall, rec_info))
