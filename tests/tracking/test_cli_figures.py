@@ -17,7 +17,8 @@ import pytest
 from matplotlib.image import imread
 
 from tracking.views.figures import catalogue as figures
-from tracking.views.figures.catalogue import FIGURES, FigureUnavailableError, make_all
+from tracking.views.figures.catalogue import FIGURES, make_all
+from tracking.views.figures.common import FigureUnavailableError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -14,8 +14,9 @@ from scipy.optimize import minimize_scalar
 
 from measurement import layouts, rss
 from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM
-from tracking.views.figures import indoor as fi
-from tracking.views.figures.catalogue import png_bytes
+from tracking.views.figures import amini_002 as fa
+from tracking.views.figures import kokdogan_001 as fi
+from tracking.views.figures.common import png_bytes
 
 ROOM = KOKDOGAN_ROOM
 L_T = np.array(ROOM.led_position)
@@ -48,7 +49,7 @@ def _amini_std(d, h, p, rsn: bool) -> np.ndarray:
 
 
 def test_fig3_curves_equal_range_crlb_std_and_002_formulas():
-    data = fi.amini_fig_3_data(21, 41)
+    data = fa.amini_fig_3_data(21, 41)
     E, H = np.meshgrid(data["ell"], data["h"])
     d = np.hypot(E, H)
     assert data["rsn"].shape == data["constant"].shape == (41, 21)
@@ -64,14 +65,14 @@ def test_fig3_curves_equal_range_crlb_std_and_002_formulas():
 
 
 def test_fig3_caption_reports_the_computed_ratio():
-    res = fi.amini_fig_3(quick=True)
+    res = fa.amini_fig_3(quick=True)
     ratio = res.data["rsn"] / res.data["constant"]
     assert f"{ratio.max():.7f}" in res.caption and "002 Fig. 3" in res.caption
     assert "considerable" in res.caption                    # the seed's claim is named where it differs
 
 
 def test_fig2_variance_below_the_led_and_rsn_share():
-    data = fi.amini_fig_2_data(h=2.0, half_width=1.0, n=21)
+    data = fa.amini_fig_2_data(h=2.0, half_width=1.0, n=21)
     p = AMINI_TABLE_1.with_(lambertian_order=50.0)
     centre = data["sigma0_sq"][10, 10]
     P0 = p.responsivity_a_per_w * p.tx_power_w * 51 * p.area_m2 / (2 * math.pi) / 2.0**2   # d = h: h^51 / h^53
@@ -82,7 +83,7 @@ def test_fig2_variance_below_the_led_and_rsn_share():
 
 
 def test_fig4_slope_tends_from_minus_one_to_minus_half():
-    data = fi.amini_fig_4_data(sweep=np.geomspace(1e-2, 1e8, 41), n_ell=5, n_h=5)
+    data = fa.amini_fig_4_data(sweep=np.geomspace(1e-2, 1e8, 41), n_ell=5, n_h=5)
     assert data["slope"][0] == pytest.approx(-1.0, abs=1e-3)      # σ_SS² ≪ σ_T²: ∝ 1/P_t
     assert data["slope"][-1] == pytest.approx(-0.5, abs=0.02)     # RSN dominates: ∝ 1/√P_t
     assert np.all(np.diff(data["mean_rsn"]) < 0)
@@ -93,7 +94,7 @@ def test_fig4_slope_tends_from_minus_one_to_minus_half():
 
 
 def test_fig5_ratio_grows_with_power():
-    data = fi.amini_fig_5_data(powers=(1.0, 100.0, 1e4), sweep=np.geomspace(1, 1e4, 5), n_ell=11, n_h=21)
+    data = fa.amini_fig_5_data(powers=(1.0, 100.0, 1e4), sweep=np.geomspace(1, 1e4, 5), n_ell=11, n_h=21)
     r = data["ratio"]
     assert np.all(r > 1) and np.all(np.diff(r, axis=0) > 0)
     # ratio − 1 ∝ P_t while RSN is small: 100× the power, 100× the excess (to 5 %)
@@ -103,7 +104,7 @@ def test_fig5_ratio_grows_with_power():
 
 def test_fig6_minimiser_matches_the_mopt_formula_for_constant_noise():
     geos = ((1.0, 1.0), (1.0, 2.0), (2.0, 3.0))
-    data = fi.amini_fig_6_data(m=np.linspace(1, 80, 159), geometries=geos)
+    data = fa.amini_fig_6_data(m=np.linspace(1, 80, 159), geometries=geos)
     for (ell, h), m_opt, m_min in zip(geos, data["m_opt"], data["m_min"]):
         d = math.hypot(ell, h)
         res = minimize_scalar(lambda m, d=d, h=h: _amini_std(d, h, AMINI_TABLE_1.with_(lambertian_order=m), False),
@@ -197,11 +198,11 @@ FIGURE_FUNCTIONS = {
     "001-fig4-4": (fi.kokdogan_fig_4_4, "001 Fig. 4.4"),
     "001-fig4-5": (fi.kokdogan_fig_4_5, "001 Fig. 4.5"),
     "001-fig4-6": (fi.kokdogan_fig_4_6, "001 Fig. 4.6"),
-    "002-fig2": (fi.amini_fig_2, "002 Fig. 2"),
-    "002-fig3": (fi.amini_fig_3, "002 Fig. 3"),
-    "002-fig4": (fi.amini_fig_4, "002 Fig. 4"),
-    "002-fig5": (fi.amini_fig_5, "002 Fig. 5"),
-    "002-fig6": (fi.amini_fig_6, "002 Fig. 6"),
+    "002-fig2": (fa.amini_fig_2, "002 Fig. 2"),
+    "002-fig3": (fa.amini_fig_3, "002 Fig. 3"),
+    "002-fig4": (fa.amini_fig_4, "002 Fig. 4"),
+    "002-fig5": (fa.amini_fig_5, "002 Fig. 5"),
+    "002-fig6": (fa.amini_fig_6, "002 Fig. 6"),
 }
 
 

@@ -58,7 +58,8 @@ def run(args) -> int:
         atomic_write_json(args.json, sweep_json(sweep))
         print(f"wrote {args.json}")
     if args.png:
-        from tracking.views.figures.vehicle import bounds_figure, save_figure
+        from tracking.views.figures.common import save_figure
+        from tracking.views.figures.vehicle import bounds_figure
 
         save_figure(bounds_figure(scenario, {args.noise: [sweep]}), args.png)
         print(f"wrote {args.png}")

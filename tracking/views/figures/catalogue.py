@@ -24,75 +24,21 @@ name                          reproduces
 
 ``quick=True`` uses fewer trials, grid points, Monte Carlo draws and runs (the figures keep their layout); the
 captions state the sizes used.
+
+The builders import their figure module when called (every figure module imports matplotlib, which this
+module does not need for :func:`figure_names` / :func:`check_names`); the shared pieces (:class:`FigureResult`,
+captions, PNG rendering) live in :mod:`tracking.views.figures.common`, below every figure module.
 """
 
 from __future__ import annotations
 
-import io
-import textwrap
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
 
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, atomic_write_json, check_writable_dir
-
-
-@dataclass(frozen=True)
-class FigureResult:
-    """One reproduced figure: the matplotlib figure, its caption and the numbers drawn.
-
-    Attributes
-    ----------
-    name : str
-        File stem (``NAME.png``), e.g. ``"002-fig3"``.
-    figure : matplotlib.figure.Figure
-    seed_figure : str
-        The seed figure reproduced (``"002 Fig. 3"``) or ``"none (tracking)"``.
-    caption : str
-        Which seed figure, its set-up, and where our numbers differ from the seed's (by how much).
-    data : mapping of str to ndarray
-        The arrays plotted (for tests and for readers who want the numbers).
-    notes : tuple of str
-        Remarks printed by the command (e.g. a method skipped because its procedure is missing).
-    """
-
-    name: str
-    figure: object
-    seed_figure: str
-    caption: str
-    data: Mapping = field(default_factory=dict)
-    notes: tuple = ()
-
-
-class FigureUnavailableError(Exception):
-    """A figure cannot be made in this installation (e.g. a module it needs is missing): skipped with a note."""
-
-
-CAPTION_FONTSIZE = 7.0
-CHARS_PER_INCH = 18.5
-"""Characters of a 7-pt caption per inch of figure width (wrapping; conservative for DejaVu Sans)."""
-
-
-def attach_caption(fig, caption: str) -> None:
-    """Draw ``caption`` under the axes of ``fig`` (wrapped to the figure width; saved with a tight bounding box)."""
-    width = max(40, int(fig.get_figwidth() * CHARS_PER_INCH))
-    paragraphs = [textwrap.fill(p, width) for p in caption.split("\n")]
-    fig.text(0.005, -0.01, "\n".join(paragraphs), ha="left", va="top", fontsize=CAPTION_FONTSIZE, wrap=False)
-
-
-def png_bytes(fig, dpi: int = 120) -> bytes:
-    """Render ``fig`` to PNG bytes (tight bounding box, so the caption under the axes is included)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.12)
-    return buf.getvalue()
-
-
-def fmt(x: float, digits: int = 3) -> str:
-    """A number with ``digits`` significant digits for a caption."""
-    return f"{x:.{digits}g}"
-
+from tracking.views.figures.common import FigureUnavailableError, png_bytes
 
 # ---------------------------------------------------------------------------------------------------------------
 # registry
@@ -104,10 +50,17 @@ def _vehicle(name):
     return build
 
 
-def _indoor(func_name):
+def _kokdogan(func_name):
     def build(quick: bool):
-        from tracking.views.figures import indoor as figures_indoor
-        return [getattr(figures_indoor, func_name)(quick=quick)]
+        from tracking.views.figures import kokdogan_001
+        return [getattr(kokdogan_001, func_name)(quick=quick)]
+    return build
+
+
+def _amini(func_name):
+    def build(quick: bool):
+        from tracking.views.figures import amini_002
+        return [getattr(amini_002, func_name)(quick=quick)]
     return build
 
 
@@ -122,17 +75,17 @@ FIGURES: dict[str, Callable] = {
     "000-fig4-platoon": _vehicle("platoon"),
     "000-fig5-join": _vehicle("join"),
     "000-fig6-lane-change": _vehicle("lane-change"),
-    "001-fig4-1a": _indoor("kokdogan_fig_4_1a"),
-    "001-fig4-1b": _indoor("kokdogan_fig_4_1b"),
-    "001-fig4-3": _indoor("kokdogan_fig_4_3"),
-    "001-fig4-4": _indoor("kokdogan_fig_4_4"),
-    "001-fig4-5": _indoor("kokdogan_fig_4_5"),
-    "001-fig4-6": _indoor("kokdogan_fig_4_6"),
-    "002-fig2": _indoor("amini_fig_2"),
-    "002-fig3": _indoor("amini_fig_3"),
-    "002-fig4": _indoor("amini_fig_4"),
-    "002-fig5": _indoor("amini_fig_5"),
-    "002-fig6": _indoor("amini_fig_6"),
+    "001-fig4-1a": _kokdogan("kokdogan_fig_4_1a"),
+    "001-fig4-1b": _kokdogan("kokdogan_fig_4_1b"),
+    "001-fig4-3": _kokdogan("kokdogan_fig_4_3"),
+    "001-fig4-4": _kokdogan("kokdogan_fig_4_4"),
+    "001-fig4-5": _kokdogan("kokdogan_fig_4_5"),
+    "001-fig4-6": _kokdogan("kokdogan_fig_4_6"),
+    "002-fig2": _amini("amini_fig_2"),
+    "002-fig3": _amini("amini_fig_3"),
+    "002-fig4": _amini("amini_fig_4"),
+    "002-fig5": _amini("amini_fig_5"),
+    "002-fig6": _amini("amini_fig_6"),
     "tracking-platoon-pdoa": _tracking("platoon", "pdoa"),
     "tracking-platoon-rtof": _tracking("platoon", "rtof"),
     "tracking-platoon-aoa2": _tracking("platoon", "aoa2"),

@@ -29,8 +29,9 @@ from scipy.stats import chi2
 
 from tracking.errors import TrackingError
 from tracking.metrics.consistency import efficiency
-
-CM = 100.0
+from tracking.studies.run import StudyConfig, run_study
+from tracking.views.figures.common import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
+from tracking.views.figures.vehicle import METHOD_STYLE
 
 
 def _as_runs(errors) -> np.ndarray:
@@ -280,8 +281,6 @@ def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
     seed : int
         Root seed (>= 0).
     """
-    from tracking.studies.run import run_study
-
     if isinstance(runs, bool) or int(runs) != runs or int(runs) < 2:
         raise TrackingError(f"runs must be an integer >= 2, got {runs!r}")
     if isinstance(seed, bool) or int(seed) != seed or int(seed) < 0:
@@ -321,17 +320,13 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
     tracking.figures.FigureUnavailableError
         If the tracking study or the method's procedure cannot be imported here.
     """
-    from tracking.views.figures.catalogue import FigureResult, FigureUnavailableError, attach_caption, fmt
-
     try:
-        from tracking.studies.run import StudyConfig
         config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filter, truth="matched",
                              trials=TRACKING_TRIALS[bool(quick)])
         mc = matched_runs(config, TRACKING_RUNS[bool(quick)], seed)
     except (ImportError, AttributeError) as exc:
         raise FigureUnavailableError(f"tracking study for {method} in {scenario} not available "
                                 f"({type(exc).__name__}: {exc})") from None
-    from tracking.views.figures.vehicle import METHOD_STYLE
     label = METHOD_STYLE.get(method, {"label": method})["label"]
     fig, stats = tracking_figure(mc.t, mc.errors, mc.sqrt_pcrlb, mc.sqrt_crlb, mc.nees, mc.dof, confidence,
                                  title=f"{label} in '{scenario}': {filter.upper()}, {noise} noise, {mc.runs} matched "

@@ -12,13 +12,14 @@ thread or process.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 from matplotlib.figure import Figure
 
+import scenarios
+from measurement.bounds import fisher_information
 from scenarios.plotting import plot_relative_trajectory
-from tracking.io import atomic_write_bytes
+from tracking.studies.bounds import applicability, bound_sweep, observation_model
+from tracking.views.figures.common import FigureResult, attach_caption
 
 METHOD_STYLE = {
     "pdoa": {"color": "tab:purple", "label": "PDoA"},
@@ -43,13 +44,6 @@ SEED_CLAIMS = {
                    "AoA2 generally better than RToF; the accuracy degrades until about 0.2 s where the target's beam "
                    "points away from the ego receivers.",
 }
-
-
-def save_figure(fig, path, dpi: int = 130) -> None:
-    """Render ``fig`` to PNG in memory and write it atomically (no half file on interruption)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
@@ -90,7 +84,6 @@ def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
     title = f"{scenario.name}: bounds from sampled σ_w² (reproduces {SEED_FIGURE.get(scenario.name, '000')})"
     fig.suptitle(title, fontsize=10)
     if caption:
-        from tracking.views.figures.catalogue import attach_caption
         attach_caption(fig, caption)
     return fig
 
@@ -152,9 +145,6 @@ def singular_direction(sweep, L: float = 1.6, D: float = 1.6):
 
     None if no step was singular or its variances are not finite.
     """
-    from measurement.bounds import fisher_information
-    from tracking.studies.bounds import observation_model
-
     idx = np.flatnonzero(sweep.reason == "singular Fisher information")
     for k in idx:
         var = sweep.variances[k]
@@ -240,10 +230,6 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
     -------
     tracking.figures.FigureResult
     """
-    import scenarios
-    from tracking.studies.bounds import applicability, bound_sweep
-    from tracking.views.figures.catalogue import FigureResult
-
     scenario = scenarios.get(scenario_name)
     methods = [m for m in METHOD_STYLE if not applicability(m, scenario_name)]
     notes, sweeps = [], {"low": [], "high": []}
