@@ -232,7 +232,7 @@ class MonteCarloTracks:
 
     Attributes
     ----------
-    config : tracking.study.StudyConfig
+    config : tracking.studies.run.StudyConfig
     seed : int
         Root seed; run i uses ``SeedSequence(seed).spawn(M)[i]``.
     t : (n,) [s]
@@ -275,7 +275,7 @@ def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
 
     Parameters
     ----------
-    config : tracking.study.StudyConfig
+    config : tracking.studies.run.StudyConfig
     runs : int
         M >= 2.
     seed : int
@@ -317,7 +317,7 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
 
     Raises
     ------
-    tracking.figures.FigureUnavailableError
+    tracking.views.figures.common.FigureUnavailableError
         If the tracking study or the method's procedure cannot be imported here.
     """
     try:

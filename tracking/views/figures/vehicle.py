@@ -228,7 +228,7 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
 
     Returns
     -------
-    tracking.figures.FigureResult
+    tracking.views.figures.common.FigureResult
     """
     scenario = scenarios.get(scenario_name)
     methods = [m for m in METHOD_STYLE if not applicability(m, scenario_name)]

@@ -38,12 +38,14 @@ def send_scalars(rec, path: str, t: np.ndarray, values, keep=None) -> int:
 
 
 def style_lines(rec, path: str, names, colors, widths=None) -> None:
+    """Static line style (legend names, colours, widths) of the series in one entity."""
     import rerun as rr
     rec.log(path, rr.SeriesLines(names=list(names), colors=list(colors),
                                  widths=list(widths) if widths is not None else None), static=True)
 
 
 def style_points(rec, path: str, name: str, color, marker: str = "cross", size: float = 4.0) -> None:
+    """Static point style of a series drawn as markers (gated updates, invalid steps)."""
     import rerun as rr
     rec.log(path, rr.SeriesPoints(names=[name], colors=[color], markers=[marker], marker_sizes=[size]), static=True)
 
@@ -77,6 +79,7 @@ def send_strips2d(rec, path: str, t, strips, keep=None) -> None:
 
 
 def send_arrows2d(rec, path: str, t, origins, vectors) -> None:
+    """origins, vectors (n, 2): one arrow per row; rows with a non-finite value are left out."""
     import rerun as rr
     o = np.asarray(origins, dtype=float)
     v = np.asarray(vectors, dtype=float)
@@ -94,12 +97,14 @@ def ui_radius(radius: float):
 
 
 def style_points2d(rec, path, colors, radius=4.0, labels=None) -> None:
+    """Static colours, radius [UI points] and labels of a Points2D entity."""
     import rerun as rr
     rec.log(path, rr.Points2D.from_fields(colors=colors, radii=ui_radius(radius), labels=labels,
                                           show_labels=labels is not None), static=True)
 
 
 def style_strips2d(rec, path, color, radius=1.0, label=None) -> None:
+    """Static colour, radius [UI points] and label of a LineStrips2D entity."""
     import rerun as rr
     rec.log(path, rr.LineStrips2D.from_fields(colors=[color], radii=ui_radius(radius),
                                               labels=[label] if label else None, show_labels=False), static=True)
