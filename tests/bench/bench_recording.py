@@ -19,7 +19,7 @@ from scenarios.registry import get
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 from tracking.studies.variances import VarianceCache
-from tracking.views import recording
+from tracking.views import rerun as recording
 
 REPEATS = 5
 MAX_RATIO_UNCACHED = 1.0

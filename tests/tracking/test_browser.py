@@ -25,7 +25,7 @@ import pytest
 
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
-from tracking.views import recording
+from tracking.views import rerun as recording
 
 CHROMIUM = Path("/usr/bin/chromium")
 WAIT_S = 25.0

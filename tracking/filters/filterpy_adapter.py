@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from measurement.link import wrap_angle
+from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
 from tracking.filters.numerics import RobustSqrt
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from measurement.link import wrap_angle
+from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec

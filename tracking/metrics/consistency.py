@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from measurement.link import wrap_angle as wrap
+from measurement.angles import wrap_angle as wrap
 from tracking.errors import TrackingError
 from tracking.models.vehicle import ANGULAR_STATE
 

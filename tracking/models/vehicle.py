@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from measurement.link import wrap_angle
+from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
 from tracking.models.white_noise import cwna_block, cwna_block_cholesky
 

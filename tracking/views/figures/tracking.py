@@ -28,9 +28,11 @@ from matplotlib.figure import Figure
 from scipy.stats import chi2
 
 from tracking.errors import TrackingError
+from tracking.methods.registry import method_specs
 from tracking.metrics.consistency import efficiency
-
-CM = 100.0
+from tracking.studies.config import StudyConfig
+from tracking.studies.run import run_study
+from tracking.views.figures.common import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
 
 
 def _as_runs(errors) -> np.ndarray:
@@ -231,7 +233,7 @@ class MonteCarloTracks:
 
     Attributes
     ----------
-    config : tracking.study.StudyConfig
+    config : tracking.studies.run.StudyConfig
     seed : int
         Root seed; run i uses ``SeedSequence(seed).spawn(M)[i]``.
     t : (n,) [s]
@@ -274,14 +276,12 @@ def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
 
     Parameters
     ----------
-    config : tracking.study.StudyConfig
+    config : tracking.studies.run.StudyConfig
     runs : int
         M >= 2.
     seed : int
         Root seed (>= 0).
     """
-    from tracking.studies.run import run_study
-
     if isinstance(runs, bool) or int(runs) != runs or int(runs) < 2:
         raise TrackingError(f"runs must be an integer >= 2, got {runs!r}")
     if isinstance(seed, bool) or int(seed) != seed or int(seed) < 0:
@@ -318,21 +318,17 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
 
     Raises
     ------
-    tracking.figures.FigureUnavailableError
+    tracking.views.figures.common.FigureUnavailableError
         If the tracking study or the method's procedure cannot be imported here.
     """
-    from tracking.views.figures.catalogue import FigureResult, FigureUnavailableError, attach_caption, fmt
-
     try:
-        from tracking.studies.config import StudyConfig
         config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filter, truth="matched",
                              trials=TRACKING_TRIALS[bool(quick)])
         mc = matched_runs(config, TRACKING_RUNS[bool(quick)], seed)
     except (ImportError, AttributeError) as exc:
         raise FigureUnavailableError(f"tracking study for {method} in {scenario} not available "
                                 f"({type(exc).__name__}: {exc})") from None
-    from tracking.views.figures.vehicle import METHOD_STYLE
-    label = METHOD_STYLE.get(method, {"label": method})["label"]
+    label = "+".join(spec.label for spec in method_specs(method))
     fig, stats = tracking_figure(mc.t, mc.errors, mc.sqrt_pcrlb, mc.sqrt_crlb, mc.nees, mc.dof, confidence,
                                  title=f"{label} in '{scenario}': {filter.upper()}, {noise} noise, {mc.runs} matched "
                                        "Monte Carlo runs")

@@ -12,20 +12,15 @@ thread or process.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 from matplotlib.figure import Figure
 
+import scenarios
+from measurement.bounds import fisher_information
 from scenarios.plotting import plot_relative_trajectory
-from tracking.io import atomic_write_bytes
-
-METHOD_STYLE = {
-    "pdoa": {"color": "tab:purple", "label": "PDoA"},
-    "rtof": {"color": "tab:blue", "label": "RToF"},
-    "aoa2": {"color": "tab:green", "label": "AoA2"},
-    "aoa1": {"color": "tab:orange", "label": "AoA1"},
-}
+from tracking.methods.registry import get_method, method_names
+from tracking.studies.bounds import applicability, bound_sweep, observation_model
+from tracking.views.figures.common import FigureResult, attach_caption
 
 SEED_FIGURE = {"platoon": "000 Fig. 4", "join": "000 Fig. 5", "lane-change": "000 Fig. 6"}
 
@@ -43,13 +38,6 @@ SEED_CLAIMS = {
                    "AoA2 generally better than RToF; the accuracy degrades until about 0.2 s where the target's beam "
                    "points away from the ego receivers.",
 }
-
-
-def save_figure(fig, path, dpi: int = 130) -> None:
-    """Render ``fig`` to PNG in memory and write it atomically (no half file on interruption)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
@@ -75,7 +63,7 @@ def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
         for r, (axis, label) in enumerate((("x11", "lateral"), ("y11", "longitudinal")), start=1):
             ax = fig.add_subplot(grid[r, c])
             for sweep in sweeps_by_noise[noise]:
-                style = METHOD_STYLE[sweep.method]
+                style = get_method(sweep.method).style
                 values = sweep.sqrt_crlb[:, 0 if axis == "x11" else 1]
                 name = style["label"] if np.any(np.isfinite(values)) else f"{style['label']} (no valid step)"
                 ax.semilogy(sweep.t, values, color=style["color"], label=name, lw=1.2)
@@ -90,7 +78,6 @@ def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
     title = f"{scenario.name}: bounds from sampled σ_w² (reproduces {SEED_FIGURE.get(scenario.name, '000')})"
     fig.suptitle(title, fontsize=10)
     if caption:
-        from tracking.views.figures.catalogue import attach_caption
         attach_caption(fig, caption)
     return fig
 
@@ -118,7 +105,7 @@ def sweep_statistics(sweep) -> dict:
 
 def _stat_text(sweep) -> str:
     s = sweep_statistics(sweep)
-    name = METHOD_STYLE[sweep.method]["label"]
+    name = get_method(sweep.method).label
     if s["valid"] == 0:
         why = "; ".join(f"{c} × {r}" for r, c in s["invalid"].items())
         return f"{name} {sweep.noise}: no valid step ({why})"
@@ -152,9 +139,6 @@ def singular_direction(sweep, L: float = 1.6, D: float = 1.6):
 
     None if no step was singular or its variances are not finite.
     """
-    from measurement.bounds import fisher_information
-    from tracking.studies.bounds import observation_model
-
     idx = np.flatnonzero(sweep.reason == "singular Fisher information")
     for k in idx:
         var = sweep.variances[k]
@@ -191,10 +175,10 @@ def compare_with_seed(scenario_name: str, sweeps_by_noise: dict) -> str:
         for m in ("rtof", "aoa2"):
             if (m, "low") in by:
                 g = _max_gap_below(by[m, "low"], CM_LEVEL)
-                parts.append(f"{METHOD_STYLE[m]['label']} low noise: 2-D < 10 cm up to a gap of {g:.1f} m (paper "
+                parts.append(f"{get_method(m).label} low noise: 2-D < 10 cm up to a gap of {g:.1f} m (paper "
                              f"≈ 12 m; {_cm(_at_gap(by[m, 'low'], 12.0))} cm at 12 m)")
             if (m, "high") in by:
-                parts.append(f"{METHOD_STYLE[m]['label']} high noise: {_cm(_at_gap(by[m, 'high'], 5.0))} cm at 5 m, "
+                parts.append(f"{get_method(m).label} high noise: {_cm(_at_gap(by[m, 'high'], 5.0))} cm at 5 m, "
                              f"{_cm(_at_gap(by[m, 'high'], 12.0))} cm at 12 m")
         if ("rtof", "high") in by:
             s = sweep_statistics(by["rtof", "high"])
@@ -212,7 +196,7 @@ def compare_with_seed(scenario_name: str, sweeps_by_noise: dict) -> str:
                     two = _two_d(sw)
                     f30 = _fraction(two <= 0.30, sw.valid)
                     band = _fraction((two > 0.30) & (two <= 1.0), sw.valid)
-                    parts.append(f"{METHOD_STYLE[m]['label']} {noise}: {100 * f30:.0f} % of valid steps ≤ 30 cm, "
+                    parts.append(f"{get_method(m).label} {noise}: {100 * f30:.0f} % of valid steps ≤ 30 cm, "
                                  f"{100 * band:.0f} % in (30, 100] cm")
     elif scenario_name == "lane-change":
         for noise in ("low", "high"):
@@ -238,14 +222,10 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
 
     Returns
     -------
-    tracking.figures.FigureResult
+    tracking.views.figures.common.FigureResult
     """
-    import scenarios
-    from tracking.studies.bounds import applicability, bound_sweep
-    from tracking.views.figures.catalogue import FigureResult
-
     scenario = scenarios.get(scenario_name)
-    methods = [m for m in METHOD_STYLE if not applicability(m, scenario_name)]
+    methods = [m for m in method_names("vehicle") if not applicability(m, scenario_name)]
     notes, sweeps = [], {"low": [], "high": []}
     used = []
     for method in methods:
@@ -257,7 +237,7 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
             sweeps["low"] = [s for s in sweeps["low"] if s.method != method]
             notes.append(f"{scenario_name}: method {method} skipped, its measurement procedure is not available "
                          f"({type(exc).__name__}: {exc})")
-    excluded = [f"{METHOD_STYLE[m]['label']} ({applicability(m, scenario_name)})" for m in METHOD_STYLE
+    excluded = [f"{get_method(m).label} ({applicability(m, scenario_name)})" for m in method_names("vehicle")
                 if applicability(m, scenario_name)]
     stats = "; ".join(_stat_text(s) for noise in ("low", "high") for s in sweeps[noise])
     caption = (
@@ -266,7 +246,7 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
         f"{trials} runs of each method's measurement procedure (fast path) per 5 ms step, 000 eq. (15)/(17). Set-up: "
         f"000 Table I, scenario '{scenario_name}' ({scenario.t.size} steps at {scenario.rate_hz:g} Hz, gap "
         f"{scenario.tx[:, 0, 1].min():.1f}-{scenario.tx[:, 0, 1].max():.1f} m), methods "
-        f"{', '.join(METHOD_STYLE[m]['label'] for m in used) or 'none'}"
+        f"{', '.join(get_method(m).label for m in used) or 'none'}"
         + (f"; excluded as in the paper: {'; '.join(excluded)}" if excluded else "")
         + f". Dotted / dashed lines: 1 cm and 10 cm. Computed: {stats}. "
         f"Seed: {SEED_CLAIMS[scenario_name]} Ours: {compare_with_seed(scenario_name, sweeps)}"
