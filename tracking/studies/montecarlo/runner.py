@@ -1,0 +1,206 @@
+"""Running a Monte Carlo study (:func:`run_monte_carlo`): check the request, open the store, compute the missing runs
+serially or on Dask, save each as it finishes, aggregate in index order.
+
+Definitions: :mod:`tracking.studies.montecarlo`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from tracking.errors import TrackingError
+from tracking.methods.registry import BUILTIN_METHODS, check_scenario, method_names
+from tracking.studies import run as study
+from tracking.studies.montecarlo.aggregate import CONFIDENCE, aggregate_runs
+from tracking.studies.montecarlo.cluster import check_dashboard, dask_client
+from tracking.studies.montecarlo.identity import config_hash, shares_variances
+from tracking.studies.montecarlo.records import RunRecord
+from tracking.studies.montecarlo.resources import check_study_size
+from tracking.studies.montecarlo.result import MonteCarloResult
+from tracking.studies.montecarlo.store import VARIANCE_DIR, StudyStore
+from tracking.studies.montecarlo.tasks import child_seed, compute_run, compute_run_worker_memo, preload
+
+
+def _progress_bar(progress: bool, total: int, initial: int, label: str):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, desc=label, unit="run", file=sys.stderr, disable=not progress,
+                dynamic_ncols=True, leave=True)
+
+
+def _validate(config, runs, seed, workers, scheduler, confidence, timeout, dashboard) -> None:
+    if not isinstance(config, study.StudyConfig):
+        raise TrackingError(f"config must be a tracking.studies.run.StudyConfig, got {type(config).__name__}")
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
+        raise TrackingError(f"runs must be an integer >= 1, got {runs!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise TrackingError(f"seed must be an integer >= 0, got {seed!r}")
+    if workers is not None and scheduler is not None:
+        raise TrackingError(f"give workers (a local cluster) or scheduler (an existing one), not both; got "
+                            f"workers={workers!r} and scheduler={scheduler!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer))
+                                or workers < 1):
+        raise TrackingError(f"workers must be an integer >= 1 or None, got {workers!r}")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise TrackingError(f"scheduler must be a Dask scheduler address such as 'tcp://host:8786', got "
+                            f"{scheduler!r}")
+    if not (isinstance(confidence, (float, int)) and 0.0 < confidence < 1.0):
+        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
+    if not (isinstance(timeout, (float, int)) and math.isfinite(timeout) and timeout > 0):
+        raise TrackingError(f"timeout must be finite and > 0 s, got {timeout!r}")
+    if dashboard is not None and workers is None:
+        raise TrackingError(f"dashboard {dashboard!r} is the dashboard of a local cluster: it needs workers")
+    check_dashboard(dashboard)
+
+
+def _precheck(config) -> None:
+    """Refuse a vehicle method outside its assumptions before starting any worker (run_study would, later)."""
+    if config.allow_invalid or not all(m in BUILTIN_METHODS for m in method_names(config.method)):
+        return
+    ok, why = check_scenario(config.method, config.scenario)
+    if not ok:
+        raise TrackingError(f"method {config.method!r} is not valid in scenario {config.scenario!r}: {why} "
+                            f"(allow_invalid=True studies the resulting bias)")
+
+
+def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None, scheduler: str | None = None,
+                    out_dir=None, progress: bool = True, cache=None, broadcast_variances: bool = True,
+                    confidence: float = CONFIDENCE, timeout: float = 30.0, dashboard: str | None = None,
+                    memory_limit: int | None = None) -> MonteCarloResult:
+    """M tracked runs of ``config`` and their consistency aggregates (module docstring).
+
+    Parameters
+    ----------
+    config : tracking.studies.run.StudyConfig
+    runs : int
+        M >= 1.
+    seed : int
+        Study seed (>= 0); run i uses child i of ``numpy.random.SeedSequence(seed).spawn(runs)``.
+    workers : int, optional
+        Start a local Dask cluster of ``workers`` single-threaded worker processes (default: serial).
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:8786``); exclusive with ``workers``. Its workers
+        need this package installed.
+    out_dir : path, optional
+        Save each finished run there and resume from it (module docstring).
+    progress : bool
+        tqdm progress bar (runs done, rate, ETA) on stderr.
+    cache : tracking.studies.run.VarianceCache, optional
+        Variance memo of a serial study (default: the per-process ``tracking.studies.run.DEFAULT_CACHE``).
+    broadcast_variances : bool
+        On Dask, compute shared variances once and broadcast them (default); False: each worker's own memo.
+    confidence : float
+        Two-sided confidence of the χ² intervals.
+    timeout : float [s]
+        Connection timeout to ``scheduler``.
+    dashboard : str, optional
+        Address of the local cluster's dashboard (``"127.0.0.1:8787"``; needs ``workers`` and bokeh). Default:
+        none; every socket of the local cluster listens on loopback (:mod:`tracking.studies.montecarlo.cluster`).
+    memory_limit : int [bytes], optional
+        Refuse a study whose estimated memory exceeds this (default: half of this machine's memory,
+        :mod:`tracking.studies.montecarlo.resources`).
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    TrackingError
+        Bad arguments, a study too large for the memory limit, an ``out_dir`` holding a different study, in use
+        by another study or not writable, an unreachable scheduler, a method outside its assumptions (unless
+        ``config.allow_invalid``) or any error of ``run_study``.
+    """
+    t_call = time.perf_counter()
+    _validate(config, runs, seed, workers, scheduler, confidence, timeout, dashboard)
+    _precheck(config)
+    runs, seed = int(runs), int(seed)
+    check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit)
+    digest = config_hash(config, seed)
+    store = None
+    if out_dir is not None:
+        store = StudyStore(out_dir, config, seed, runs, digest).open()
+    try:
+        return _run(config, runs, seed, workers, scheduler, store, progress, cache, broadcast_variances,
+                    confidence, timeout, dashboard, digest, t_call)
+    finally:
+        if store is not None:
+            store.close()
+
+
+def _run(config, runs, seed, workers, scheduler, store, progress, cache, broadcast_variances, confidence, timeout,
+         dashboard, digest, t_call) -> MonteCarloResult:
+    records: dict[int, RunRecord] = {} if store is None else store.load()
+    loaded = tuple(sorted(records))
+    missing = [i for i in range(runs) if i not in records]
+
+    shared = shares_variances(config)
+    run_config = config
+    if shared and store is not None and config.cache_dir is None and scheduler is None:
+        # same machine: the disk cache lets a resumed study skip the variance draw as well
+        run_config = config.with_(cache_dir=str(store.dir / VARIANCE_DIR))
+
+    label = f"mc {config.scenario}/{config.method}/{config.filter}"
+    computed: list[int] = []
+    variance_computations = 0
+    t_first = t_last = None
+
+    def finish(rec: RunRecord) -> None:
+        nonlocal variance_computations, t_last
+        if store is not None:
+            store.save(rec)
+        records[rec.index] = rec
+        computed.append(rec.index)
+        variance_computations += rec.variance_computations
+        t_last = time.perf_counter()
+        bar.update(1)
+
+    n_proc = 1
+    scheduler_name = "serial"
+    with _progress_bar(progress, runs, len(loaded), label) as bar:
+        if missing and workers is None and scheduler is None:
+            memo = study.DEFAULT_CACHE if cache is None else cache
+            t_first = time.perf_counter()
+            for i in missing:
+                finish(compute_run(run_config, child_seed(seed, i), i, memo))
+        elif missing:
+            with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
+                from distributed import as_completed
+                # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
+                client.run(preload)
+                t_first = time.perf_counter()
+                todo = list(missing)
+                cache_future = None
+                if shared and broadcast_variances:
+                    first = todo.pop(0)
+                    rec, filled = client.submit(compute_run, run_config, child_seed(seed, first), first, None, True,
+                                                pure=False).result()
+                    finish(rec)
+                    if todo:
+                        cache_future = client.scatter(filled, broadcast=True, hash=False)
+                if cache_future is not None:
+                    futures = [client.submit(compute_run, run_config, child_seed(seed, i), i, cache_future, pure=False)
+                               for i in todo]
+                else:
+                    futures = [client.submit(compute_run_worker_memo, run_config, child_seed(seed, i), i, pure=False)
+                               for i in todo]
+                try:
+                    for fut in as_completed(futures, loop=client.loop):
+                        finish(fut.result())
+                finally:
+                    client.cancel(futures)
+    notes = list(store.notes) if store is not None else []
+    if store is not None and not store.manifest_written:
+        store.write_manifest()      # every run was loaded, the requested count changed
+    ordered = tuple(records[i] for i in range(runs))
+    agg = aggregate_runs(ordered, confidence)
+    compute_wall = (t_last - t_first) if (computed and t_first is not None) else 0.0
+    return MonteCarloResult(
+        config=config, seed=seed, runs=runs, aggregates=agg, records=ordered, computed=tuple(sorted(computed)),
+        loaded=loaded, scheduler=scheduler_name, workers=n_proc, wall_time=time.perf_counter() - t_call,
+        compute_wall_time=compute_wall, variance_computations=variance_computations,
+        out_dir=None if store is None else str(store.dir), config_hash=digest, notes=tuple(notes))
+
