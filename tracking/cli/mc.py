@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from pathlib import Path
 
@@ -72,6 +73,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
                    help="seconds to wait for --scheduler to answer")
+    p.add_argument("--dashboard", default=None, metavar="ADDR",
+                   help="serve the local cluster's Dask dashboard at ADDR, e.g. 127.0.0.1:8787 (needs --workers and "
+                        "bokeh; ':8787' listens on every interface). Default: no dashboard; the local cluster "
+                        "listens on 127.0.0.1 only")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="save each finished run in DIR (study.json + run-NNNNNN.npz) and resume from it")
     p.add_argument("--json", default=None, metavar="PATH", help="write the study summary as JSON")
@@ -127,17 +132,37 @@ def build_config(args):
         except ImportError:
             raise TrackingError("--workers / --scheduler need dask[distributed]: pip install 'vlp-track[dask]'"
                                 ) from None
+    if args.dashboard is not None:
+        if args.workers is None:
+            raise TrackingError(f"--dashboard {args.dashboard!r} is the dashboard of the local cluster: it needs "
+                                "--workers")
+        from tracking.studies.montecarlo.cluster import check_dashboard
+        check_dashboard(args.dashboard)
     if args.out is not None:
         from tracking.studies.montecarlo import check_out_dir
         check_out_dir(args.out)
     if args.json:
-        check_writable(args.json, "--json")
-        if args.out is not None and Path(args.json).resolve().parent == Path(args.out).resolve() \
-                and Path(args.json).name == "study.json":
-            raise TrackingError(f"--json {args.json!r} would overwrite the study manifest in --out")
-    return StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
+        _check_json(args.json, args.out)
+    config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
                        seed=args.seed)
+    from tracking.studies.montecarlo import check_study_size
+    check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
+                     option="--runs")
+    return config
+
+
+def _check_json(path, out) -> None:
+    """--json must be creatable; inside a --out that does not exist yet (created by the study) is fine, a name the
+    study store owns there (study.json, run-NNNNNN.npz, variances) is not."""
+    from tracking.studies.montecarlo.store import is_store_file
+    j = Path(os.path.normpath(Path(path).absolute()))
+    inside_out = out is not None and j.parent == Path(os.path.normpath(Path(out).absolute()))
+    if inside_out and is_store_file(j.name):
+        raise TrackingError(f"--json {path!r} would overwrite a file of the study store in --out ({j.name})")
+    if inside_out and not Path(out).exists():
+        return                                  # the study creates --out (checked by check_out_dir)
+    check_writable(path, "--json")
 
 
 def run(args) -> int:
@@ -147,7 +172,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     result = run_monte_carlo(config, args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                              out_dir=args.out, progress=not args.no_progress,
-                             timeout=args.connect_timeout)
+                             timeout=args.connect_timeout, dashboard=args.dashboard)
     wall = time.perf_counter() - t0
     print(summary_text(result, wall))
     if args.json:
