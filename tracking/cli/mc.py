@@ -8,6 +8,11 @@ Serial by default; ``--workers W`` starts a local Dask cluster of W single-threa
 bar (runs done, rate, ETA) goes to stderr (``--no-progress`` to hide it). Definitions of every number:
 :mod:`tracking.studies.montecarlo`.
 
+The local cluster listens on 127.0.0.1 only and serves no dashboard unless ``--dashboard ADDR`` asks for one. A
+``--runs`` whose records cannot fit in half of this machine's memory is refused before any work
+(:mod:`tracking.studies.montecarlo.resources`). ``--json`` may name a file inside a ``--out`` that does not exist
+yet (the study creates it), but not one of the study's own files there.
+
 ``--json PATH`` keys: ``scenario``, ``method``, ``filter``, ``truth``, ``runs``, ``anees``, ``anees_interval``
 ([lo, hi]), ``anis``, ``anis_interval``, ``rmse_x``, ``rmse_y``, ``sqrt_pcrlb_x``, ``sqrt_pcrlb_y`` (m,
 time-averaged; x, y of the tracked point: TX1 for vehicles, the receiver for the robot), ``diverged`` (count), and
@@ -17,7 +22,8 @@ intervals, the y arrays, efficiency ratios, timing, ...) from
 
 Bad input — an unknown scenario, method, filter, noise or truth name (the valid ones are listed), ``--runs`` < 1,
 ``--workers`` < 1, both ``--workers`` and ``--scheduler``, an unwritable ``--out`` or ``--json``, a ``--out`` that
-holds a different study, a method outside its assumptions in the scenario (PDoA outside ``platoon``, AoA1 in
+holds a different study or is in use by a running study, ``--runs`` above the memory limit, ``--dashboard``
+without ``--workers``, a method outside its assumptions in the scenario (PDoA outside ``platoon``, AoA1 in
 ``lane-change``; refused with the reason unless ``--allow-invalid``) — is one line on stderr and exit status 2,
 with nothing written.
 """
