@@ -120,81 +120,48 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     runs, seed = int(runs), int(seed)
     check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit)
     digest = config_hash(config, seed)
-    store = None
-    if out_dir is not None:
-        store = StudyStore(out_dir, config, seed, runs, digest).open()
+    store = None if out_dir is None else StudyStore(out_dir, config, seed, runs, digest).open()
     try:
-        return _run(config, runs, seed, workers, scheduler, store, progress, cache, broadcast_variances,
-                    confidence, timeout, dashboard, digest, t_call)
+        records: dict[int, RunRecord] = {} if store is None else store.load()
+        loaded = tuple(sorted(records))
+        missing = [i for i in range(runs) if i not in records]
+        shared = shares_variances(config)
+        run_config = config
+        if shared and store is not None and config.cache_dir is None and scheduler is None:
+            # same machine: the disk cache lets a resumed study skip the variance draw as well
+            run_config = config.with_(cache_dir=str(store.dir / VARIANCE_DIR))
+        computed: list[int] = []
+        variance_computations = 0
+        t_first = t_last = None
+        n_proc, scheduler_name = 1, "serial"
+        label = f"mc {config.scenario}/{config.method}/{config.filter}"
+        with _progress_bar(progress, runs, len(loaded), label) as bar:
+
+            def finish(rec: RunRecord) -> None:
+                nonlocal variance_computations, t_last
+                if store is not None:
+                    store.save(rec)
+                records[rec.index] = rec
+                computed.append(rec.index)
+                variance_computations += rec.variance_computations
+                t_last = time.perf_counter()
+                bar.update(1)
+
+            if missing and workers is None and scheduler is None:
+                t_first = time.perf_counter()
+                _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache, finish)
+            elif missing:
+                with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
+                    # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
+                    client.run(preload)
+                    t_first = time.perf_counter()
+                    _compute_dask(client, run_config, seed, missing, shared and broadcast_variances, finish)
+        if store is not None and not store.manifest_written:
+            store.write_manifest()      # every run was loaded, the requested count changed
+        notes = tuple(store.notes) if store is not None else ()
     finally:
         if store is not None:
             store.close()
-
-
-def _run(config, runs, seed, workers, scheduler, store, progress, cache, broadcast_variances, confidence, timeout,
-         dashboard, digest, t_call) -> MonteCarloResult:
-    records: dict[int, RunRecord] = {} if store is None else store.load()
-    loaded = tuple(sorted(records))
-    missing = [i for i in range(runs) if i not in records]
-
-    shared = shares_variances(config)
-    run_config = config
-    if shared and store is not None and config.cache_dir is None and scheduler is None:
-        # same machine: the disk cache lets a resumed study skip the variance draw as well
-        run_config = config.with_(cache_dir=str(store.dir / VARIANCE_DIR))
-
-    label = f"mc {config.scenario}/{config.method}/{config.filter}"
-    computed: list[int] = []
-    variance_computations = 0
-    t_first = t_last = None
-
-    def finish(rec: RunRecord) -> None:
-        nonlocal variance_computations, t_last
-        if store is not None:
-            store.save(rec)
-        records[rec.index] = rec
-        computed.append(rec.index)
-        variance_computations += rec.variance_computations
-        t_last = time.perf_counter()
-        bar.update(1)
-
-    n_proc = 1
-    scheduler_name = "serial"
-    with _progress_bar(progress, runs, len(loaded), label) as bar:
-        if missing and workers is None and scheduler is None:
-            memo = study.DEFAULT_CACHE if cache is None else cache
-            t_first = time.perf_counter()
-            for i in missing:
-                finish(compute_run(run_config, child_seed(seed, i), i, memo))
-        elif missing:
-            with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
-                from distributed import as_completed
-                # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
-                client.run(preload)
-                t_first = time.perf_counter()
-                todo = list(missing)
-                cache_future = None
-                if shared and broadcast_variances:
-                    first = todo.pop(0)
-                    rec, filled = client.submit(compute_run, run_config, child_seed(seed, first), first, None, True,
-                                                pure=False).result()
-                    finish(rec)
-                    if todo:
-                        cache_future = client.scatter(filled, broadcast=True, hash=False)
-                if cache_future is not None:
-                    futures = [client.submit(compute_run, run_config, child_seed(seed, i), i, cache_future, pure=False)
-                               for i in todo]
-                else:
-                    futures = [client.submit(compute_run_worker_memo, run_config, child_seed(seed, i), i, pure=False)
-                               for i in todo]
-                try:
-                    for fut in as_completed(futures, loop=client.loop):
-                        finish(fut.result())
-                finally:
-                    client.cancel(futures)
-    notes = list(store.notes) if store is not None else []
-    if store is not None and not store.manifest_written:
-        store.write_manifest()      # every run was loaded, the requested count changed
     ordered = tuple(records[i] for i in range(runs))
     agg = aggregate_runs(ordered, confidence)
     compute_wall = (t_last - t_first) if (computed and t_first is not None) else 0.0
@@ -202,5 +169,36 @@ def _run(config, runs, seed, workers, scheduler, store, progress, cache, broadca
         config=config, seed=seed, runs=runs, aggregates=agg, records=ordered, computed=tuple(sorted(computed)),
         loaded=loaded, scheduler=scheduler_name, workers=n_proc, wall_time=time.perf_counter() - t_call,
         compute_wall_time=compute_wall, variance_computations=variance_computations,
-        out_dir=None if store is None else str(store.dir), config_hash=digest, notes=tuple(notes))
+        out_dir=None if store is None else str(store.dir), config_hash=digest, notes=notes)
 
+
+def _compute_serial(run_config, seed: int, missing, memo, finish) -> None:
+    """The missing runs in this process, in index order, through one variance memo."""
+    for i in missing:
+        finish(compute_run(run_config, child_seed(seed, i), i, memo))
+
+
+def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, finish) -> None:
+    """The missing runs on ``client``'s workers, finished as they complete. With ``broadcast`` (shared variances)
+    the first run is computed alone and the variance cache it filled is broadcast to every worker first."""
+    from distributed import as_completed
+    todo = list(missing)
+    cache_future = None
+    if broadcast:
+        first = todo.pop(0)
+        rec, filled = client.submit(compute_run, run_config, child_seed(seed, first), first, None, True,
+                                    pure=False).result()
+        finish(rec)
+        if todo:
+            cache_future = client.scatter(filled, broadcast=True, hash=False)
+    if cache_future is not None:
+        futures = [client.submit(compute_run, run_config, child_seed(seed, i), i, cache_future, pure=False)
+                   for i in todo]
+    else:
+        futures = [client.submit(compute_run_worker_memo, run_config, child_seed(seed, i), i, pure=False)
+                   for i in todo]
+    try:
+        for fut in as_completed(futures, loop=client.loop):
+            finish(fut.result())
+    finally:
+        client.cancel(futures)
