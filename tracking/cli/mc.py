@@ -8,6 +8,11 @@ Serial by default; ``--workers W`` starts a local Dask cluster of W single-threa
 bar (runs done, rate, ETA) goes to stderr (``--no-progress`` to hide it). Definitions of every number:
 :mod:`tracking.studies.montecarlo`.
 
+The local cluster listens on 127.0.0.1 only and serves no dashboard unless ``--dashboard ADDR`` asks for one. A
+``--runs`` whose records cannot fit in half of this machine's memory is refused before any work
+(:mod:`tracking.studies.montecarlo.resources`). ``--json`` may name a file inside a ``--out`` that does not exist
+yet (the study creates it), but not one of the study's own files there.
+
 ``--json PATH`` keys: ``scenario``, ``method``, ``filter``, ``truth``, ``runs``, ``anees``, ``anees_interval``
 ([lo, hi]), ``anis``, ``anis_interval``, ``rmse_x``, ``rmse_y``, ``sqrt_pcrlb_x``, ``sqrt_pcrlb_y`` (m,
 time-averaged; x, y of the tracked point: TX1 for vehicles, the receiver for the robot), ``diverged`` (count), and
@@ -17,7 +22,8 @@ intervals, the y arrays, efficiency ratios, timing, ...) from
 
 Bad input — an unknown scenario, method, filter, noise or truth name (the valid ones are listed), ``--runs`` < 1,
 ``--workers`` < 1, both ``--workers`` and ``--scheduler``, an unwritable ``--out`` or ``--json``, a ``--out`` that
-holds a different study, a method outside its assumptions in the scenario (PDoA outside ``platoon``, AoA1 in
+holds a different study or is in use by a running study, ``--runs`` above the memory limit, ``--dashboard``
+without ``--workers``, a method outside its assumptions in the scenario (PDoA outside ``platoon``, AoA1 in
 ``lane-change``; refused with the reason unless ``--allow-invalid``) — is one line on stderr and exit status 2,
 with nothing written.
 """
@@ -26,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from pathlib import Path
 
@@ -73,6 +80,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
                    help="seconds to wait for --scheduler to answer")
+    p.add_argument("--dashboard", default=None, metavar="ADDR",
+                   help="serve the local cluster's Dask dashboard at ADDR, e.g. 127.0.0.1:8787 (needs --workers and "
+                        "bokeh; ':8787' listens on every interface). Default: no dashboard; the local cluster "
+                        "listens on 127.0.0.1 only")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="save each finished run in DIR (study.json + run-NNNNNN.npz) and resume from it")
     p.add_argument("--json", default=None, metavar="PATH", help="write the study summary as JSON")
@@ -133,17 +144,37 @@ def build_config(args):
         except ImportError:
             raise TrackingError("--workers / --scheduler need dask[distributed]: pip install 'vlp-track[dask]'"
                                 ) from None
+    if args.dashboard is not None:
+        if args.workers is None:
+            raise TrackingError(f"--dashboard {args.dashboard!r} is the dashboard of the local cluster: it needs "
+                                "--workers")
+        from tracking.studies.montecarlo.cluster import check_dashboard
+        check_dashboard(args.dashboard)
     if args.out is not None:
         from tracking.studies.montecarlo import check_out_dir
         check_out_dir(args.out)
     if args.json:
-        check_writable(args.json, "--json")
-        if args.out is not None and Path(args.json).resolve().parent == Path(args.out).resolve() \
-                and Path(args.json).name == "study.json":
-            raise TrackingError(f"--json {args.json!r} would overwrite the study manifest in --out")
-    return StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
+        _check_json(args.json, args.out)
+    config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
                        seed=args.seed, r_scale=args.r_scale)
+    from tracking.studies.montecarlo import check_study_size
+    check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
+                     option="--runs")
+    return config
+
+
+def _check_json(path, out) -> None:
+    """--json must be creatable; inside a --out that does not exist yet (created by the study) is fine, a name the
+    study store owns there (study.json, run-NNNNNN.npz, variances) is not."""
+    from tracking.studies.montecarlo.store import is_store_file
+    j = Path(os.path.normpath(Path(path).absolute()))
+    inside_out = out is not None and j.parent == Path(os.path.normpath(Path(out).absolute()))
+    if inside_out and is_store_file(j.name):
+        raise TrackingError(f"--json {path!r} would overwrite a file of the study store in --out ({j.name})")
+    if inside_out and not Path(out).exists():
+        return                                  # the study creates --out (checked by check_out_dir)
+    check_writable(path, "--json")
 
 
 def run(args) -> int:
@@ -153,7 +184,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     result = run_monte_carlo(config, args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                              out_dir=args.out, progress=not args.no_progress,
-                             timeout=args.connect_timeout)
+                             timeout=args.connect_timeout, dashboard=args.dashboard)
     wall = time.perf_counter() - t0
     print(summary_text(result, wall))
     if args.json:
