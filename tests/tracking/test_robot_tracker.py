@@ -35,7 +35,9 @@ from tracking.models.robot import RobotProcessModel
 from tracking.models.white_noise import cwna_block
 from tracking.studies.common import scenario_by_name as _scenario
 from tracking.studies.config import RunResult, StudyConfig
-from tracking.studies.robot_run import RobotRunResult, filter_with_predicted_noise, noise_survey, run_robot_study
+from tracking.studies.robot_filter import filter_with_predicted_noise
+from tracking.studies.robot_run import RobotRunResult, run_robot_study
+from tracking.studies.robot_truth import noise_survey
 
 BETA_STAR = math.radians(26.68)
 

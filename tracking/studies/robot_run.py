@@ -111,7 +111,6 @@ prior). ``initialise="prior"`` gives the vehicles' x̂₀ = x₀ + e, e ~ N(0, P
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -120,24 +119,21 @@ from scipy.stats import chi2
 
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
-from tracking.filters.protocol import FilterRun
-from tracking.filters.run import run_filter
 from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_receiver
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
 from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import DEFAULT_INITIAL_SIGMA, SCENARIO_Q_FLOOR, SCENARIO_Q_TAU, RunResult
-
-WALL_SIGMAS = 4.0
-"""Width of the matched deviation envelope kept inside the room, in σ_δ."""
-
-ROBOT_INITIAL_SIGMA_2D = (0.01, 0.01, 0.3, 0.3)
-"""σ of the initial error of [x, y, vx, vy] [m, m, m/s, m/s]."""
-
-ROBOT_INITIAL_SIGMA_3D = (0.01, 0.01, 0.01, 0.3, 0.3, 0.1)
-"""σ of the initial error of [x, y, z, vx, vy, vz] [m, m, m, m/s, m/s, m/s]."""
+from tracking.studies.config import RunResult
+from tracking.studies.robot_filter import filter_with_predicted_noise
+from tracking.studies.robot_truth import (
+    WALL_SIGMAS,
+    initial_sigma,
+    matched_scale,
+    scenario_process_robot,
+    scenario_state,
+)
 
 INITIALISATIONS = ("mle", "prior")
 
@@ -145,93 +141,11 @@ MLE_BOUND_PRIOR_SIGMA = 1.0
 """σ [m] of the position prior of the PCRLB when the filter starts from the step-0 snapshot MLE (the robot is
 somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's anywhere in the room)."""
 
-R_RTOL = 1e-9
-"""Relative tolerance of the predicted-state R fixed point."""
-
-MAX_R_PASSES = 4
 
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # noise
-
-
-@dataclass(frozen=True)
-class PredictedNoiseRun:
-    """:func:`filter_with_predicted_noise` output: the filter run, the R it used (NaN where a photodiode was not
-    used), the (n, N) mask of photodiodes used, and the fixed-point record."""
-
-    run: FilterRun
-    R: np.ndarray
-    used: np.ndarray
-    passes: int
-    mismatch: float
-    converged: bool
-
-
-def predicted_states(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndarray, inputs) -> np.ndarray:
-    """x̂_k⁻ = F x̂_{k−1} (+ u_k), x̂_0⁻ = x0 (physical states, (n, nx))."""
-    prior = np.empty_like(x_post)
-    prior[0] = x0
-    prior[1:] = x_post[:-1] @ process.F.T
-    if inputs is not None:
-        prior[1:] += inputs[1:]
-    return prior
-
-
-def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
-                                inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
-                                r_scale: float = 1.0) -> PredictedNoiseRun:
-    """A registered filter (:func:`tracking.filters.run.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the filter's own
-    priors.
-
-    Fixed point (module docstring): pass 1 with the signal-independent σ_T² part, then R from the previous pass's
-    priors, until max |R_new − R_used| / R_new <= ``rtol`` and the set of photodiodes used is unchanged (or
-    ``max_passes``; ``converged`` says which). A photodiode is used at step k if it was observed (in its FOV at the
-    truth) *and* the LED is in its FOV at the prior x̂_k⁻: across a FOV edge f_n jumps between 0 and > 0.3 µW
-    (≈ 500 σ_n), which no linearised update can absorb, so the filter leaves out a photodiode that it predicts
-    not to see (prior information only).
-
-    Parameters
-    ----------
-    obs : SimoObservation
-    process : RobotProcessModel
-    fconfig : tracking.filters.protocol.FilterConfig
-    x0, P0 : (nx,), (nx, nx)
-        Prior at step 0 (physical state).
-    z : (n, N) [W]
-        RSS, NaN where a photodiode gives no observation.
-    inputs : (n, nx), optional
-        Known input u_k of the process (row 0 unused).
-    r_scale : float
-        The filter's R is ``r_scale`` × σ_n² (a mistuned filter; the fixed point is on σ_n²).
-    """
-    z = np.asarray(z, dtype=float)
-    observed = np.isfinite(z)
-    used = observed.copy()
-    x0 = np.asarray(x0, dtype=float)
-    R = np.where(used, obs.noise.constant_variance(), np.nan)
-    mismatch, passes, converged = math.inf, 0, False
-    for passes in range(1, int(max_passes) + 1):
-        R_filter = R * r_scale if r_scale != 1.0 else R
-        fr = run_filter(obs, process, fconfig, x0, P0, np.where(used, z, np.nan), R_filter, inputs)
-        prior = predicted_states(process, fr.x, x0, inputs)
-        good = np.all(np.isfinite(prior), axis=1)
-        R_new = R.copy()
-        used_new = used.copy()
-        if np.any(good):
-            f_prior, _, vis_prior = obs.terms(obs.position(prior[good]))
-            R_new[good] = obs.noise.variance(f_prior)
-            used_new[good] = observed[good] & vis_prior
-        R_new = np.where(used_new, R_new, np.nan)
-        both = used_new & used
-        mismatch = float(np.max(np.abs(R_new[both] - R[both]) / R_new[both])) if np.any(both) else 0.0
-        if mismatch <= rtol and np.array_equal(used_new, used):
-            converged = True
-            break
-        if passes < max_passes:
-            R, used = R_new, used_new
-    return PredictedNoiseRun(run=fr, R=R, used=used, passes=passes, mismatch=mismatch, converged=converged)
 
 
 @dataclass(frozen=True)
@@ -286,102 +200,6 @@ class RobotRunResult(RunResult):
     led: np.ndarray
     room: np.ndarray
     noise_model: RobotNoise
-
-
-def initial_sigma(config, dim: int) -> np.ndarray:
-    """σ of the initial error on the robot state: the robot defaults unless ``config.initial_sigma`` was changed
-    from the vehicle default, then its entries in the robot state order (2-D: the first four)."""
-    sig = tuple(float(s) for s in config.initial_sigma)
-    if sig == tuple(DEFAULT_INITIAL_SIGMA):
-        return np.array(ROBOT_INITIAL_SIGMA_2D if dim == 2 else ROBOT_INITIAL_SIGMA_3D)
-    return np.array(sig[:4] if dim == 2 else sig)
-
-
-def scenario_process_robot(scenario, dt: float, window=slice(None), dim: int = 2) -> RobotProcessModel:
-    """q_h, q_z from the scenario's peak accelerations (module docstring; the rule of
-    :func:`tracking.studies.run.scenario_process`)."""
-    v = np.asarray(scenario.velocity, dtype=float)[window]
-    if v.shape[0] >= 2:
-        a = np.gradient(v, dt, axis=0)
-        a_h = float(np.max(np.hypot(a[:, 0], a[:, 1])))
-        a_z = float(np.max(np.abs(a[:, 2])))
-    else:
-        a_h = a_z = 0.0
-    floor = SCENARIO_Q_FLOOR["q_long"]
-    return RobotProcessModel(dim=dim, q_h=max(a_h**2 * SCENARIO_Q_TAU, floor),
-                             q_z=max(a_z**2 * SCENARIO_Q_TAU, floor), dt=dt)
-
-
-def scenario_state(scenario, window, dim: int) -> np.ndarray:
-    """The true physical state [x, y, (z,) vx, vy, (vz)] of a robot scenario over ``window``, (n, nx)."""
-    pos = np.asarray(scenario.receiver, dtype=float)[window]
-    vel = np.asarray(scenario.velocity, dtype=float)[window]
-    return np.concatenate([pos[:, :dim], vel[:, :dim]], axis=1)
-
-
-def matched_scale(X_mean: np.ndarray, t: np.ndarray, q_h: float, half_width, layout_radius: float) -> float:
-    """Largest s in (0, 1] with |s x̄_k| + WALL_SIGMAS σ_δ(t_k) <= half_width − layout_radius per axis and step.
-
-    σ_δ(t)² = q_h t³ / 3 is the position variance of the deviation drawn from δ₀ = 0 (CWNA, t from the window's
-    start). Raises :class:`TrackingError` if no s > 0 fits (window too long for q_h).
-    """
-    tau = np.asarray(t, dtype=float) - float(t[0])
-    env = WALL_SIGMAS * np.sqrt(q_h * tau**3 / 3.0)
-    room = np.asarray(half_width, dtype=float) - layout_radius
-    free = room[None, :] - env[:, None]                              # (n, 2)
-    if np.any(free <= 0):
-        k = int(np.argmax(np.any(free <= 0, axis=1)))
-        raise TrackingError(
-            f"matched truth: q_h = {q_h!r} m²/s³ gives a {WALL_SIGMAS:g}σ deviation of {env[k]:.3f} m after "
-            f"{tau[k]:.2f} s, more than the room leaves ({float(np.min(room)):.3f} m from the centre to a wall "
-            f"minus the layout radius); lower q_long or the duration")
-    reach = np.abs(X_mean[:, :2])
-    with np.errstate(divide="ignore"):
-        ratio = np.where(reach > 0, free / np.maximum(reach, 1e-300), np.inf)
-    return float(min(1.0, np.min(ratio)))
-
-
-def noise_survey(obs: SimoObservation, half_width: float | None = None, n_grid: int = 41) -> dict:
-    """σ_n over a square grid of receiver positions at the known height (or ``obs.height``) [W, W²].
-
-    Returns the extremes of σ_n² and σ_n over every photodiode and grid point, the largest RSN share of σ_n², the
-    relative spread (max − min)/mean of σ_n², and the largest relative weight of the variance term
-    (½ slope² / σ_n²).
-
-    Parameters
-    ----------
-    obs : SimoObservation
-    half_width : float [m], optional
-        Grid over |x|, |y| <= half_width (default: 2 m minus the layout radius).
-    n_grid : int
-        Points per axis (>= 2).
-    """
-    r = obs.receiver
-    if half_width is None:
-        half_width = 2.0 - float(np.max(np.hypot(r.offsets[:, 0], r.offsets[:, 1])))
-    if int(n_grid) < 2:
-        raise TrackingError(f"n_grid must be >= 2, got {n_grid!r}")
-    g = np.linspace(-half_width, half_width, int(n_grid))
-    X, Y = np.meshgrid(g, g)
-    L = np.stack([X.ravel(), Y.ravel(), np.full(X.size, obs.height)], axis=1)
-    f = r.h(L)
-    comps = obs.noise.components(f)
-    v = comps["total"]
-    return {
-        "sigma2_min": float(v.min()), "sigma2_max": float(v.max()),
-        "sigma_min": float(np.sqrt(v.min())), "sigma_max": float(np.sqrt(v.max())),
-        "rsn_share_max": float(np.max(comps["signal"] / v)),
-        "relative_spread": float((v.max() - v.min()) / v.mean()),
-        "variance_term_ratio_max": float(np.max(0.5 * obs.noise.slope**2 / v)),
-        "power_min": float(f.min()), "power_max": float(f.max()),
-    }
-
-
-def recording_geometry(result) -> dict:
-    """Keyword arguments of :func:`tracking.views.recording.log_room_3d` from a robot run: led, room, pd_offsets,
-    pd_normals."""
-    return {"led": np.asarray(result.led), "room": np.asarray(result.room), "pd_offsets": np.asarray(result.pd_offsets),
-            "pd_normals": np.asarray(result.pd_normals)}
 
 
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.studies.robot_run import recording_geometry
+from tracking.studies.robot_truth import recording_geometry
 from tracking.views.rerun.columns import time_column, ui_radius
 from tracking.views.rerun.entities import COLORS, DEFAULT_N_SIGMA, sigma_tag
 from tracking.views.rerun.error_plane import log_error_plane
