@@ -7,10 +7,26 @@ import time
 
 import numpy as np
 
-from tracking.io import atomic_write_json, check_writable
+from tracking.cli.options import int_range
+from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable
 
 SCENARIOS = ("platoon", "join", "lane-change")
 METHODS = ("pdoa", "rtof", "aoa2", "aoa1")
+MAX_TRIALS = 10**7
+"""Largest --trials accepted by the parser (the memory check below usually refuses earlier)."""
+BYTES_PER_DRAW = 16
+"""Bytes per drawn observation, measured peak / (steps x (K + 1) x observations) of the procedures: 3.4 (PDoA) to
+7.5 (RToF) x 8 bytes on the fast path; 16 leaves room for the waveform path's blocks."""
+
+
+def check_trials_memory(trials: int, path: str = "fast") -> None:
+    """Refuse a --trials whose draws (steps x (K + 1) x observations x BYTES_PER_DRAW) would not fit in memory."""
+    from scenarios.highway import RATE_HZ
+
+    steps = int(6.0 * RATE_HZ) + 1          # the longest driving scenario (platoon, 6 s)
+    per_trial = steps * 6 * BYTES_PER_DRAW  # AoA1 has the most observations (6)
+    from tracking.io import memory_limit
+    check_memory(per_trial * (trials + 1), "--trials", trials, largest=max(2, memory_limit() // per_trial - 1))
 
 
 def add_parser(sub) -> None:
@@ -23,8 +39,10 @@ def add_parser(sub) -> None:
     p.add_argument("--scenario", required=True, choices=SCENARIOS, help="driving scenario of 000 Section IV")
     p.add_argument("--method", required=True, choices=METHODS, help="VLP method whose bound is evaluated")
     p.add_argument("--noise", required=True, choices=("low", "high"), help="channel condition of 000 Table I")
-    p.add_argument("--trials", type=int, default=100, help="K, procedure runs per step used to sample sigma_w^2")
-    p.add_argument("--seed", type=int, default=0, help="seed of the variance draw")
+    p.add_argument("--trials", type=int_range(2, MAX_TRIALS), default=100,
+                   help=f"K, procedure runs per step used to sample sigma_w^2 ({2} .. {MAX_TRIALS}, and the draws "
+                        "must fit in a quarter of the machine's memory)")
+    p.add_argument("--seed", type=int_range(0), default=0, help="seed of the variance draw (>= 0)")
     p.add_argument("--path", choices=("fast", "waveform"), default="fast",
                    help="signal simulation: sufficient statistics (fast) or the full 10 MHz waveform (slow)")
     p.add_argument("--allow-invalid", action="store_true",
@@ -39,11 +57,11 @@ def run(args) -> int:
     from tracking.errors import TrackingError
     from tracking.studies.bounds import applicability, bound_sweep
 
-    if args.trials < 2:
-        raise TrackingError(f"--trials must be >= 2, got {args.trials}")
-    for path in (args.png, args.json):
-        if path:
-            check_writable(path)
+    check_trials_memory(args.trials, args.path)
+    for option, path in (("--png", args.png), ("--json", args.json)):
+        if path is not None:
+            check_writable(path, option)
+    check_distinct({"--json": args.json, "--png": args.png})
     reason = applicability(args.method, args.scenario)
     if reason and not args.allow_invalid:
         raise TrackingError(f"--method {args.method} is not valid in --scenario {args.scenario}: {reason}; "
@@ -54,10 +72,10 @@ def run(args) -> int:
                         allow_invalid=args.allow_invalid)
     wall = time.perf_counter() - start
     print(summary_text(sweep, wall))
-    if args.json:
+    if args.json is not None:
         atomic_write_json(args.json, sweep_json(sweep))
         print(f"wrote {args.json}")
-    if args.png:
+    if args.png is not None:
         from tracking.views.figures.vehicle import bounds_figure, save_figure
 
         save_figure(bounds_figure(scenario, {args.noise: [sweep]}), args.png)

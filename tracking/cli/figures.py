@@ -19,6 +19,7 @@ import argparse
 import time
 from pathlib import Path
 
+from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_writable, check_writable_dir
 
 
@@ -50,11 +51,18 @@ def run(args) -> int:
     from tracking.views.figures.catalogue import check_names, make_all
 
     names = check_names(args.only)                   # unknown names: error before anything is created
+    if not str(args.out).strip():
+        raise TrackingError("--out must be a directory path, got ''")
+    if args.json is not None and not str(args.json).strip():
+        raise TrackingError("--json must be a file path, got ''")
     existed = Path(args.out).exists()
     out = check_writable_dir(args.out, "--out directory")
     try:
         # after --out exists, so that a --json path inside it is accepted
-        json_path = check_writable(args.json, "--json path") if args.json else None
+        json_path = check_writable(args.json, "--json") if args.json is not None else None
+        if json_path is not None and Path(args.json).resolve().parent == out.resolve() and (
+                json_path.name in ("index.json", "captions.md") or json_path.suffix == ".png"):
+            raise TrackingError(f"--json {args.json!r} would overwrite a file that figures writes in --out")
     except ValueError:
         if not existed:
             out.rmdir()                              # leave nothing behind

@@ -1,17 +1,21 @@
 """The ``vlp-track`` command line: ``scenario``, ``bounds``, ``run``, ``mc``, ``figures``.
 
-Every error caused by bad input (a ``ValueError``) is one line on stderr and exit status 2.
+Every error caused by bad input (a ``ValueError``) is one line on stderr and exit status 2; an output that cannot
+be written (full disk, file size limit, full or closed stdout) is one line and exit status 1 (docs/RELIABILITY.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
+import signal
 import sys
 
 from tracking import __version__
 from tracking.cli.common import COMMANDS
+from tracking.io import OutputError
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -39,29 +43,83 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _say(line: str) -> None:
+    """One line on stderr, even if stderr itself is gone."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's flush at exit does not print a second error."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+    sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+
+
+def _stdout_error(command: str, exc: OSError) -> int:
+    reason = "closed (broken pipe)" if isinstance(exc, BrokenPipeError) else (exc.strerror or str(exc))
+    _say(f"vlp-track {command}: error: cannot write to stdout: {reason}")
+    _drop_stdout()
+    return 1
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Exit status: 0 done; 2 bad input (one line on stderr, nothing written); 1 an output
+    could not be written (full disk, file size limit, full or closed stdout: one line, no partial file); 130
+    interrupted."""
+    try:
+        # a file size limit (ulimit -f) then fails the write with EFBIG instead of killing the process
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    except (AttributeError, ValueError, OSError):
+        pass
     parser = build_parser()
     args, extras = parser.parse_known_args(argv)
     if extras:
         # name the subcommand whose options were wrong (argparse would blame the top-level parser)
         prog = f"vlp-track {args.command}" if args.command else "vlp-track"
-        print(f"{prog}: error: unrecognized arguments: {' '.join(extras)}", file=sys.stderr)
+        _say(f"{prog}: error: unrecognized arguments: {' '.join(extras)}")
         return 2
     if args.command is None:
         parser.print_help()
         return 0
+    if sys.stdout is None:
+        _say(f"vlp-track {args.command}: error: stdout is closed; redirect it (e.g. > /dev/null) instead")
+        return 1
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return rc
     except ValueError as exc:
-        print(f"vlp-track {args.command}: error: {exc}", file=sys.stderr)
+        _say(f"vlp-track {args.command}: error: {exc}")
         return 2
-    except BrokenPipeError:
-        # output piped into e.g. `head`: not an error of ours; silence the interpreter's flush at exit
-        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
-        return 0
+    except OutputError as exc:
+        # the file's temporary has been removed by tracking.io: nothing partial is left
+        _say(f"vlp-track {args.command}: error: {exc}")
+        return 1
+    except MemoryError:
+        _say(f"vlp-track {args.command}: error: out of memory; use fewer trials, runs or a shorter --duration")
+        return 1
+    except OSError as exc:
+        if _is_stdout_error(exc):
+            return _stdout_error(args.command, exc)
+        where = f" {exc.filename!r}" if exc.filename else ""
+        _say(f"vlp-track {args.command}: error: {exc.strerror or exc}{where}")
+        return 1
     except KeyboardInterrupt:
-        print(f"vlp-track {args.command}: interrupted", file=sys.stderr)
+        _say(f"vlp-track {args.command}: interrupted")
         return 130
+
+
+def _is_stdout_error(exc: OSError) -> bool:
+    """A write to stdout failed (print / flush raise OSError without a file name)."""
+    return isinstance(exc, BrokenPipeError) or (exc.filename is None and exc.errno in (
+        errno.ENOSPC, errno.EPIPE, errno.EIO, errno.EFBIG, errno.EBADF, errno.EDQUOT))
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from pathlib import Path
 
@@ -38,6 +39,8 @@ from tracking.io import atomic_write_json, check_writable
 NOISE = ("low", "high")
 FILTERS = ("ekf", "ukf")
 TRUTHS = ("scenario", "matched")
+MAX_RUNS = 10**6
+"""Largest --runs (one record per run is kept in memory)."""
 
 JSON_KEYS = ("scenario", "method", "filter", "truth", "runs", "anees", "anees_interval", "anis", "anis_interval",
              "rmse_x", "rmse_y", "sqrt_pcrlb_x", "sqrt_pcrlb_y", "diverged", "t", "nees", "nis", "rmse_x_t",
@@ -121,6 +124,16 @@ def build_config(args):
         raise TrackingError(f"--start must be finite and >= 0 s, got {args.start}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
+    from tracking.cli.run import check_duration, check_trials_memory
+    check_duration(args.duration)
+    check_trials_memory(args.trials, method)
+    if args.runs > MAX_RUNS:
+        raise TrackingError(f"--runs must be <= {MAX_RUNS}, got {args.runs}")
+    if args.workers is not None and args.workers > 8 * (os.cpu_count() or 1):
+        raise TrackingError(f"--workers must be <= {8 * (os.cpu_count() or 1)} (8 per core), got {args.workers}")
+    for option, value in (("--out", args.out), ("--json", args.json)):
+        if value is not None and not str(value).strip():
+            raise TrackingError(f"{option} must be a path, got ''")
     if args.workers is not None or args.scheduler is not None:
         try:
             import distributed  # noqa: F401
@@ -130,7 +143,7 @@ def build_config(args):
     if args.out is not None:
         from tracking.studies.montecarlo import check_out_dir
         check_out_dir(args.out)
-    if args.json:
+    if args.json is not None:
         check_writable(args.json, "--json")
         if args.out is not None and Path(args.json).resolve().parent == Path(args.out).resolve() \
                 and Path(args.json).name == "study.json":
@@ -150,7 +163,7 @@ def run(args) -> int:
                              timeout=args.connect_timeout)
     wall = time.perf_counter() - t0
     print(summary_text(result, wall))
-    if args.json:
+    if args.json is not None:
         atomic_write_json(args.json, summary_json(result))
         print(f"wrote {args.json}")
     return 0

@@ -41,8 +41,9 @@ from pathlib import Path
 import numpy as np
 
 from tracking.cli.common import VEHICLE_METHODS, check_method, choice
+from tracking.cli.options import int_range
 from tracking.errors import TrackingError
-from tracking.io import atomic_write_json, check_writable
+from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
@@ -82,10 +83,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model "
                         "(default: scenario)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=int_range(0), default=0, metavar="N",
                    help="seed of the run's random draws: measurement noise, initial error, matched truth "
                         "(default: 0)")
-    p.add_argument("--trials", type=int, default=None, metavar="K",
+    p.add_argument("--trials", type=int_range(2), default=None, metavar="K",
                    help="procedure draws per step used to sample the variances sigma_w^2 that set R and the CRLB "
                         "(default: 100; vehicles only, the robot's variances are analytic)")
     p.add_argument("--coupling", choices=("tight", "loose"), default="tight",
@@ -135,19 +136,21 @@ def validate(args) -> dict:
         ignored.append("--path")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
+    check_duration(args.duration)
+    if args.trials is not None and not robot:
+        check_trials_memory(args.trials, method)
     if not (math.isfinite(args.n_sigma) and args.n_sigma > 0):
         raise TrackingError(f"--n-sigma must be finite and > 0, got {args.n_sigma}")
-    if args.no_rrd and args.rrd:
+    if args.no_rrd and args.rrd is not None:
         raise TrackingError("--rrd and --no-rrd contradict each other; give one of them")
     if args.no_rrd and args.spawn:
         raise TrackingError("--spawn needs the recording; drop --no-rrd")
-    rrd = None if args.no_rrd else Path(args.rrd or DEFAULT_RRD)
+    rrd = None if args.no_rrd else Path(args.rrd if args.rrd is not None else DEFAULT_RRD)
     if rrd is not None:
-        check_writable(rrd, "--rrd")
-    if args.json:
+        check_writable(args.rrd if args.rrd is not None else DEFAULT_RRD, "--rrd")
+    if args.json is not None:
         check_writable(args.json, "--json")
-        if rrd is not None and Path(args.json).resolve() == rrd.resolve():
-            raise TrackingError(f"--json and --rrd name the same file {args.json!r}")
+        check_distinct({"--rrd": rrd, "--json": args.json})
     return dict(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, path=path, rrd=rrd,
                 robot=robot, trials=100 if args.trials is None else args.trials, ignored=tuple(ignored))
 
@@ -169,7 +172,7 @@ def run(args) -> int:
         path = str(rec_info.path.resolve())
         print(f"recording: {path}")
         print(f"open it with: rerun {_quote(path)}")
-    if args.json:
+    if args.json is not None:
         atomic_write_json(args.json, summary_json(result, cons, run_wall, rec_info))
         print(f"wrote {args.json}")
     if args.spawn and rec_info is not None:
@@ -177,6 +180,26 @@ def run(args) -> int:
         if warning:
             print(f"vlp-track run: warning: {warning}", file=sys.stderr)
     return 0
+
+
+def check_duration(duration, option: str = "--duration") -> None:
+    """Refuse a window shorter than two steps (one step has no time axis: no rate, no real-time factor)."""
+    from scenarios.highway import RATE_HZ
+    if duration is not None and duration < 2 / RATE_HZ - 1e-9:
+        raise TrackingError(f"{option} must be at least two steps, {2 / RATE_HZ:g} s at {RATE_HZ:g} Hz, got "
+                            f"{duration:g}")
+
+
+BYTES_PER_DRAW = 16
+"""Bytes per drawn observation in the variance sampling (measured peak 3.4 .. 7.5 x 8 bytes, see cli/bounds.py)."""
+
+
+def check_trials_memory(trials: int, method: str, option: str = "--trials") -> None:
+    """Refuse a K whose one block of draws (one step x K x observations, tracking.studies.run.sampled_variances)
+    would not fit in memory."""
+    from tracking.io import memory_limit
+    per_trial = 6 * (method.count("+") + 1) * BYTES_PER_DRAW   # at most 6 observations per method
+    check_memory(per_trial * trials, option, trials, largest=max(2, memory_limit() // per_trial))
 
 
 def _start_time(text: str):

@@ -26,7 +26,7 @@ from scenarios.indoor import CustomLayout, RobotScenario, UniformCircular
 from scenarios.registry import ROBOT_SCENARIOS, get, names
 from scenarios.vehicles import VehicleScenario
 from tracking.errors import TrackingError
-from tracking.io import atomic_write_bytes, atomic_write_json, check_writable
+from tracking.io import atomic_write_bytes, atomic_write_json, check_distinct, check_writable
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -131,8 +131,9 @@ def _png_bytes(sc) -> bytes:
 
 def run(args) -> int:
     # fail on bad output paths (and a missing layouts module) before any work
-    png = check_writable(args.png, "--png path") if args.png else None
-    out = check_writable(args.json, "--json path") if args.json else None
+    png = check_writable(args.png, "--png") if args.png is not None else None
+    out = check_writable(args.json, "--json") if args.json is not None else None
+    check_distinct({"--json": out, "--png": png})
     if args.name not in names():
         get(args.name)   # raises ScenarioError listing the valid names
     if out is not None and args.name in ROBOT_SCENARIOS and not _layouts_available():

@@ -142,11 +142,16 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
     link = link_from_scenario(scenario)
     meas = measure(procedure, link, params, np.random.default_rng(seed), trials=trials, path=path)
     P, ok = true_parameters(method, scenario.tx, scenario.D)
-    valid = meas.valid & ok
+    # A quantised measurement (RToF's clock counter) can give K identical draws at high SNR: a sampled variance of
+    # 0 (likely for K <= 4), which bounds nothing. Such steps are reported, not turned into an infinite information.
+    degenerate = meas.valid & ~np.all(np.isfinite(meas.variances) & (meas.variances > 0), axis=1)
+    valid = meas.valid & ok & ~degenerate
     model = observation_model(method, scenario.L, scenario.D)
     sqrt_crlb, singular = snapshot_crlb(model, P, meas.variances, valid)
     reasons = meas.reason.astype(object).copy()
     reasons[~ok & (reasons == "")] = "no previous step (AoA1 needs two instants)"
+    reasons[degenerate] = (f"sampled variance 0 in K = {int(trials)} trials (quantised measurement: all draws "
+                           "equal); use more trials")
     reasons[singular] = "singular Fisher information"
     return BoundSweep(
         scenario=scenario.name, method=method, noise=noise, trials=int(trials),
