@@ -55,7 +55,7 @@ def run(args) -> int:
         raise TrackingError("--out must be a directory path, got ''")
     if args.json is not None and not str(args.json).strip():
         raise TrackingError("--json must be a file path, got ''")
-    existed = Path(args.out).exists()
+    created = [d for d in (Path(args.out), *Path(args.out).parents) if not d.exists()]   # deepest first
     out = check_writable_dir(args.out, "--out directory")
     try:
         # after --out exists, so that a --json path inside it is accepted
@@ -64,8 +64,8 @@ def run(args) -> int:
                 json_path.name in ("index.json", "captions.md") or json_path.suffix == ".png"):
             raise TrackingError(f"--json {args.json!r} would overwrite a file that figures writes in --out")
     except ValueError:
-        if not existed:
-            out.rmdir()                              # leave nothing behind
+        for d in created:                            # leave nothing behind: the directories made for --out
+            d.rmdir()
         raise
     start = time.perf_counter()
     written = make_all(out, quick=args.quick, only=names, log=print)
