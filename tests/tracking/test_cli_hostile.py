@@ -467,7 +467,7 @@ def check_property(command, args, capsys):
         if rc == 0:
             allowed = _requested(argv)
             # an output, a file inside a requested --out, or a directory created on the way to one
-            stray = {p for p in new if not any(p == a or p.startswith(a.rstrip("/") + "/") or
+            stray = {p for p in new if not any(a == "." or p == a or p.startswith(a.rstrip("/") + "/") or
                                                a.startswith(p + "/") for a in allowed)}
             assert not stray, (argv, stray)
         else:
