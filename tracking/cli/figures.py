@@ -19,6 +19,7 @@ import argparse
 import time
 from pathlib import Path
 
+from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_writable, check_writable_dir
 
 
@@ -50,14 +51,21 @@ def run(args) -> int:
     from tracking.views.figures.catalogue import check_names, make_all
 
     names = check_names(args.only)                   # unknown names: error before anything is created
-    existed = Path(args.out).exists()
+    if not str(args.out).strip():
+        raise TrackingError("--out must be a directory path, got ''")
+    if args.json is not None and not str(args.json).strip():
+        raise TrackingError("--json must be a file path, got ''")
+    created = [d for d in (Path(args.out), *Path(args.out).parents) if not d.exists()]   # deepest first
     out = check_writable_dir(args.out, "--out directory")
     try:
         # after --out exists, so that a --json path inside it is accepted
-        json_path = check_writable(args.json, "--json path") if args.json else None
+        json_path = check_writable(args.json, "--json") if args.json is not None else None
+        if json_path is not None and Path(args.json).resolve().parent == out.resolve() and (
+                json_path.name in ("index.json", "captions.md") or json_path.suffix == ".png"):
+            raise TrackingError(f"--json {args.json!r} would overwrite a file that figures writes in --out")
     except ValueError:
-        if not existed:
-            out.rmdir()                              # leave nothing behind
+        for d in created:                            # leave nothing behind: the directories made for --out
+            d.rmdir()
         raise
     start = time.perf_counter()
     written = make_all(out, quick=args.quick, only=names, log=print)
