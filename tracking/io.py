@@ -24,6 +24,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np  # here, not at import: the CLI's start-up (--help) must not pay for numpy
+
 from tracking.errors import TrackingError
 
 _FD_LINK = re.compile(r"^/proc/(?:self|thread-self|\d+)(?:/task/\d+)?/fd/(\d+)$")
@@ -233,7 +235,6 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 
 def to_jsonable(obj):
     """Convert numpy arrays / scalars to JSON types; NaN and inf become ``null``."""
-    import numpy as np  # here, not at import: the CLI's start-up (--help) must not pay for numpy
 
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}

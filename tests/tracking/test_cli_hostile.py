@@ -143,8 +143,8 @@ def test_other_non_regular_files_are_refused_before_work(tmp_path, monkeypatch, 
         except PermissionError:
             pytest.skip("creating a device node needs root")
     before = sorted(p.name for p in tmp_path.iterdir())
-    with mock.patch("tracking.studies.run.run_study", side_effect=AssertionError("work started")), \
-            mock.patch("tracking.studies.bounds.bound_sweep", side_effect=AssertionError("work started")):
+    with mock.patch("tracking.cli.run.run_study", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.bounds.bound_sweep", side_effect=AssertionError("work started")):
         rc = vlp(_argv(base, option, "x"))
     line = one_line(capsys.readouterr().err, base[0])
     assert rc == 2 and option in line and kind in line
@@ -174,10 +174,10 @@ PARENT_IS_FILE = [
 def test_a_parent_that_is_a_file_is_one_line_before_work(tmp_path, monkeypatch, capsys, argv, option):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "f").write_text("a file")
-    with mock.patch("tracking.studies.run.run_study", side_effect=AssertionError("work started")), \
-            mock.patch("tracking.studies.bounds.bound_sweep", side_effect=AssertionError("work started")), \
-            mock.patch("tracking.studies.montecarlo.run_monte_carlo", side_effect=AssertionError("work started")), \
-            mock.patch("tracking.views.figures.catalogue.make_all", side_effect=AssertionError("work started")):
+    with mock.patch("tracking.cli.run.run_study", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.bounds.bound_sweep", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.mc.run_monte_carlo", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.figures.make_all", side_effect=AssertionError("work started")):
         rc = vlp(argv)
     line = one_line(capsys.readouterr().err, argv[0])
     assert rc == 2 and option in line
@@ -319,9 +319,9 @@ NUMBERS = [
 @pytest.mark.parametrize("argv,option", NUMBERS, ids=[" ".join(a[:1] + a[-2:]) for a, _ in NUMBERS])
 def test_out_of_range_numbers_name_the_option(tmp_path, monkeypatch, capsys, argv, option):
     monkeypatch.chdir(tmp_path)
-    with mock.patch("tracking.studies.run.run_study", side_effect=AssertionError("work started")), \
-            mock.patch("tracking.studies.bounds.bound_sweep", side_effect=AssertionError("work started")), \
-            mock.patch("tracking.studies.montecarlo.run_monte_carlo", side_effect=AssertionError("work started")):
+    with mock.patch("tracking.cli.run.run_study", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.bounds.bound_sweep", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.mc.run_monte_carlo", side_effect=AssertionError("work started")):
         rc = vlp(argv)
     line = one_line(capsys.readouterr().err, argv[0])
     assert rc == 2 and option in line, line
@@ -457,7 +457,7 @@ def _requested(argv) -> set:
 
 def check_property(command, args, capsys):
     argv = [command, *args]
-    with _arena() as d, mock.patch("tracking.views.figures.catalogue.make_all", _fake_make_all):
+    with _arena() as d, mock.patch("tracking.cli.figures.make_all", _fake_make_all):
         before = _tree(d)
         rc = vlp(argv)
         out, err = capsys.readouterr()

@@ -244,7 +244,7 @@ def test_bad_input_is_one_line_exit_2_and_no_work(tmp_path, monkeypatch, capsys,
         called.append(1)
         raise AssertionError("the study must not start on bad input")
 
-    monkeypatch.setattr("tracking.studies.run.run_study", spy)
+    monkeypatch.setattr("tracking.cli.run.run_study", spy)
     try:
         rc = vlp_run(*args)
     except SystemExit as exc:          # argparse's own errors

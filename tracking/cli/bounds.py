@@ -7,10 +7,15 @@ import time
 
 import numpy as np
 
+import scenarios
 from scenarios.highway import RATE_HZ
 from tracking.cli.options import int_range
+from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
+from tracking.studies.bounds import applicability, bound_sweep
+from tracking.views.figures.common import save_figure
+from tracking.views.figures.vehicle import bounds_figure
 
 SCENARIOS = ("platoon", "join", "lane-change")
 MAX_TRIALS = 10**7
@@ -52,9 +57,6 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    import scenarios
-    from tracking.errors import TrackingError
-    from tracking.studies.bounds import applicability, bound_sweep
 
     check_trials_memory(args.trials, args.path)
     for option, path in (("--png", args.png), ("--json", args.json)):
@@ -75,8 +77,6 @@ def run(args) -> int:
         atomic_write_json(args.json, sweep_json(sweep))
         print(f"wrote {args.json}")
     if args.png is not None:
-        from tracking.views.figures.common import save_figure
-        from tracking.views.figures.vehicle import bounds_figure
 
         save_figure(bounds_figure(scenario, {args.noise: [sweep]}), args.png)
         print(f"wrote {args.png}")

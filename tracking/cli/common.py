@@ -1,12 +1,7 @@
-"""What the subcommands share: the list of subcommands, one choice check, the method check against the registry.
-
-Each subcommand module has ``add_parser(subparsers)`` and ``run(args) -> int``.
-"""
+"""What the subcommands share: one choice check and the method check against the registry."""
 
 from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, fusion_members, method_names, method_specs
-
-COMMANDS = ("scenario", "bounds", "run", "mc", "figures")
 
 
 def choice(option: str, value, valid) -> str:

@@ -16,15 +16,16 @@ so nothing is written. Files are written atomically (temporary name, then rename
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_writable, check_writable_dir
+from tracking.views.figures.catalogue import check_names, figure_names, make_all
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from tracking.views.figures.catalogue import figure_names
 
     p = sub.add_parser(
         "figures", help="every reproduced seed figure and the tracking figures (PNG + captions.md + index.json)",
@@ -48,7 +49,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from tracking.views.figures.catalogue import check_names, make_all
 
     names = check_names(args.only)                   # unknown names: error before anything is created
     if not str(args.out).strip():
@@ -72,7 +72,6 @@ def run(args) -> int:
     wall = time.perf_counter() - start
     print(f"{len(written)} figures in {out} ({wall:.1f} s); captions in {out / 'captions.md'}")
     if json_path is not None:
-        import json
 
         index = json.loads((out / "index.json").read_text())
         atomic_write_json(json_path, {"out": str(out), "quick": bool(args.quick), "figures": index["figures"],

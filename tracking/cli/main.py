@@ -14,7 +14,6 @@ import signal
 import sys
 
 from tracking import __version__
-from tracking.cli.common import COMMANDS
 from tracking.io import OutputError
 
 
@@ -25,21 +24,39 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+COMMANDS = {
+    "scenario": "ground truth and per-step geometry of a scenario",
+    "bounds": "per-step sqrt(CRLB) of x11, y11 over a driving scenario (000 Figs. 4-6)",
+    "run": "one tracked run: summary table, rerun recording",
+    "mc": "Monte Carlo consistency study (serial or Dask), resumable",
+    "figures": "every reproduced seed figure and the tracking figures",
+}
+"""Subcommand → one line for ``vlp-track --help``; each is the module ``tracking.cli.<name>`` with
+``add_parser(subparsers)`` and ``run(args) -> int``."""
+
+
+def command_of(argv: list[str]) -> str | None:
+    """The subcommand named in ``argv`` (its first word that is not an option), or None."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in COMMANDS else None
+    return None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``vlp-track`` parser. Only ``command``'s module is imported (with what it needs to run); the others get
+    a one-line stub, so ``vlp-track --help`` imports no physics and no study (start-up cost)."""
     parser = OneLineParser(
         prog="vlp-track",
         description="Tracking and fusing visible light positioning (VLP) measurements: VLC physics, "
                     "Cramér-Rao bounds, EKF/UKF trackers and their consistency.")
     parser.add_argument("--version", action="version", version=f"vlp-track {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"tracking.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"tracking.cli.{name}":
-                raise
-            continue
-        module.add_parser(sub)
+    for name, summary in COMMANDS.items():
+        if name == command:
+            importlib.import_module(f"tracking.cli.{name}").add_parser(sub)
+        else:
+            sub.add_parser(name, help=summary, add_help=False)
     return parser
 
 
@@ -78,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     except (AttributeError, ValueError, OSError):
         pass
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(command_of(argv))
     args, extras = parser.parse_known_args(argv)
     if extras:
         # name the subcommand whose options were wrong (argparse would blame the top-level parser)

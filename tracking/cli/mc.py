@@ -38,11 +38,17 @@ from pathlib import Path
 
 import numpy as np
 
+import scenarios
 from tracking.cli.common import check_method, choice
+from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable
 from tracking.methods.registry import method_names
+from tracking.studies.config import StudyConfig
+from tracking.studies.montecarlo import check_out_dir, check_study_size, run_monte_carlo
+from tracking.studies.montecarlo.cluster import check_dashboard
+from tracking.studies.montecarlo.store import is_store_file
 
 NOISE = ("low", "high")
 TRUTHS = ("scenario", "matched")
@@ -111,8 +117,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def build_config(args):
     """Validate every option before any work; returns the StudyConfig. Raises TrackingError."""
-    import scenarios
-    from tracking.studies.config import StudyConfig
 
     valid_scenarios = tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.ROBOT_SCENARIOS)
     scenario = choice("--scenario", args.scenario, valid_scenarios)
@@ -140,7 +144,6 @@ def build_config(args):
         raise TrackingError(f"--start must be finite and >= 0 s, got {args.start}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
-    from tracking.cli.run import check_duration, check_trials_memory
     check_duration(args.duration)
     check_trials_memory(args.trials, method)
     if args.runs > MAX_RUNS:
@@ -160,17 +163,14 @@ def build_config(args):
         if args.workers is None:
             raise TrackingError(f"--dashboard {args.dashboard!r} is the dashboard of the local cluster: it needs "
                                 "--workers")
-        from tracking.studies.montecarlo.cluster import check_dashboard
         check_dashboard(args.dashboard)
     if args.out is not None:
-        from tracking.studies.montecarlo import check_out_dir
         check_out_dir(args.out)
     if args.json is not None:
         _check_json(args.json, args.out)
     config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
                        seed=args.seed, r_scale=args.r_scale)
-    from tracking.studies.montecarlo import check_study_size
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")
     return config
@@ -179,7 +179,6 @@ def build_config(args):
 def _check_json(path, out) -> None:
     """--json must be creatable; inside a --out that does not exist yet (created by the study) is fine, a name the
     study store owns there (study.json, run-NNNNNN.npz, variances) is not."""
-    from tracking.studies.montecarlo.store import is_store_file
     j = Path(os.path.normpath(Path(path).absolute()))
     inside_out = out is not None and j.parent == Path(os.path.normpath(Path(out).absolute()))
     if inside_out and is_store_file(j.name):
@@ -190,7 +189,6 @@ def _check_json(path, out) -> None:
 
 
 def run(args) -> int:
-    from tracking.studies.montecarlo import run_monte_carlo
 
     config = build_config(args)
     t0 = time.perf_counter()

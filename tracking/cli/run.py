@@ -39,15 +39,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2
 
+from scenarios.highway import RATE_HZ
 from tracking.cli.common import check_method, choice
 from tracking.cli.options import int_range
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
-from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable
+from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
+from tracking.metrics.consistency import time_averaged
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
+from tracking.views.rerun import write_recording
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
@@ -170,7 +174,6 @@ def run(args) -> int:
     run_wall = time.perf_counter() - t0
     rec_info = None
     if s["rrd"] is not None:
-        from tracking.views.rerun import write_recording
         rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
     print(summary_table(result, cons, run_wall, rec_info))
@@ -192,7 +195,6 @@ def run(args) -> int:
 
 def check_duration(duration, option: str = "--duration") -> None:
     """Refuse a window shorter than two steps (one step has no time axis: no rate, no real-time factor)."""
-    from scenarios.highway import RATE_HZ
     if duration is not None and duration < 2 / RATE_HZ - 1e-9:
         raise TrackingError(f"{option} must be at least two steps, {2 / RATE_HZ:g} s at {RATE_HZ:g} Hz, got "
                             f"{duration:g}")
@@ -205,7 +207,6 @@ BYTES_PER_DRAW = 16
 def check_trials_memory(trials: int, method: str, option: str = "--trials") -> None:
     """Refuse a K whose one block of draws (one step x K x observations, tracking.studies.run.sampled_variances)
     would not fit in memory."""
-    from tracking.io import memory_limit
     per_trial = 6 * (method.count("+") + 1) * BYTES_PER_DRAW   # at most 6 observations per method
     check_memory(per_trial * trials, option, trials, largest=max(2, memory_limit() // per_trial))
 
@@ -249,9 +250,7 @@ def consistency(result, confidence: float = CONFIDENCE) -> dict:
     is too narrow because estimation errors are correlated in time (:mod:`tracking.metrics.consistency`): read it
     together with the per-step fraction, which should be near ``confidence``.
     """
-    from scipy.stats import chi2
 
-    from tracking.metrics.consistency import time_averaged
 
     nx = int(np.asarray(result.x_est).shape[1])
     out = {"confidence": confidence}

@@ -20,12 +20,14 @@ import math
 
 import numpy as np
 
+from measurement import layouts
+
 # submodule imports (not ``import scenarios``): they also work where a ``tests/scenarios`` directory on sys.path
 # makes the top-level name resolve to a namespace package
 from scenarios.indoor import CustomLayout, RobotScenario, UniformCircular
-from scenarios.registry import ROBOT_SCENARIOS, get, names
+from scenarios.plotting import plot_scenario
+from scenarios.registry import get, names
 from scenarios.vehicles import VehicleScenario
-from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, atomic_write_json, check_distinct, check_writable
 
 
@@ -54,11 +56,6 @@ def _layout_arrays(layout) -> tuple[np.ndarray, np.ndarray]:
     """Offsets and normals (N, 3) of a layout specification, via ``measurement.layouts``."""
     if isinstance(layout, CustomLayout):
         return np.asarray(layout.offsets, dtype=float), np.asarray(layout.normals, dtype=float)
-    try:
-        from measurement import layouts
-    except ImportError:
-        raise TrackingError("cannot export offsets/normals: measurement.layouts is not available in this "
-                            "installation (it provides uniform_circular)") from None
     if isinstance(layout, UniformCircular):
         offsets, normals = layouts.uniform_circular(layout.N, layout.R, layout.beta, shift=layout.shift)
         return np.asarray(offsets, dtype=float), np.asarray(normals, dtype=float)
@@ -67,14 +64,6 @@ def _layout_arrays(layout) -> tuple[np.ndarray, np.ndarray]:
              for r, n, s in zip(layout.radii, layout.counts, layout.circle_shifts)]
     return (np.concatenate([np.asarray(o, dtype=float) for o, _ in parts]),
             np.concatenate([np.asarray(n, dtype=float) for _, n in parts]))
-
-
-def _layouts_available() -> bool:
-    try:
-        from measurement import layouts  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def vehicle_json(sc: VehicleScenario) -> dict:
@@ -121,7 +110,6 @@ def summary_lines(sc) -> list[str]:
 
 
 def _png_bytes(sc) -> bytes:
-    from scenarios.plotting import plot_scenario
 
     ax = plot_scenario(sc)
     buf = io.BytesIO()
@@ -136,9 +124,6 @@ def run(args) -> int:
     check_distinct({"--json": out, "--png": png})
     if args.name not in names():
         get(args.name)   # raises ScenarioError listing the valid names
-    if out is not None and args.name in ROBOT_SCENARIOS and not _layouts_available():
-        raise TrackingError("cannot export offsets/normals for a robot scenario: measurement.layouts is not "
-                            "available in this installation")
     sc = get(args.name)
     for line in summary_lines(sc):
         print(line)

@@ -38,35 +38,34 @@ from pathlib import Path
 
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, atomic_write_json, check_writable_dir
+from tracking.views.figures import amini_002, kokdogan_001
 from tracking.views.figures.common import FigureUnavailableError, png_bytes
+from tracking.views.figures.tracking import method_tracking_figure
+from tracking.views.figures.vehicle import scenario_bounds_figure
 
 # ---------------------------------------------------------------------------------------------------------------
 # registry
 
 def _vehicle(name):
     def build(quick: bool):
-        from tracking.views.figures.vehicle import scenario_bounds_figure
         return [scenario_bounds_figure(name, trials=20 if quick else 100)]
     return build
 
 
 def _kokdogan(func_name):
     def build(quick: bool):
-        from tracking.views.figures import kokdogan_001
         return [getattr(kokdogan_001, func_name)(quick=quick)]
     return build
 
 
 def _amini(func_name):
     def build(quick: bool):
-        from tracking.views.figures import amini_002
         return [getattr(amini_002, func_name)(quick=quick)]
     return build
 
 
 def _tracking(scenario, method):
     def build(quick: bool):
-        from tracking.views.figures.tracking import method_tracking_figure
         return [method_tracking_figure(scenario, method, quick=quick)]
     return build
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from tracking.errors import TrackingError
 from tracking.views.rerun.entities import DEFAULT_N_SIGMA, ELLIPSE_POINTS
@@ -79,7 +80,6 @@ def ellipsoid_axes(cov, n_sigma: float = DEFAULT_N_SIGMA) -> tuple[np.ndarray, n
     keep : (k,) bool
         Rows with a finite covariance.
     """
-    from scipy.spatial.transform import Rotation
 
     n = check_n_sigma(n_sigma)
     C = np.asarray(cov, dtype=float)
