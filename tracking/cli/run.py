@@ -39,7 +39,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import chi2
 
 from scenarios.highway import RATE_HZ
 from tracking.cli.common import check_method, choice
@@ -48,7 +47,7 @@ from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
-from tracking.metrics.consistency import time_averaged
+from tracking.metrics.consistency import per_step_interval, time_averaged
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 from tracking.views.rerun import write_recording
@@ -265,9 +264,7 @@ def consistency(result, confidence: float = CONFIDENCE) -> dict:
                          "fraction_inside": float("nan")}
             continue
         have = np.isfinite(v) & (d > 0)
-        alpha = 1.0 - confidence
-        lo = chi2.ppf(alpha / 2, d[have])
-        hi = chi2.ppf(1 - alpha / 2, d[have])
+        lo, hi = per_step_interval(d[have], np.ones(int(np.count_nonzero(have)), dtype=int), confidence)
         inside = float(np.mean((v[have] >= lo) & (v[have] <= hi)))
         out[name] = {"mean": ta.mean, "interval": ta.interval.as_list(), "steps": ta.steps,
                      "fraction_inside": inside, "dof": float(np.mean(d[have]))}

@@ -96,6 +96,33 @@ def chi2_interval(dof, count, confidence: float = 0.95) -> ChiSquareInterval:
     return ChiSquareInterval(float(lo) / int(count), float(hi) / int(count), dof, int(count), confidence)
 
 
+def per_step_interval(dof, count, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """The per-step band of an average of ``count`` statistics whose χ² degrees of freedom sum to ``dof``:
+    ``chi2.ppf([α/2, 1 − α/2], dof) / count`` element-wise, NaN where ``count`` is 0 (the ANEES band of M runs with
+    dof = M n_x, the NIS band of one run with count 1, ...).
+
+    Parameters
+    ----------
+    dof : array_like
+        Degrees of freedom per step (the sum over the averaged statistics).
+    count : array_like of int
+        Statistics averaged per step.
+    confidence : float
+        Two-sided, in (0, 1).
+
+    Returns
+    -------
+    (lower, upper) : ndarrays of the broadcast shape
+    """
+    alpha = 1.0 - _check_confidence(confidence)
+    dof = np.asarray(dof, dtype=float)
+    count = np.asarray(count)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lo = np.where(count > 0, chi2.ppf(alpha / 2, np.maximum(dof, 1e-300)) / np.maximum(count, 1), np.nan)
+        hi = np.where(count > 0, chi2.ppf(1 - alpha / 2, np.maximum(dof, 1e-300)) / np.maximum(count, 1), np.nan)
+    return lo, hi
+
+
 def nees(x_true, x_est, P, angular=None) -> np.ndarray:
     """NEES eᵀ P⁻¹ e per step (angle errors wrapped); NaN where the estimate or P is not finite.
 
@@ -179,15 +206,13 @@ class AverageConsistency:
 
 def _average(values: np.ndarray, dofs: np.ndarray, confidence: float) -> AverageConsistency:
     confidence = _check_confidence(confidence)
-    alpha = 1.0 - confidence
     have = np.isfinite(values) & (dofs > 0)
     counts = have.sum(axis=0)
     sums = np.where(have, values, 0.0).sum(axis=0)
     dsum = np.where(have, dofs, 0).sum(axis=0).astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
         per_step = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
-        lo = np.where(counts > 0, chi2.ppf(alpha / 2, np.maximum(dsum, 1e-300)) / np.maximum(counts, 1), np.nan)
-        hi = np.where(counts > 0, chi2.ppf(1 - alpha / 2, np.maximum(dsum, 1e-300)) / np.maximum(counts, 1), np.nan)
+    lo, hi = per_step_interval(dsum, counts, confidence)
     steps = np.flatnonzero(counts > 0)
     if steps.size == 0:
         raise TrackingError("no finite statistic in any run: nothing to average (all steps predict-only?)")

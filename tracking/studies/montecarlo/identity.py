@@ -7,16 +7,11 @@ import dataclasses
 import hashlib
 import json
 
-import scenarios
 from tracking.io import to_jsonable
+from tracking.methods.registry import scenario_platform
 
 HASH_EXCLUDED = ("cache_dir", "seed")
 """StudyConfig fields that change no number of a run here (the runner always passes the run's seed)."""
-
-
-def is_robot(config) -> bool:
-    """Whether ``config`` is a robot study (a scenario of ``scenarios.ROBOT_SCENARIOS``, the SIMO RSS method)."""
-    return config.scenario in scenarios.ROBOT_SCENARIOS
 
 
 def config_identity(config) -> dict:
@@ -48,6 +43,6 @@ def identity_differences(stored: dict, current: dict) -> list[str]:
 def shares_variances(config) -> bool:
     """Whether all runs of the study use the same sampled variances (scenario truth or nominal matched
     variances, :mod:`tracking.studies.run`); the robot's variances are analytic (nothing to share)."""
-    if is_robot(config):
+    if scenario_platform(config.scenario) == "robot":
         return False
     return config.truth == "scenario" or config.matched_variances == "nominal"

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tracking.methods.registry import scenario_platform
 from tracking.studies.montecarlo.aggregate import Aggregates
-from tracking.studies.montecarlo.identity import is_robot
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ class MonteCarloResult:
 
     @property
     def tracked_point(self) -> str:
-        return "receiver" if is_robot(self.config) else "TX1"
+        return "receiver" if scenario_platform(self.config.scenario) == "robot" else "TX1"
 
     def summary(self) -> dict:
         """JSON-ready summary: the keys of ``vlp-track mc --json`` (issue 5) and extras."""

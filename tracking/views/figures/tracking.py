@@ -25,11 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.figure import Figure
-from scipy.stats import chi2
 
 from tracking.errors import TrackingError
 from tracking.methods.registry import method_specs
-from tracking.metrics.consistency import efficiency
+from tracking.metrics.consistency import efficiency, per_step_interval
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 from tracking.views.figures.common import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
@@ -132,9 +131,7 @@ def nees_statistics(nees, dof: int, confidence: float = 0.95) -> dict:
     count = ok.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         anees = np.where(count > 0, np.where(ok, x, 0.0).sum(axis=0) / count, np.nan)
-        alpha = 1.0 - float(confidence)
-        lo = np.where(count > 0, chi2.ppf(alpha / 2, np.maximum(count, 1) * dof) / np.maximum(count, 1), np.nan)
-        hi = np.where(count > 0, chi2.ppf(1 - alpha / 2, np.maximum(count, 1) * dof) / np.maximum(count, 1), np.nan)
+    lo, hi = per_step_interval(np.maximum(count, 1) * dof, count, confidence)
     fin = np.isfinite(anees)
     inside = float(np.mean((anees[fin] >= lo[fin]) & (anees[fin] <= hi[fin]))) if fin.any() else math.nan
     return {"anees": anees, "lo": lo, "hi": hi, "count": count, "inside": inside,

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from tracking.methods.registry import scenario_platform
 from tracking.views.rerun.entities import (
     DEFAULT_CONFIDENCE,
     DEFAULT_N_SIGMA,
     TIMELINE,
     entity_name,
-    is_robot,
     point_name,
     series_axes,
 )
@@ -49,7 +49,7 @@ def run_blueprint(result, trails=(), n_sigma: float = DEFAULT_N_SIGMA, confidenc
     point = point_name(result)
     pct = f"{100 * confidence:g} %"
     overrides = {f"/{p}": _trail() for p in trails}
-    if is_robot(result):
+    if scenario_platform(result.config.scenario) == "robot":
         spatial = rrb.Vertical(
             rrb.Spatial3DView(origin="/room", name=f"Room (3-D) [m] ({n_sigma:g}σ ellipsoids)",
                               overrides={k: v for k, v in overrides.items() if k.startswith("/room")}),

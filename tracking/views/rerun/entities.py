@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass
 
 # submodule import: works where a tests/scenarios directory makes ``scenarios`` a namespace package
-from scenarios.registry import ROBOT_SCENARIOS
+from tracking.methods.registry import scenario_platform
 
 APP_ID = "vlp-track"
 """Rerun application id of every recording (the viewer groups recordings and blueprints by it)."""
@@ -145,12 +145,8 @@ def series_axes(result) -> list[tuple[str, str]]:
 
 def point_name(result) -> str:
     """The tracked point in legends and view names (``"TX1"``, ``"receiver"`` or the run's ``tracked_point``)."""
-    return getattr(result, "tracked_point", None) or ("receiver" if is_robot(result) else "TX1")
-
-
-def is_robot(result) -> bool:
-    """Whether the run is a robot run (a room view instead of the road views)."""
-    return result.config.scenario in ROBOT_SCENARIOS
+    robot = scenario_platform(result.config.scenario) == "robot"
+    return getattr(result, "tracked_point", None) or ("receiver" if robot else "TX1")
 
 
 VEHICLE_TRAILS = ("world/track/tx1_true", "world/track/tx1_estimate", "world/track/tx2_true",
@@ -163,4 +159,4 @@ ROBOT_TRAILS = ("room/track/estimate", "error/estimate")
 
 def trail_paths(result) -> tuple[str, ...]:
     """The trail entities of a run's recording (:data:`VEHICLE_TRAILS` or :data:`ROBOT_TRAILS`)."""
-    return ROBOT_TRAILS if is_robot(result) else VEHICLE_TRAILS
+    return ROBOT_TRAILS if scenario_platform(result.config.scenario) == "robot" else VEHICLE_TRAILS

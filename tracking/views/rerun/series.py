@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from tracking.metrics.consistency import chi2_interval
+from tracking.methods.registry import scenario_platform
+from tracking.metrics.consistency import chi2_interval, per_step_interval
 from tracking.views.rerun.columns import send_scalars, style_lines, style_points, time_column
 from tracking.views.rerun.entities import (
     COLORS,
     DEFAULT_CONFIDENCE,
     entity_name,
-    is_robot,
     point_name,
     series_axes,
 )
@@ -54,12 +54,7 @@ def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None
     send_scalars(rec, "series/nees/bounds", t, np.stack([iv.lower * ones, iv.upper * ones], axis=1))
 
     dof = np.asarray(result.nis_dof)
-    lo = np.full(t.shape, np.nan)
-    hi = np.full(t.shape, np.nan)
-    for d in np.unique(dof[dof > 0]):
-        ivd = chi2_interval(int(d), 1, confidence)
-        lo[dof == d] = ivd.lower
-        hi[dof == d] = ivd.upper
+    lo, hi = per_step_interval(dof, (dof > 0).astype(int), confidence)
     style_lines(rec, "series/nis/value", ["NIS"], [COLORS["error"]], [1.5])
     style_lines(rec, "series/nis/bounds", [f"χ²(n_z) {pct} lower", f"χ²(n_z) {pct} upper"], [COLORS["bound"]] * 2)
     send_scalars(rec, "series/nis/value", t, result.nis)
@@ -100,7 +95,7 @@ def log_power_snr(rec, result) -> None:
     ``/series/snr``); the reason logged as text whenever the validity changes (``/log/validity``)."""
     import rerun as rr
     t = np.asarray(result.t, dtype=float)
-    robot = is_robot(result)
+    robot = scenario_platform(result.config.scenario) == "robot"
     valid = np.asarray(result.valid, dtype=bool)
     power = None if result.received_power is None else np.asarray(result.received_power, dtype=float)
     snr = None if result.snr is None else np.asarray(result.snr, dtype=float)

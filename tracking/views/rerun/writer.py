@@ -12,9 +12,10 @@ from pathlib import Path
 
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, check_writable
+from tracking.methods.registry import scenario_platform
 from tracking.studies.common import scenario_by_name
 from tracking.views.rerun.blueprint import run_blueprint
-from tracking.views.rerun.entities import APP_ID, DEFAULT_CONFIDENCE, DEFAULT_N_SIGMA, is_robot, trail_paths
+from tracking.views.rerun.entities import APP_ID, DEFAULT_CONFIDENCE, DEFAULT_N_SIGMA, trail_paths
 from tracking.views.rerun.geometry import check_n_sigma
 from tracking.views.rerun.robot_room import log_robot_run
 from tracking.views.rerun.series import log_power_snr, log_time_series
@@ -66,7 +67,7 @@ def log_run(rec, result, scenario=None, n_sigma: float = DEFAULT_N_SIGMA, confid
     """
     n_sigma = check_n_sigma(n_sigma)
     scn = _scenario_of(result) if scenario is None else scenario
-    if is_robot(result):
+    if scenario_platform(result.config.scenario) == "robot":
         trails = log_robot_run(rec, result, scn, n_sigma, robot_geometry)
     else:
         trails = log_vehicle_scene(rec, result, scn, n_sigma)
