@@ -57,6 +57,7 @@ from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .base import Validity
 from .qrx import MINUS_X_CELLS, PLUS_X_CELLS, QRXOptics
+from .qrx_designs import DEFAULT_QRX, check_qrx, qrx_optics
 from .receiver import (
     DEFAULT_BLOCK_ELEMENTS,
     DEFAULT_MAX_ELEMENTS,
@@ -171,9 +172,12 @@ def aoa_link_conditions(link: LinkGeometry, params: VehicleVLCParams, budget: Li
     with np.errstate(invalid="ignore"):
         saturated = ~(np.abs(rho) + saturation_margin * np.sqrt(var) < 1.0)
         curved = ~saturated & ~(eta <= max_nonlinearity)
+    fov_deg = np.degrees(optics.fov_incidence)
     for i, j in links:
         tag = f"TX{j + 1}->RX{i + 1}"
         seen = budget.visible[:, i, j]
+        conds.append((seen & (np.abs(link.incidence[:, i, j]) > optics.fov_incidence),
+                      f"{tag} outside the {optics.design} QRX's angular response (|incidence| > {fov_deg:.0f} deg)"))
         conds.append((seen & saturated[:, i, j],
                       f"{tag} QRX spot saturated (angle unobservable within {saturation_margin:g} sigma)"))
         conds.append((seen & curved[:, i, j],
@@ -214,12 +218,15 @@ class AoA2Procedure:
         Largest second-order nonlinearity η of every link's angle (default 0.1).
     min_distance : float [m]
         Far-field limit (000 A4, 1 m).
-    optics : QRXOptics, optional
-        :meth:`QRXOptics.for_params` by default.
+    optics : QRXOptics or PlanoConvexQRX, optional
+        Explicit optics; None: the design ``qrx`` for the preset.
     max_elements : int
         Waveform path: bound on the samples held in memory at once.
     block_elements : int
         Complex statistics per block of steps (both paths).
+    qrx : str
+        QRX design when ``optics`` is None (:data:`.qrx_designs.QRX_DESIGNS`): ``"planoconvex"`` (default, the
+        lens QRX of 000 ref. [9]) or ``"aperture"``.
     """
 
     min_snr: float = 100.0
@@ -229,6 +236,7 @@ class AoA2Procedure:
     optics: QRXOptics | None = None
     max_elements: int = DEFAULT_MAX_ELEMENTS
     block_elements: int = DEFAULT_BLOCK_ELEMENTS
+    qrx: str = DEFAULT_QRX
     name: str = field(default="aoa2", init=False)
     observation_names: tuple[str, ...] = field(default=AoA2.observation_names, init=False)
     angular: tuple[bool, ...] = field(default=AoA2.angular, init=False)
@@ -236,9 +244,10 @@ class AoA2Procedure:
     def __post_init__(self) -> None:
         for key in ("min_snr", "saturation_margin", "max_nonlinearity", "min_distance"):
             require_positive(key, getattr(self, key), allow_zero=True)
+        check_qrx(self.qrx)
 
     def _optics(self, params) -> QRXOptics:
-        return QRXOptics.for_params(params) if self.optics is None else self.optics
+        return qrx_optics(self.qrx, params) if self.optics is None else self.optics
 
     def _budget(self, link, params) -> LinkBudget:
         return link_budget(link, params, self._optics(params))

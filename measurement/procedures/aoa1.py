@@ -78,6 +78,7 @@ from ..presets import VehicleVLCParams
 from .aoa import aoa_link_conditions, aoa_variance, sample_angles, second_order
 from .base import Validity
 from .qrx import QRXOptics
+from .qrx_designs import DEFAULT_QRX, check_qrx, qrx_optics
 from .receiver import DEFAULT_BLOCK_ELEMENTS, DEFAULT_MAX_ELEMENTS, LinkBudget, link_budget, make_validity, step_blocks
 
 RX1_LINKS = ((0, 0), (0, 1))
@@ -201,12 +202,14 @@ class AoA1Procedure:
         Largest |ψ(t+Δt) − ψ(t)|; default 0.1 · ``sensors.heading_std``.
     max_bias_fraction : float
         Largest sensor-model mismatch of α and d_tr against eq. (13), as a fraction of their std (default 0.1).
-    optics : QRXOptics, optional
-        :meth:`QRXOptics.for_params` by default.
+    optics : QRXOptics or PlanoConvexQRX, optional
+        Explicit optics; None: the design ``qrx`` for the preset.
     max_elements : int
         Waveform path: bound on the samples held in memory at once.
     block_elements : int
         Complex statistics per block of steps (both paths).
+    qrx : str
+        QRX design when ``optics`` is None: ``"planoconvex"`` (default, 000 ref. [9]) or ``"aperture"``.
     """
 
     sensors: VehicleSensors = field(default_factory=VehicleSensors)
@@ -219,6 +222,7 @@ class AoA1Procedure:
     optics: QRXOptics | None = None
     max_elements: int = DEFAULT_MAX_ELEMENTS
     block_elements: int = DEFAULT_BLOCK_ELEMENTS
+    qrx: str = DEFAULT_QRX
     name: str = field(default="aoa1", init=False)
     observation_names: tuple[str, ...] = field(default=AoA1.observation_names, init=False)
     angular: tuple[bool, ...] = field(default=AoA1.angular, init=False)
@@ -231,6 +235,7 @@ class AoA1Procedure:
         if self.heading_tolerance is not None and not (np.isfinite(self.heading_tolerance)
                                                        and self.heading_tolerance >= 0):
             raise MeasurementError(f"heading_tolerance must be finite and >= 0 [rad], got {self.heading_tolerance!r}")
+        check_qrx(self.qrx)
 
     @property
     def heading_tol(self) -> float:
@@ -238,7 +243,7 @@ class AoA1Procedure:
         return 0.1 * self.sensors.heading_std if self.heading_tolerance is None else float(self.heading_tolerance)
 
     def _optics(self, params) -> QRXOptics:
-        return QRXOptics.for_params(params) if self.optics is None else self.optics
+        return qrx_optics(self.qrx, params) if self.optics is None else self.optics
 
     def _budget(self, link, params) -> LinkBudget:
         return link_budget(link, params, self._optics(params))

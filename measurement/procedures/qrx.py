@@ -155,6 +155,16 @@ class QRXOptics:
         return math.atan(0.5 * self.aperture_side / self.height)
 
     @property
+    def fov_incidence(self) -> float:
+        """Angular FOV [rad]: the angle is observable for |ψ_inc| < ψ_sat (:attr:`saturation_incidence`)."""
+        return self.saturation_incidence
+
+    @property
+    def design(self) -> str:
+        """Name of the design (:mod:`.qrx_designs`)."""
+        return "aperture"
+
+    @property
     def linear_incidence(self) -> float:
         """Edge of region A (ρ exactly linear in s) [rad]; 0 when ℓ = w (no strictly linear range)."""
         return math.atan(self._s_a / self.height)

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.io import atomic_write_json, check_writable
 from tracking.methods.registry import method_names
 
@@ -28,6 +29,9 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the variance draw")
     p.add_argument("--path", choices=("fast", "waveform"), default="fast",
                    help="signal simulation: sufficient statistics (fast) or the full 10 MHz waveform (slow)")
+    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
+                   help="QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced; "
+                        "default) or aperture (the aperture QRX saturating at the 80 deg FOV of 000 Table I)")
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--png", metavar="PATH", help="write the figure of 000 Figs. 4-6 for this method")
@@ -52,7 +56,7 @@ def run(args) -> int:
     start = time.perf_counter()
     scenario = scenarios.get(args.scenario)
     sweep = bound_sweep(scenario, args.method, args.noise, trials=args.trials, seed=args.seed, path=args.path,
-                        allow_invalid=args.allow_invalid)
+                        allow_invalid=args.allow_invalid, qrx=args.qrx)
     wall = time.perf_counter() - start
     print(summary_text(sweep, wall))
     if args.json:

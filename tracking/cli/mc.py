@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.cli.common import check_method, choice
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -96,6 +97,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="length of the scenario window [s] (default: to the scenario's end)")
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow)")
+    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
+                   help="QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced; "
+                        "default) or aperture (the aperture QRX saturating at the 80 deg FOV of 000 Table I)")
     p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
                    help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
                         "filter; the bounds keep sigma_w^2")
@@ -157,7 +161,7 @@ def build_config(args):
         _check_json(args.json, args.out)
     config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
-                       seed=args.seed, r_scale=args.r_scale)
+                       seed=args.seed, r_scale=args.r_scale, qrx=args.qrx)
     from tracking.studies.montecarlo import check_study_size
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")

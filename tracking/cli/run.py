@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.cli.common import check_method, choice
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -110,6 +111,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true",
                    help="also open the native rerun viewer on the recording (a warning where no display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
+    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
+                   help="QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced; "
+                        "default) or aperture (the aperture QRX saturating at the 80 deg FOV of 000 Table I)")
     p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
                    help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
                         "filter; the bounds keep sigma_w^2")
@@ -205,7 +209,7 @@ def _run_study(args, s):
                          truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
                          # outside the method's assumptions no step may be valid: study the bias from t = 0
                          start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
-                         coupling=args.coupling, r_scale=args.r_scale,
+                         coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx,
                          allow_invalid=args.allow_invalid, seed=args.seed)
     return run_study(config)
 

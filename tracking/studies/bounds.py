@@ -19,10 +19,12 @@ import numpy as np
 
 from measurement.presets import vehicle_preset
 from measurement.procedures.base import StepMeasurements, measure
+from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, get_method
 from tracking.methods.registry import fusion_members as method_names
 from tracking.studies.compose import link_from_scenario
+from tracking.studies.config import procedure_options as qrx_options
 from tracking.studies.snapshot import snapshot_bound
 
 
@@ -83,7 +85,8 @@ class BoundSweep:
 
 
 def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, seed: int = 0,
-                path: str = "fast", allow_invalid: bool = False, procedure_options: dict | None = None) -> BoundSweep:
+                path: str = "fast", allow_invalid: bool = False, procedure_options: dict | None = None,
+                qrx: str = DEFAULT_QRX) -> BoundSweep:
     """Sample σ_w² at every step of ``scenario`` and evaluate the snapshot CRLB of ``method``.
 
     Parameters
@@ -102,6 +105,10 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
         ``fast`` (sufficient statistics) or ``waveform`` (full 10 MHz waveform; slow).
     allow_invalid : bool
         Study a method outside its assumptions (the bound then describes a biased estimator: see the bias).
+    procedure_options : dict, optional
+        Keyword options of the procedure (override ``qrx``).
+    qrx : str
+        QRX design of an AoA procedure (``"planoconvex"``, 000 ref. [9], default; ``"aperture"``).
     """
     spec = get_method(method)
     if spec.platform != "vehicle" or "+" in method:
@@ -111,7 +118,7 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
         raise TrackingError(f"method {method!r} is not valid in scenario {scenario.name!r}: {reason} "
                             "(pass allow_invalid to study the resulting bias)")
     params = vehicle_preset(noise)
-    procedure = spec.procedure_factory(**(procedure_options or {}))
+    procedure = spec.procedure_factory(**{**qrx_options(spec, qrx), **(procedure_options or {})})
     link = link_from_scenario(scenario)
     meas = measure(procedure, link, params, np.random.default_rng(seed), trials=trials, path=path)
     P, ok = spec.parameters_from_tx(scenario.tx, scenario.D)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from measurement.presets import NOISE_CONDITIONS
+from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.errors import TrackingError
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import filter_names
@@ -97,6 +98,9 @@ class StudyConfig:
     r_scale : float
         The filter's R is ``r_scale`` × σ_w² (finite, > 0; default 1): studies of a mistuned filter. The bounds keep
         σ_w² (the CRLB describes the measurement, not the filter's belief about it).
+    qrx : str
+        QRX design of the AoA procedures (``"planoconvex"``: the lens QRX of 000 ref. [9], default; ``"aperture"``),
+        passed to every member procedure that has a ``qrx`` option (:func:`procedure_options`).
     """
 
     scenario: str = "platoon"
@@ -127,6 +131,7 @@ class StudyConfig:
     seed: int = 0
     coupling: str = "tight"
     r_scale: float = 1.0
+    qrx: str = DEFAULT_QRX
 
     def __post_init__(self) -> None:
         method_specs(self.method)
@@ -139,6 +144,8 @@ class StudyConfig:
                 math.isfinite(r) and r > 0):
             raise TrackingError(f"r_scale must be a finite number > 0 (the filter's R = r_scale × σ_w²), got {r!r}")
         object.__setattr__(self, "r_scale", float(r))
+        if self.qrx not in QRX_DESIGNS:
+            raise TrackingError(f"qrx must be one of {list(QRX_DESIGNS)}, got {self.qrx!r}")
         if self.coupling not in COUPLINGS:
             raise TrackingError(f"coupling must be one of {list(COUPLINGS)}, got {self.coupling!r}")
         if self.truth not in TRUTH_KINDS:
@@ -167,6 +174,10 @@ class StudyConfig:
             object.__setattr__(self, "scenario_overrides", tuple(sorted(self.scenario_overrides.items())))
         FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta, ukf_kappa=self.ukf_kappa,
                      gate_probability=self.gate_probability, divergence_window=self.divergence_window)
+
+    def procedure_options(self, spec) -> dict:
+        """Options of ``spec``'s procedure from this config (:func:`procedure_options`)."""
+        return procedure_options(spec, self.qrx)
 
     def filter_config(self) -> FilterConfig:
         return FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta,
@@ -325,3 +336,9 @@ class RunResult:
             "real_time_factor": self.real_time_factor,
         }
 
+
+def procedure_options(spec, qrx: str = DEFAULT_QRX) -> dict:
+    """``{"qrx": qrx}`` when the procedure of ``spec`` has a ``qrx`` option (the AoA methods), else ``{}``."""
+    if spec.procedure_factory is None or not hasattr(spec.procedure_factory(), "qrx"):
+        return {}
+    return {"qrx": qrx}

@@ -68,6 +68,7 @@ import scenarios
 from measurement.link import link_geometry, wrap_angle
 from measurement.presets import vehicle_preset
 from measurement.procedures.base import residual as procedure_residual
+from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
 from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
@@ -89,14 +90,14 @@ from tracking.models.vehicle import (
     tx_from_state,
 )
 from tracking.studies.common import child_generator, method_entropy, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import RunResult, StudyConfig, procedure_options
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry, matched_process, scenario_process
 
 
 def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
-                  overrides: tuple = ()) -> list[tuple[float, float]]:
+                  overrides: tuple = (), qrx: str = DEFAULT_QRX) -> list[tuple[float, float]]:
     """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
 
     Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
@@ -109,7 +110,7 @@ def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapp
     params = vehicle_preset(noise)
     ok = np.ones(scn.n_steps, dtype=bool)
     for spec in method_specs(method, registry):
-        ok &= spec.procedure_factory().validity(link, params).valid
+        ok &= spec.procedure_factory(**procedure_options(spec, qrx)).validity(link, params).valid
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
     return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 
@@ -164,7 +165,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     start = config.start
     if start == "valid":
         windows = valid_windows(config.scenario, config.method, config.noise, registry,
-                                tuple(config.scenario_overrides))
+                                tuple(config.scenario_overrides), config.qrx)
         if not windows:
             raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
                                 f"{config.scenario!r} ({config.noise} noise)")
@@ -174,7 +175,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     n = t.shape[0]
     obs = observation_function(config.method, scn.L, scn.D, dt, registry)
     params = vehicle_preset(config.noise)
-    procedures = [spec.procedure_factory() for spec in obs.specs]
+    procedures = [spec.procedure_factory(**config.procedure_options(spec)) for spec in obs.specs]
 
     nominal_link = link_geometry(t, scn.tx[win], scn.relative_heading[win], scn.L, scn.ego_step_distance[win],
                                  scn.target_step_distance[win])
