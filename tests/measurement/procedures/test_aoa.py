@@ -36,7 +36,7 @@ ALPHA = 1e-3
 
 
 def test_protocol_and_names():
-    proc = AoA2Procedure()
+    proc = AoA2Procedure(qrx="aperture")
     assert isinstance(proc, Procedure)
     assert proc.name == "aoa2"
     assert proc.observation_names == AoA2.observation_names
@@ -44,7 +44,7 @@ def test_protocol_and_names():
     with pytest.raises(dataclasses.FrozenInstanceError):
         proc.min_snr = 1.0
     with pytest.raises(MeasurementError, match="saturation_margin"):
-        AoA2Procedure(saturation_margin=float("nan"))
+        AoA2Procedure(qrx="aperture", saturation_margin=float("nan"))
 
 
 def cell_phasors(link, params, optics=None):
@@ -70,7 +70,7 @@ def test_noise_free_estimator_recovers_the_angles(x, y, psi, scale, phase):
 def test_truth_matches_observation_model(x, y, psi):
     link = static_link((x, y), psi, n=1)
     P = link.tx.reshape(1, 4)
-    np.testing.assert_allclose(AoA2Procedure().truth(link), AoA2(link.L).h(P), atol=1e-12)
+    np.testing.assert_allclose(AoA2Procedure(qrx="aperture").truth(link), AoA2(link.L).h(P), atol=1e-12)
 
 
 def delta_method_variance(link, params):
@@ -100,7 +100,7 @@ GEOMETRIES = {"5m": ((0.0, 5.0), 0.0), "10m": ((0.0, 10.0), 0.0), "15m": ((0.0, 
 @pytest.mark.parametrize("geom", GEOMETRIES.values(), ids=GEOMETRIES.keys())
 def test_unbiased_gaussian_and_linearised_variance(rng, params, geom):
     link = static_link(*geom, n=1)
-    proc = AoA2Procedure()
+    proc = AoA2Procedure(qrx="aperture")
     assert proc.validity(link, params).valid.all()
     var = proc.variance(link, params)[0]
     np.testing.assert_allclose(var, delta_method_variance(link, params), rtol=1e-5)
@@ -124,7 +124,7 @@ def test_second_order_effects_of_the_curved_map(rng):
     prediction 3 gᵀΣHΣg/(gᵀΣg)^{3/2} of the curved map, and its bias is a few hundredths of σ."""
     link = oblique_link(n=1)
     params = TABLE_I_HIGH
-    proc = AoA2Procedure()
+    proc = AoA2Procedure(qrx="aperture")
     assert proc.validity(link, params).valid[0]
     bias, skew, eta = aoa_second_order(link_budget(link, params), QRXOptics.for_params(params))
     assert skew[0, 1, 0] == pytest.approx(-0.12, abs=0.01) and eta[0, 1, 0] < 0.1
@@ -172,7 +172,7 @@ def test_straight_ahead_sensitivity():
 def test_saturated_spot_is_invalid(rng):
     """With a QRX saturating at 30°, a TX seen at 35° (spot wholly on one column) is invalid and gives NaN."""
     op = QRXOptics.for_params(TABLE_I_LOW, saturation_deg=30.0)
-    proc = AoA2Procedure(optics=op)
+    proc = AoA2Procedure(qrx="aperture", optics=op)
     # TX1 35° off RX1's normal, its beam pointing at RX1 so that the SNR stays high
     inc = math.radians(35.0)
     tx1 = 6.0 * np.array([math.sin(inc), math.cos(inc)])
@@ -201,7 +201,7 @@ def test_estimator_never_returns_wild_numbers():
 def test_invalid_steps_give_nan_with_reasons(rng):
     tx = np.array([[[0.0, 10.0], [1.6, 10.0]], [[0.0, 10.0], [-1.6, 10.0]], [[-30.0, 3.0], [-28.4, 3.0]]])
     link = link_geometry(np.arange(3) / 200, tx, np.array([0.0, np.pi, 0.0]), 1.6)
-    proc = AoA2Procedure()
+    proc = AoA2Procedure(qrx="aperture")
     v = proc.validity(link, TABLE_I_HIGH)
     assert v.valid.tolist() == [True, False, False]
     assert "beam pointing away" in v.reason[1] and "outside the receiver FOV" in v.reason[2]
@@ -216,9 +216,9 @@ def test_nonlinear_measurement_at_low_snr_is_invalid():
     link = parallel_link(5.0, n=1)
     b = link_budget(link, params)
     assert np.all(b.snr[0] > 100) and np.all(b.snr[0] < 600)
-    v = AoA2Procedure().validity(link, params)
+    v = AoA2Procedure(qrx="aperture").validity(link, params)
     assert not v.valid[0] and "too nonlinear" in v.reason[0]
-    assert AoA2Procedure(max_nonlinearity=1.0).validity(link, params).valid[0]
+    assert AoA2Procedure(qrx="aperture", max_nonlinearity=1.0).validity(link, params).valid[0]
 
 
 def test_sample_angles_single_receiver_matches(rng):
@@ -237,8 +237,8 @@ def test_sample_angles_single_receiver_matches(rng):
 
 def test_measure_integration(rng):
     link = oblique_link(n=3)
-    res = measure(AoA2Procedure(), link, TABLE_I_LOW, rng, trials=400)
+    res = measure(AoA2Procedure(qrx="aperture"), link, TABLE_I_LOW, rng, trials=400)
     assert res.valid.all() and res.z.shape == (3, 4)
-    var = AoA2Procedure().variance(link, TABLE_I_LOW)
+    var = AoA2Procedure(qrx="aperture").variance(link, TABLE_I_LOW)
     lo, hi = chi2_variance_bounds(1.0, 400, ALPHA)
     assert np.all((res.variances / var > lo) & (res.variances / var < hi))

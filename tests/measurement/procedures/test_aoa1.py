@@ -44,7 +44,7 @@ def platoon_link(n=3):
 
 
 def test_protocol_and_names():
-    proc = AoA1Procedure()
+    proc = AoA1Procedure(qrx="aperture")
     assert isinstance(proc, Procedure)
     assert proc.name == "aoa1"
     assert proc.observation_names == AoA1.observation_names
@@ -54,7 +54,7 @@ def test_protocol_and_names():
     with pytest.raises(MeasurementError, match="distance_std"):
         VehicleSensors(distance_std=-1.0)
     with pytest.raises(MeasurementError, match="sensors"):
-        AoA1Procedure(sensors=0.1)
+        AoA1Procedure(qrx="aperture", sensors=0.1)
     assert proc.heading_tol == pytest.approx(0.1 * math.radians(0.1))
 
 
@@ -65,7 +65,7 @@ def test_noise_free_sensors_equal_eq13(x, y, psi, v_ego, v_target):
     """α̂, d̂_tr from exact odometry and ψ equal α, d_tr of the TX1 displacement (000 eq. 13), for a constant
     relative heading, ψ counter-clockwise in LinkGeometry and compass (ψ_c = −ψ) in eq. (11)."""
     link = moving_link((x, y), psi, v_ego, v_target, n=3)
-    G = AoA1Procedure().truth(link)
+    G = AoA1Procedure(qrx="aperture").truth(link)
     alpha, dtr = alpha_dtr_from_sensors(link.target_step_distance, link.ego_step_distance, link.relative_heading)
     np.testing.assert_allclose(dtr[1:], G[1:, 5], atol=1e-12)
     if np.all(G[1:, 5] > 1e-4):                         # α of a sub-0.1-mm displacement is rounding-limited
@@ -95,7 +95,7 @@ def test_printed_eq11_forms():
 @given(x=st.floats(-6.0, 6.0), y=st.floats(3.0, 25.0), psi=st.floats(-0.5, 0.5), dv=st.floats(1.0, 10.0))
 def test_truth_matches_observation_model(x, y, psi, dv):
     link = moving_link((x, y), psi, 25.0, 25.0 + dv, n=4)
-    G = AoA1Procedure().truth(link)
+    G = AoA1Procedure(qrx="aperture").truth(link)
     assert np.all(np.isnan(G[0]))
     P = AoA1().parameters_from_tx(link.tx[:-1], link.tx[1:])
     np.testing.assert_allclose(G[1:], AoA1().h(P), atol=1e-12)
@@ -126,7 +126,7 @@ def test_sensor_covariance_against_finite_differences(d_tt, d_rr, psi):
 @pytest.mark.parametrize("make", [join_link, platoon_link], ids=["join", "platoon"])
 def test_unbiased_gaussian_and_linearised_variance(rng, params, make):
     link = make(n=2)
-    proc = AoA1Procedure()
+    proc = AoA1Procedure(qrx="aperture")
     assert proc.validity(link, params).valid.tolist() == [False, True]
     var = proc.variance(link, params)[1]
     K = 20_000
@@ -153,7 +153,7 @@ def test_sensor_second_order_prediction(rng):
     sensors = VehicleSensors()
     d_tt0, d_rr0 = link.target_step_distance[1], link.ego_step_distance[1]
     so = sensor_second_order(d_tt0, d_rr0, psi0, sensors)
-    assert so["alpha"][2] > 0.1 and not AoA1Procedure().validity(link, TABLE_I_LOW).valid[1]
+    assert so["alpha"][2] > 0.1 and not AoA1Procedure(qrx="aperture").validity(link, TABLE_I_LOW).valid[1]
     K = 100_000
     d_tt = d_tt0 + sensors.distance_std * rng.standard_normal(K)
     d_rr = d_rr0 + sensors.distance_std * rng.standard_normal(K)
@@ -170,14 +170,14 @@ def test_sensor_second_order_prediction(rng):
 def test_sensors_do_not_depend_on_channel_noise(rng):
     """α and d_tr come from vehicle sensors only: identical variances in low and high noise (000 Sec. IV-A)."""
     link = join_link(n=2)
-    vl = AoA1Procedure().variance(link, TABLE_I_LOW)[1]
-    vh = AoA1Procedure().variance(link, TABLE_I_HIGH)[1]
+    vl = AoA1Procedure(qrx="aperture").variance(link, TABLE_I_LOW)[1]
+    vh = AoA1Procedure(qrx="aperture").variance(link, TABLE_I_HIGH)[1]
     np.testing.assert_array_equal(vl[4:], vh[4:])
     assert np.all(vh[:4] > 5 * vl[:4])
 
 
 def test_validity_reasons(rng):
-    proc = AoA1Procedure()
+    proc = AoA1Procedure(qrx="aperture")
     v = proc.validity(join_link(n=3), TABLE_I_LOW)
     assert v.valid.tolist() == [False, True, True] and "step 0" in v.reason[0]
     # relative heading changes between steps
@@ -196,7 +196,7 @@ def test_validity_reasons(rng):
     v = proc.validity(slow, TABLE_I_LOW)
     assert not v.valid[1] and "too small for the sensor noise" in v.reason[1]
     better = VehicleSensors(distance_std=1e-4, heading_std=math.radians(0.05))
-    assert AoA1Procedure(sensors=better).validity(slow, TABLE_I_LOW).valid[1]
+    assert AoA1Procedure(qrx="aperture", sensors=better).validity(slow, TABLE_I_LOW).valid[1]
     # a link lost at t (the previous window) invalidates the step
     tx = link.tx.copy()
     tx[1] = [[-30.0, 3.0], [-28.4, 3.0]]
@@ -209,10 +209,10 @@ def test_validity_reasons(rng):
 
 def test_measure_integration(rng):
     link = join_link(n=4)
-    res = measure(AoA1Procedure(), link, TABLE_I_HIGH, rng, trials=400)
+    res = measure(AoA1Procedure(qrx="aperture"), link, TABLE_I_HIGH, rng, trials=400)
     assert res.valid.tolist() == [False, True, True, True]
     assert np.all(np.isnan(res.z[0])) and np.all(np.isfinite(res.z[1:]))
-    var = AoA1Procedure().variance(link, TABLE_I_HIGH)
+    var = AoA1Procedure(qrx="aperture").variance(link, TABLE_I_HIGH)
     lo, hi = chi2_variance_bounds(1.0, 400, ALPHA)
     ratio = res.variances[1:] / var[1:]
     assert np.all((ratio > lo) & (ratio < hi))
