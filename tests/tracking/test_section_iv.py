@@ -67,13 +67,21 @@ def test_aoa2_lateral_beats_longitudinal_and_degrades_with_distance(sweeps):
     assert ratio_y > ratio_gap**2  # at least quadratic (SNR falls too)
 
 
-def test_aoa2_cm_level_range_is_shorter_than_the_paper_reports(sweeps):
-    """Not reproduced: 000 has AoA2 cm-level up to ≈ 12 m; our aperture QRX (saturating at the ±80° FOV of
-    Table I) is cm-level only to ≈ 8 m (docs/SECTION_IV.md: the QRX sensitivity is not given by 000)."""
+def test_aoa2_cm_level_up_to_about_12_m_in_platoon(sweeps):
+    """000 IV-A: AoA2 cm-level in low noise up to ≈ 12 m. With the lens QRX of 000 ref. [9] (the default) the 2-D
+    bound first reaches 10 cm at a 14.1 m gap (the aperture QRX: 8.0 m; docs/SECTION_IV.md)."""
     s = sweeps["platoon", "aoa2", "low"]
     gap, b = s.P[:, 1], bound_2d(s)
     crossing = gap[np.argmax(b >= 0.10)]
-    assert 6.0 < crossing < 10.0
+    assert 10.0 < crossing < 16.0
+
+
+def test_lane_change_aoa2_better_than_rtof(sweeps):
+    """000 IV-C: AoA2 generally better than RToF in the lane change (lens QRX of [9]: at every step)."""
+    for noise in ("low", "high"):
+        r, a = sweeps["lane-change", "rtof", noise], sweeps["lane-change", "aoa2", noise]
+        both = r.valid & a.valid
+        assert np.mean(bound_2d(a)[both] < bound_2d(r)[both]) > 0.9, noise
 
 
 def test_high_noise_is_worse_for_every_method(sweeps):
