@@ -27,7 +27,8 @@ lens system leaves ψ ↦ f_c(ψ) unchanged, so the design is used at 000 Table 
 * delta method: dθ/dρ = −1/S'(ψ), κ = θ''/θ' = −S''(ψ)/S'(ψ)².
 
 Measured (``python -c "from measurement.procedures.qrx_planoconvex import PlanoConvexQRX as Q; ..."``, see
-docs/SECTION_IV.md): ψ_F = 52°; dθ/dρ = 1.27 rad at normal incidence, 0.95 rad at 30°, 0.60 rad at 50° (the aperture QRX:
+docs/SECTION_IV.md): ψ_F = 52°; dθ/dρ = 1.27 rad at normal incidence, 0.95 rad at 30°, 0.60 rad at 50°
+(the aperture QRX:
 11.3 rad at normal incidence).
 """
 
