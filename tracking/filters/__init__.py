@@ -1,1 +1,3 @@
-"""filters"""
+"""The filter protocol (filterpy's names), the filter registry, the filterpy EKF/UKF adapters, and the one loop
+(:func:`~tracking.filters.run.run_filter`) that applies masks, the χ² gate, covariance checks and the divergence
+test to every registered filter."""

@@ -1,1 +1,2 @@
-"""studies"""
+"""Studies: one tracked run (:func:`~tracking.studies.run.run_study`), snapshot bounds, sampled variances and their
+cache, bound sweeps over a scenario, and Monte Carlo studies (serial or Dask, resumable)."""
