@@ -13,18 +13,38 @@ Rank / conditioning rule of :func:`crlb`: with λ the eigenvalues of the symmetr
 when λ ≤ ``rcond`` · λ_max (default ``rcond`` = 1e-12, i.e. a condition number above 1e12, where the inverse
 has lost about 4 of double precision's 16 digits). F is singular when fewer than p eigenvalues survive; the
 error message gives the numerical rank. Eigenvalues below −1e-8 · λ_max mean F is not a Fisher information.
+
+Singular F: bounds of the estimable components (:func:`estimable_crlb`, :func:`function_crlb`). Where F is
+rank-deficient no unbiased estimator of the whole θ has finite variance, but a function g(θ) = Uᵀθ whose U lies in
+the range of F is still estimable, and its CRLB is Uᵀ F⁺ U with F⁺ the Moore-Penrose pseudo-inverse (P. Stoica and
+T. L. Marzetta, "Parameter estimation problems with singular information matrices", IEEE Trans. Signal Process.
+49(1), 2001). A single parameter θ_i is estimable when e_i is orthogonal to the null space N of F. Numerically:
+
+- the null space N is spanned by the eigenvectors whose eigenvalues the rank rule above counts as zero
+  (λ ≤ δ = ``rcond`` · λ_max), and F⁺ = V_r diag(1/λ_r) V_rᵀ over the others (what :func:`crlb` inverts);
+- the computed null-space basis is not exact: eigh is backward stable, so it returns the eigenvectors of some
+  F + E with ‖E‖ ≲ p · ε · λ_max (ε = 2.2e-16), and by the Davis-Kahan sin θ theorem the computed null space is
+  within an angle sin ∠ ≤ ‖E‖ / gap of the exact one, gap = λ_r,min − λ_n,max the distance between the smallest
+  retained and the largest dropped eigenvalue. A parameter is estimable when ‖Nᵀ e_i‖ ≤ τ = p · ε · λ_max / gap:
+  its component in the null space is what rounding alone leaves in a vector orthogonal to it. Anything larger is a
+  real component along a direction the rank rule counts as zero, whose information may be arbitrarily small, so
+  its bound is reported as unbounded (NaN): the rule never turns a possibly infinite bound into a number. (A
+  tolerance built from ``rcond`` instead, δ / gap with δ = ``rcond`` · λ_max, tends to 1 when a retained eigenvalue
+  sits just above δ, and would call a parameter with half its norm in the null space estimable.)
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import MeasurementError, SingularGeometryError, as_real_array, require_finite, require_positive
 
-__all__ = ["DEFAULT_RCOND", "MIN_INVERTIBLE", "SingularGeometryError", "crlb", "crlb_std", "fim_rank",
-           "fisher_information", "fused_fisher_information", "position_crlb_std"]
+__all__ = ["DEFAULT_RCOND", "MIN_INVERTIBLE", "EstimableBound", "SingularGeometryError", "crlb", "crlb_std",
+           "estimable_crlb", "estimable_crlb_std", "fim_rank", "fisher_information", "function_crlb",
+           "fused_fisher_information", "position_crlb_std"]
 
 DEFAULT_RCOND = 1e-12
 """Relative eigenvalue threshold of the rank check: λ ≤ DEFAULT_RCOND · λ_max counts as zero."""
@@ -33,6 +53,7 @@ MIN_INVERTIBLE = 1.0 / np.finfo(float).max
 """Smallest eigenvalue (or variance) whose reciprocal is finite in double precision (≈ 5.6e-309): below it the
 inverse overflows, so such an eigenvalue counts as zero whatever ``rcond`` says (the rank check is scale-aware)."""
 
+_EPS = np.finfo(float).eps
 _SYMMETRY_RTOL = 1e-9
 _PSD_RTOL = 1e-8
 
@@ -87,6 +108,20 @@ def _as_fim(F, name: str = "F") -> np.ndarray:
     return 0.5 * (F + np.swapaxes(F, -1, -2))
 
 
+def _require_psd(w: np.ndarray, ndim: int) -> None:
+    wmax = w[..., -1]
+    if np.any(w[..., 0] < -_PSD_RTOL * np.abs(wmax)):
+        k = int(np.argmax((w[..., 0] < -_PSD_RTOL * np.abs(wmax)).ravel()))
+        raise MeasurementError(f"F must be positive semi-definite; it has eigenvalues {np.atleast_2d(w)[k].tolist()!r}"
+                               + (f" at step {k}" if ndim == 3 else ""))
+
+
+def _keep_mask(w: np.ndarray, rcond: float) -> np.ndarray:
+    """Eigenvalues the rank rule keeps (the complement spans the null space), same shape as ``w``."""
+    wmax = w[..., -1]
+    return (w > rcond * np.maximum(wmax, 0.0)[..., None]) & (w >= MIN_INVERTIBLE) & (wmax > 0)[..., None]
+
+
 def _rank_from_eigenvalues(w: np.ndarray, rcond: float) -> np.ndarray:
     wmax = w[..., -1]
     keep = (w > rcond * np.maximum(wmax, 0.0)[..., None]) & (w >= MIN_INVERTIBLE)
@@ -138,11 +173,7 @@ def crlb(F, rcond: float = DEFAULT_RCOND) -> np.ndarray:
     require_positive("rcond", rcond)
     F = _as_fim(F)
     w, V = np.linalg.eigh(F)
-    wmax = w[..., -1]
-    if np.any(w[..., 0] < -_PSD_RTOL * np.abs(wmax)):
-        k = int(np.argmax((w[..., 0] < -_PSD_RTOL * np.abs(wmax)).ravel()))
-        raise MeasurementError(f"F must be positive semi-definite; it has eigenvalues {np.atleast_2d(w)[k].tolist()!r}"
-                               + (f" at step {k}" if F.ndim == 3 else ""))
+    _require_psd(w, F.ndim)
     p = F.shape[-1]
     rank = np.atleast_1d(_rank_from_eigenvalues(w, rcond))
     if np.any(rank < p):
@@ -209,3 +240,139 @@ def fused_fisher_information(fims: Sequence) -> np.ndarray:
         raise MeasurementError(f"fims must all have the same shape (same parameter vector), got shapes "
                                f"{[F.shape for F in mats]}")
     return np.sum(mats, axis=0)
+
+
+@dataclass(frozen=True)
+class EstimableBound:
+    """CRLB of the estimable components of a possibly singular Fisher information (:func:`estimable_crlb`).
+
+    Attributes
+    ----------
+    crlb : ndarray, (p, p) or (n, p, p) [param unit²]
+        F⁻¹ where F has full rank (exactly :func:`crlb`); F⁺ where it is singular, with NaN in the rows and columns of
+        the parameters that are not estimable (entry (i, j) bounds the covariance of θ̂_i, θ̂_j when both are).
+    estimable : ndarray of bool, (p,) or (n, p)
+        θ_i orthogonal to the null space of F within ``tolerance`` (all True at full rank).
+    rank : int or ndarray of int, (n,)
+        Numerical rank (:func:`fim_rank`).
+    tolerance : float or ndarray, (n,)
+        τ = p · ε · λ_max / (λ_r,min − λ_n,max), the largest ‖Nᵀ e_i‖ of an estimable θ_i (0 at full rank; at rank 0
+        nothing is estimable).
+    leak : ndarray, (p,) or (n, p)
+        ‖Nᵀ e_i‖, the norm of each parameter's component in the numerical null space (0 at full rank).
+    """
+
+    crlb: np.ndarray
+    estimable: np.ndarray
+    rank: np.ndarray
+    tolerance: np.ndarray
+    leak: np.ndarray
+
+
+def _pseudo_inverse_parts(F: np.ndarray, rcond: float):
+    """For a stack of singular F (n, p, p): F⁺, the null-space leak ‖Nᵀ e_i‖ (n, p) and τ (n,)."""
+    w, V = np.linalg.eigh(F)
+    _require_psd(w, 3)
+    keep = _keep_mask(w, rcond)
+    inv_w = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
+    Fp = np.einsum("...ik,...k,...jk->...ij", V, inv_w, V)
+    leak = np.sqrt(np.einsum("...ik,...k->...i", V * V, (~keep).astype(float)))
+    wmin_kept = np.min(np.where(keep, w, np.inf), axis=-1)
+    wmax_null = np.max(np.where(keep, -np.inf, np.maximum(w, 0.0)), axis=-1)
+    gap = wmin_kept - wmax_null
+    p = F.shape[-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tol = np.where(np.isfinite(gap) & (gap > 0), p * _EPS * np.maximum(w[..., -1], 0.0) / gap, 0.0)
+    return 0.5 * (Fp + np.swapaxes(Fp, -1, -2)), leak, tol
+
+
+def estimable_crlb(F, rcond: float = DEFAULT_RCOND) -> EstimableBound:
+    """CRLB of every parameter that is estimable: F⁻¹ at full rank, F⁺ restricted to the estimable ones otherwise.
+
+    Stoica & Marzetta (2001): for g(θ) = Uᵀθ with U in the range of F the CRLB is Uᵀ F⁺ U; with U = e_i this bounds
+    var(θ̂_i) by (F⁺)_ii. The null space and the estimability tolerance follow the rank rule (module docstring).
+
+    Parameters
+    ----------
+    F : array_like, (p, p) or (n, p, p) [1 / param unit²]
+        Symmetric positive semi-definite Fisher information.
+    rcond : float
+        Eigenvalues ≤ ``rcond`` · λ_max count as zero (as in :func:`crlb`).
+
+    Returns
+    -------
+    EstimableBound
+        Full-rank steps carry exactly :func:`crlb`'s F⁻¹ (same arithmetic, bit for bit).
+    """
+    require_positive("rcond", rcond)
+    F = _as_fim(F)
+    stack = F if F.ndim == 3 else F[None]
+    n, p = stack.shape[0], stack.shape[-1]
+    rank = np.atleast_1d(fim_rank(stack, rcond))
+    full = rank == p
+    C = np.full((n, p, p), np.nan)
+    estimable = np.ones((n, p), dtype=bool)
+    tol = np.zeros(n)
+    leak = np.zeros((n, p))
+    if np.any(full):
+        C[full] = crlb(stack[full], rcond)
+    if np.any(~full):
+        Fp, lk, tl = _pseudo_inverse_parts(stack[~full], rcond)
+        est = (lk <= tl[:, None]) & (rank[~full] > 0)[:, None]      # rank 0: gap undefined, tolerance 0
+        both = est[:, :, None] & est[:, None, :]
+        C[~full] = np.where(both, Fp, np.nan)
+        estimable[~full], tol[~full], leak[~full] = est, tl, lk
+    if F.ndim == 2:
+        return EstimableBound(crlb=C[0], estimable=estimable[0], rank=int(rank[0]), tolerance=float(tol[0]),
+                              leak=leak[0])
+    return EstimableBound(crlb=C, estimable=estimable, rank=rank, tolerance=tol, leak=leak)
+
+
+def estimable_crlb_std(F, rcond: float = DEFAULT_RCOND) -> np.ndarray:
+    """√diag of :func:`estimable_crlb` [param unit], (p,) or (n, p): NaN for the parameters that are not estimable."""
+    return np.sqrt(np.diagonal(estimable_crlb(F, rcond).crlb, axis1=-2, axis2=-1))
+
+
+def function_crlb(F, U, rcond: float = DEFAULT_RCOND) -> np.ndarray:
+    """CRLB of the linear function g(θ) = Uᵀθ: Uᵀ F⁺ U (Stoica & Marzetta 2001), Uᵀ F⁻¹ U at full rank.
+
+    Parameters
+    ----------
+    F : array_like, (p, p)
+        Symmetric positive semi-definite Fisher information.
+    U : array_like, (p,) or (p, k)
+        Columns u_j of the functions g_j = u_jᵀθ.
+    rcond : float
+        As in :func:`crlb`.
+
+    Returns
+    -------
+    ndarray, (k, k) (a (1, 1) array for U of shape (p,))
+
+    Raises
+    ------
+    SingularGeometryError
+        If a column of U has a component in the null space of F above the tolerance τ of the module docstring
+        (relative to its norm): that function is not estimable.
+    """
+    require_positive("rcond", rcond)
+    F = _as_fim(F)
+    if F.ndim != 2:
+        raise MeasurementError(f"F must have shape (p, p), got shape {F.shape}")
+    U = require_finite("U", U)
+    U = U[:, None] if U.ndim == 1 else U
+    if U.ndim != 2 or U.shape[0] != F.shape[0]:
+        raise MeasurementError(f"U must have shape ({F.shape[0]},) or ({F.shape[0]}, k), got shape {U.shape}")
+    if fim_rank(F, rcond) == F.shape[0]:
+        return U.T @ crlb(F, rcond) @ U
+    Fp, _, tol = _pseudo_inverse_parts(F[None], rcond)
+    w, V = np.linalg.eigh(F)
+    N = V[:, ~_keep_mask(w, rcond)]
+    norms = np.linalg.norm(U, axis=0)
+    rel = np.linalg.norm(N.T @ U, axis=0) / np.where(norms > 0, norms, 1.0)
+    if np.any(rel > tol[0]) or fim_rank(F, rcond) == 0:
+        j = int(np.argmax(rel))
+        raise SingularGeometryError(f"U[:, {j}] is not estimable: its component in the null space of F is "
+                                    f"{rel[j]:.3g} of its norm > tolerance {tol[0]:.3g} (p·ε·λ_max / eigenvalue gap)")
+    G = U.T @ Fp[0] @ U
+    return 0.5 * (G + G.T)

@@ -6,6 +6,11 @@ in the order of :data:`tracking.methods.vehicle.SNAPSHOT_ORDER` (names outside i
 each member's FIM J_iᵀ diag(1/σ²) J_i is placed at its names and the FIMs add (independent noise: 000 eq. 17 sums
 over observations). Each member keeps its own model (AoA1 with its constant-heading TX2), so the fused bound is never
 above a member's alone (the Schur complement of an added PSD information is PSD).
+
+Where F is singular, the bound of every parameter orthogonal to its null space is still reported: (F⁺)_ii, the CRLB of
+an estimable function (Stoica & Marzetta 2001; :func:`measurement.bounds.estimable_crlb` gives the null-space and
+tolerance rule); the others are NaN (unbounded). Full-rank steps are F⁻¹ exactly as before. Runs (√CRLB of x11, y11)
+and bound sweeps use this one rule, so they agree.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from measurement.bounds import crlb, fim_rank, fisher_information
+from measurement.bounds import estimable_crlb, fisher_information
 from tracking.methods.vehicle import SNAPSHOT_ORDER
 from tracking.metrics.pcrlb import measurement_information
 from tracking.models.vehicle import NX
@@ -38,17 +43,21 @@ class SnapshotBound:
     names : tuple[str, ...]
         The snapshot vector's entries (:func:`snapshot_layout`).
     crlb : (n, k, k)
-        F⁻¹ where the step is valid and F has full rank, NaN elsewhere.
+        F⁻¹ where the step is usable and F has full rank; where F is singular, F⁺ in the rows and columns of the
+        estimable parameters and NaN in the others; NaN at steps that are not usable.
     usable : (n,) bool
         Valid, with finite and positive σ_w² for every member.
     singular : (n,) bool
         Usable, but F is rank-deficient.
+    estimable : (n, k) bool
+        Usable and the parameter is orthogonal to the null space of F (all of them where F has full rank).
     """
 
     names: tuple[str, ...]
     crlb: np.ndarray
     usable: np.ndarray
     singular: np.ndarray
+    estimable: np.ndarray
 
     def sqrt_diag(self, names) -> np.ndarray:
         """√ of the CRLB's diagonal entries ``names``, (n, len(names)) [m]; NaN where not bounded."""
@@ -80,14 +89,14 @@ def snapshot_bound(members, valid) -> SnapshotBound:
         F[np.ix_(np.flatnonzero(good), cols, cols)] += fisher_information(model.jacobian(P[good]), var[good])
     C = np.full((n, k, k), np.nan)
     singular = np.zeros(n, dtype=bool)
+    estimable = np.zeros((n, k), dtype=bool)
     rows = np.flatnonzero(ok)
     if rows.size:
-        Fk = F[rows]
-        full = np.atleast_1d(fim_rank(Fk)) == k
-        singular[rows[~full]] = True
-        if np.any(full):
-            C[rows[full]] = crlb(Fk[full])
-    return SnapshotBound(names=names, crlb=C, usable=ok, singular=singular)
+        eb = estimable_crlb(F[rows])
+        C[rows] = eb.crlb
+        singular[rows] = eb.rank < k
+        estimable[rows] = eb.estimable
+    return SnapshotBound(names=names, crlb=C, usable=ok, singular=singular, estimable=estimable)
 
 
 def true_measurement_information(obs, X_true: np.ndarray, variances: np.ndarray, valid: np.ndarray) -> np.ndarray:
