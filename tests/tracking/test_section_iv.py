@@ -100,7 +100,27 @@ def test_aoa1_platoon_has_no_parallax(sweeps):
     procedure is valid (its null vector is the common radial shift of TX1 at t and t + Δt)."""
     s = sweeps["platoon", "aoa1", "low"]
     assert not s.valid.any()
-    assert np.sum(s.reason == "singular Fisher information") > 0.5 * s.t.size
+    singular = s.reason == "singular Fisher information"
+    assert np.sum(singular) > 0.5 * s.t.size
+
+
+def test_aoa1_platoon_bounds_x11_where_the_fim_is_singular(sweeps):
+    """000 IV-A: AoA1 'cm-level laterally but not longitudinally'. The singular direction is pure y (radial shift of
+    TX1), so x11 is estimable: its pseudo-inverse bound (Stoica & Marzetta 2001) is finite at most singular steps and
+    cm-level at the closest gaps, while y11 is never bounded. Every finite value is at a singular step."""
+    for noise in ("low", "high"):
+        s = sweeps["platoon", "aoa1", noise]
+        singular = s.reason == "singular Fisher information"
+        x, y = s.sqrt_crlb_x11, s.sqrt_crlb_y11
+        assert np.all(np.isnan(y))
+        assert np.all(singular[np.isfinite(x)])
+        assert np.mean(np.isfinite(x[singular])) > 0.5, noise
+        np.testing.assert_array_equal(np.isfinite(x), s.estimable[:, 0])
+        near = np.isfinite(x) & (s.P[:, 1] < 7.0)
+        assert near.any() and np.median(x[near]) < 0.10, noise
+    lo, hi = sweeps["platoon", "aoa1", "low"].sqrt_crlb_x11, sweeps["platoon", "aoa1", "high"].sqrt_crlb_x11
+    both = np.isfinite(lo) & np.isfinite(hi)
+    assert np.all(hi[both] > lo[both])
 
 
 def test_lane_change_rtof_and_aoa2_bounds_exist_through_the_manoeuvre(sweeps):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from measurement.bounds import position_crlb_std
+from measurement.bounds import estimable_crlb, fisher_information, position_crlb_std
 from measurement.link import link_geometry
 from measurement.presets import vehicle_preset
 from measurement.procedures import get_procedure
@@ -143,10 +143,13 @@ def test_fused_snapshot_bound_is_below_each_member(method, scenario, start):
     for i, part in enumerate(obs.methods):
         single = run_study(cfg.with_(method=part), 1, cache=cache)
         np.testing.assert_array_equal(single.R, fused.R[:, obs.slices[i]])
-        ok = np.isfinite(single.sqrt_crlb_x) & fused.valid
-        assert np.all(np.isfinite(fused.sqrt_crlb_x[ok]))
-        assert np.all(fused.sqrt_crlb_x[ok] <= single.sqrt_crlb_x[ok] * (1 + 1e-9))
-        assert np.all(fused.sqrt_crlb_y[ok] <= single.sqrt_crlb_y[ok] * (1 + 1e-9))
+        # per axis: a member alone may bound x11 only (AoA1 singular, x11 estimable: pseudo-inverse bound); an
+        # estimable component of F_k stays estimable in Σ F and e_iᵀ(Σ F)⁺e_i ≤ e_iᵀ F_k⁺ e_i
+        for f_ax, s_ax in ((fused.sqrt_crlb_x, single.sqrt_crlb_x), (fused.sqrt_crlb_y, single.sqrt_crlb_y)):
+            ok = np.isfinite(s_ax) & fused.valid
+            assert np.all(np.isfinite(f_ax[ok]))
+            assert np.all(f_ax[ok] <= s_ax[ok] * (1 + 1e-9))
+        ok = np.isfinite(single.sqrt_crlb_y) & fused.valid
         ratios += list((fused.sqrt_crlb_y / single.sqrt_crlb_y)[ok])
     # the fusion also has a bound where a member alone is singular (AoA1 in platoon), or is strictly lower
     assert np.any(np.isfinite(fused.sqrt_crlb_y)) and (not ratios or min(ratios) < 0.999)
@@ -162,6 +165,21 @@ def test_snapshot_crlb_is_nan_where_rank_deficient():
     members = [(spec.snapshot_names, model, spec.truth(r.x_true, obs.D, obs.dt), r.R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     assert np.all(np.isnan(snapshot_bound(members, np.zeros(r.n_steps, bool)).sqrt_diag(TX1_NOW)))
+    # x11 is orthogonal to the null direction (pure y): the run reports its pseudo-inverse bound, the same number
+    # as the bound sweep's rule (measurement.bounds.estimable_crlb on the same FIM)
+    sb = snapshot_bound(members, r.valid)
+    assert np.any(np.isfinite(r.sqrt_crlb_x))
+    np.testing.assert_array_equal(r.sqrt_crlb_x, sb.sqrt_diag(TX1_NOW)[:, 0])
+    assert np.all(sb.singular[np.isfinite(r.sqrt_crlb_x)])
+    np.testing.assert_array_equal(np.isfinite(r.sqrt_crlb_x), sb.estimable[:, sb.names.index(TX1_NOW[0])])
+    k = int(np.flatnonzero(np.isfinite(r.sqrt_crlb_x))[0])
+    _, model, P, var = members[0]
+    F = fisher_information(model.jacobian(P[k]), var[k])
+    w = np.linalg.eigvalsh(F)
+    kept = w[w > 1e-12 * w[-1]]
+    # a stacked and a single eigh differ by rounding: relative accuracy ≈ p ε λ_max / λ_r,min (kept spectrum)
+    rtol = F.shape[0] * np.finfo(float).eps * w[-1] / kept[0]
+    np.testing.assert_allclose(r.sqrt_crlb_x[k], np.sqrt(estimable_crlb(F).crlb[0, 0]), rtol=rtol)
 
 
 def test_method_outside_its_assumptions_is_refused_or_reported():

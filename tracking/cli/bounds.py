@@ -68,7 +68,12 @@ def run(args) -> int:
 
 
 def sweep_json(sweep) -> dict:
-    """The ``--json`` object: keys scenario, method, noise, trials, t, P, variances, sqrt_crlb_x11/y11, valid."""
+    """The ``--json`` object: keys scenario, method, noise, trials, t, P, variances, sqrt_crlb_x11/y11, valid.
+
+    ``sqrt_crlb_x11`` / ``sqrt_crlb_y11`` are numbers wherever the parameter is bounded (valid steps, and singular
+    steps where it is estimable: (F⁺)_ii) and ``null`` where it is unbounded or the step invalid; ``valid`` is True
+    only where the whole parameter vector is bounded.
+    """
     return {
         "scenario": sweep.scenario, "method": sweep.method, "noise": sweep.noise, "trials": sweep.trials,
         "parameter_names": list(sweep.parameter_names), "observation_names": list(sweep.observation_names),
@@ -78,20 +83,38 @@ def sweep_json(sweep) -> dict:
     }
 
 
+def _cm(x) -> str:
+    return f"{100 * x:.3g}" if np.isfinite(x) else "unbounded"
+
+
 def summary_text(sweep, wall: float) -> str:
+    """Counts, then median / max √CRLB of x11, y11 and their values at the smallest and largest gap [cm].
+
+    Statistics run over the steps where that parameter is bounded: every valid step, plus the singular steps where
+    it is estimable ((F⁺)_ii, Stoica & Marzetta 2001); a parameter never bounded is printed "unbounded".
+    """
     n = sweep.t.size
     v = sweep.valid
     lines = [f"bounds: scenario={sweep.scenario} method={sweep.method} noise={sweep.noise} K={sweep.trials} "
              f"steps={n} valid={int(v.sum())} ({wall:.2f} s)"]
-    if v.any():
+    pairs = (("sqrt CRLB x11", sweep.sqrt_crlb_x11), ("sqrt CRLB y11", sweep.sqrt_crlb_y11))
+    some = v | np.isfinite(sweep.sqrt_crlb_x11) | np.isfinite(sweep.sqrt_crlb_y11)
+    if some.any():
         gap = sweep.P[:, 1]
         lines.append(f"{'':>14} {'median':>10} {'max':>10} {'at min gap':>11} {'at max gap':>11}   [cm]")
-        imin = int(np.nanargmin(np.where(v, gap, np.nan)))
-        imax = int(np.nanargmax(np.where(v, gap, np.nan)))
-        for name, s in (("sqrt CRLB x11", sweep.sqrt_crlb_x11), ("sqrt CRLB y11", sweep.sqrt_crlb_y11)):
-            lines.append(f"{name:>14} {100 * np.nanmedian(s):10.3g} {100 * np.nanmax(s):10.3g} "
-                         f"{100 * s[imin]:11.3g} {100 * s[imax]:11.3g}")
-        lines.append(f"gap y11 from {gap[v].min():.2f} m to {gap[v].max():.2f} m")
+        imin = int(np.nanargmin(np.where(some, gap, np.nan)))
+        imax = int(np.nanargmax(np.where(some, gap, np.nan)))
+        for name, s in pairs:
+            fin = s[np.isfinite(s)]
+            med, top = (np.median(fin), np.max(fin)) if fin.size else (np.nan, np.nan)
+            lines.append(f"{name:>14} {_cm(med):>10} {_cm(top):>10} {_cm(s[imin]):>11} {_cm(s[imax]):>11}")
+        lines.append(f"gap y11 from {gap[some].min():.2f} m to {gap[some].max():.2f} m")
+    singular = sweep.reason == "singular Fisher information"
+    if singular.any():
+        counts = ", ".join(f"{name.split()[-1]} at {int(np.count_nonzero(np.isfinite(s) & singular))}"
+                           for name, s in pairs)
+        lines.append(f"singular FIM at {int(singular.sum())} steps; bounded there (estimable, pseudo-inverse bound "
+                     f"of Stoica & Marzetta 2001): {counts}")
     reasons, counts = np.unique(sweep.reason[~v], return_counts=True)
     for r, c in zip(reasons, counts):
         lines.append(f"invalid: {c} steps: {r}")

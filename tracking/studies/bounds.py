@@ -8,7 +8,10 @@ Method/scenario applicability is the registered method's (000 Section IV: PDoA n
 vehicles, only ``platoon``; AoA1 a constant relative heading, not ``lane-change``). Outside it, the study is refused
 unless
 ``allow_invalid`` asks for it; steps where the procedure is invalid (link out of FOV, SNR collapsed, assumption
-violated) or the Fisher information is singular get NaN bounds with a reason.
+violated) get NaN bounds with a reason. Where the Fisher information is singular (AoA1 in ``platoon``: TX1 moves
+along its own bearing) the step is not ``valid`` (no bound on the whole P) but every parameter orthogonal to the null
+space keeps its bound (F⁺)_ii (Stoica & Marzetta 2001, :func:`measurement.bounds.estimable_crlb`); the others are
+NaN (unbounded) and ``estimable`` says which.
 """
 
 from __future__ import annotations
@@ -52,8 +55,11 @@ class BoundSweep:
     variances : (n, m) [m² or rad²]
         Sampled σ_w² (NaN where invalid).
     sqrt_crlb : (n, p) [m]
-        √diag(F⁻¹) (NaN where invalid or singular).
+        √diag(F⁻¹); at singular steps √diag(F⁺) for the estimable parameters; NaN where invalid or not estimable.
     valid : (n,) bool
+        The measurement is valid and F has full rank.
+    estimable : (n, p) bool
+        The parameter has a finite bound (all at valid steps; the estimable ones at singular steps).
     reason : (n,) str
     measurements : StepMeasurements
         The procedure's full per-step output (bias, received power, SNR, ...).
@@ -72,6 +78,7 @@ class BoundSweep:
     valid: np.ndarray
     reason: np.ndarray
     measurements: StepMeasurements
+    estimable: np.ndarray
 
     @property
     def sqrt_crlb_x11(self) -> np.ndarray:
@@ -127,4 +134,4 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
         scenario=scenario.name, method=spec.name, noise=noise, trials=int(trials),
         parameter_names=tuple(model.parameter_names), observation_names=tuple(model.observation_names),
         t=scenario.t, P=P, variances=meas.variances, sqrt_crlb=sqrt_crlb, valid=valid & ~singular,
-        reason=reasons.astype(str), measurements=meas)
+        reason=reasons.astype(str), measurements=meas, estimable=bound.estimable)

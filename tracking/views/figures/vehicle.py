@@ -4,7 +4,8 @@
 --png``); :func:`scenario_bounds_figure` computes every applicable method of a scenario in both noise conditions
 (000 Section IV: PDoA only in ``platoon``, AoA1 not in ``lane-change``) and returns the figure with a caption that
 compares our numbers with the paper's conclusions. "cm-level" is read as a 2-D bound √(CRLB_x11 + CRLB_y11) below
-10 cm.
+10 cm. Where a method's FIM is singular (AoA1 in ``platoon``), the curve of each estimable parameter is its
+pseudo-inverse bound (Stoica & Marzetta 2001) and a parameter bounded at no step is labelled "not estimable".
 
 Figures are built on :class:`matplotlib.figure.Figure` directly (no pyplot state), so they can be made from any
 thread or process.
@@ -65,7 +66,14 @@ def bounds_figure(scenario, sweeps_by_noise: dict, caption: str | None = None):
             for sweep in sweeps_by_noise[noise]:
                 style = get_method(sweep.method).style
                 values = sweep.sqrt_crlb[:, 0 if axis == "x11" else 1]
-                name = style["label"] if np.any(np.isfinite(values)) else f"{style['label']} (no valid step)"
+                singular = sweep.reason == "singular Fisher information"
+                if np.any(np.isfinite(values)):
+                    name = style["label"] + (" (F⁺ where singular)" if np.any(singular & np.isfinite(values))
+                                             else "")
+                elif np.any(singular):
+                    name = f"{style['label']} (not estimable)"
+                else:
+                    name = f"{style['label']} (no valid step)"
                 ax.semilogy(sweep.t, values, color=style["color"], label=name, lw=1.2)
             ax.axhline(0.01, color="0.5", ls=":", lw=1)
             ax.axhline(0.10, color="0.5", ls="--", lw=0.8)
@@ -98,6 +106,12 @@ def sweep_statistics(sweep) -> dict:
     if v.any():
         out.update(median_x=float(np.nanmedian(sweep.sqrt_crlb_x11)), median_y=float(np.nanmedian(sweep.sqrt_crlb_y11)),
                    min_2d=float(np.nanmin(two)), median_2d=float(np.nanmedian(two)), max_2d=float(np.nanmax(two)))
+    for key, values in (("x", sweep.sqrt_crlb_x11), ("y", sweep.sqrt_crlb_y11)):
+        fin = values[np.isfinite(values) & ~v]          # bounded at singular steps only (estimable, F⁺)
+        out[f"estimable_{key}"] = int(fin.size)
+        if fin.size:
+            out[f"estimable_median_{key}"] = float(np.median(fin))
+            out[f"estimable_min_{key}"] = float(np.min(fin))
     reasons, counts = np.unique(sweep.reason[~v], return_counts=True)
     out["invalid"] = {str(r): int(c) for r, c in zip(reasons, counts)}
     return out
@@ -108,7 +122,7 @@ def _stat_text(sweep) -> str:
     name = get_method(sweep.method).label
     if s["valid"] == 0:
         why = "; ".join(f"{c} × {r}" for r, c in s["invalid"].items())
-        return f"{name} {sweep.noise}: no valid step ({why})"
+        return f"{name} {sweep.noise}: no valid step ({why}){_estimable_text(s)}"
     text = (f"{name} {sweep.noise}: median √CRLB x11 {_cm(s['median_x'])} cm, y11 {_cm(s['median_y'])} cm, 2-D "
             f"{_cm(s['min_2d'])}-{_cm(s['max_2d'])} cm, valid {s['valid']}/{s['steps']}")
     if s["invalid"]:
@@ -116,6 +130,15 @@ def _stat_text(sweep) -> str:
         short = reason if len(reason) <= 90 else reason[:87] + "..."
         text += f" (most invalid steps: {count} × {short})"
     return text
+
+
+def _estimable_text(s: dict) -> str:
+    parts = [f"{axis} bounded at {s[f'estimable_{k}']} singular steps (median {_cm(s[f'estimable_median_{k}'])} cm, "
+             f"min {_cm(s[f'estimable_min_{k}'])} cm)" if s[f"estimable_{k}"] else f"{axis} not estimable"
+             for k, axis in (("x", "x11"), ("y", "y11"))]
+    if not s["estimable_x"] and not s["estimable_y"] and "singular Fisher information" not in s["invalid"]:
+        return ""
+    return "; pseudo-inverse bound where the FIM is singular: " + ", ".join(parts)
 
 
 def _max_gap_below(sweep, level: float) -> float:
@@ -128,6 +151,26 @@ def _max_gap_below(sweep, level: float) -> float:
 def _at_gap(sweep, gap_m: float) -> float:
     k = int(np.argmin(np.abs(sweep.P[:, 1] - gap_m)))
     return float(_two_d(sweep)[k])
+
+
+def _resilience_text(by: dict) -> str:
+    if ("aoa1", "low") not in by or ("aoa1", "high") not in by:
+        return ""
+    lo, hi = by["aoa1", "low"].sqrt_crlb_x11, by["aoa1", "high"].sqrt_crlb_x11
+    both = np.isfinite(lo) & np.isfinite(hi)
+    if not both.any():
+        return ""
+    return (f"; high noise raises AoA1's x11 bound by a median factor {float(np.median(hi[both] / lo[both])):.3g} "
+            "over low noise (the paper calls AoA1 resilient to high noise)")
+
+
+def _finite_at_gap(sweep, values, gap_m: float) -> float:
+    """``values`` at the bounded step whose gap y11 is closest to ``gap_m`` (NaN if none is bounded)."""
+    ok = np.isfinite(values)
+    if not ok.any():
+        return float("nan")
+    k = np.flatnonzero(ok)[int(np.argmin(np.abs(sweep.P[ok, 1] - gap_m)))]
+    return float(values[k])
 
 
 def _fraction(mask, valid) -> float:
@@ -186,8 +229,20 @@ def compare_with_seed(scenario_name: str, sweeps_by_noise: dict) -> str:
                          f"{_cm(s.get('median_x', np.nan))} cm (paper: cm-level longitudinally only)")
         empty = [noise for noise in ("low", "high") if ("aoa1", noise) in by and by["aoa1", noise].valid.sum() == 0]
         if empty:
-            parts.append(f"AoA1 has no valid step ({' and '.join(empty)} noise), where the paper plots it"
-                         f"{_null_text(by['aoa1', empty[0]])}")
+            lateral = []
+            for noise in empty:
+                sw = by["aoa1", noise]
+                x = sw.sqrt_crlb_x11
+                if np.any(np.isfinite(x)):
+                    lateral.append(f"{_cm(_finite_at_gap(sw, x, 6.0))} cm near a 6 m gap and median "
+                                   f"{_cm(float(np.nanmedian(x)))} cm in {noise} noise")
+            parts.append(f"AoA1's FIM is singular at every step where its procedure is valid "
+                         f"({' and '.join(empty)} noise){_null_text(by['aoa1', empty[0]])}; y11 is not estimable, "
+                         "x11 is orthogonal to the null direction and its pseudo-inverse bound (Stoica & Marzetta "
+                         "2001) is " + ("; ".join(lateral) if lateral else "not finite either")
+                         + ": cm-level laterally at close range, degrading with the gap, and no longitudinal bound, "
+                         "as the paper's 'cm-level laterally, not longitudinally' reads"
+                         + _resilience_text(by))
     elif scenario_name == "join":
         for m in ("rtof", "aoa2", "aoa1"):
             for noise in ("low", "high"):
