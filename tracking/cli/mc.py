@@ -70,7 +70,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "rss for the robot")
     p.add_argument("--filter", required=True, metavar="F", help="ekf or ukf (filterpy)")
     p.add_argument("--runs", required=True, type=int, metavar="R", help="number of Monte Carlo runs M (>= 1)")
-    p.add_argument("--noise", default="low", metavar="N", help="channel condition of 000 Table I: low or high")
+    p.add_argument("--noise", default=None, metavar="N",
+                   help="vehicles: channel condition of 000 Table I, low or high (default low); robot: "
+                        "signal-dependent (002 eq. 5, default) or constant (001 Chapter 4's sigma^2)")
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model")
     group = p.add_mutually_exclusive_group()
@@ -110,14 +112,16 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def build_config(args):
     """Validate every option before any work; returns the StudyConfig. Raises TrackingError."""
     import scenarios
-    from tracking.studies.config import StudyConfig
+    from tracking.studies.config import StudyConfig, noise_choices
 
     valid_scenarios = tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.ROBOT_SCENARIOS)
     scenario = choice("--scenario", args.scenario, valid_scenarios)
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
     filt = choice("--filter", args.filter, filter_names())
-    noise = choice("--noise", args.noise, NOISE)
+    noises = noise_choices("robot" if robot else "vehicle")
+    noise = noises[0] if args.noise is None else choice(f"--noise (for {'robot' if robot else 'vehicle'} scenario "
+                                                        f"{scenario})", args.noise, noises)
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
     if args.runs < 1:
@@ -222,7 +226,7 @@ def summary_text(result, wall: float) -> str:
     c = result.config
     robot = result.tracked_point == "receiver"
     pct = f"{100 * a.confidence:g} %"
-    setting = "" if robot else f" noise={c.noise} trials={c.trials}"
+    setting = f" noise={c.noise}" if robot else f" noise={c.noise} trials={c.trials}"
     dt = float(a.t[1] - a.t[0]) if a.t.size > 1 else float("nan")
     lines = [f"vlp-track mc: scenario={c.scenario} method={c.method}{setting} filter={c.filter} truth={c.truth} "
              f"runs={result.runs} seed={result.seed}",

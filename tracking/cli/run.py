@@ -13,8 +13,10 @@ for the robot; lengths in m; ``rrd`` is null with ``--no-rrd``), plus ``truth``,
 inside their intervals, step counts and wall times.
 
 Robot scenarios (``robot``, ``robot-loop``; ``robot-3d`` with an unknown receiver height and a 3-D state) run the
-SIMO RSS tracker of :mod:`tracking.studies.robot` (``--method rss``, the default there); ``--noise``, ``--trials`` and
-``--path`` do not apply to it (its noise model is analytic, 002 eq. 5) and are ignored with a note. A 3-D run adds
+SIMO RSS tracker of :mod:`tracking.studies.robot` (``--method rss``, the default there); its ``--noise`` is
+``signal-dependent`` (002 eq. 5, the default) or ``constant`` (001 Chapter 4's σ²), and ``low`` / ``high`` are
+refused (as ``signal-dependent`` / ``constant`` are for vehicles); ``--trials`` and ``--path`` do not apply to it
+(its noise models are analytic) and are ignored with a note. A 3-D run adds
 ``rmse_z``, ``mean_sigma_z``, ``mean_sqrt_crlb_z``, ``mean_sqrt_pcrlb_z`` to the table and the JSON.
 
 The NEES and NIS lines compare the time averages with χ²(Σ dof)/n at 95 % (exact for the NIS of a consistent
@@ -45,7 +47,7 @@ from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable
 from tracking.methods.registry import method_names
-from tracking.studies.config import StudyConfig
+from tracking.studies.config import StudyConfig, noise_choices
 from tracking.studies.run import run_study
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
@@ -79,8 +81,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help=f"one of {', '.join(method_names('vehicle'))}, or a fusion joined by '+' (e.g. rtof+aoa2); "
                         "'rss' (SIMO RSS) for the robot (default: rtof; robot: rss)")
     p.add_argument("--noise", default=None, metavar="LEVEL",
-                   help="channel condition of 000 Table I: low or high (default: low; the robot's noise is the "
-                        "analytic model of 002 eq. 5 and ignores it)")
+                   help="vehicles: channel condition of 000 Table I, low or high (default: low); robot: "
+                        "signal-dependent (002 eq. 5 with signal shot noise, default) or constant (001 Chapter 4's "
+                        "sigma^2 per photodiode)")
     p.add_argument("--filter", default="ekf", metavar="F", help="ekf or ukf, from filterpy (default: ekf)")
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model "
@@ -128,7 +131,9 @@ def validate(args) -> dict:
     robot = scenario in ROBOT_SCENARIOS
     method = args.method if args.method is not None else ("rss" if robot else "rtof")
     method = check_method(method, scenario, robot, args.allow_invalid)
-    noise = choice("--noise", "low" if args.noise is None else args.noise, NOISE)
+    noises = noise_choices("robot" if robot else "vehicle")
+    noise = noises[0] if args.noise is None else choice(f"--noise (for {'robot' if robot else 'vehicle'} scenario "
+                                                        f"{scenario})", args.noise, noises)
     filt = choice("--filter", args.filter, filter_names())
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
@@ -138,7 +143,7 @@ def validate(args) -> dict:
         raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
     if args.trials is not None and args.trials < 2:
         raise TrackingError(f"--trials must be >= 2, got {args.trials}")
-    ignored = [opt for opt, v in (("--noise", args.noise), ("--trials", args.trials)) if robot and v is not None]
+    ignored = [opt for opt, v in (("--trials", args.trials),) if robot and v is not None]
     if robot and path != "fast":
         ignored.append("--path")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -172,7 +177,7 @@ def run(args) -> int:
     cons = consistency(result, CONFIDENCE)
     print(summary_table(result, cons, run_wall, rec_info))
     for opt in s["ignored"]:
-        print(f"note: {opt} does not apply to the robot (its noise model is analytic, 002 eq. 5): ignored")
+        print(f"note: {opt} does not apply to the robot (its noise models are analytic): ignored")
     if rec_info is not None:
         path = str(rec_info.path.resolve())
         print(f"recording: {path}")
@@ -264,7 +269,7 @@ def summary_table(result, cons: dict, run_wall: float, rec_info=None) -> str:
     robot = c.scenario in ROBOT_SCENARIOS
     point = getattr(result, "tracked_point", None) or ("receiver" if robot else "TX1")
     axes = ["x", "y"] + (["z"] if "rmse_z" in s else [])
-    setting = "" if robot else f" noise={c.noise} trials={c.trials}"
+    setting = f" noise={c.noise}" if robot else f" noise={c.noise} trials={c.trials}"
     lines = [f"vlp-track run: scenario={c.scenario} method={c.method}{setting} filter={c.filter} "
              f"truth={c.truth} seed={c.seed}",
              f"{s['n_steps']} steps at {s['rate_hz']:g} Hz ({result.duration:.3f} s); tracked point {point}",

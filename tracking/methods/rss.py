@@ -117,6 +117,74 @@ class RobotNoise:
         return {k: np.asarray(v, dtype=float) / scale for k, v in comps.items()}
 
 
+@dataclass(frozen=True)
+class ConstantNoise:
+    """State-independent per-photodiode variance σ² [W²] of 001 Chapter 4 (``--noise constant``).
+
+    001 (Chapter 4) draws every photodiode's RSS noise with one variance σ² = 1.8e-16 (``KOKDOGAN_ROOM.sigma2``, read
+    in W², the unit of its eq. 2.1), independent of the received power; its bounds (001 eq. 3.4-3.10, the closed
+    forms 3.17 and 3.32) therefore have no variance term ½ tr(C⁻¹∂C C⁻¹∂C): ``slope`` is 0. The same interface as
+    :class:`RobotNoise` (``variance``, ``slope``, ``constant_variance``, ``components``).
+
+    Parameters
+    ----------
+    sigma2 : float [W²]
+        Variance of every photodiode's RSS sample (finite, > 0); default 001's σ².
+    """
+
+    sigma2: float = KOKDOGAN_ROOM.sigma2
+
+    def __post_init__(self) -> None:
+        v = self.sigma2
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (math.isfinite(v) and v > 0):
+            raise TrackingError(f"sigma2 must be a finite variance > 0 W², got {v!r}")
+        object.__setattr__(self, "sigma2", float(v))
+
+    @property
+    def slope(self) -> float:
+        """∂σ²/∂f_n = 0: the variance does not depend on the state."""
+        return 0.0
+
+    def variance(self, powers) -> np.ndarray:
+        """σ² [W²] broadcast to the shape of ``powers`` (any shape)."""
+        return np.full(np.shape(powers), self.sigma2)
+
+    def constant_variance(self) -> float:
+        return self.sigma2
+
+    def components(self, powers) -> dict:
+        """``constant`` = ``total`` = σ², ``signal`` (RSN) = 0 [W²], shaped like ``powers``."""
+        v = self.variance(powers)
+        return {"constant": v, "total": v.copy(), "signal": np.zeros_like(v)}
+
+
+ROBOT_NOISE_MODELS = ("signal-dependent", "constant")
+"""``--noise`` names of the robot: 002 eq. (5) with RSN windowed over T (:class:`RobotNoise`, the default) and
+001 Chapter 4's constant σ² (:class:`ConstantNoise`)."""
+
+NOISE_DESCRIPTIONS = {
+    "signal-dependent": "002 eq. (5) with received-signal shot noise, 002 Table 1, averaged over the 5 ms step "
+                        "(state-dependent: the FIM has the variance term)",
+    "constant": "001 Chapter 4's constant sigma^2 = 1.8e-16 W^2 per photodiode (state-independent: no variance term)",
+}
+"""One line per robot noise model, for summaries, recordings and captions."""
+
+
+def robot_noise(name: str, window_s: float = DEFAULT_WINDOW_S):
+    """The robot's noise model called ``name`` (:data:`ROBOT_NOISE_MODELS`); ``window_s`` is T of the
+    signal-dependent model."""
+    if name == "signal-dependent":
+        return RobotNoise(window_s=window_s)
+    if name == "constant":
+        return ConstantNoise()
+    raise TrackingError(f"noise must be one of {', '.join(ROBOT_NOISE_MODELS)} for the robot, got {name!r}")
+
+
+def noise_name(noise) -> str:
+    """``"signal-dependent"`` or ``"constant"`` for a noise model object."""
+    return "constant" if isinstance(noise, ConstantNoise) else "signal-dependent"
+
+
 def rss_kernel(L, l_T, offsets, normals, c, m: float, cos_fov: float):
     """f_n (001 eq. 3.3, with the FOV indicator of 2.1) and ∂f_n/∂l_R (3.7-3.9) without validation (the filters'
     per-step call; :func:`measurement.rss.simo_rss` is the validated reference it is tested against).
@@ -167,7 +235,7 @@ class SimoObservation:
     ----------
     receiver : measurement.rss.SimoReceiver
         LED, layout, photodiodes (001 Chapter 2).
-    noise : RobotNoise
+    noise : RobotNoise or ConstantNoise
     known_height : bool
         True: x = [x, y, vx, vy] and l_R = (x, y, height); False: x = [x, y, z, vx, vy, vz].
     height : float [m]
@@ -175,7 +243,7 @@ class SimoObservation:
     """
 
     receiver: object
-    noise: RobotNoise
+    noise: RobotNoise | ConstantNoise
     known_height: bool
     height: float = 0.5
 

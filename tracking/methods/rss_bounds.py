@@ -73,7 +73,9 @@ def snapshot_bounds(obs: SimoObservation, L_true) -> SnapshotBounds:
     v = obs.noise.variance(r.h(L_true))
     args = (L_true, r.l_T, r.offsets, r.normals, r.m, r.P_T, r.areas)
     F1 = simo_fim(*args, v, obs.known_height, r.fov)
-    F2 = simo_fim(*args, 2.0 * v**2 / obs.noise.slope**2, obs.known_height, r.fov)
+    # constant noise (slope 0, 001 Chapter 4): no variance term
+    F2 = (simo_fim(*args, 2.0 * v**2 / obs.noise.slope**2, obs.known_height, r.fov) if obs.noise.slope > 0
+          else np.zeros_like(F1))
     return SnapshotBounds(crlb=safe_inverse(F1 + F2), crlb_variance_only=safe_inverse(F1), fim=F1,
                           fim_variance_term=F2)
 
@@ -103,7 +105,7 @@ def rss_measurement_information(obs: SimoObservation, X_true, observed, exact: b
     H[..., : obs.n_position] = g[..., : obs.n_position]
     var = np.where(observed, v, np.nan)
     J = measurement_information(H, var)
-    if exact:
+    if exact and obs.noise.slope > 0:
         J = J + measurement_information(H, np.where(observed, 2.0 * v**2 / obs.noise.slope**2, np.nan))
     return J
 

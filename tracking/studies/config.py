@@ -17,6 +17,7 @@ from tracking.errors import TrackingError
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import method_specs
+from tracking.methods.rss import ROBOT_NOISE_MODELS
 from tracking.models.vehicle import NX, ProcessModel
 
 TRUTH_KINDS = ("scenario", "matched")
@@ -39,6 +40,14 @@ SCENARIO_Q_FLOOR = {"q_long": 0.01, "q_lat": 0.01, "q_yaw": 1e-4}
 
 
 
+def noise_choices(platform: str) -> tuple[str, ...]:
+    """The noise names of a platform, its default first: vehicles ``low``, ``high`` (000 Table I); robot
+    ``signal-dependent`` (002 eq. 5), ``constant`` (001 Chapter 4)."""
+    if platform == "robot":
+        return ROBOT_NOISE_MODELS
+    return tuple(NOISE_CONDITIONS)
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """Everything that defines a tracked run except the seed of its random draws.
@@ -49,8 +58,10 @@ class StudyConfig:
         ``scenarios.get`` name (``"platoon"``, ``"join"``, ``"lane-change"``).
     method : str
         Method or fusion (``"rtof"``, ``"rtof+aoa2"``).
-    noise : str
-        ``"low"`` or ``"high"`` (000 Table I).
+    noise : str, optional
+        Vehicles: ``"low"`` or ``"high"`` (000 Table I; default low). Robot (method ``rss``): ``"signal-dependent"``
+        (002 eq. 5 with RSN, the default) or ``"constant"`` (001 Chapter 4's σ²). None: the platform's default; a
+        name of the other platform is refused (:func:`noise_choices`).
     filter : str
         ``"ekf"`` or ``"ukf"``.
     truth : str
@@ -101,7 +112,7 @@ class StudyConfig:
 
     scenario: str = "platoon"
     method: str = "rtof"
-    noise: str = "low"
+    noise: str | None = None
     filter: str = "ekf"
     truth: str = "scenario"
     trials: int = 100
@@ -129,9 +140,13 @@ class StudyConfig:
     r_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        method_specs(self.method)
-        if self.noise not in NOISE_CONDITIONS:
-            raise TrackingError(f"noise must be one of {sorted(NOISE_CONDITIONS)}, got {self.noise!r}")
+        platform = method_specs(self.method)[0].platform
+        valid = noise_choices(platform)
+        if self.noise is None:
+            object.__setattr__(self, "noise", valid[0])
+        elif self.noise not in valid:
+            raise TrackingError(f"noise must be one of {', '.join(valid)} for {platform} method {self.method!r}, got "
+                                f"{self.noise!r}")
         if self.filter not in filter_names():
             raise TrackingError(f"filter must be one of {', '.join(filter_names())}, got {self.filter!r}")
         r = self.r_scale

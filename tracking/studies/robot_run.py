@@ -94,8 +94,10 @@ vertical acceleration (finite differences of the analytic velocity). ``robot``: 
 Configuration mapping (:class:`tracking.studies.run.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
 ``q_lat`` → q_z (default: q_h), ``q_yaw`` unused; ``initial_sigma`` left at the vehicle default means
 :data:`ROBOT_INITIAL_SIGMA_2D` / :data:`ROBOT_INITIAL_SIGMA_3D`, otherwise its entries are read in the robot state
-order (2-D: the first four); ``noise``, ``trials``, ``path``, ``variance_seed`` do not apply (the noise model is
-analytic).
+order (2-D: the first four); ``noise`` names the noise model, ``"signal-dependent"`` (the default, the model above)
+or ``"constant"`` (:class:`tracking.methods.rss.ConstantNoise`, 001 Chapter 4's σ² = 1.8e-16 W² per photodiode,
+state-independent, so the bounds have no variance term); ``trials``, ``path``, ``variance_seed`` do not apply (the
+noise models are analytic).
 
 Initialisation (``initialise`` of :func:`run_robot_study`). One RSS snapshot fixes l_R to < 1 mm (σ_n ≈ 0.56 nW),
 so the prior matters: a prior 10 cm off leaves a second-order residual ½ eᵀ∇²f e ≈ 70 σ_n that no linearised update
@@ -119,7 +121,7 @@ from scipy.stats import chi2
 
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
-from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_receiver
+from tracking.methods.rss import ROBOT_METHOD, ConstantNoise, RobotNoise, SimoObservation, robot_noise, robot_receiver
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
@@ -178,7 +180,9 @@ class RobotRunResult(RunResult):
         Scale s of the matched mean path towards the room centre (1 for scenario truth).
     pd_offsets, pd_normals : (N, 3)
     led, room : (3,) [m]
-    noise_model : RobotNoise
+    noise_model : RobotNoise or ConstantNoise
+        The model ``config.noise`` selected: ``"signal-dependent"`` (002 eq. 5, default) or ``"constant"``
+        (001 Chapter 4's σ²).
     """
 
     tracked_point: str
@@ -199,7 +203,7 @@ class RobotRunResult(RunResult):
     pd_normals: np.ndarray
     led: np.ndarray
     room: np.ndarray
-    noise_model: RobotNoise
+    noise_model: RobotNoise | ConstantNoise
 
 
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
@@ -219,8 +223,8 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         Accepted for the common signature; unused (the robot's σ_n² are analytic, its method is fixed).
     window_s : float [s], optional
         Averaging window T of an RSS sample (default: one step, 1 / rate).
-    noise : RobotNoise, optional
-        Overrides the noise model (``window_s`` is then ignored).
+    noise : RobotNoise or ConstantNoise, optional
+        Overrides the noise model that ``config.noise`` names (``window_s`` is then ignored).
     initialise : {"mle", "prior"}
         ``"mle"`` (default): the initial position is the snapshot MLE of step 0 with its CRLB as covariance
         (:func:`snapshot_fix`, started from the prior draw x₀ + e, e ~ N(0, P₀), and refused — back to that draw,
@@ -266,7 +270,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         raise TrackingError(f"scenario {config.scenario!r} says known_height but its height varies by "
                             f"{float(np.ptp(z_true))!r} m")
     if noise is None:
-        noise = RobotNoise(window_s=dt if window_s is None else window_s)
+        noise = robot_noise(config.noise, dt if window_s is None else window_s)
     receiver = robot_receiver(scn)
     obs = SimoObservation(receiver, noise, known, float(z_true[0]))
     layout_radius = float(np.max(np.hypot(receiver.offsets[:, 0], receiver.offsets[:, 1])))
