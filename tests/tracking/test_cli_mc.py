@@ -140,6 +140,7 @@ def test_robot_summary(tmp_path, capsys):
     assert main(["mc", "--scenario", "robot-3d", "--method", "rss", "--filter", "ukf", "--runs", "2",
                  "--duration", "0.25", "--no-progress", "--json", str(js)]) == 0
     out = capsys.readouterr().out
-    assert "tracked point receiver" in out and "\nz " in out and "noise=" not in out
+    assert "tracked point receiver" in out and "\nz " in out and "noise=signal-dependent" in out
+    assert "trials=" not in out
     doc = json.loads(js.read_text())
     assert doc["tracked_point"] == "receiver" and doc["nx"] == 6 and set(JSON_KEYS) <= set(doc)

@@ -113,10 +113,12 @@ def test_robot_runs_with_the_simo_rss_tracker(tmp_path, capsys, scenario, kind):
     assert rrd.stat().st_size > 0
 
 
-def test_robot_ignores_vehicle_noise_options_and_says_so(tmp_path, capsys):
-    assert vlp_run("--scenario", "robot", "--noise", "high", "--trials", "5", "--duration", "0.1", "--no-rrd") == 0
+def test_robot_ignores_vehicle_trials_and_refuses_vehicle_noise(tmp_path, capsys):
+    assert vlp_run("--scenario", "robot", "--trials", "5", "--duration", "0.1", "--no-rrd") == 0
     out, _ = capsys.readouterr()
-    assert "note: --noise does not apply" in out and "note: --trials does not apply" in out
+    assert "note: --trials does not apply" in out and "noise=signal-dependent" in out
+    assert vlp_run("--scenario", "robot", "--noise", "high", "--duration", "0.1", "--no-rrd") == 2
+    assert "--noise must be one of signal-dependent, constant" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -117,12 +117,13 @@ def test_study_config_refuses_the_other_platforms_noise():
 
 
 @pytest.mark.parametrize("argv,needle", [
-    (["run", "--no-rrd", "--scenario", "robot", "--noise", "low"], "signal-dependent, constant; got 'low'"),
-    (["run", "--no-rrd", "--noise", "constant"], "low, high; got 'constant'"),
+    (["run", "--no-rrd", "--scenario", "robot", "--noise", "low"],
+     "signal-dependent, constant for the robot scenario robot; got 'low'"),
+    (["run", "--no-rrd", "--noise", "constant"], "low, high for the vehicle scenario platoon; got 'constant'"),
     (["mc", "--no-progress", "--scenario", "robot", "--method", "rss", "--filter", "ekf", "--runs", "1",
-      "--noise", "high"], "signal-dependent, constant; got 'high'"),
+      "--noise", "high"], "signal-dependent, constant for the robot scenario robot; got 'high'"),
     (["mc", "--no-progress", "--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "1",
-      "--noise", "signal-dependent"], "low, high; got 'signal-dependent'"),
+      "--noise", "signal-dependent"], "low, high for the vehicle scenario platoon; got 'signal-dependent'"),
 ])
 def test_cli_refuses_a_noise_of_the_other_platform(argv, needle, capsys):
     assert cli.main(argv) == 2

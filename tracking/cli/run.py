@@ -132,8 +132,10 @@ def validate(args) -> dict:
     method = args.method if args.method is not None else ("rss" if robot else "rtof")
     method = check_method(method, scenario, robot, args.allow_invalid)
     noises = noise_choices("robot" if robot else "vehicle")
-    noise = noises[0] if args.noise is None else choice(f"--noise (for {'robot' if robot else 'vehicle'} scenario "
-                                                        f"{scenario})", args.noise, noises)
+    noise = noises[0] if args.noise is None else str(args.noise).strip().lower()
+    if noise not in noises:
+        raise TrackingError(f"--noise must be one of {', '.join(noises)} for the {'robot' if robot else 'vehicle'} "
+                            f"scenario {scenario}; got {args.noise!r}")
     filt = choice("--filter", args.filter, filter_names())
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
