@@ -550,3 +550,19 @@ def test_robot_run_recording(tmp_path, scenario):
     out = subprocess.run([rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120,
                          env={**os.environ, "RERUN_ANALYTICS": "off"})
     assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.parametrize("noise", ["signal-dependent", "constant"])
+def test_robot_recording_says_which_noise(tmp_path, noise):
+    """The robot's noise model is a static TextLog at /log/noise (001 Chapter 4's constant σ² or 002 eq. 5)."""
+    from tracking.studies.robot_run import run_robot_study
+    result = run_robot_study(StudyConfig(scenario="robot", method="rss", noise=noise, duration=0.1))
+    path = tmp_path / "robot.rrd"
+    recording.write_recording(result, path)
+    rd = RrdReader(path)
+    texts = []
+    for ch in rd.store().stream().filter(content="/log/noise", is_static=True).to_chunks():
+        texts += ch.to_record_batch().column("TextLog:text").to_pylist()
+    texts = [t[0] if isinstance(t, list) else t for t in texts]
+    assert len(texts) == 1 and texts[0].startswith(f"noise model: {noise}: ")
+    assert ("001 Chapter 4" in texts[0]) == (noise == "constant")

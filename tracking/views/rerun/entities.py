@@ -104,6 +104,8 @@ ENTITY_TABLE: tuple[EntityDoc, ...] = (
     EntityDoc("/series/{power,snr}/pd{i}", "Scalars", "robot: received power [W] / SNR [dB] of photodiode i"),
     EntityDoc("/series/{power,snr}/invalid", "Scalars (SeriesPoints)", "steps where the measurement is invalid"),
     EntityDoc("/log/validity", "TextLog", "reason whenever the validity of the measurement changes"),
+    EntityDoc("/log/noise", "TextLog (static)", "robot: which noise model the run used (signal-dependent: 002 eq. 5; "
+              "constant: 001 Chapter 4's σ²)"),
     EntityDoc("/room", "ViewCoordinates (static)", "robot room frame, z up (001 Ch. 4, origin at the floor centre) "
               "[m]"),
     EntityDoc("/room/box, /room/led", "Boxes3D, Points3D (static)", "room walls, the LED"),

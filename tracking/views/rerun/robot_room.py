@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from tracking.errors import TrackingError
+from tracking.methods.rss import NOISE_DESCRIPTIONS
 from tracking.studies.robot_truth import recording_geometry
 from tracking.views.rerun.columns import time_column, ui_radius
 from tracking.views.rerun.entities import COLORS, DEFAULT_N_SIGMA, sigma_tag
@@ -124,10 +125,16 @@ def log_robot_run(rec, result, scn, n_sigma, robot_geometry) -> list[str]:
 
     ``robot_geometry``: keyword arguments of :func:`log_room_3d` (``led``, ``room``, ``pd_offsets``,
     ``pd_normals``), or None to take them from the run (:func:`tracking.studies.robot_run.recording_geometry`).
+    The robot's noise model (``signal-dependent`` or ``constant``) is logged once, static, at ``/log/noise``.
     Returns the trail entity paths.
     """
+    import rerun as rr
+
     if robot_geometry is None:
         robot_geometry = recording_geometry(result)
+    noise = str(result.config.noise)
+    rec.log("log/noise", rr.TextLog(f"noise model: {noise}: {NOISE_DESCRIPTIONS.get(noise, noise)}",
+                                    level="INFO"), static=True)
     t = np.asarray(result.t, dtype=float)
     k0 = int(np.searchsorted(scn.t, t[0] - 1e-9))
     win = slice(k0, k0 + t.shape[0])
