@@ -38,6 +38,11 @@ Chapter 4 √CRLBs of 1-3 cm are reproduced, :mod:`measurement.rss`) it is 582 �
 would be 1.8e-16 / R_p² — R_p is not given in 001 — and its figures would not follow.) 001's relative spread over
 the room, (max − min)/mean = 3.4e-3, is 4 × this model's (8.3e-4); 001 gives no bandwidth or averaging window, so
 the two cannot be reconciled from the thesis's text; nothing was tuned towards it.
+
+Two noise models, selected by ``StudyConfig.noise`` (:func:`robot_noise`): ``signal-dependent`` (:class:`RobotNoise`,
+the model above, the default) and ``constant`` (:class:`ConstantNoise`: 001 Chapter 4's σ² per photodiode, state-
+independent, so the FIM is 001 eq. 3.6 alone and the snapshot bound is :func:`measurement.rss.simo_crlb` with 001's
+σ², 3.17 / 3.32 where those closed forms apply).
 """
 
 from __future__ import annotations
@@ -355,6 +360,7 @@ def robot_receiver(scenario, room=None):
 
 RSS_METHOD = MethodSpec(
     ROBOT_METHOD, platform="robot", style={"color": "tab:red", "label": "SIMO RSS"},
-    description="received signal strength at 001's multi-photodiode receiver, 002 noise with RSN (robot)")
+    description="received signal strength at 001's multi-photodiode receiver, 002 noise with RSN or 001's constant "
+                "sigma^2 (robot)")
 """The robot's method: its state, observation and run are those of :mod:`tracking.models.robot`,
 :class:`SimoObservation` and :mod:`tracking.studies.robot_run`."""
