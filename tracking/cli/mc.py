@@ -46,7 +46,7 @@ from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable
 from tracking.methods.registry import method_names
-from tracking.studies.config import StudyConfig
+from tracking.studies.config import StudyConfig, noise_choices
 from tracking.studies.montecarlo import check_out_dir, check_study_size, run_monte_carlo
 from tracking.studies.montecarlo.cluster import check_dashboard
 from tracking.studies.montecarlo.store import is_store_file
@@ -79,7 +79,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "rss for the robot")
     p.add_argument("--filter", required=True, metavar="F", help="ekf or ukf (filterpy)")
     p.add_argument("--runs", required=True, type=int, metavar="R", help="number of Monte Carlo runs M (>= 1)")
-    p.add_argument("--noise", default="low", metavar="N", help="channel condition of 000 Table I: low or high")
+    p.add_argument("--noise", default=None, metavar="N",
+                   help="vehicles: channel condition of 000 Table I, low or high (default low); robot: "
+                        "signal-dependent (002 eq. 5, default) or constant (001 Chapter 4's sigma^2)")
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model")
     group = p.add_mutually_exclusive_group()
@@ -127,7 +129,11 @@ def build_config(args):
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
     filt = choice("--filter", args.filter, filter_names())
-    noise = choice("--noise", args.noise, NOISE)
+    noises = noise_choices("robot" if robot else "vehicle")
+    noise = noises[0] if args.noise is None else str(args.noise).strip().lower()
+    if noise not in noises:
+        raise TrackingError(f"--noise must be one of {', '.join(noises)} for the {'robot' if robot else 'vehicle'} "
+                            f"scenario {scenario}; got {args.noise!r}")
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
     if args.runs < 1:
@@ -236,7 +242,7 @@ def summary_text(result, wall: float) -> str:
     c = result.config
     robot = result.tracked_point == "receiver"
     pct = f"{100 * a.confidence:g} %"
-    setting = "" if robot else f" noise={c.noise} trials={c.trials}"
+    setting = f" noise={c.noise}" if robot else f" noise={c.noise} trials={c.trials}"
     dt = float(a.t[1] - a.t[0]) if a.t.size > 1 else float("nan")
     lines = [f"vlp-track mc: scenario={c.scenario} method={c.method}{setting} filter={c.filter} truth={c.truth} "
              f"runs={result.runs} seed={result.seed}",
