@@ -35,8 +35,8 @@ Example: the oblique geometry of the tests (TX1 at (−3, 4) m, ψ = 0.3) in hig
 η ≈ 0.05, predicted skewness ≈ −0.12, measured −0.11 over 5e4 draws, bias ≈ −0.02 σ_θ. Close to Gaussian, yet
 visible to a test on 2e4 draws.
 
-Validity (per link used; a step is invalid when any used link fails)
---------------------------------------------------------------------
+Validity (per link: a failed link invalidates its bearing θ_ij only; a step is valid when all are)
+-------------------------------------------------------------------------------------------------
 Outside the FOV, beam pointing away, closer than 1 m (A4), window SNR < ``min_snr`` (default 100); spot
 saturated: the noise-free |ρ| + ``saturation_margin`` (default 6) σ_ρ ≥ 1 (spot wholly, or within noise of
 wholly, on one column: the angle is unobservable); or the measurement too nonlinear for its noise,
@@ -55,7 +55,7 @@ from ..errors import require_positive
 from ..geometry import AoA2
 from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
-from .base import Validity
+from .base import Validity, observation_validity
 from .qrx import MINUS_X_CELLS, PLUS_X_CELLS, QRXOptics
 from .receiver import (
     DEFAULT_BLOCK_ELEMENTS,
@@ -63,7 +63,6 @@ from .receiver import (
     LinkBudget,
     link_budget,
     link_reasons,
-    make_validity,
     sample_tone_iq,
     step_blocks,
     tone_phasors,
@@ -260,10 +259,13 @@ class AoA2Procedure:
         return aoa_variance(self._budget(link, params), self._optics(params)).reshape(link.n_steps, 4)
 
     def _validity(self, link, params, budget) -> Validity:
-        links = ((0, 0), (0, 1), (1, 0), (1, 1))
-        conds = aoa_link_conditions(link, params, budget, self._optics(params), links, self.min_snr,
-                                    self.min_distance, self.saturation_margin, self.max_nonlinearity)
-        return make_validity(link.n_steps, conds)
+        # one observation per link: θ_ij sits at index 2 i + j of G (paper order θ11, θ12, θ21, θ22)
+        optics = self._optics(params)
+        conds = [(bad, text, (2 * i + j,)) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1))
+                 for bad, text in aoa_link_conditions(link, params, budget, optics, ((i, j),), self.min_snr,
+                                                      self.min_distance, self.saturation_margin,
+                                                      self.max_nonlinearity)]
+        return observation_validity(link.n_steps, 4, conds)
 
     def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
         """Per-step validity with reasons (module docstring)."""
@@ -271,7 +273,7 @@ class AoA2Procedure:
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
                path: str = "fast") -> np.ndarray:
-        """Independent draws of [θ̂11, θ̂12, θ̂21, θ̂22], shape (n, n_draws, 4) [rad]; NaN at invalid steps."""
+        """Independent draws of [θ̂11, θ̂12, θ̂21, θ̂22], shape (n, n_draws, 4) [rad]; NaN at invalid links."""
         optics = self._optics(params)
         budget = link_budget(link, params, optics)
         n = link.n_steps
@@ -280,5 +282,6 @@ class AoA2Procedure:
             theta = sample_angles(rng, budget, np.arange(b.start, b.stop), (0, 1), params, optics, n_draws, path,
                                   self.max_elements)
             out[b] = theta.reshape(theta.shape[:2] + (4,))
-        out[~self._validity(link, params, budget).valid] = np.nan
+        bad = ~self._validity(link, params, budget).valid_obs
+        out[np.broadcast_to(bad[:, None, :], out.shape)] = np.nan
         return out

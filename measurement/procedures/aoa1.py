@@ -47,10 +47,11 @@ its error is skewed (when d_x ≠ 0) or heavy-tailed (for parallel vehicles), an
 displacement flips direction and α̂ jumps by π. :func:`sensor_second_order` gives the leading-order bias, skewness
 and nonlinearity η of :func:`.aoa.second_order` for both; for parallel vehicles η_α = √2 σ_y/d_tr.
 
-Validity (a step is invalid, with a reason, when any holds)
+Validity (per observation; a step is valid when all six are)
 -----------------------------------------------------------
-* step 0: no previous window;
-* either window: a TX→RX1 link fails the AoA conditions of :mod:`.aoa` (FOV, beam, far field, SNR, saturation);
+* step 0: no previous window (all six);
+* either window: a TX→RX1 link fails the AoA conditions of :mod:`.aoa` (FOV, beam, far field, SNR, saturation):
+  that link's bearing in that window;
 * relative heading not constant: |ψ(t+Δt) − ψ(t)| > ``heading_tolerance`` (default 0.1 σ_ψ = 1.7e-4 rad per step);
 * sensor model mismatch: the noise-free sensor values (odometry of ``LinkGeometry``, ψ(t+Δt)) give α, d_tr that
   differ from the TX1 displacement of 000 eq. (13) by more than ``max_bias_fraction`` (0.1) of their std —
@@ -76,9 +77,9 @@ from ..geometry import AoA1
 from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .aoa import aoa_link_conditions, aoa_variance, sample_angles, second_order
-from .base import Validity
+from .base import Validity, observation_validity
 from .qrx import QRXOptics
-from .receiver import DEFAULT_BLOCK_ELEMENTS, DEFAULT_MAX_ELEMENTS, LinkBudget, link_budget, make_validity, step_blocks
+from .receiver import DEFAULT_BLOCK_ELEMENTS, DEFAULT_MAX_ELEMENTS, LinkBudget, link_budget, step_blocks
 
 RX1_LINKS = ((0, 0), (0, 1))
 
@@ -285,17 +286,21 @@ class AoA1Procedure:
 
     def _validity(self, link, params, budget) -> Validity:
         n = link.n_steps
-        conds = [(np.arange(n) == 0, "step 0: no previous window (AoA1 needs t and t + dt)")]
-        for bad, text in aoa_link_conditions(link, params, budget, self._optics(params), RX1_LINKS, self.min_snr,
-                                             self.min_distance, self.saturation_margin, self.max_nonlinearity):
-            prev = np.zeros(n, dtype=bool)
-            prev[1:] = bad[:-1]
-            conds += [(prev, f"at t: {text}"), (bad, f"at t + dt: {text}")]
+        # observations: θ11(t) 0, θ11(t+Δt) 1, θ12(t) 2, θ12(t+Δt) 3, α 4, d_tr 5 (000 eq. 24a); a failed link
+        # invalidates its bearing in that window, the sensor conditions α and d_tr, a broken model assumption all
+        conds = [(np.arange(n) == 0, "step 0: no previous window (AoA1 needs t and t + dt)", None)]
+        optics = self._optics(params)
+        for i, j in RX1_LINKS:
+            for bad, text in aoa_link_conditions(link, params, budget, optics, ((i, j),), self.min_snr,
+                                                 self.min_distance, self.saturation_margin, self.max_nonlinearity):
+                prev = np.zeros(n, dtype=bool)
+                prev[1:] = bad[:-1]
+                conds += [(prev, f"at t: {text}", (2 * j,)), (bad, f"at t + dt: {text}", (2 * j + 1,))]
         psi = link.relative_heading
         dpsi = np.zeros(n)
         dpsi[1:] = np.abs(wrap_angle(psi[1:] - psi[:-1]))
         conds.append((dpsi > self.heading_tol,
-                      f"relative heading not constant over the step (|dpsi| > {self.heading_tol:.3g} rad)"))
+                      f"relative heading not constant over the step (|dpsi| > {self.heading_tol:.3g} rad)", None))
         alpha_s, dtr_s = alpha_dtr_from_sensors(link.target_step_distance, link.ego_step_distance, psi)
         G = self.truth(link)
         cov = sensor_covariance(link.target_step_distance, link.ego_step_distance, psi, self.sensors)
@@ -308,10 +313,10 @@ class AoA1Procedure:
         small = later & curved
         mismatch = later & ~((bias_a <= self.max_bias_fraction) & (bias_d <= self.max_bias_fraction))
         conds.append((small, "relative displacement over the step too small for the sensor noise (alpha, d_tr "
-                             f"too nonlinear: eta > {self.max_nonlinearity:g})"))
+                             f"too nonlinear: eta > {self.max_nonlinearity:g})", (4, 5)))
         conds.append((mismatch, f"vehicle-sensor displacement differs from eq. (13) by more than "
-                                f"{self.max_bias_fraction:g} sigma (headings not constant over the step)"))
-        return make_validity(n, conds)
+                                f"{self.max_bias_fraction:g} sigma (headings not constant over the step)", None))
+        return observation_validity(n, 6, conds)
 
     def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
         """Per-step validity with reasons (module docstring)."""
@@ -319,7 +324,7 @@ class AoA1Procedure:
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
                path: str = "fast") -> np.ndarray:
-        """Independent draws of G, shape (n, n_draws, 6); NaN at invalid steps (always at step 0)."""
+        """Independent draws of G, shape (n, n_draws, 6); NaN at invalid observations (all of step 0)."""
         optics = self._optics(params)
         budget = link_budget(link, params, optics)
         n, K = link.n_steps, int(n_draws)
@@ -336,5 +341,6 @@ class AoA1Procedure:
         d_rr = link.ego_step_distance[:, None] + sd.distance_std * rng.standard_normal((n, K))
         psi = link.relative_heading[:, None] + sd.heading_std * rng.standard_normal((n, K))
         out[:, :, 4], out[:, :, 5] = alpha_dtr_from_sensors(d_tt, d_rr, psi)
-        out[~self._validity(link, params, budget).valid] = np.nan
+        bad = ~self._validity(link, params, budget).valid_obs
+        out[np.broadcast_to(bad[:, None, :], out.shape)] = np.nan
         return out

@@ -23,10 +23,54 @@ PATHS = ("fast", "waveform")
 
 @dataclass(frozen=True)
 class Validity:
-    """Per-step validity of a procedure: ``valid`` (n,) bool, ``reason`` (n,) str ('' where valid)."""
+    """Validity of a procedure per step and per observation.
+
+    Attributes
+    ----------
+    valid : (n,) bool
+        Every observation of the step is valid (the per-step API).
+    reason : (n,) str
+        Why not ('' where valid): the reasons of every invalid observation of the step, joined by '; '.
+    valid_obs : (n, m) bool or None
+        Validity of each observation (a link, a cell, a sensor value) in the procedure's observation order; None
+        for a procedure that reports per step only (:meth:`observation_mask` then broadcasts ``valid``).
+    """
 
     valid: np.ndarray
     reason: np.ndarray
+    valid_obs: np.ndarray | None = None
+
+    def observation_mask(self, m: int) -> np.ndarray:
+        """(n, m) bool: ``valid_obs``, or ``valid`` repeated over the m observations when there is none."""
+        if self.valid_obs is not None:
+            return np.asarray(self.valid_obs, dtype=bool)
+        return np.repeat(np.asarray(self.valid, dtype=bool)[:, None], int(m), axis=1)
+
+
+def observation_validity(n: int, m: int, conditions) -> Validity:
+    """Combine per-observation conditions into a :class:`Validity`.
+
+    Parameters
+    ----------
+    n, m : int
+        Steps and observations.
+    conditions : iterable of (bad (n,) bool, reason str, observations)
+        ``observations``: the indices (paper order of G) that the condition invalidates, or None for all of them
+        (a broken assumption of the model itself, e.g. non-parallel vehicles for PDoA).
+
+    A step is ``valid`` when all its observations are; its ``reason`` lists every condition that holds there.
+    """
+    valid_obs = np.ones((n, m), dtype=bool)
+    reason = np.full(n, "", dtype=object)
+    for bad, text, cols in conditions:
+        bad = np.asarray(bad, dtype=bool)
+        if not bad.any():
+            continue
+        cols = list(range(m)) if cols is None else list(cols)
+        for c in cols:
+            valid_obs[bad, c] = False
+        reason[bad] = np.where(reason[bad] == "", text, reason[bad] + "; " + text)
+    return Validity(valid=valid_obs.all(axis=1), reason=reason.astype(str), valid_obs=valid_obs)
 
 
 @runtime_checkable
@@ -89,7 +133,10 @@ class StepMeasurements:
     received_power : (n, 2, 2) [W]
     snr : (n, 2, 2)
     valid : (n,) bool
+        Every observation valid.
     reason : (n,) str
+    valid_obs : (n, m) bool
+        Per-observation validity (z, variances and bias are NaN where False).
     trials : int
     path : str
     """
@@ -108,6 +155,7 @@ class StepMeasurements:
     reason: np.ndarray
     trials: int
     path: str
+    valid_obs: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -127,8 +175,9 @@ def measure(procedure: Procedure, link: LinkGeometry, params: VehicleVLCParams, 
             trials: int = 100, path: str = "fast") -> StepMeasurements:
     """Run ``procedure`` over every step: K = ``trials`` draws for σ_w² and bias, plus one measurement.
 
-    Invalid steps (method assumption violated, link outside FOV, SNR collapsed) get NaN measurement, variance
-    and bias, and a reason; they never yield a silent number.
+    Invalid observations (method assumption violated, link outside FOV, SNR collapsed) get NaN measurement,
+    variance and bias, and their step a reason; they never yield a silent number. The other observations of the
+    step keep their values (``valid_obs``).
     """
     if not isinstance(trials, (int, np.integer)) or trials < 2:
         raise MeasurementError(f"trials must be an integer >= 2, got {trials!r}")
@@ -141,7 +190,7 @@ def measure(procedure: Procedure, link: LinkGeometry, params: VehicleVLCParams, 
     z = truth + err[:, 0, :]
     variances = np.var(err[:, 1:, :], axis=1, ddof=1)
     bias = np.mean(err[:, 1:, :], axis=1)
-    bad = ~validity.valid
+    bad = ~validity.observation_mask(truth.shape[1])
     for arr in (z, variances, bias):
         arr[bad] = np.nan
     ang = np.asarray(procedure.angular, dtype=bool)
@@ -151,4 +200,5 @@ def measure(procedure: Procedure, link: LinkGeometry, params: VehicleVLCParams, 
         method=procedure.name, observation_names=tuple(procedure.observation_names),
         angular=tuple(procedure.angular), t=link.t, truth=truth, z=z, variances=variances, bias=bias,
         received_power=procedure.received_power(link, params), snr=procedure.snr(link, params),
-        valid=validity.valid.copy(), reason=validity.reason.copy(), trials=int(trials), path=path)
+        valid=validity.valid.copy(), reason=validity.reason.copy(), trials=int(trials), path=path,
+        valid_obs=~bad)

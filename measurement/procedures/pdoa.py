@@ -45,8 +45,8 @@ cancels because both receivers share the ego clock), has a larger unambiguous ra
 |d_1j − d_2j| ≤ L) and variance (c/2πf_j)² (σ_φ1j² + σ_φ2j²); it observes d_1j − d_2j, a different G from (6).
 Both forms use the same four phase statistics with comparable variance; the one here matches 000's (6)/(19).
 
-Validity (a step is invalid, with a reason, when any holds)
------------------------------------------------------------
+Validity (per observation: Δd_A uses RX1's links, Δd_B RX2's; a step is valid when both are)
+-------------------------------------------------------------------------------------------
 * any of the four links outside the FOV, beam pointing away, closer than 1 m (A4), or window SNR < ``min_snr``
   (default 100 = 20 dB: the first-order phase variance is then accurate to about 1 %);
 * the ambiguity margin c T_a/2 − |Δd| is below ``ambiguity_margin`` (default 6) standard deviations;
@@ -68,7 +68,7 @@ from ..errors import MeasurementError, require_positive
 from ..geometry import PDoA
 from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
-from .base import Validity
+from .base import Validity, observation_validity
 from .qrx import QRXOptics
 from .receiver import (
     DEFAULT_BLOCK_ELEMENTS,
@@ -76,7 +76,6 @@ from .receiver import (
     LinkBudget,
     link_budget,
     link_reasons,
-    make_validity,
     sample_tone_iq,
     step_blocks,
     tone_phasors,
@@ -193,7 +192,10 @@ class PDoAProcedure:
         return pdoa_variance(self._budget(link, params), params)
 
     def _validity(self, link, params, budget) -> Validity:
-        conds = link_reasons(link, params, budget, ALL_LINKS, self.min_snr, self.min_distance)
+        # Δd_A = d11 − d12 uses RX1's two links, Δd_B = d21 − d22 RX2's: a failed link invalidates its receiver's
+        # observation only; the parallel-vehicle bias and the ambiguity margin are per observation too
+        conds = [(bad, text, (i,)) for i, j in ALL_LINKS
+                 for bad, text in link_reasons(link, params, budget, ((i, j),), self.min_snr, self.min_distance)]
         seen = budget.visible.all(axis=(1, 2))
         with np.errstate(invalid="ignore"):
             std = np.sqrt(pdoa_variance(budget, params))
@@ -201,12 +203,14 @@ class PDoAProcedure:
             Ta, _ = tone_lattice(params)
             margin = (0.5 * C_LIGHT * Ta - np.abs(phys)) / std
             bias = np.abs(phys - model_delta_d(link)) / std
-        conds.append((seen & np.any(margin < self.ambiguity_margin, axis=1),
-                      f"two-tone phase ambiguity not resolvable ({self.ambiguity_margin:g} sigma margin)"))
-        conds.append((seen & np.any(bias > self.max_bias_fraction, axis=1),
-                      f"vehicles not longitudinally parallel: bias of eq. (6) above {self.max_bias_fraction:g} "
-                      f"sigma"))
-        return make_validity(link.n_steps, conds)
+        for i, name in enumerate(("A", "B")):
+            conds.append((seen & (margin[:, i] < self.ambiguity_margin),
+                          f"Delta d_{name}: two-tone phase ambiguity not resolvable ({self.ambiguity_margin:g} sigma "
+                          f"margin)", (i,)))
+            conds.append((seen & (bias[:, i] > self.max_bias_fraction),
+                          f"Delta d_{name}: vehicles not longitudinally parallel: bias of eq. (6) above "
+                          f"{self.max_bias_fraction:g} sigma", (i,)))
+        return observation_validity(link.n_steps, 2, conds)
 
     def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
         """Per-step validity with reasons (module docstring)."""
@@ -232,5 +236,6 @@ class PDoAProcedure:
             X = sample_tone_iq(rng, phasor, dc[b], budget.noise_var[b], params, n_draws, path, self.max_elements)
             out[b] = pdoa_from_iq(X, params)
         if mask_invalid:
-            out[~self._validity(link, params, budget).valid] = np.nan
+            bad = ~self._validity(link, params, budget).valid_obs
+            out[np.broadcast_to(bad[:, None, :], out.shape)] = np.nan
         return out

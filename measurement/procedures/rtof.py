@@ -65,8 +65,8 @@ eq. 17 fails). With 000 eq. (21)/(17) these give a 2-D √CRLB of (x11, y11) of 
 valid from 1.25 m (low noise) / 1.5 m (high) — nearer, the cross links RX1↔TX2 and RX2↔TX1 are so far off both
 m = 11 beams (58° at 1 m) that their comparator SNR fails — up to 74.75 m / 33.25 m, where the comparator SNR fails.
 
-Validity (a step is invalid, with a reason, when any of its four links fails)
------------------------------------------------------------------------------
+Validity (per link: a failed link invalidates its range d_ij only; a step is valid when all four are)
+-----------------------------------------------------------------------------------------------------
 * either leg: target outside the receiving QRX's FOV, the emitting light pointing away (|φ| ≥ 90°), or no light
   on the QRX detector — zero power on a leg means no round trip;
 * d_ij below the 1 m far-field limit (000 A4), or within 1 m of the unambiguous range c/(2 f_e);
@@ -91,7 +91,7 @@ from ..geometry import RToF
 from ..link import LinkGeometry
 from ..noise import soner_noise_variance
 from ..presets import VehicleVLCParams
-from .base import PATHS, Validity
+from .base import PATHS, Validity, observation_validity
 from .phase_counter import (
     TAYLOR_ORDER,
     PhaseCounterDesign,
@@ -103,7 +103,7 @@ from .phase_counter import (
     synthesis_offsets,
 )
 from .qrx import QRXOptics
-from .receiver import DEFAULT_MAX_ELEMENTS, link_budget, make_validity
+from .receiver import DEFAULT_MAX_ELEMENTS, link_budget
 
 LINKS = ((0, 0), (0, 1), (1, 0), (1, 1))
 """(i, j) of d11, d12, d21, d22: G index 2 i + j."""
@@ -285,11 +285,12 @@ class RToFProcedure:
         return np.where(seen, np.sqrt(var_c) * per_tick, np.nan).reshape(link.n_steps, 4)
 
     def link_validity(self, link: LinkGeometry, params: VehicleVLCParams, budget: RToFBudget | None = None):
-        """Per-link (bad mask (n,), reason) pairs (module docstring)."""
+        """Per-link (bad mask (n,), reason, (observation index,)) triples (module docstring)."""
         b = self.budget(link, params) if budget is None else budget
         fov = params.fov_rad
         conds = []
         for i, j in LINKS:
+            obs = (2 * i + j,)                    # d_ij in the paper's order d11, d12, d21, d22
             tag = f"RX{i + 1}<->TX{j + 1}"
             inc, irr = link.incidence[:, i, j], link.irradiance[:, i, j]
             d = link.distance[:, i, j]
@@ -313,11 +314,12 @@ class RToFProcedure:
                 (noisy, f"{tag}: comparator SNR too low (per-crossing jitter above {self.max_jitter_rad:g} rad)"),
                 (fold, f"{tag}: counter phase within {self.fold_margin:g} sigma of the XOR dead zone (0 or pi)"),
             ]
+            conds[-9:] = [(bad, text, obs) for bad, text in conds[-9:]]
         return conds
 
     def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
         """Per-step validity with reasons (module docstring)."""
-        return make_validity(link.n_steps, self.link_validity(link, params))
+        return observation_validity(link.n_steps, 4, self.link_validity(link, params))
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
                path: str = "fast", mask_invalid: bool = True) -> np.ndarray:
@@ -337,10 +339,10 @@ class RToFProcedure:
         b = self.budget(link, params)
         n, D = link.n_steps, int(n_draws)
         conds = self.link_validity(link, params, b)
-        valid_step = make_validity(n, conds).valid
+        valid_obs = observation_validity(n, 4, conds).valid_obs
         simulate = np.isfinite(b.noise_psd) & (b.jitter <= max(self.max_jitter_rad, 0.1))
         if mask_invalid:
-            simulate &= valid_step[:, None, None]
+            simulate &= valid_obs.reshape(n, 2, 2)
         # work in (n, 4, D): the draw axis innermost keeps numpy's loops long; G order (i, j) on axis 1
         sim = simulate.reshape(n, 4)
         phase = b.phase.reshape(n, 4)
@@ -359,7 +361,7 @@ class RToFProcedure:
             d_hat[~sim] = np.nan
         out = np.ascontiguousarray(np.swapaxes(d_hat, 1, 2))                              # (n, D, 4)
         if mask_invalid:
-            out[~valid_step] = np.nan
+            out[np.broadcast_to(~valid_obs[:, None, :], out.shape)] = np.nan
         return out
 
     def _waveform(self, rng, design: PhaseCounterDesign, phase, psd, n_draws: int) -> np.ndarray:

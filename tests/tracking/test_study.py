@@ -287,13 +287,15 @@ _SCENARIO_CACHE = VarianceCache()
 
 
 def test_start_at_the_first_valid_step():
-    """AoA1 in platoon is invalid until the relative speed builds up; start='valid' begins the run there, and the
-    run started at t = 0 instead is reported diverged (never hidden)."""
+    """AoA1 in platoon is invalid until the relative speed builds up; start='valid' begins the run there. Started
+    at t = 0 instead, only α and d_tr are invalid (the displacement is too small for the odometry noise) while the
+    bearings are valid: the filter updates with the bearings (partial steps) and does not diverge."""
     cache = VarianceCache()
     first = valid_windows("platoon", "aoa1")[0][0]
     r = run_study(StudyConfig(method="aoa1", start="valid", duration=0.5, trials=30), 1, cache=cache)
     assert r.t[0] == pytest.approx(first) and r.n_invalid <= 1 and not r.diverged
-    bad = run_study(StudyConfig(method="aoa1", trials=30, duration=2.0), 1, cache=cache)
-    assert bad.diverged and bad.divergence_reason
+    early = run_study(StudyConfig(method="aoa1", trials=30, duration=2.0), 1, cache=cache)
+    assert early.n_invalid > 100 and early.n_partial >= early.n_invalid - 1 and not early.diverged
+    assert not early.valid_obs[1:early.n_invalid, 4:].any() and early.valid_obs[1:early.n_invalid, :4].all()
     with pytest.raises(TrackingError, match="valid at no step"):
         run_study(StudyConfig(scenario="join", method="pdoa", allow_invalid=True, start="valid"), 1, cache=cache)

@@ -1,7 +1,10 @@
 """Numerical safeguards shared by the filters: covariance repair, a robust matrix square root for sigma points,
-χ² gate thresholds and the windowed NIS divergence test."""
+χ² gate thresholds, the windowed NIS divergence test (:func:`nis_divergence`, after the fact) and its online form
+over accepted updates (:class:`DivergenceMonitor`)."""
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf
@@ -80,3 +83,63 @@ def nis_divergence(nis: np.ndarray, dof: np.ndarray, window: int, probability: f
     if not np.any(bad):
         return -1
     return int(attempted[window - 1 + int(np.argmax(bad))])
+
+
+class DivergenceMonitor:
+    """Online divergence test of a filter loop, robust to gated outliers.
+
+    Two rules, checked as the loop runs:
+
+    1. **NIS of the accepted updates.** The sum of the NIS over the last ``window`` *accepted* updates exceeds
+       the ``1 − probability`` quantile of χ²(Σ dof). A consistent filter's innovations are white, so the windowed
+       sum is χ²(Σ dof) and the false-alarm probability per window is ``probability``. Updates rejected by the χ²
+       gate do not enter: a gated outlier is an outlier of the measurement, not evidence against the state (the
+       test over attempted updates, :func:`nis_divergence`, called every run with gated outliers diverged).
+    2. **A run of gated updates.** ``gated_run`` consecutive attempted updates all rejected by the gate: the
+       measurements persistently disagree with the state (a bias, a lost track), which rule 1 cannot see since
+       nothing is accepted. Without outliers a consistent filter gates an update with probability 1 − p_gate
+       (1e-4), so a run of N has probability 1e-4^N; if gross outliers make a step gated with probability g, a run
+       has probability g^N, below ``probability`` = 1e-6 for N = 20 as long as g ≤ 0.5 (outliers in fewer than
+       16 % of the observations of a 4-observation step, 11 % of a 6-observation one). A persistent bias is
+       detected after N = 20 steps (0.1 s at 200 Hz).
+
+    :meth:`accepted` / :meth:`gated` return True when a rule fires; :meth:`reset` starts afresh (after a
+    re-initialisation, or after reporting).
+    """
+
+    def __init__(self, window: int, probability: float, gated_run: int = 20) -> None:
+        self.window = int(window)
+        self.probability = float(probability)
+        self.gated_run = int(gated_run)
+        self._thresholds: dict[int, float] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self._nis: deque = deque()
+        self._dof: deque = deque()
+        self._sum = 0.0
+        self._dof_sum = 0
+        self._run = 0
+
+    def _threshold(self, dof: int) -> float:
+        thr = self._thresholds.get(dof)
+        if thr is None:
+            thr = self._thresholds[dof] = float(chi2.isf(self.probability, dof))
+        return thr
+
+    def accepted(self, nis: float, dof: int) -> bool:
+        """An accepted update with NIS ``nis`` on ``dof`` observations; True if rule 1 fires."""
+        self._run = 0
+        self._nis.append(nis)
+        self._dof.append(dof)
+        self._sum += nis
+        self._dof_sum += dof
+        if len(self._nis) > self.window:
+            self._sum -= self._nis.popleft()
+            self._dof_sum -= self._dof.popleft()
+        return len(self._nis) == self.window and self._sum > self._threshold(self._dof_sum)
+
+    def gated(self) -> bool:
+        """An update rejected by the gate; True if rule 2 fires."""
+        self._run += 1
+        return self._run >= self.gated_run

@@ -63,6 +63,9 @@ class FilterConfig:
         Attempted updates per window of the NIS divergence test (>= 1).
     divergence_probability : float
         False-alarm probability per window of the NIS divergence test, in (0, 1).
+    divergence_gated_run : int
+        Consecutive gated updates that declare divergence (>= 1; default 20, derived in
+        :class:`tracking.filters.numerics.DivergenceMonitor`).
     eig_floor : float
         Relative eigenvalue floor of the covariance repair (> 0).
     """
@@ -75,6 +78,7 @@ class FilterConfig:
     divergence_window: int = 200
     divergence_probability: float = 1e-6
     eig_floor: float = 1e-12
+    divergence_gated_run: int = 20
 
     def __post_init__(self) -> None:
         if self.kind not in filter_names():
@@ -91,6 +95,8 @@ class FilterConfig:
             raise TrackingError(f"divergence_window must be an integer >= 1, got {self.divergence_window!r}")
         if not 0.0 < self.divergence_probability < 1.0:
             raise TrackingError(f"divergence_probability must lie in (0, 1), got {self.divergence_probability!r}")
+        if not isinstance(self.divergence_gated_run, (int, np.integer)) or self.divergence_gated_run < 1:
+            raise TrackingError(f"divergence_gated_run must be an integer >= 1, got {self.divergence_gated_run!r}")
         if not (math.isfinite(self.eig_floor) and self.eig_floor > 0):
             raise TrackingError(f"eig_floor must be finite and > 0, got {self.eig_floor!r}")
 
@@ -128,6 +134,10 @@ class FilterRun:
     divergence_reason : str
     wall_time : float [s]
         Time spent in the filter loop.
+    reinitialised : (n,) bool or None
+        The track was (re)initiated at this step (:mod:`tracking.filters.run`, the initiator hook).
+    used : (n, m) bool or None
+        Observations that entered an accepted update (or a re-initialisation).
     """
 
     x: np.ndarray
@@ -145,6 +155,12 @@ class FilterRun:
     divergence_step: int
     divergence_reason: str
     wall_time: float
+    reinitialised: np.ndarray | None = None
+    used: np.ndarray | None = None
+
+    @property
+    def n_reinitialised(self) -> int:
+        return 0 if self.reinitialised is None else int(np.count_nonzero(self.reinitialised))
 
     @property
     def n_gated(self) -> int:

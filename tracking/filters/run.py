@@ -1,5 +1,18 @@
 """Filter a whole measurement sequence with a registered filter: predict-only steps, partial updates, the χ² gate,
-covariance checks and the divergence test, the same for every filter (:mod:`tracking.filters.protocol`)."""
+covariance checks, the divergence test and track (re)initiation, the same for every filter
+(:mod:`tracking.filters.protocol`).
+
+(Re)initiation hook
+-------------------
+``run_filter(..., initiator=...)`` takes any callable ``initiator(k, x, P, z_k, variances_k, usable_k, forced)``
+returning a new ``(x, P)`` or None (keep the filter's). The loop asks it at the first step with a measurement
+(a track starts), at the first measured step after steps without an accepted update (a predict-only or gated gap,
+after which the prior may be useless) and, with ``forced=True``, at the first measured step after the divergence
+test fired. A returned ``(x, P)`` is assigned through the protocol's names (``filt.x``, ``filt.P``), so every
+registered filter gets it; that step's measurement is consumed by the initiator (no second update with it), the
+step counts as updated and re-initialised, and the divergence test starts afresh. The vehicle's initiator, from
+the two-step position fix, is :class:`tracking.filters.initiation.FixInitiator`.
+"""
 
 from __future__ import annotations
 
@@ -9,17 +22,20 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
-from tracking.filters.numerics import gate_thresholds, nis_divergence, repair_covariance
+from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, repair_covariance
 from tracking.filters.protocol import FilterConfig, FilterRun
 from tracking.filters.registry import get_filter
 
 
-def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None) -> FilterRun:
+def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
+               initiator=None) -> FilterRun:
     """Filter a whole measurement sequence: update at step 0, then predict + update at every step.
 
     The filter is the registered factory ``config.kind`` (:func:`tracking.filters.registry.get_filter`). The χ²
     gate is applied here, for every filter alike: an update whose NIS = yᵀ S⁻¹ y exceeds
-    ``chi2.ppf(gate_probability, dof)`` is undone (x and P are set back to the prior) and counted.
+    ``chi2.ppf(gate_probability, dof)`` is undone (x and P are set back to the prior) and counted. Divergence is
+    tested online (:class:`tracking.filters.numerics.DivergenceMonitor`: NIS of the accepted updates, runs of
+    gated ones), besides non-PD covariances and non-finite states.
 
     Parameters
     ----------
@@ -79,7 +95,12 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
     updated = np.zeros(n, dtype=bool)
     gated = np.zeros(n, dtype=bool)
     not_pd = np.zeros(n, dtype=bool)
+    reinit = np.zeros(n, dtype=bool)
     divergence_step, reason = -1, ""
+    monitor = DivergenceMonitor(config.divergence_window, config.divergence_probability,
+                                config.divergence_gated_run)
+    ask = initiator is not None                         # ask the initiator at the next measured step
+    forced = False
     attempt = (full | some).tolist()
     full_l = full.tolist()
     diag = slice(None, None, m + 1)
@@ -90,6 +111,16 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
         try:
             if k:
                 filt.predict(None if inputs is None else inputs[k])
+            if attempt[k] and ask:
+                new = initiator(k, filt.x, filt.P, z[k], variances[k], usable[k], forced)
+                if new is not None:
+                    filt.x, filt.P = new
+                    reinit[k] = updated[k] = True
+                    monitor.reset()
+                    ask = forced = False
+                    xs[k], Ps[k] = filt.x, filt.P
+                    continue
+                ask = forced
             if attempt[k]:
                 off = None if offsets is None else offsets[k]
                 x_prior, P_prior = filt.x, filt.P
@@ -124,9 +155,22 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                         filt.P = repair_covariance(P, config.eig_floor)
                         if divergence_step < 0:
                             divergence_step, reason = k, "covariance P lost positive definiteness (repaired)"
+                    fired = monitor.accepted(value, zdim)
+                    why = (f"NIS persistently excessive: its sum over the last {config.divergence_window} accepted "
+                           f"updates exceeds the {1 - config.divergence_probability:.6g} quantile of chi2(sum dof)")
                 else:
                     filt.x, filt.P = x_prior, P_prior
                     gated[k] = True
+                    fired = monitor.gated()
+                    ask = initiator is not None         # no accepted update: a gap
+                    why = f"{config.divergence_gated_run} consecutive updates rejected by the chi2 gate"
+                if fired:
+                    if divergence_step < 0:
+                        divergence_step, reason = k, why
+                    monitor.reset()
+                    ask = forced = initiator is not None
+            elif initiator is not None:
+                ask = True                              # a step without measurement: a gap
         except (ValueError, np.linalg.LinAlgError) as exc:   # scipy's inv refuses NaN / inf
             stopped = k
             reason = f"filter failed at step {k} ({type(exc).__name__}: {exc}); filtering stopped"
@@ -144,13 +188,11 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
     clips = int(getattr(filt, "eigen_clips", 0))
     if clips and divergence_step < 0:
         divergence_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
-    k_nis = nis_divergence(nis, dof, config.divergence_window, config.divergence_probability)
-    if k_nis >= 0 and (divergence_step < 0 or k_nis < divergence_step):
-        divergence_step = k_nis
-        reason = (f"NIS persistently excessive: its sum over {config.divergence_window} updates exceeds the "
-                  f"{1 - config.divergence_probability:.6g} quantile of chi2(sum dof)")
+    if reinit.any():
+        dof = np.where(reinit, 0, dof)
     return FilterRun(
         x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
         gated=gated, not_pd=not_pd,
         cholesky_fallbacks=int(getattr(filt, "cholesky_fallbacks", 0)), eigen_clips=clips,
-        diverged=divergence_step >= 0, divergence_step=divergence_step, divergence_reason=reason, wall_time=wall)
+        diverged=divergence_step >= 0, divergence_step=divergence_step, divergence_reason=reason, wall_time=wall,
+        reinitialised=reinit, used=updated[:, None] & usable)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -37,6 +37,30 @@ SCENARIO_Q_TAU = 1.0
 SCENARIO_Q_FLOOR = {"q_long": 0.01, "q_lat": 0.01, "q_yaw": 1e-4}
 
 
+
+
+def r_correction_factor(trials: int) -> float:
+    """c_K = (K − 1)/(K − 3): the filter's R = c_K σ̂² makes the NIS of a sampled-variance R unbiased.
+
+    Derivation. σ̂² is the ddof = 1 variance of K independent Gaussian draws, so (K − 1) σ̂²/σ² ~ χ²(K − 1), and
+    the step's measurement error e ~ N(0, σ²) is independent of σ̂² (the tracker's draw is not one of the K).
+    For X ~ χ²(ν), E[1/X] = 1/(ν − 2); hence E[σ²/σ̂²] = (K − 1)/(K − 3) and, with R = c σ̂²,
+
+        E[e²/R] = (1/c) · E[σ²/σ̂²] = (1/c) · (K − 1)/(K − 3),
+
+    which is 1 for c = c_K. Where the innovation variance is dominated by R (S = H P Hᵀ + R ≈ R, the measurement
+    carries the information: every single-step observation of the vehicle methods against a filter whose P is
+    built from many steps), the NIS Σ_j e_j²/R_jj then has expectation m = dof. The same c_K makes the
+    information the filter adds per step unbiased, E[Hᵀ R⁻¹ H] = Hᵀ diag(1/σ²) H, so the NEES is not pulled
+    either. Without it the NIS is biased up by ≈ 2/(K − 3) (2.1 % at K = 100: ANIS 4.09 against [3.97, 4.03] in
+    a 30-run RToF platoon study). Note E[R] = c_K σ² > σ²: R is not an unbiased variance, it is the variance whose
+    inverse is unbiased, which is what the filter's gain and the NIS use. The snapshot CRLB keeps 000's definition
+    from the sampled σ_w² (no factor).
+    """
+    K = int(trials)
+    if K < 4:
+        raise TrackingError(f"trials must be >= 4 for the R correction (K - 3 > 0), got {trials!r}")
+    return (K - 1) / (K - 3)
 
 
 @dataclass(frozen=True)
@@ -95,8 +119,20 @@ class StudyConfig:
     coupling : str
         ``"tight"`` (update with the measured parameters) or ``"loose"`` (with a per-step position fix).
     r_scale : float
-        The filter's R is ``r_scale`` × σ_w² (finite, > 0; default 1): studies of a mistuned filter. The bounds keep
-        σ_w² (the CRLB describes the measurement, not the filter's belief about it).
+        The filter's R is ``r_scale`` × c_K × σ_w² (finite, > 0; default 1): studies of a mistuned filter. The
+        bounds keep σ_w² (the CRLB describes the measurement, not the filter's belief about it).
+    r_correction : bool
+        Multiply the sampled σ_w² by c_K = (K − 1)/(K − 3) in the filter's R (default True; needs K ≥ 4), which
+        removes the bias of the NIS from an R estimated from K draws (:func:`r_correction_factor`); False: c_K = 1.
+    dropout : float
+        Probability in [0, 1] that each valid observation is lost (:mod:`tracking.studies.faults`).
+    outliers : float
+        Probability in [0, 1] that each kept observation is replaced by an outlier of ± ``outlier_sigma`` σ_w.
+    outlier_sigma : float
+        Outlier size S in units of the observation's σ_w (finite, > 0; default 20).
+    reinitiate : bool
+        Track (re)initiation from the two-step position fix at the start, after a gap that makes the prior useless,
+        and after a divergence (:mod:`tracking.filters.initiation`; default True).
     """
 
     scenario: str = "platoon"
@@ -127,6 +163,11 @@ class StudyConfig:
     seed: int = 0
     coupling: str = "tight"
     r_scale: float = 1.0
+    r_correction: bool = True
+    dropout: float = 0.0
+    outliers: float = 0.0
+    outlier_sigma: float = 20.0
+    reinitiate: bool = True
 
     def __post_init__(self) -> None:
         method_specs(self.method)
@@ -139,6 +180,16 @@ class StudyConfig:
                 math.isfinite(r) and r > 0):
             raise TrackingError(f"r_scale must be a finite number > 0 (the filter's R = r_scale × σ_w²), got {r!r}")
         object.__setattr__(self, "r_scale", float(r))
+        for name in ("dropout", "outliers"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not 0.0 <= v <= 1.0:
+                raise TrackingError(f"{name} must be a probability in [0, 1], got {v!r}")
+            object.__setattr__(self, name, float(v))
+        v = self.outlier_sigma
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not (
+                math.isfinite(v) and v > 0):
+            raise TrackingError(f"outlier_sigma must be a finite number > 0 (units of sigma_w), got {v!r}")
+        object.__setattr__(self, "outlier_sigma", float(v))
         if self.coupling not in COUPLINGS:
             raise TrackingError(f"coupling must be one of {list(COUPLINGS)}, got {self.coupling!r}")
         if self.truth not in TRUTH_KINDS:
@@ -148,6 +199,9 @@ class StudyConfig:
                                 f"{self.matched_variances!r}")
         if not isinstance(self.trials, (int, np.integer)) or self.trials < 2:
             raise TrackingError(f"trials must be an integer >= 2, got {self.trials!r}")
+        if self.r_correction and self.trials < 4:
+            raise TrackingError(f"trials must be >= 4 with r_correction=True (c_K = (K - 1)/(K - 3)), got "
+                                f"{self.trials!r}")
         if self.path not in ("fast", "waveform"):
             raise TrackingError(f"path must be 'fast' or 'waveform', got {self.path!r}")
         if not (self.start == "valid" or (isinstance(self.start, (int, float)) and math.isfinite(self.start)
@@ -234,6 +288,14 @@ class RunResult:
     notes : tuple[str, ...]
         Human-readable remarks (validity violations of a matched truth, refused or allowed assumptions).
     wall_time, filter_wall_time, measurement_wall_time : float [s]
+    valid_obs : (n, m) bool or None
+        Per-observation validity (every member's procedure, its σ_w²); ``valid`` = all of a step's.
+    used : (n, m) bool or None
+        Observations that entered an accepted update (or a re-initialisation).
+    reinitialised : (n,) bool or None
+        The track was (re)initiated from the position fix (:mod:`tracking.filters.initiation`).
+    dropped, outlier : (n, m) bool or None
+        Injected dropouts and outliers (:mod:`tracking.studies.faults`).
     """
 
     config: StudyConfig
@@ -284,6 +346,31 @@ class RunResult:
     wall_time: float
     filter_wall_time: float
     measurement_wall_time: float
+    # keyword-only with defaults: subclasses (the robot's result) add required fields after these
+    valid_obs: np.ndarray | None = field(default=None, kw_only=True)
+    used: np.ndarray | None = field(default=None, kw_only=True)
+    reinitialised: np.ndarray | None = field(default=None, kw_only=True)
+    dropped: np.ndarray | None = field(default=None, kw_only=True)
+    outlier: np.ndarray | None = field(default=None, kw_only=True)
+
+    @property
+    def n_updated(self) -> int:
+        """Steps where at least one observation was used (an accepted update or a re-initialisation)."""
+        if self.used is not None:
+            return int(np.count_nonzero(self.used.any(axis=1)))
+        return int(np.count_nonzero(self.updated))
+
+    @property
+    def n_partial(self) -> int:
+        """Updated steps that used a strict subset of the observations."""
+        if self.used is None:
+            return 0
+        some = self.used.any(axis=1)
+        return int(np.count_nonzero(some & ~self.used.all(axis=1)))
+
+    @staticmethod
+    def _count(mask) -> int:
+        return 0 if mask is None else int(np.count_nonzero(mask))
 
     @property
     def n_steps(self) -> int:
@@ -319,7 +406,10 @@ class RunResult:
             "nees_mean": nanmean(self.nees), "nis_mean": nanmean(self.nis),
             "nis_dof_mean": float(np.mean(self.nis_dof[self.nis_dof > 0])) if np.any(self.nis_dof > 0) else 0.0,
             "invalid_steps": self.n_invalid, "predict_only_steps": self.n_predict_only, "gated_steps": self.n_gated,
-            "not_pd_steps": self.n_not_pd, "cholesky_fallbacks": self.cholesky_fallbacks,
+            "valid_steps": self.n_steps - self.n_invalid, "updated_steps": self.n_updated,
+            "partial_steps": self.n_partial, "reinitialised": self._count(self.reinitialised),
+            "injected_dropouts": self._count(self.dropped), "injected_outliers": self._count(self.outlier),
+            "gated": self.n_gated, "not_pd_steps": self.n_not_pd, "cholesky_fallbacks": self.cholesky_fallbacks,
             "eigen_clips": self.eigen_clips, "diverged": self.diverged, "divergence_step": self.divergence_step,
             "divergence_reason": self.divergence_reason, "wall_time_s": self.wall_time,
             "real_time_factor": self.real_time_factor,

@@ -4,7 +4,11 @@ method or a fusion, and the measurement information J_z of the posterior bound.
 A fusion's snapshot vector is the union of its members' :attr:`~tracking.methods.spec.MethodSpec.snapshot_names`
 in the order of :data:`tracking.methods.vehicle.SNAPSHOT_ORDER` (names outside it follow in order of appearance);
 each member's FIM J_iᵀ diag(1/σ²) J_i is placed at its names and the FIMs add (independent noise: 000 eq. 17 sums
-over observations). Each member keeps its own model (AoA1 with its constant-heading TX2), so the fused bound is never
+over observations). A step where only some observations are valid (a link outside the FOV, a dropout) is bounded
+from its valid observations: 000 eq. (17) sums the information of the observations a step delivers, and the
+CRLB of that step's estimate from what it received is the inverse of that sum; it is NaN (``singular``) where
+they do not determine the parameters (e.g. PDoA with one of its two range differences). Each member keeps its own
+model (AoA1 with its constant-heading TX2), so the fused bound is never
 above a member's alone (the Schur complement of an added PSD information is PSD).
 """
 
@@ -38,9 +42,9 @@ class SnapshotBound:
     names : tuple[str, ...]
         The snapshot vector's entries (:func:`snapshot_layout`).
     crlb : (n, k, k)
-        F⁻¹ where the step is valid and F has full rank, NaN elsewhere.
+        F⁻¹ where the step is usable and F has full rank, NaN elsewhere.
     usable : (n,) bool
-        Valid, with finite and positive σ_w² for every member.
+        Valid, with at least one finite and positive σ_w² (observations without one add nothing).
     singular : (n,) bool
         Usable, but F is rank-deficient.
     """
@@ -64,20 +68,26 @@ def snapshot_bound(members, valid) -> SnapshotBound:
     members : sequence of (snapshot_names, model, P (n, p), variances (n, m))
         Each member's names of its P entries, observation model (``jacobian``), true P and sampled σ_w².
     valid : (n,) bool
-        Steps where every member's measurement is valid.
+        Steps to bound (with some valid observation); the observations used are those with a finite, positive
+        σ_w² (NaN marks an invalid observation).
     """
-    ok = np.asarray(valid, dtype=bool).copy()
-    n = ok.shape[0]
+    valid = np.asarray(valid, dtype=bool)
+    n = valid.shape[0]
     names = snapshot_layout([m[0] for m in members])
     k = len(names)
     F = np.zeros((n, k, k))
+    ok = np.zeros(n, dtype=bool)
     for member_names, model, P, var in members:
         cols = np.array([names.index(c) for c in member_names])
-        good = ok & np.all(np.isfinite(var) & (var > 0), axis=1)
-        ok &= good
+        with np.errstate(invalid="ignore"):
+            obs_ok = np.isfinite(var) & (var > 0)
+        good = valid & obs_ok.any(axis=1)
+        ok |= good
         if not np.any(good):
             continue
-        F[np.ix_(np.flatnonzero(good), cols, cols)] += fisher_information(model.jacobian(P[good]), var[good])
+        J = np.where(obs_ok[good][:, :, None], model.jacobian(P[good]), 0.0)
+        w = np.where(obs_ok[good], var[good], 1.0)
+        F[np.ix_(np.flatnonzero(good), cols, cols)] += fisher_information(J, w)
     C = np.full((n, k, k), np.nan)
     singular = np.zeros(n, dtype=bool)
     rows = np.flatnonzero(ok)
@@ -91,10 +101,11 @@ def snapshot_bound(members, valid) -> SnapshotBound:
 
 
 def true_measurement_information(obs, X_true: np.ndarray, variances: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """J_z,k = H(x_k)ᵀ R_k⁻¹ H(x_k) on the truth (validated models), zero at invalid steps, (n, nx, nx)."""
+    """J_z,k = H(x_k)ᵀ R_k⁻¹ H(x_k) on the truth (validated models) over the observations with a finite σ_w²,
+    zero at invalid steps, (n, nx, nx)."""
     var = np.where(np.asarray(valid, dtype=bool)[:, None], variances, np.nan)
     H = np.zeros((X_true.shape[0], obs.n_obs, NX))
-    good = np.all(np.isfinite(var), axis=1)
+    good = np.any(np.isfinite(var), axis=1)
     if np.any(good):
         H[good] = obs.jacobian(X_true[good])
     return measurement_information(H, var)

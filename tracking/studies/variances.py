@@ -21,7 +21,11 @@ from tracking.io import atomic_write_bytes, check_writable_dir
 @dataclass(frozen=True)
 class SampledVariances:
     """K-trial statistics of a procedure over a link geometry (what :class:`VarianceCache` stores), with the
-    geometry-only link budget (received power [W], SNR), which the run reports."""
+    geometry-only link budget (received power [W], SNR), which the run reports.
+
+    ``valid_obs`` (n, m): the observation is valid and its σ_w² finite and > 0 (NaN variance and bias elsewhere);
+    ``valid`` (n,) = every observation of the step valid; ``reason`` says why not, per step.
+    """
 
     variances: np.ndarray
     bias: np.ndarray
@@ -30,6 +34,7 @@ class SampledVariances:
     trials: int
     received_power: np.ndarray
     snr: np.ndarray
+    valid_obs: np.ndarray
 
 
 class VarianceCache:
@@ -54,8 +59,11 @@ class VarianceCache:
             path = Path(cache_dir) / f"variances-{key}.npz"
             if path.exists():
                 with np.load(path, allow_pickle=False) as f:
+                    if "valid_obs" not in f.files:        # written before per-observation validity: recompute
+                        self.misses += 1
+                        return None
                     value = SampledVariances(f["variances"], f["bias"], f["valid"], f["reason"], int(f["trials"]),
-                                             f["received_power"], f["snr"])
+                                             f["received_power"], f["snr"], f["valid_obs"])
                 self._put_mem(key, value)
                 self.hits += 1
                 return value
@@ -69,7 +77,7 @@ class VarianceCache:
             buf = io.BytesIO()
             np.savez(buf, variances=value.variances, bias=value.bias, valid=value.valid,
                      reason=value.reason.astype(str), trials=np.int64(value.trials),
-                     received_power=value.received_power, snr=value.snr)
+                     received_power=value.received_power, snr=value.snr, valid_obs=value.valid_obs)
             atomic_write_bytes(Path(cache_dir) / f"variances-{key}.npz", buf.getvalue())
 
     def _put_mem(self, key, value) -> None:
@@ -105,7 +113,8 @@ def variance_key(procedure, params, trials: int, seed_entropy, path: str, link) 
 
 def sampled_variances(procedure, link, params, rng: np.random.Generator, trials: int, path: str = "fast",
                       max_elements: int = 4_000_000) -> SampledVariances:
-    """σ_w² (ddof = 1) and the bias of K = ``trials`` draws per step; NaN where the procedure is invalid.
+    """σ_w² (ddof = 1) and the bias of K = ``trials`` draws per step; NaN at the observations where the procedure
+    is invalid (:meth:`measurement.procedures.base.Validity.observation_mask`).
 
     Draws are made in blocks of steps (bounded memory); a block after the first starts one step early and drops
     that row, so procedures that use the previous step (AoA1) see it.
@@ -124,17 +133,21 @@ def sampled_variances(procedure, link, params, rng: np.random.Generator, trials:
         err = procedure_residual(procedure, draws, truth[a:b, None, :])
         var[a:b] = np.var(err, axis=1, ddof=1)
         bias[a:b] = np.mean(err, axis=1)
-    bad = ~validity.valid | ~np.all(np.isfinite(var) & (var > 0), axis=1)
-    var[bad] = np.nan
-    bias[bad] = np.nan
+    valid_obs = validity.observation_mask(m)
+    with np.errstate(invalid="ignore"):
+        degenerate = valid_obs & ~(np.isfinite(var) & (var > 0))
+    bad_obs = ~valid_obs | degenerate
+    var[bad_obs] = np.nan
+    bias[bad_obs] = np.nan
     reason = np.asarray(validity.reason, dtype=str).copy()
-    extra = bad & validity.valid
+    extra = degenerate.any(axis=1)
     if np.any(extra):
         reason = reason.astype(object)
-        reason[extra] = "sampled variance not finite and positive"
+        text = "sampled variance not finite and positive"
+        reason[extra] = np.where(reason[extra] == "", text, reason[extra] + "; " + text)
         reason = reason.astype(str)
-    return SampledVariances(var, bias, ~bad, reason, int(trials), procedure.received_power(link, params),
-                            procedure.snr(link, params))
+    return SampledVariances(var, bias, ~bad_obs.any(axis=1), reason, int(trials),
+                            procedure.received_power(link, params), procedure.snr(link, params), ~bad_obs)
 
 
 def cached_variances(procedure, link, params, trials: int, seed_entropy, path: str, cache: VarianceCache,

@@ -69,6 +69,7 @@ from measurement.link import link_geometry, wrap_angle
 from measurement.presets import vehicle_preset
 from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
+from tracking.filters.initiation import FixInitiator
 from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
@@ -89,10 +90,15 @@ from tracking.models.vehicle import (
     tx_from_state,
 )
 from tracking.studies.common import child_generator, method_entropy, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import RunResult, StudyConfig, r_correction_factor
+from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry, matched_process, scenario_process
+
+DIVERGENCE_SIGMA_FACTOR = 10.0
+"""After a divergence the re-initialisation's prior is widened by this many initial σ
+(:class:`tracking.filters.initiation.FixInitiator`)."""
 
 
 def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
@@ -211,7 +217,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
 
     # --- variances (R), validity and the measurement
     t_meas = time.perf_counter()
-    R_parts, bias_parts, z_parts, valid, reasons = [], [], [], np.ones(n, dtype=bool), []
+    R_parts, bias_parts, z_parts, truth_parts, obs_parts, reasons = [], [], [], [], [], []
     member_snr, power = [], None
     meas_rng = child_generator(ss, 2)
     for i, (spec, proc) in enumerate(zip(obs.specs, procedures)):
@@ -222,25 +228,26 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         else:
             sv = cached_variances(proc, nominal_link, params, config.trials, method_entropy(config.variance_seed,
                                   spec.name), config.path, cache, config.cache_dir)
+        m_i = sv.variances.shape[1]
         if config.truth == "matched":
             validity = proc.validity(link, params)
-            member_valid = validity.valid & sv.valid
+            member_obs = validity.observation_mask(m_i) & sv.valid_obs
+            member_valid = member_obs.all(axis=1)
             member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
                                      validity.reason)
         else:
-            member_valid, member_reason = sv.valid, sv.reason
+            member_obs, member_valid, member_reason = sv.valid_obs, sv.valid, sv.reason
         draws = proc.sample(link, params, meas_rng, 1, path=config.path)[:, 0, :]
         truth_G = proc.truth(link)
         zi = truth_G + procedure_residual(proc, draws, truth_G)
         ang = np.asarray(proc.angular, dtype=bool)
         if ang.any():
             zi[:, ang] = wrap_angle(zi[:, ang])
-        Ri = np.where(member_valid[:, None], sv.variances, np.nan)
-        zi = np.where(member_valid[:, None], zi, np.nan)
-        R_parts.append(Ri)
-        bias_parts.append(np.where(member_valid[:, None], sv.bias, np.nan))
-        z_parts.append(zi)
-        valid &= member_valid
+        R_parts.append(np.where(member_obs, sv.variances, np.nan))
+        bias_parts.append(np.where(member_obs, sv.bias, np.nan))
+        z_parts.append(np.where(member_obs, zi, np.nan))
+        truth_parts.append(truth_G)
+        obs_parts.append(member_obs)
         prefix = f"{spec.name}: " if len(obs.specs) > 1 else ""
         reasons.append(np.where(member_valid, "", np.char.add(prefix, np.asarray(member_reason, dtype=str))))
         member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
@@ -249,14 +256,19 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     R = np.concatenate(R_parts, axis=1)
     z = np.concatenate(z_parts, axis=1)
     bias = np.concatenate(bias_parts, axis=1)
+    valid_obs = np.concatenate(obs_parts, axis=1)
+    valid = valid_obs.all(axis=1)
     reason = reasons[0]
     for r in reasons[1:]:
         reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
+    faults = inject_faults(z, np.concatenate(truth_parts, axis=1), np.sqrt(R), obs.angular,
+                           child_generator(ss, FAULT_CHILD), config.dropout, config.outliers, config.outlier_sigma)
+    z = faults.z
     measurement_wall = time.perf_counter() - t_meas
     n_invalid = int(np.count_nonzero(~valid))
     if config.truth == "matched" and n_invalid:
-        notes.append(f"matched truth: {n_invalid} of {n} steps outside the method's validity (predict-only); "
-                     f"first reason: {reason[~valid][0]}")
+        notes.append(f"matched truth: {n_invalid} of {n} steps with observations outside the method's validity "
+                     f"(left out of the update); first reason: {reason[~valid][0]}")
 
     # --- filter
     P0 = np.diag(np.square(config.initial_sigma))
@@ -265,7 +277,8 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     if inputs is not None and any(spec.previous_instant for spec in obs.specs):
         offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
         offsets[0] = 0.0
-    R_filter = R * config.r_scale if config.r_scale != 1.0 else R
+    r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
+    R_filter = R * r_factor if r_factor != 1.0 else R
     if config.coupling == "loose":
         fr = run_loose_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs)
         notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS is the "
@@ -273,7 +286,10 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         residual = np.full_like(z, np.nan)
         residual_var = np.full_like(z, np.nan)
     else:
-        fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets)
+        initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
+                     if config.reinitiate else None)
+        fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets,
+                        initiator=initiator)
         residual, residual_var = fr.innovation, fr.innovation_var
 
     # --- consistency and bounds
@@ -281,9 +297,9 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     err = -state_error(X_true, fr.x)
     members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
-    crlb_xy = snapshot_bound(members, valid).sqrt_diag(TX1_NOW)
+    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
     if config.compute_pcrlb:
-        Jz = true_measurement_information(obs, X_true, R, valid)
+        Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
         pb = pcrlb(process.F, process.Q, P0, Jz)
         pc = pb.bound
         sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
@@ -299,8 +315,10 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         pcrlb=pc, z=z, R=R, bias=bias, residual=residual, residual_var=residual_var,
         observation_names=obs.observation_names, angular=obs.angular.copy(), valid=valid, reason=reason,
         received_power=power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
-        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero(fr.nis_dof == 0)), n_gated=fr.n_gated,
+        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~fr.reinitialised)),
+        n_gated=fr.n_gated,
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall)
+        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, valid_obs=valid_obs, used=fr.used,
+        reinitialised=fr.reinitialised, dropped=faults.dropped, outlier=faults.outlier)

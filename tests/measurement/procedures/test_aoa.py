@@ -181,7 +181,9 @@ def test_saturated_spot_is_invalid(rng):
     sat = static_link(tx1, psi, n=1)
     v = proc.validity(sat, TABLE_I_LOW)
     assert not v.valid[0] and "TX1->RX1 QRX spot saturated" in v.reason[0]
-    assert np.all(np.isnan(proc.sample(sat, TABLE_I_LOW, rng, 5)))
+    assert not v.valid_obs[0, 0]                    # θ11, the saturated link's bearing
+    draws = proc.sample(sat, TABLE_I_LOW, rng, 5)
+    assert np.all(np.isnan(draws[0][:, ~v.valid_obs[0]])) and np.all(np.isfinite(draws[0][:, v.valid_obs[0]]))
     assert proc.validity(parallel_link(10.0, n=1), TABLE_I_LOW).valid[0]
 
 

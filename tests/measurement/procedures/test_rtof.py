@@ -378,7 +378,9 @@ def test_dead_zone_is_invalid_and_the_waveform_shows_why(rng):
     assert proc.budget(link, params).phase[0, 0, 0] == pytest.approx(0.5 * jitter, rel=1e-6)
     v = proc.validity(link, params)
     assert not v.valid[0] and "RX1<->TX1: counter phase within 7 sigma of the XOR dead zone" in v.reason[0]
-    assert np.all(np.isnan(proc.sample(link, params, rng, 3, "waveform")))
+    draws = proc.sample(link, params, rng, 3, "waveform")[0]
+    assert v.valid_obs[0, 0] == np.False_ and np.all(np.isnan(draws[:, ~v.valid_obs[0]]))
+    assert np.all(np.isfinite(draws[:, v.valid_obs[0]]))       # the other links keep their ranges
     k = 2000
     d11 = proc.sample(link, params, rng, k, "waveform", mask_invalid=False)[0, :, 0]
     err = d11 - y
