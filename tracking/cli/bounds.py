@@ -68,13 +68,19 @@ def run(args) -> int:
 
 
 def sweep_json(sweep) -> dict:
-    """The ``--json`` object: keys scenario, method, noise, trials, t, P, variances, sqrt_crlb_x11/y11, valid."""
+    """The ``--json`` object: keys scenario, method, noise, trials, t, P, variances, sqrt_crlb_x11/y11, valid
+    (every observation of the step valid, and the bound defined) and ``valid_obs`` (steps × observations, in
+    ``observation_names`` order: that observation is valid; its σ_w² is finite there)."""
+    meas = sweep.measurements
+    valid_obs = meas.valid_obs if meas.valid_obs is not None else np.repeat(meas.valid[:, None],
+                                                                            len(sweep.observation_names), axis=1)
+    valid_obs = valid_obs & np.isfinite(sweep.variances)
     return {
         "scenario": sweep.scenario, "method": sweep.method, "noise": sweep.noise, "trials": sweep.trials,
         "parameter_names": list(sweep.parameter_names), "observation_names": list(sweep.observation_names),
         "t": sweep.t, "P": sweep.P, "variances": sweep.variances,
         "sqrt_crlb_x11": sweep.sqrt_crlb_x11, "sqrt_crlb_y11": sweep.sqrt_crlb_y11,
-        "valid": sweep.valid, "reason": sweep.reason,
+        "valid": sweep.valid, "valid_obs": valid_obs, "reason": sweep.reason,
     }
 
 

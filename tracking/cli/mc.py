@@ -99,6 +99,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
                    help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
                         "filter; the bounds keep sigma_w^2")
+    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                   help="each valid observation is lost independently with probability P (default 0)")
+    p.add_argument("--outliers", type=float, default=0.0, metavar="P",
+                   help="each kept observation is replaced by an outlier with probability P (default 0)")
+    p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
+                   help="outlier size in units of the observation's sigma_w (default 20)")
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -157,7 +163,8 @@ def build_config(args):
         _check_json(args.json, args.out)
     config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
-                       seed=args.seed, r_scale=args.r_scale)
+                       seed=args.seed, r_scale=args.r_scale, dropout=args.dropout, outliers=args.outliers,
+                       outlier_sigma=args.outlier_sigma)
     from tracking.studies.montecarlo import check_study_size
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")

@@ -10,7 +10,11 @@ only warns.
 ``nees_mean``, ``nis_mean``, ``invalid_steps``, ``rrd`` (x, y of the tracked point: TX1 for vehicles, the receiver
 for the robot; lengths in m; ``rrd`` is null with ``--no-rrd``), plus ``truth``, ``trials``, ``mean_sqrt_pcrlb_x/y``,
 ``nees_interval`` / ``nis_interval`` ([lo, hi] of the time averages at ``confidence``), the per-step fractions
-inside their intervals, step counts and wall times.
+inside their intervals, step counts and wall times, and how the measurements arrived: ``valid_steps`` (every
+observation valid), ``updated_steps`` (at least one observation used), ``partial_steps`` (updated with a strict
+subset), ``reinitialised`` (track (re)initiations from the position fix), ``injected_dropouts`` and
+``injected_outliers`` (observations, ``--dropout P``, ``--outliers P``, ``--outlier-sigma S``) and ``gated``
+(updates rejected by the χ² gate).
 
 Robot scenarios (``robot``, ``robot-loop``; ``robot-3d`` with an unknown receiver height and a 3-D state) run the
 SIMO RSS tracker of :mod:`tracking.studies.robot` (``--method rss``, the default there); ``--noise``, ``--trials`` and
@@ -113,6 +117,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
                    help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
                         "filter; the bounds keep sigma_w^2")
+    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                   help="each valid observation is lost independently with probability P (default 0)")
+    p.add_argument("--outliers", type=float, default=0.0, metavar="P",
+                   help="each kept observation is replaced by an outlier with probability P (default 0)")
+    p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
+                   help="outlier size in units of the observation's sigma_w (default 20)")
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")
@@ -205,7 +215,8 @@ def _run_study(args, s):
                          truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
                          # outside the method's assumptions no step may be valid: study the bias from t = 0
                          start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
-                         coupling=args.coupling, r_scale=args.r_scale,
+                         coupling=args.coupling, r_scale=args.r_scale, dropout=args.dropout,
+                         outliers=args.outliers, outlier_sigma=args.outlier_sigma,
                          allow_invalid=args.allow_invalid, seed=args.seed)
     return run_study(config)
 
@@ -291,6 +302,9 @@ def summary_table(result, cons: dict, run_wall: float, rec_info=None) -> str:
     diverged = (f"yes, at step {s['divergence_step']} ({s['divergence_reason']})" if s["diverged"] else "no")
     lines.append(f"steps       invalid {s['invalid_steps']}, predict-only (dropped) {s['predict_only_steps']}, "
                  f"gated {s['gated_steps']}, P not positive definite {s['not_pd_steps']}; diverged: {diverged}")
+    lines.append(f"            updated {s.get('updated_steps', 0)} (partial {s.get('partial_steps', 0)}), "
+                 f"re-initialised {s.get('reinitialised', 0)}; injected dropouts {s.get('injected_dropouts', 0)}, "
+                 f"outliers {s.get('injected_outliers', 0)} (observations)")
     if s.get("cholesky_fallbacks") or s.get("eigen_clips"):
         lines.append(f"UKF         {s['cholesky_fallbacks']} Cholesky fallbacks, {s['eigen_clips']} eigenvalue clips")
     lines.append(f"wall time   run {result.wall_time:.3f} s (measurement {result.measurement_wall_time:.3f} s, "

@@ -126,6 +126,7 @@ from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
 from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
 from tracking.studies.config import RunResult
+from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_truth import (
     WALL_SIGMAS,
@@ -311,6 +312,10 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
     z = f_true + np.sqrt(R_true) * child_generator(ss, 2).standard_normal(f_true.shape)
     z = np.where(visible, z, np.nan)
     R_true_obs = np.where(visible, R_true, np.nan)
+    # each photodiode is one observation: one outside the FOV is one invalid observation (the others update)
+    faults = inject_faults(z, f_true, np.sqrt(R_true), obs.angular, child_generator(ss, FAULT_CHILD),
+                           config.dropout, config.outliers, config.outlier_sigma)
+    z = faults.z
     measurement_wall = time.perf_counter() - t_meas
     valid = np.all(visible, axis=1)
     reason = np.full(n, "", dtype=object)
@@ -404,4 +409,6 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         R_true=R_true_obs, sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
         variance_term_ratio=ratio, r_passes=pr.passes, r_mismatch=pr.mismatch, matched_scale=scale,
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
-        room=np.asarray(scn.room).copy(), noise_model=noise)
+        room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),
+        used=pr.used & fr.updated[:, None], reinitialised=fr.reinitialised, dropped=faults.dropped,
+        outlier=faults.outlier)

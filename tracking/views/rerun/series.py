@@ -68,6 +68,7 @@ def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None
     if gated.any():
         style_points(rec, "series/nis/gated", "gated (rejected) update", COLORS["gated"])
         send_scalars(rec, "series/nis/gated", t, result.nis, keep=gated)
+    log_events(rec, result)
 
     for j, name in enumerate(result.observation_names):
         base = f"series/residual/{entity_name(name)}"
@@ -76,6 +77,38 @@ def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None
         style_lines(rec, f"{base}/sigma_w", ["+σ_w", "−σ_w"], [COLORS["sigma_w"]] * 2)
         send_scalars(rec, f"{base}/value", t, np.asarray(result.residual, dtype=float)[:, j])
         send_scalars(rec, f"{base}/sigma_w", t, np.stack([sw, -sw], axis=1))
+
+
+def log_events(rec, result) -> None:
+    """How the measurements arrived, as markers on the timeline: ``/series/events/{dropped,outliers}`` (number of
+    injected dropouts / outliers at the step), ``/series/events/gated`` (1 at a gated update),
+    ``/series/events/reinitialised`` (1 where the track was (re)initiated from the position fix) and a
+    ``/log/tracking`` TextLog line at each re-initialisation and at the detected divergence."""
+    import rerun as rr
+    t = np.asarray(result.t, dtype=float)
+    n = t.shape[0]
+    marks = (("dropped", getattr(result, "dropped", None), "dropped observations"),
+             ("outliers", getattr(result, "outlier", None), "injected outliers"),
+             ("gated", np.asarray(result.gated, dtype=bool)[:, None], "gated update"),
+             ("reinitialised", getattr(result, "reinitialised", None), "re-initialised from the position fix"))
+    for name, mask, legend in marks:
+        if mask is None:
+            continue
+        mask = np.asarray(mask, dtype=bool).reshape(n, -1)
+        count = mask.sum(axis=1).astype(float)
+        if not count.any():
+            continue
+        style_points(rec, f"series/events/{name}", legend, COLORS["event_" + name])
+        send_scalars(rec, f"series/events/{name}", t, count, keep=count > 0)
+    reinit = getattr(result, "reinitialised", None)
+    rows = [] if reinit is None else [(int(k), "track (re)initiated from the two-step position fix", "INFO")
+                                      for k in np.flatnonzero(reinit)]
+    if result.diverged and result.divergence_step >= 0:
+        rows.append((int(result.divergence_step), f"divergence detected: {result.divergence_reason}", "WARN"))
+    if rows:
+        rows.sort()
+        rec.send_columns("log/tracking", indexes=time_column(t[[r[0] for r in rows]]),
+                         columns=rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]))
 
 
 def _link_labels(shape, robot: bool) -> list[tuple[tuple[int, ...], str, str]]:
