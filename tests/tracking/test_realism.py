@@ -43,8 +43,11 @@ def test_join_rtof_keeps_the_three_good_ranges():
     s = r.summary()
     assert s["updated_steps"] == r.n_steps and s["partial_steps"] == int(partial.sum())
     assert np.array_equal(np.isfinite(r.z), r.valid_obs) and np.array_equal(r.used, r.valid_obs)
-    # the partial steps' snapshot bound comes from the valid observations (finite where they determine P)
-    assert np.isfinite(r.sqrt_crlb_y[partial]).mean() > 0.9
+    # the snapshot bound of a partial step comes from its valid observations: three ranges do not determine the
+    # four TX coordinates (TX1 seen by one range): singular, NaN; the fusion with AoA2 does determine them
+    assert np.all(np.isnan(r.sqrt_crlb_y[partial])) and np.all(np.isfinite(r.sqrt_crlb_y[~partial]))
+    fused = run_study(StudyConfig(scenario="join", method="rtof+aoa2", start=0.0), 0, cache=CACHE)
+    assert np.isfinite(fused.sqrt_crlb_y[~fused.valid]).mean() > 0.8
 
 
 def test_aoa_sample_is_nan_only_at_the_invalid_observations(rng):
