@@ -278,7 +278,10 @@ def summary_text(result, wall: float) -> str:
                  f"{result.variance_computations}")
     if result.out_dir:
         lines.append(f"saved in    {result.out_dir}")
-    if not robot and np.isfinite(a.anis_dof):
+    if not robot and np.isfinite(a.anis_dof) and getattr(c, "r_correction", False):
+        lines.append(f"note: the filter's R = (K-1)/(K-3) x sampled sigma_w^2 (K = {c.trials}): no sampled-R bias "
+                     "in the NIS (tracking.studies.config.r_correction_factor)")
+    elif not robot and np.isfinite(a.anis_dof):
         # E[σ²/σ̂²] = (K − 1)/(K − 3) for a K-trial sample variance: the part of S that R makes up is inflated
         k = c.trials
         lines.append(f"note: R from K = {k} sampled variances inflates the NIS by up to (K-1)/(K-3) - 1 = "

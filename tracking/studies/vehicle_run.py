@@ -292,6 +292,8 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
                         initiator=initiator)
         residual, residual_var = fr.innovation, fr.innovation_var
 
+    reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
+
     # --- consistency and bounds
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
@@ -315,10 +317,10 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         pcrlb=pc, z=z, R=R, bias=bias, residual=residual, residual_var=residual_var,
         observation_names=obs.observation_names, angular=obs.angular.copy(), valid=valid, reason=reason,
         received_power=power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
-        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~fr.reinitialised)),
+        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
         n_gated=fr.n_gated,
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, valid_obs=valid_obs, used=fr.used,
-        reinitialised=fr.reinitialised, dropped=faults.dropped, outlier=faults.outlier)
+        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)
