@@ -12,8 +12,10 @@ Design of the checks (all tolerances derived from the number of runs, none tuned
   followed by a very informative nonlinear update is a different, known EKF weakness: reported, not tested here);
 * ANEES: the exact single-step test at the last step, M · ANEES ~ χ²(M n_x);
 * ANIS: the time average over all steps and runs, Σ NIS ~ χ²(Σ dof) (innovations of a consistent filter are
-  white); the sampled R biases it by E[σ²/σ̂²] − 1 = 2/(K − 3), so K is chosen to keep that below a third of the
-  interval's relative half-width (:func:`trials_for`);
+  white); a filter with R = σ̂² would be biased by E[σ²/σ̂²] − 1 = 2/(K − 3); the studies' R = (K − 1)/(K − 3) σ̂²
+  removes that for Gaussian errors (:func:`tracking.studies.config.r_correction_factor`), and K is still chosen to
+  keep the remaining non-Gaussian part (quantised RToF counts) below a third of the interval's relative
+  half-width (:func:`trials_for`);
 * efficiency: √(mean e² / PCRLB) of x11 and y11 in √(chi2.ppf([0.0005, 0.9995], M) / M) (consistency.efficiency).
 
 Multiple testing. A grid of N interval checks each at 95 % fails by chance somewhere with probability 1 − 0.95^N

@@ -198,3 +198,13 @@ def test_run_json_has_the_arrival_keys(tmp_path, capsys):
 def test_chi2_gate_of_a_20_sigma_outlier():
     """The default outlier (20 σ_w) adds ≈ 400 to the NIS, far above the 0.9999 gate of any dof ≤ 6."""
     assert 400 > chi2.ppf(0.9999, 6) + 6
+
+
+def test_default_matched_study_anis_is_unbiased():
+    """The default study (K = 100) of 000's platoon with RToF, M = 30 matched runs of the full scenario: the ANIS
+    is inside its 95 % interval (with R = σ̂² it was 4.09, outside [3.97, 4.03], the (K − 1)/(K − 3) bias)."""
+    from tracking.metrics.consistency import anis
+    cfg = StudyConfig(scenario="platoon", method="rtof", truth="matched")
+    runs = [run_study(cfg, s, cache=CACHE) for s in np.random.SeedSequence(0).spawn(30)]
+    a = anis(np.array([r.nis for r in runs]), np.array([r.nis_dof for r in runs]), 0.95)
+    assert a.time_average_interval.contains(a.time_average), (a.time_average, a.time_average_interval.as_list())

@@ -15,16 +15,20 @@ iterations converge in a few steps from any prior, where a single EKF linearisat
 
 When (the rule)
 ---------------
-* **a track starts** or **after a gap** (steps without an accepted update): the prior is useless when it is much
-  wider than the fix in some direction the fix observes. With F the fix's information (J ᵀ diag(1/σ_w²) J at the
-  predicted P) and Σ = H P⁻ Hᵀ the prior covariance of the parameters, the generalised eigenvalue
-  λ = λ_max(F Σ) is the largest ratio of the measurement's information to the prior's along one direction. A
-  Kalman update there gives the prior the weight 1/(1 + λ): for λ > κ = 100 the prior contributes under 1 % of
-  the estimate, yet the EKF / UKF linearise the strongly nonlinear bearings / ranges at a point that may be
-  √λ = 10 σ_fix away — the failure of ``--start 0`` in ``join``. So for λ > κ the track is initiated from the
-  fix. The prior is kept in the iterated update (P_b = P⁻): nothing is thrown away, the result is the Bayesian
-  posterior without the linearisation error. After a short gap λ stays ≪ κ (P⁻ grows by Q Δt per step) and the
-  ordinary update runs.
+* **a track starts** or **after a gap** (steps without an accepted update): the prior is useless *for a Kalman
+  update* when the measurement function is no longer linear over it. The EKF predicts the measurement by
+  h(x⁻) and the UKF by its unscented mean; both neglect (EKF) or only partly capture the second-order term
+  b_j = ½ tr(∇²h_j P⁻), the mean linearisation error of observation j over the prior's spread. With the
+  eigen-decomposition P⁻ = Σ_i λ_i v_i v_iᵀ, b_j = ½ Σ_i v_iᵀ ∇²h_j v_i λ_i is evaluated by central differences
+  at the prior's own scale, ½ Σ_i (h_j(x⁻ + √λ_i v_i) − 2 h_j(x⁻) + h_j(x⁻ − √λ_i v_i)) (exact for a quadratic h,
+  the second-order sigma-point estimate otherwise; one batched call of ``h_batch`` on 2 n_x + 1 points). The
+  track is initiated from the fix when η = max_j |b_j| / σ_w,j > 1: the predicted measurement is then off by
+  more than the measurement's noise, the innovation is dominated by the linearisation, and a single update at
+  the prior point is not the Bayesian one (the failure of ``--start 0`` in ``join``: after the initial gap the
+  lateral σ is metres at a few metres' range). A well-tracked filter has η ≪ 1 (P ≪ the fix, 10 cm of lateral
+  prior at 10 m gives b = 0.5 mm on a range); it grows with the gap as σ², so short gaps (dropouts, a gated
+  outlier) do not re-initiate. The prior is kept in the iterated update (P_b = P⁻): nothing is thrown away, the
+  result is the posterior without the linearisation error.
 * **after the divergence test fired** (``forced``): the prior is wrong, not merely wide; P_b = P⁻ + diag(s²)
   with s = ``divergence_sigma`` (by default ten times the initial σ of the study), so that the fix decides the
   observed directions.
@@ -50,8 +54,8 @@ from measurement.estimators import position_fix
 from tracking.errors import TrackingError
 from tracking.filters.numerics import gate_thresholds
 
-PRIOR_RATIO = 100.0
-"""κ: initiate from the fix when the prior is κ times wider (in variance) than the fix along some direction."""
+MAX_LINEARISATION_ERROR = 1.0
+"""Initiate from the fix when the mean linearisation error over the prior exceeds this many σ_w (module docstring)."""
 
 
 def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10):
@@ -106,16 +110,17 @@ class FixInitiator:
         The vehicle method or fusion (``specs``, ``models``, ``slices``, ``D``, ``dt``).
     divergence_sigma : (nx,) [SI]
         σ added to the prior after a divergence.
-    ratio : float
-        κ of the rule (> 1).
+    max_error : float
+        Threshold of η, the linearisation error over the prior in units of σ_w (> 0; module docstring).
     """
 
-    def __init__(self, obs, divergence_sigma, ratio: float = PRIOR_RATIO, gate_probability: float = 0.9999) -> None:
-        if not (np.isfinite(ratio) and ratio > 1.0):
-            raise TrackingError(f"ratio must be finite and > 1, got {ratio!r}")
+    def __init__(self, obs, divergence_sigma, max_error: float = MAX_LINEARISATION_ERROR,
+                 gate_probability: float = 0.9999) -> None:
+        if not (np.isfinite(max_error) and max_error > 0.0):
+            raise TrackingError(f"max_error must be finite and > 0, got {max_error!r}")
         self.obs = obs
         self.divergence_var = np.square(np.asarray(divergence_sigma, dtype=float))
-        self.ratio = float(ratio)
+        self.max_error = float(max_error)
         self.gate = gate_thresholds(gate_probability, max(len(m.parameter_names) for m in obs.models))
         D, dt = obs.D, obs.dt
         self.members = [(model, sl, (lambda X, s=spec: s.parameters(X, D, dt)))
@@ -142,21 +147,26 @@ class FixInitiator:
                 best, best_cost = fix, cost
         return best
 
-    def prior_ratio(self, x, P, variances, usable) -> float:
-        """λ = max over the complete members of λ_max(F Σ) (module docstring); 0 if no member is complete."""
-        best = 0.0
-        for model, sl, parameters in self.members:
-            if not usable[sl].all():
-                continue
-            Pm, dP = parameters(np.asarray(x, dtype=float)[None, :])
-            J = model.jacobian(Pm)[0]
-            F = J.T @ (J / variances[sl][:, None])
-            Sigma = dP[0] @ P @ dP[0].T
-            best = max(best, float(np.max(np.linalg.eigvals(F @ Sigma).real)))
-        return best
+    def linearisation_error(self, x, P, variances, usable, offset=None) -> float:
+        """η = max_j |½ tr(∇²h_j P)| / σ_w,j over the usable observations (module docstring)."""
+        x = np.asarray(x, dtype=float)
+        w, V = np.linalg.eigh(0.5 * (P + P.T))
+        S = V * np.sqrt(np.maximum(w, 0.0))
+        X = np.concatenate([x[None, :], x + S.T, x - S.T], axis=0)
+        h = self.obs.h_batch(X, offset)
+        nx = x.size
+        d_plus, d_minus = h[1:nx + 1] - h[0], h[nx + 1:] - h[0]
+        ang = np.asarray(self.obs.angular, dtype=bool)
+        if ang.any():
+            d_plus[:, ang], d_minus[:, ang] = wrap_angle(d_plus[:, ang]), wrap_angle(d_minus[:, ang])
+        b = 0.5 * np.sum(d_plus + d_minus, axis=0)
+        sig = np.sqrt(np.where(usable, variances, np.nan))
+        with np.errstate(invalid="ignore"):
+            eta = np.abs(b[usable]) / sig[usable]
+        return float(np.max(eta)) if eta.size and np.all(np.isfinite(eta)) else float("inf")
 
     def __call__(self, k, x, P, z, variances, usable, forced):
-        if not forced and self.prior_ratio(x, P, variances, usable) <= self.ratio:
+        if not forced and not self.linearisation_error(x, P, variances, usable) > self.max_error:
             return None
         fixes = []
         x = np.asarray(x, dtype=float)
