@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from measurement.bounds import crlb, fim_rank, fisher_information
+from measurement.errors import MeasurementError
 from tracking.methods.vehicle import SNAPSHOT_ORDER
 from tracking.metrics.pcrlb import measurement_information
 from tracking.models.vehicle import NX
@@ -107,5 +108,14 @@ def true_measurement_information(obs, X_true: np.ndarray, variances: np.ndarray,
     H = np.zeros((X_true.shape[0], obs.n_obs, NX))
     good = np.any(np.isfinite(var), axis=1)
     if np.any(good):
-        H[good] = obs.jacobian(X_true[good])
+        try:
+            H[good] = obs.jacobian(X_true[good])
+        except MeasurementError:
+            # a partial step can keep observations of a model undefined at the truth (AoA1's bearings with no
+            # relative displacement): those steps add no information
+            for k in np.flatnonzero(good):
+                try:
+                    H[k] = obs.jacobian(X_true[k])
+                except MeasurementError:
+                    var[k] = np.nan
     return measurement_information(H, var)
