@@ -25,10 +25,10 @@ import pytest
 
 from tracking import cli
 
-CHEAP_RUN = ["--duration", "0.05", "--trials", "3"]
+CHEAP_RUN = ["--duration", "0.05", "--trials", "4"]
 CHEAP_BOUNDS = ["--scenario", "lane-change", "--method", "aoa2", "--noise", "low", "--trials", "3"]
 CHEAP_MC = ["--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "1", "--duration", "0.05",
-            "--trials", "3", "--no-progress"]
+            "--trials", "4", "--no-progress"]
 
 
 @pytest.fixture(autouse=True)

@@ -222,7 +222,7 @@ BAD = [
     (["--method", "rss"], ["robot"]),
     (["--scenario", "robot", "--method", "rtof"], ["rss"]),
     (["--scenario", "robot-3d", "--method", "rss+aoa2"], ["rss"]),
-    (["--trials", "1"], ["--trials", ">= 2"]),
+    (["--trials", "1"], ["--trials", ">= 4"]),
     (["--seed", "-1"], ["--seed"]),
     (["--duration", "0"], ["--duration"]),
     (["--n-sigma", "0"], ["--n-sigma"]),

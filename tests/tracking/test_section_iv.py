@@ -11,6 +11,7 @@ import scenarios
 from tracking.studies.bounds import bound_sweep
 
 K = 100  # 000 Section IV samples σ_w² from repeated runs; K = 100 is the project's default
+QRX = "planoconvex"  # 000 Section IV uses the QRXs of its ref. [9]: the lens QRX (measurement.procedures.qrx_designs)
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def sweeps():
         sc = scenarios.get(name)
         for method in methods:
             for noise in ("low", "high"):
-                out[name, method, noise] = bound_sweep(sc, method, noise, trials=K, seed=1)
+                out[name, method, noise] = bound_sweep(sc, method, noise, trials=K, seed=1, qrx=QRX)
     return out
 
 

@@ -113,6 +113,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
                    help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
                         "filter; the bounds keep sigma_w^2")
+    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                   help="each valid observation is lost independently with probability P (default 0)")
+    p.add_argument("--outliers", type=float, default=0.0, metavar="P",
+                   help="each kept observation is replaced by an outlier with probability P (default 0)")
+    p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
+                   help="outlier size in units of the observation's sigma_w (default 20)")
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -148,8 +154,8 @@ def build_config(args):
         raise TrackingError(f"--seed must be >= 0, got {args.seed}")
     if not (math.isfinite(args.r_scale) and args.r_scale > 0):
         raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
-    if args.trials < 2:
-        raise TrackingError(f"--trials must be >= 2, got {args.trials}")
+    if args.trials < 4:
+        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
     if not (math.isfinite(args.start) and args.start >= 0):
         raise TrackingError(f"--start must be finite and >= 0 s, got {args.start}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -180,7 +186,8 @@ def build_config(args):
         _check_json(args.json, args.out)
     config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
-                       seed=args.seed, r_scale=args.r_scale, qrx=args.qrx)
+                       seed=args.seed, r_scale=args.r_scale, qrx=args.qrx, dropout=args.dropout,
+                       outliers=args.outliers, outlier_sigma=args.outlier_sigma)
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")
     return config
@@ -291,7 +298,10 @@ def summary_text(result, wall: float) -> str:
                  f"{result.variance_computations}")
     if result.out_dir:
         lines.append(f"saved in    {result.out_dir}")
-    if not robot and np.isfinite(a.anis_dof):
+    if not robot and np.isfinite(a.anis_dof) and getattr(c, "r_correction", False):
+        lines.append(f"note: the filter's R = (K-1)/(K-3) x sampled sigma_w^2 (K = {c.trials}): no sampled-R bias "
+                     "in the NIS (tracking.studies.config.r_correction_factor)")
+    elif not robot and np.isfinite(a.anis_dof):
         # E[σ²/σ̂²] = (K − 1)/(K − 3) for a K-trial sample variance: the part of S that R makes up is inflated
         k = c.trials
         lines.append(f"note: R from K = {k} sampled variances inflates the NIS by up to (K-1)/(K-3) - 1 = "

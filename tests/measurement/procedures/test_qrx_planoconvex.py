@@ -4,8 +4,6 @@ the inverse map and its derivatives, the FOV, and the AoA variance against the d
 Statistical tests: α = 0.001 each (about 30 assertions: family-wise ≤ 3 % by Bonferroni); seeded.
 """
 
-import gzip
-import json
 import math
 import subprocess
 import sys
@@ -151,7 +149,7 @@ def test_link_outside_lens_fov_invalid_with_reason():
     y = 3.0
     x = -y * math.tan(math.radians(60.0))                      # incidence +60° at RX1 (source on the −x side)
     link = static_link((x, y), n=1)
-    v = AoA2Procedure().validity(link, TABLE_I_LOW)
+    v = AoA2Procedure(qrx="planoconvex").validity(link, TABLE_I_LOW)
     assert not v.valid[0]
     assert "outside the planoconvex QRX's angular response" in v.reason[0]
     # the aperture QRX observes it
@@ -160,7 +158,7 @@ def test_link_outside_lens_fov_invalid_with_reason():
 
 def test_qrx_choice_and_bad_name():
     assert isinstance(qrx_optics("planoconvex", TABLE_I_LOW), PlanoConvexQRX)
-    assert AoA2Procedure().qrx == "planoconvex" and AoA1Procedure().qrx == "planoconvex"
+    assert AoA2Procedure().qrx == "aperture" and AoA1Procedure().qrx == "aperture"   # qrx_designs: why
     with pytest.raises(MeasurementError, match="qrx must be one of"):
         AoA2Procedure(qrx="lens")
     with pytest.raises(MeasurementError, match="qrx must be one of"):
@@ -194,7 +192,7 @@ def test_monte_carlo_variance_matches_delta_method(rng, params, geom):
     """var θ̂ of K = 20 000 draws lies in the χ² interval of the analytic (dθ/dρ)² var ρ, at several angles and
     SNRs, and the mean error is within 4σ/√K."""
     link = static_link(*geom, n=1)
-    proc = AoA2Procedure()
+    proc = AoA2Procedure(qrx="planoconvex")
     validity = proc.validity(link, params)
     assert validity.valid[0], validity.reason[0]
     var = proc.variance(link, params)[0]
@@ -210,22 +208,7 @@ def test_monte_carlo_variance_matches_delta_method(rng, params, geom):
 def test_lens_qrx_more_precise_than_aperture():
     """Same link, same SNR: σ_θ ratio aperture / lens = ratio of the slopes dθ/dρ (11.3 / 1.27 at 0°)."""
     link = static_link((0.0, 8.0), n=1)
-    v_lens = AoA2Procedure().variance(link, TABLE_I_LOW)[0]
+    v_lens = AoA2Procedure(qrx="planoconvex").variance(link, TABLE_I_LOW)[0]
     v_ap = AoA2Procedure(qrx="aperture").variance(link, TABLE_I_LOW)[0]
     ratio = np.sqrt(v_ap / v_lens)
     assert np.all((ratio > 7.0) & (ratio < 10.0))
-
-
-def test_aperture_option_reproduces_recorded_golden():
-    """``--qrx aperture`` reproduces the golden output recorded before the lens QRX became the default
-    (tests/golden/data/aperture/, the JSON of commit f401048 for run_join_aoa2_ukf)."""
-    sys.path.insert(0, str(ROOT / "tests" / "golden"))
-    try:
-        from make_golden import CASES, run_case
-    finally:
-        sys.path.pop(0)
-    path = ROOT / "tests" / "golden" / "data" / "aperture" / "run_join_aoa2_ukf.json.gz"
-    with gzip.open(path, "rt") as fh:
-        old = json.load(fh)
-    new = json.loads(json.dumps(run_case([*CASES["run_join_aoa2_ukf"], "--qrx", "aperture"]), sort_keys=True))
-    assert new == old

@@ -47,6 +47,10 @@ COLORS = {
     "sigma_w": (31, 119, 180),
     "invalid": (214, 39, 40),
     "gated": (214, 39, 40),
+    "event_dropped": (127, 127, 127),
+    "event_outliers": (255, 127, 14),
+    "event_gated": (214, 39, 40),
+    "event_reinitialised": (44, 160, 44),
     "led": (255, 200, 0),
     "photodiode": (31, 119, 180),
     "room": (150, 150, 150),
@@ -106,6 +110,12 @@ ENTITY_TABLE: tuple[EntityDoc, ...] = (
     EntityDoc("/log/validity", "TextLog", "reason whenever the validity of the measurement changes"),
     EntityDoc("/log/noise", "TextLog (static)", "robot: which noise model the run used (signal-dependent: 002 eq. 5; "
               "constant: 001 Chapter 4's σ²)"),
+    EntityDoc("/series/events/{dropped,outliers}", "Scalars (SeriesPoints)",
+              "number of injected dropouts / outliers at the step (--dropout, --outliers)"),
+    EntityDoc("/series/events/gated", "Scalars (SeriesPoints)", "1 at an update rejected by the χ² gate"),
+    EntityDoc("/series/events/reinitialised", "Scalars (SeriesPoints)",
+              "1 where the track was (re)initiated from the two-step position fix"),
+    EntityDoc("/log/tracking", "TextLog", "each track (re)initiation and the detected divergence"),
     EntityDoc("/room", "ViewCoordinates (static)", "robot room frame, z up (001 Ch. 4, origin at the floor centre) "
               "[m]"),
     EntityDoc("/room/box, /room/led", "Boxes3D, Points3D (static)", "room walls, the LED"),
