@@ -42,6 +42,7 @@ import numpy as np
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.highway import RATE_HZ
+from tracking.cli.clock import process_age
 from tracking.cli.common import check_method, choice
 from tracking.cli.options import int_range
 from tracking.errors import TrackingError
@@ -171,6 +172,7 @@ def validate(args) -> dict:
 
 
 def run(args) -> int:
+    startup = process_age()          # interpreter, imports, argument parsing: what the user waited for first
     s = validate(args)
     t0 = time.perf_counter()
     result = _run_study(args, s)
@@ -179,7 +181,8 @@ def run(args) -> int:
     if s["rrd"] is not None:
         rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
-    print(summary_table(result, cons, run_wall, rec_info))
+    clock = wall_split(startup, process_age(), run_wall, result, rec_info)
+    print(summary_table(result, cons, run_wall, rec_info, clock))
     for opt in s["ignored"]:
         print(f"note: {opt} does not apply to the robot (its noise model is analytic, 002 eq. 5): ignored")
     if rec_info is not None:
@@ -187,13 +190,29 @@ def run(args) -> int:
         print(f"recording: {path}")
         print(f"open it with: rerun {_quote(path)}")
     if args.json is not None:
-        atomic_write_json(args.json, summary_json(result, cons, run_wall, rec_info))
+        atomic_write_json(args.json, summary_json(result, cons, run_wall, rec_info, clock))
         print(f"wrote {args.json}")
     if args.spawn and rec_info is not None:
         warning = spawn_viewer(rec_info.path)
         if warning:
             print(f"vlp-track run: warning: {warning}", file=sys.stderr)
     return 0
+
+
+def wall_split(startup: float, total: float, run_wall: float, result, rec_info=None) -> dict:
+    """Where the wall time from process start went [s], and the real-time factor over all of it.
+
+    ``startup``: process start (:func:`tracking.cli.clock.process_age`) to the start of the command (interpreter,
+    imports, parsing); ``measurement`` and ``filter``: the run's own timers; ``other``: the rest of the run
+    (truth, variances' cache look-up, bounds, PCRLB); ``recording``: writing the .rrd, its rerun import included;
+    ``total``: process start to the end of the work. ``real_time_factor`` = simulated duration / ``total``.
+    """
+    recording = 0.0 if rec_info is None else rec_info.wall_time + rec_info.import_time
+    out = {"startup": startup, "measurement": result.measurement_wall_time, "filter": result.filter_wall_time,
+           "other": max(run_wall - result.measurement_wall_time - result.filter_wall_time, 0.0),
+           "recording": recording, "total": total}
+    out["real_time_factor"] = result.duration / total if total > 0 else math.inf
+    return out
 
 
 def check_duration(duration, option: str = "--duration") -> None:
@@ -279,7 +298,7 @@ def _cm(x) -> str:
     return f"{100 * x:9.3f}" if np.isfinite(x) else f"{'n/a':>9}"
 
 
-def summary_table(result, cons: dict, run_wall: float, rec_info=None) -> str:
+def summary_table(result, cons: dict, run_wall: float, rec_info=None, clock: dict | None = None) -> str:
     """The table printed by ``vlp-track run``."""
     s = summary_values(result)
     c = result.config
@@ -323,6 +342,11 @@ def summary_table(result, cons: dict, run_wall: float, rec_info=None) -> str:
         lines.append(f"            recording {rec_info.wall_time:.3f} s ({rec_info.n_bytes / 1e6:.1f} MB) + "
                      f"{rec_info.import_time:.2f} s importing rerun: {result.duration / total:.1f}x real time "
                      "with it")
+    if clock is not None:
+        lines.append(f"from start  {clock['total']:.3f} s = start-up and imports {clock['startup']:.3f} + measurement "
+                     f"{clock['measurement']:.3f} + filter {clock['filter']:.3f} + rest of the run "
+                     f"{clock['other']:.3f} + recording {clock['recording']:.3f} s (+ printing): "
+                     f"{clock['real_time_factor']:.1f}x real time from process start")
     for note in result.notes:
         lines.append(f"note: {note}")
     reasons, counts = np.unique(np.asarray(result.reason, dtype=str)[~np.asarray(result.valid, dtype=bool)],
@@ -349,9 +373,14 @@ def summary_values(result) -> dict:
     return out
 
 
-def summary_json(result, cons: dict, run_wall: float, rec_info=None) -> dict:
-    """The ``--json`` document (:data:`JSON_KEYS` and extras)."""
+def summary_json(result, cons: dict, run_wall: float, rec_info=None, clock: dict | None = None) -> dict:
+    """The ``--json`` document (:data:`JSON_KEYS` and extras). With ``clock`` (:func:`wall_split`),
+    ``real_time_factor`` is measured from process start, and ``<part>_wall_s`` give the split."""
     out = summary_values(result)
+    if clock is not None:
+        out["real_time_factor"] = clock["real_time_factor"]
+        for part in ("startup", "measurement", "filter", "other", "recording", "total"):
+            out[f"{part}_wall_s"] = clock[part]
     out["trials"] = result.config.trials
     out["rrd"] = str(rec_info.path) if rec_info is not None else None
     out["confidence"] = cons["confidence"]
