@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf
-from scipy.stats import chi2
+
+from tracking.metrics.chi2 import chi2_ppf, chi2_sf
 
 
 def repair_covariance(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
@@ -51,7 +52,7 @@ def gate_thresholds(probability: float | None, m: int) -> np.ndarray:
     """χ²(dof) quantiles at ``probability`` for dof = 0..m (index = dof); +inf everywhere if gating is off."""
     out = np.full(m + 1, np.inf)
     if probability is not None:
-        out[1:] = chi2.ppf(probability, np.arange(1, m + 1))
+        out[1:] = chi2_ppf(probability, np.arange(1, m + 1))
     return out
 
 
@@ -76,7 +77,7 @@ def nis_divergence(nis: np.ndarray, dof: np.ndarray, window: int, probability: f
     d = np.concatenate([[0], np.cumsum(dof[attempted])])
     win_nis = s[window:] - s[:-window]
     win_dof = d[window:] - d[:-window]
-    bad = chi2.sf(win_nis, win_dof) < probability
+    bad = chi2_sf(win_nis, win_dof) < probability
     if not np.any(bad):
         return -1
     return int(attempted[window - 1 + int(np.argmax(bad))])

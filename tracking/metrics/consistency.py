@@ -30,10 +30,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from measurement.angles import wrap_angle as wrap
 from tracking.errors import TrackingError
+from tracking.metrics.chi2 import chi2_ppf
 from tracking.models.vehicle import ANGULAR_STATE
 
 
@@ -92,7 +92,7 @@ def chi2_interval(dof, count, confidence: float = 0.95) -> ChiSquareInterval:
     if int(count) < 1:
         raise TrackingError(f"count must be >= 1, got {count!r}")
     alpha = 1.0 - confidence
-    lo, hi = chi2.ppf([alpha / 2, 1 - alpha / 2], dof)
+    lo, hi = chi2_ppf([alpha / 2, 1 - alpha / 2], dof)
     return ChiSquareInterval(float(lo) / int(count), float(hi) / int(count), dof, int(count), confidence)
 
 
@@ -118,8 +118,8 @@ def per_step_interval(dof, count, confidence: float = 0.95) -> tuple[np.ndarray,
     dof = np.asarray(dof, dtype=float)
     count = np.asarray(count)
     with np.errstate(invalid="ignore", divide="ignore"):
-        lo = np.where(count > 0, chi2.ppf(alpha / 2, np.maximum(dof, 1e-300)) / np.maximum(count, 1), np.nan)
-        hi = np.where(count > 0, chi2.ppf(1 - alpha / 2, np.maximum(dof, 1e-300)) / np.maximum(count, 1), np.nan)
+        lo = np.where(count > 0, chi2_ppf(alpha / 2, np.maximum(dof, 1e-300)) / np.maximum(count, 1), np.nan)
+        hi = np.where(count > 0, chi2_ppf(1 - alpha / 2, np.maximum(dof, 1e-300)) / np.maximum(count, 1), np.nan)
     return lo, hi
 
 
@@ -358,6 +358,6 @@ def efficiency(errors, pcrlb_variance, confidence: float = 0.999) -> Efficiency:
         ratio_k = rmse / bound
     ratio = float(np.sqrt(np.mean((e[ok] ** 2) / C[ok])))
     alpha = 1.0 - confidence
-    lo, hi = np.sqrt(chi2.ppf([alpha / 2, 1 - alpha / 2], M) / M)
+    lo, hi = np.sqrt(chi2_ppf([alpha / 2, 1 - alpha / 2], M) / M)
     return Efficiency(rmse=rmse, sqrt_pcrlb=bound, ratio_per_step=ratio_k, ratio=ratio, lower=float(lo),
                       upper=float(hi), runs=M, confidence=confidence)

@@ -115,12 +115,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_receiver
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
+from tracking.metrics.chi2 import chi2_ppf
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
@@ -340,7 +340,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
         fixed = snapshot_fix(obs, z[0], start)
         if fixed is not None:
             d = fixed[0] - x_hat0[:dim]
-            if float(d @ np.linalg.solve(P0[:dim, :dim] + fixed[1], d)) > chi2.ppf(0.9999, dim):
+            if float(d @ np.linalg.solve(P0[:dim, :dim] + fixed[1], d)) > chi2_ppf(0.9999, dim):
                 fixed = None
         if fixed is None:
             notes.append("snapshot MLE at step 0 failed or disagrees with the prior: started from the prior draw")
