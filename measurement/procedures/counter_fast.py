@@ -26,8 +26,10 @@ cubic spline in log σ, accurate to 10⁻⁵).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from functools import lru_cache
+from importlib import resources
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -35,8 +37,15 @@ from scipy.special import ndtr
 
 from .counter_design import PhaseCounterDesign
 
-__all__ = ["count_variance", "lattice_variance", "phase_from_count", "sample_counts_fast", "smoothed_bernoulli",
-           "solve_lattice_variance"]
+__all__ = ["QUANTISATION_LOG_SIGMA", "TABLE_PACKAGE", "count_variance", "format_quantisation_table",
+           "lattice_variance", "phase_from_count", "quantisation_table_name", "quantisation_values",
+           "read_quantisation_table", "sample_counts_fast", "smoothed_bernoulli", "solve_lattice_variance"]
+
+QUANTISATION_LOG_SIGMA = (-10.0, 7.0, 1701)
+"""Knots of the G(σ) table: ``np.linspace(*QUANTISATION_LOG_SIGMA)`` in log₁₀ σ [ticks] (100 per decade)."""
+
+TABLE_PACKAGE = ("measurement", "data")
+"""(package, folder) of the shipped quantisation tables (``tools/make_counter_tables.py`` writes them)."""
 
 _FOURIER_MIN_D = 0.05
 """b(x, D) switches from the image sum to its Fourier series above this D (12 harmonics then exact to 1e-60)."""
@@ -87,17 +96,70 @@ def smoothed_bernoulli(x, D) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=32)
-def _quantisation_table(design: PhaseCounterDesign):
-    """Cubic spline in log₁₀ σ of G(σ) = Σ_kl b(Δ_kl, 2σ²(1 − r_kl)) (100 knots per decade, 1e-10 … 1e7 ticks),
-    and S0 = Σ_kl b(Δ_kl, 0) = G(0)."""
+def quantisation_values(design: PhaseCounterDesign) -> tuple[np.ndarray, np.ndarray, float]:
+    """The exact σ-only quantisation term on its knots: (log₁₀ σ (1701,), G(σ) = Σ_kl b(Δ_kl, 2σ²(1 − r_kl)) (1701,),
+    S0 = Σ_kl b(Δ_kl, 0) = G(0)) (module docstring, eq. 2). About 0.1-0.2 s: shipped precomputed as package data
+    for the presets' designs (:func:`read_quantisation_table`)."""
     L, mult, r = design.lag_table()
     delta = design.edge_clock_phases(L)
-    log_sigma = np.linspace(-10.0, 7.0, 1701)
+    log_sigma = np.linspace(*QUANTISATION_LOG_SIGMA)
     sigma2 = 10.0 ** (2 * log_sigma)
     G = np.sum(mult * smoothed_bernoulli(delta[None, :], 2 * sigma2[:, None] * (1 - r[None, :])), axis=1)
     S0 = float(np.sum(mult * smoothed_bernoulli(delta, 0.0)))
-    return CubicSpline(log_sigma, G), S0
+    return log_sigma, G, S0
+
+
+def quantisation_table_name(design: PhaseCounterDesign) -> str:
+    """File name of ``design``'s table: a SHA-256 digest of everything G depends on (the pair multiplicities, the
+    edges' clock phases Δ_L, the noise correlations r_L, the knots), so a table is used only for its own design."""
+    L, mult, r = design.lag_table()
+    h = hashlib.sha256()
+    for a in (mult, design.edge_clock_phases(L), r, np.linspace(*QUANTISATION_LOG_SIGMA)):
+        h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    return f"counter_quantisation_{h.hexdigest()[:16]}.csv"
+
+
+def format_quantisation_table(design: PhaseCounterDesign, G, S0: float) -> str:
+    """CSV text of a table: comment lines (design, S0), then ``log10_sigma,G`` with round-trip (repr) floats, so
+    reading it back gives the computed values bit for bit."""
+    lines = ["# G(sigma) = sum_kl b(Delta_kl, 2 sigma^2 (1 - r_kl)) of measurement/procedures/counter_fast.py eq. (2)",
+             "# written by tools/make_counter_tables.py; do not edit",
+             f"# design: {design!r}",
+             f"# S0 = {float(S0)!r}",
+             "log10_sigma,G"]
+    lines += [f"{float(x)!r},{float(g)!r}" for x, g in zip(np.linspace(*QUANTISATION_LOG_SIGMA), G)]
+    return "\n".join(lines) + "\n"
+
+
+def read_quantisation_table(design: PhaseCounterDesign) -> tuple[np.ndarray, float] | None:
+    """(G on the knots, S0) from the shipped table of ``design``, or None if none is shipped."""
+    res = resources.files(TABLE_PACKAGE[0]).joinpath(TABLE_PACKAGE[1], quantisation_table_name(design))
+    try:
+        text = res.read_text()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    S0 = None
+    G = []
+    for line in text.splitlines():
+        if line.startswith("# S0 = "):
+            S0 = float(line[7:])
+        elif line and not line.startswith(("#", "log10_sigma")):
+            G.append(float(line.split(",")[1]))
+    if S0 is None or len(G) != QUANTISATION_LOG_SIGMA[2]:
+        return None
+    return np.array(G), S0
+
+
+@lru_cache(maxsize=32)
+def _quantisation_table(design: PhaseCounterDesign):
+    """Cubic spline in log₁₀ σ of G(σ) (:func:`quantisation_values`; 100 knots per decade, 1e-10 … 1e7 ticks),
+    and S0 = G(0): read from the shipped table where there is one, else computed."""
+    shipped = read_quantisation_table(design)
+    if shipped is None:
+        _, G, S0 = quantisation_values(design)
+    else:
+        G, S0 = shipped
+    return CubicSpline(np.linspace(*QUANTISATION_LOG_SIGMA), G), S0
 
 
 def _g_term(design: PhaseCounterDesign, sigma) -> np.ndarray:
