@@ -10,6 +10,8 @@ imports the run's physics, filterpy and with it scipy.stats) is printed beside i
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 import time
@@ -43,3 +45,30 @@ def test_help_within_three_times_import_numpy(benchmark):
     print(f"vlp-track --help / import numpy = {ratio:.2f} (target <= {TARGET}); run --help / import numpy = "
           f"{run_ratio:.2f}")
     assert ratio <= TARGET
+
+
+RUN_TARGET = 8.0
+"""``vlp-track run`` on its defaults, recording included, from process start (DESIGN.md, Performance)."""
+
+
+def _run_default(tmp: Path) -> dict:
+    out = tmp / "run.json"
+    subprocess.run([*CLI, "run", "--rrd", str(tmp / "run.rrd"), "--json", str(out)], stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, check=True, env={**os.environ, "RERUN_ANALYTICS": "off"})
+    return json.loads(out.read_text())
+
+
+def test_run_real_time_factor_from_process_start(benchmark, tmp_path):
+    """The factor ``vlp-track run`` prints (duration / process start → end of work), best of 3, with its split.
+    Reported against the 8× target, not asserted: on this shared 2-core machine the imports alone (filterpy →
+    scipy.stats, scipy.interpolate for the splines, rerun) take longer than 6 s / 8."""
+    docs = [_run_default(tmp_path) for _ in range(2)]
+    docs.append(benchmark.pedantic(_run_default, args=(tmp_path,), rounds=1, iterations=1))
+    best = max(docs, key=lambda d: d["real_time_factor"])
+    split = {k: best[k] for k in best if k.endswith("_wall_s") and not k.startswith("run_")}
+    benchmark.extra_info.update({"real_time_factor": best["real_time_factor"], "target": RUN_TARGET,
+                                 "meets_target": best["real_time_factor"] >= RUN_TARGET, **split})
+    print(f"\nvlp-track run (defaults, recording): {best['real_time_factor']:.2f}x real time from process start "
+          f"(target {RUN_TARGET}x); " + ", ".join(f"{k} {v:.3f}" for k, v in split.items()))
+    duration = best["n_steps"] / best["rate_hz"]
+    assert abs(best["real_time_factor"] - duration / best["total_wall_s"]) <= 1e-9 * best["real_time_factor"]
