@@ -6,7 +6,7 @@ import numpy as np
 from scipy.special import chdtri
 from scipy.stats import chi2
 
-from tracking.metrics.chi2 import chi2_ppf, chi2_sf
+from tracking.metrics.chi2 import chi2_isf, chi2_ppf, chi2_sf
 
 # the probabilities used: the gate (FilterConfig.gate_probability), 95 % intervals' tails, the robot's 0.9999
 USED_P = [0.95, 0.99, 0.999, 0.9999, 0.99999, 0.025, 0.975, 0.005, 0.995, 0.05, 0.5, 1e-6, 1 - 1e-6]
@@ -43,3 +43,10 @@ def test_a_wrong_formula_would_be_caught():
     P, D = np.meshgrid(USED_P, USED_DOF[:-1])
     assert not np.array_equal(chdtri(D, 1 - P), chi2.ppf(P, D))
     assert np.allclose(chdtri(D, 1 - P), chi2.ppf(P, D), rtol=1e-10)
+
+
+def test_isf_is_scipy_stats_bit_for_bit():
+    """The divergence monitor's window threshold: chi2.isf(1e-6, dof) for every dof it meets."""
+    q = np.array([1e-9, 1e-6, 1e-4, 0.05, 0.5])[:, None]
+    dof = np.arange(1, 2401)[None, :]
+    assert np.array_equal(chi2_isf(q, dof), chi2.isf(q, dof))

@@ -9,7 +9,7 @@ from collections import deque
 import numpy as np
 from scipy.linalg.lapack import dpotrf
 
-from tracking.metrics.chi2 import chi2_ppf, chi2_sf
+from tracking.metrics.chi2 import chi2_isf, chi2_ppf, chi2_sf
 
 
 def repair_covariance(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
@@ -125,7 +125,7 @@ class DivergenceMonitor:
     def _threshold(self, dof: int) -> float:
         thr = self._thresholds.get(dof)
         if thr is None:
-            thr = self._thresholds[dof] = float(chi2.isf(self.probability, dof))
+            thr = self._thresholds[dof] = float(chi2_isf(self.probability, dof))
         return thr
 
     def accepted(self, nis: float, dof: int) -> bool:

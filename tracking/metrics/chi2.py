@@ -5,19 +5,20 @@ intervals, the χ² gate and the NIS divergence test need only two functions of 
 
     ppf(p, ν) = 2 P⁻¹(ν/2, p)      (P⁻¹ the inverse regularised lower incomplete gamma, ``gammaincinv``)
     sf(x, ν)  = Q(ν/2, x/2)        (``chdtrc``)
+    isf(q, ν) = the x with sf(x, ν) = q   (``chdtri``)
 
-which is how ``scipy.stats.chi2`` computes them (its ``_ppf`` and ``_sf``, then × scale 1 + loc 0): the values are
-bit-identical to ``chi2.ppf`` / ``chi2.sf`` (``tests/tracking/test_chi2.py`` checks every probability and dof this
-package uses, and a random grid). ``chdtri(ν, 1 − p)`` is *not* bit-identical to ``chi2.ppf(p, ν)`` (it inverts
-the upper tail) and is not used.
+which is how ``scipy.stats.chi2`` computes them (its ``_ppf``, ``_sf`` and ``_isf``, then × scale 1 + loc 0): the
+values are bit-identical to ``chi2.ppf`` / ``chi2.sf`` / ``chi2.isf`` (``tests/tracking/test_chi2.py`` checks every
+probability and dof this package uses, and a random grid). ``chdtri(ν, 1 − p)`` is *not* bit-identical to
+``chi2.ppf(p, ν)`` (it inverts the upper tail), so the ppf does not use it.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import chdtrc, gammaincinv
+from scipy.special import chdtrc, chdtri, gammaincinv
 
-__all__ = ["chi2_ppf", "chi2_sf"]
+__all__ = ["chi2_isf", "chi2_ppf", "chi2_sf"]
 
 
 def chi2_ppf(p, dof):
@@ -38,4 +39,13 @@ def chi2_sf(x, dof):
     x = np.asarray(x, dtype=float)
     dof = np.asarray(dof, dtype=float)
     out = np.where(dof > 0, chdtrc(dof, x), np.nan)
+    return out[()] if out.ndim == 0 else out
+
+
+def chi2_isf(q, dof):
+    """Upper-tail quantile of χ²(``dof``): the x with sf(x) = ``q`` (broadcast; NaN where ``dof`` ≤ 0),
+    = ``scipy.stats.chi2.isf(q, dof)`` bit for bit."""
+    q = np.asarray(q, dtype=float)
+    dof = np.asarray(dof, dtype=float)
+    out = np.where(dof > 0, chdtri(np.where(dof > 0, dof, 1.0), q), np.nan)
     return out[()] if out.ndim == 0 else out
