@@ -51,10 +51,7 @@ from tracking.studies.montecarlo import check_out_dir, check_study_size, run_mon
 from tracking.studies.montecarlo.cluster import check_dashboard
 from tracking.studies.montecarlo.store import is_store_file
 
-NOISE = ("low", "high")
 TRUTHS = ("scenario", "matched")
-MAX_RUNS = 10**6
-"""Largest --runs (one record per run is kept in memory)."""
 
 JSON_KEYS = ("scenario", "method", "filter", "truth", "runs", "anees", "anees_interval", "anis", "anis_interval",
              "rmse_x", "rmse_y", "sqrt_pcrlb_x", "sqrt_pcrlb_y", "diverged", "t", "nees", "nis", "rmse_x_t",
@@ -162,8 +159,6 @@ def build_config(args):
         raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
     check_duration(args.duration)
     check_trials_memory(args.trials, method)
-    if args.runs > MAX_RUNS:
-        raise TrackingError(f"--runs must be <= {MAX_RUNS}, got {args.runs}")
     if args.workers is not None and args.workers > 8 * (os.cpu_count() or 1):
         raise TrackingError(f"--workers must be <= {8 * (os.cpu_count() or 1)} (8 per core), got {args.workers}")
     for option, value in (("--out", args.out), ("--json", args.json)):

@@ -65,7 +65,6 @@ ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
 SCENARIOS = VEHICLE_SCENARIOS + ROBOT_SCENARIOS
 """Scenario names accepted by ``--scenario`` (``robot-3d``: unknown receiver height, a 3-D state)."""
 
-NOISE = ("low", "high")
 TRUTHS = ("scenario", "matched")
 DEFAULT_RRD = "vlp-track-run.rrd"
 CONFIDENCE = 0.95
