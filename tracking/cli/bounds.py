@@ -8,9 +8,8 @@ import time
 import numpy as np
 
 import scenarios
-from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.highway import RATE_HZ
-from tracking.cli.options import int_range
+from tracking.cli.options import add_qrx_option, int_range
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
@@ -50,9 +49,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int_range(0), default=0, help="seed of the variance draw (>= 0)")
     p.add_argument("--path", choices=("fast", "waveform"), default="fast",
                    help="signal simulation: sufficient statistics (fast) or the full 10 MHz waveform (slow)")
-    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
-                   help="QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced; "
-                        "default) or aperture (the aperture QRX saturating at the 80 deg FOV of 000 Table I)")
+    add_qrx_option(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--png", metavar="PATH", help="write the figure of 000 Figs. 4-6 for this method")

@@ -39,8 +39,8 @@ from pathlib import Path
 import numpy as np
 
 import scenarios
-from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.cli.common import check_method, choice
+from tracking.cli.options import add_qrx_option, add_tracking_options
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -104,18 +104,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="length of the scenario window [s] (default: to the scenario's end)")
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow)")
-    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
-                   help="QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced; "
-                        "default) or aperture (the aperture QRX saturating at the 80 deg FOV of 000 Table I)")
-    p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
-                   help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
-                        "filter; the bounds keep sigma_w^2")
-    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
-                   help="each valid observation is lost independently with probability P (default 0)")
-    p.add_argument("--outliers", type=float, default=0.0, metavar="P",
-                   help="each kept observation is replaced by an outlier with probability P (default 0)")
-    p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
-                   help="outlier size in units of the observation's sigma_w (default 20)")
+    add_qrx_option(p)
+    add_tracking_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -1,4 +1,5 @@
-"""argparse ``type=`` functions for numeric options: the message names the valid range (argparse adds the option).
+"""Options shared by subcommands, and argparse ``type=`` functions for numeric options: the message names the valid
+range (argparse adds the option).
 
 ``vlp-track bounds --seed -1`` → ``vlp-track bounds: error: argument --seed: must be an integer >= 0, got '-1'``.
 NaN, inf and values outside the range are refused; integers accept integer spellings and exact ones in
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import math
+
+from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 
 
 def _range_text(lo, hi) -> str:
@@ -57,3 +60,23 @@ def float_range(lo: float, hi: float | None = None, *, lo_open: bool = False, un
 
     parse.__name__ = "number"
     return parse
+
+
+def add_qrx_option(p) -> None:
+    """``--qrx``: the QRX design of the AoA procedures (``bounds``, ``run``, ``mc``)."""
+    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
+                   help=f"QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced) or "
+                        f"aperture (saturating at the 80 deg FOV of 000 Table I) (default: {DEFAULT_QRX})")
+
+
+def add_tracking_options(p) -> None:
+    """A mistuned filter and injected faults (``run``, ``mc``)."""
+    p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
+                   help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
+                        "filter; the bounds keep sigma_w^2")
+    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                   help="each valid observation is lost independently with probability P (default 0)")
+    p.add_argument("--outliers", type=float, default=0.0, metavar="P",
+                   help="each kept observation is replaced by an outlier with probability P (default 0)")
+    p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
+                   help="outlier size in units of the observation's sigma_w (default 20)")

@@ -46,11 +46,10 @@ from pathlib import Path
 
 import numpy as np
 
-from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.highway import RATE_HZ
 from tracking.cli.clock import process_age
 from tracking.cli.common import check_method, choice
-from tracking.cli.options import int_range
+from tracking.cli.options import add_qrx_option, add_tracking_options, int_range
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
@@ -122,18 +121,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true",
                    help="also open the native rerun viewer on the recording (a warning where no display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
-    p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
-                   help="QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced; "
-                        "default) or aperture (the aperture QRX saturating at the 80 deg FOV of 000 Table I)")
-    p.add_argument("--r-scale", type=float, default=1.0, metavar="X",
-                   help="the filter's R is X times the sampled variances sigma_w^2 (X > 0, default 1): a mistuned "
-                        "filter; the bounds keep sigma_w^2")
-    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
-                   help="each valid observation is lost independently with probability P (default 0)")
-    p.add_argument("--outliers", type=float, default=0.0, metavar="P",
-                   help="each kept observation is replaced by an outlier with probability P (default 0)")
-    p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
-                   help="outlier size in units of the observation's sigma_w (default 20)")
+    add_qrx_option(p)
+    add_tracking_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")

@@ -26,39 +26,10 @@ the padded state is exactly the 4-state UKF with κ_eff = κ + 2 (with α = 1: t
 h(x̄), which is what the central point of a 4-state set with λ = 2 carries; W₀ᶜ = 2 + 1/3 in both). Checked against
 bare filterpy in ``tests/tracking/test_robot_tracker.py``. Results are reported on the physical state.
 
-Measurement and noise (the lead's decision, 002 Table 1 applied to 001's receiver)
---------------------------------------------------------------------------------
-Observation n = the RSS of photodiode n as an optical power [W]: z_n = f_n(l_R) + η_n, f_n of 001 eq. (3.3) with
-the FOV indicator of (2.1) (:func:`measurement.rss.simo_rss`, Jacobian 001 eq. 3.7-3.9). A photodiode outside its
-FOV at the *true* position gives no observation that step (dropped, NaN); no observation at all gives a predict-only
-step. The filter also leaves out a photodiode whose FOV excludes the LED at its *prior* (f_n jumps by ~500 σ_n at a
-FOV edge; :func:`filter_with_predicted_noise`). The receiver layout is fixed in the room frame (as in 001 and
-:mod:`scenarios.indoor`); a layout turning with the robot would need the step index inside the adapter's h (not
-available, see :func:`run_robot_study`).
-
-002 Table 1 describes a 400 MHz front end; taken per sample it gives σ ≈ 1.1e-6 W per photodiode here (√CRLB ≈ 1 m).
-The RSS a 200 Hz tracker receives is the mean of the photodiode output over one T = 5 ms window; for white noise
-of variance σ0² in a noise bandwidth B the window mean has variance σ0² / (2 B T). Per photodiode
-(:class:`RobotNoise`, all in W², the unit of the observation)::
-
-    σ_n² = [σ_T² + 2 q B R_p (f_n + P_diff)] / (2 B T) / R_p²,     σ_T² = σ_TH² + σ_BG² + σ_DC²   (002 eq. 5)
-
-with 002 Table 1 (B = 400 MHz, R_p = 0.4 A/W, ...) and 001's photodiode area S = 25 mm² in σ_TH², σ_BG² (the
-photodiode is 001's; Table 1's 0.2 cm² is not used). 2BT = 4e6. Two remarks: (i) the FET channel-noise term of
-σ_TH² (∝ B³) is not white but rises as f²; treating it as white over B overstates its share of the window mean
-(conservative); (ii) the RSN term is state-dependent through f_n: ∂σ_n²/∂f_n = q / (R_p T) [W].
-
-Numbers (default layout, height 0.5 m, :func:`noise_survey` on a 41 × 41 grid over |x|, |y| <= 1.95 m):
-σ_n² ∈ [3.0980e-19, 3.1006e-19] W² (σ_n ∈ [5.5660e-10, 5.5683e-10] W; f_n ∈ [0.30, 3.5] µW); the RSN share of
-σ_n² is at most 9.1e-4 and lowers the bound by < 0.05 % (√CRLB with σ_T² alone is 4e-4 smaller at the centre).
-001 uses σ² ∈ [1.8012e-16, 1.8074e-16]; read as W² (the unit of its eq. 2.1, and the reading under which its
-Chapter 4 √CRLBs of 1-3 cm are reproduced, :mod:`measurement.rss`) it is 582 × this model's variance, so every
-√CRLB here is √582 = 24.1 × smaller. Known-height √CRLB = √trace (001 eq. 3.4) on the diagonal, this model / with
-001's σ²: 0.405 / 9.77 mm at (0, 0), 0.529 / 12.8 mm at (1, 1), 0.914 / 22.1 mm at (1.5, 1.5), 1.54 / 37.3 mm at
-(1.95, 1.95); unknown height (3-D): 0.410, 0.740, 1.29, 2.20 mm. (Were 001's value meant in A², the W² variance
-would be 1.8e-16 / R_p² — R_p is not given in 001 — and its figures would not follow.) 001's relative spread over
-the room, (max − min)/mean = 3.4e-3, is 4 × this model's (8.3e-4); 001 gives no bandwidth or averaging window, so
-the two cannot be reconciled from the thesis's text; nothing was tuned towards it.
+Measurement and noise
+---------------------
+The observation and its noise models are the method's (:mod:`tracking.methods.rss`: 002 eq. 5 windowed over one
+step, or 001 Chapter 4's constant σ²).
 
 How the filter and the bound treat the state-dependent variance
 ---------------------------------------------------------------
