@@ -19,18 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tracking.errors import TrackingError
+from tracking.errors import TrackingError, require_nonnegative
 from tracking.models.white_noise import cwna_block, cwna_block_cholesky
 
 MATCHED_Q_ROBOT = 1e-5
 """Default q_h = q_z of matched studies [m²/s³] (:mod:`tracking.studies.robot_run`)."""
-
-
-def nonnegative(name, value) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value >= 0):
-        raise TrackingError(f"{name} must be finite and >= 0, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -61,8 +54,8 @@ class RobotProcessModel:
         if not (math.isfinite(dt) and dt > 0):
             raise TrackingError(f"dt must be finite and > 0 s, got {self.dt!r}")
         object.__setattr__(self, "dt", dt)
-        object.__setattr__(self, "q_h", nonnegative("q_h", self.q_h))
-        object.__setattr__(self, "q_z", nonnegative("q_z", self.q_z))
+        object.__setattr__(self, "q_h", require_nonnegative("q_h", self.q_h))
+        object.__setattr__(self, "q_z", require_nonnegative("q_z", self.q_z))
 
     @property
     def nx(self) -> int:

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from measurement.angles import wrap_angle
-from tracking.errors import TrackingError
+from tracking.errors import TrackingError, require_nonnegative
 from tracking.models.white_noise import cwna_block, cwna_block_cholesky
 
 STATE_NAMES = ("x11", "y11", "vx", "vy", "psi", "omega")
@@ -73,13 +73,6 @@ ANGULAR_STATE = np.array([False, False, False, False, True, False])
 
 DEFAULT_DT = 1.0 / 200.0
 """Time step [s] (000 Section IV: 200 Hz estimation rate)."""
-
-
-def _check_nonneg(name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value >= 0.0):
-        raise TrackingError(f"{name} must be finite and >= 0, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -112,7 +105,7 @@ class ProcessModel:
             raise TrackingError(f"dt must be finite and > 0 s, got {self.dt!r}")
         object.__setattr__(self, "dt", dt)
         for name in ("q_long", "q_lat", "q_yaw"):
-            object.__setattr__(self, name, _check_nonneg(name, getattr(self, name)))
+            object.__setattr__(self, name, require_nonnegative(name, getattr(self, name)))
         if not math.isfinite(float(self.ref_heading)):
             raise TrackingError(f"ref_heading must be finite, got {self.ref_heading!r}")
         object.__setattr__(self, "ref_heading", float(self.ref_heading))
