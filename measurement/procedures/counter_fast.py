@@ -32,9 +32,9 @@ from functools import lru_cache
 from importlib import resources
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.special import ndtr
 
+from ..spline import CubicSpline
 from .counter_design import PhaseCounterDesign
 
 __all__ = ["QUANTISATION_LOG_SIGMA", "TABLE_PACKAGE", "count_variance", "format_quantisation_table",

@@ -40,10 +40,10 @@ from dataclasses import dataclass, field
 from importlib import resources
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..errors import MeasurementError
 from ..presets import VehicleVLCParams
+from ..spline import CubicSpline
 from .qrx import QRXOptics
 from .qrx_raytrace import PlanoConvexLens, trace_columns
 

@@ -35,10 +35,10 @@ The benchmark ``tests/bench/bench_filters.py`` compares the per-step cost with b
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
+from tracking.filters.filterpy_import import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from tracking.filters.numerics import RobustSqrt
 
 
