@@ -1,7 +1,5 @@
 """``python -m tracking.cli``: the ``vlp-track`` command."""
 
-import sys
+from tracking.cli.main import entry
 
-from tracking.cli.main import main
-
-sys.exit(main())
+entry()

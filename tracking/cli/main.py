@@ -134,6 +134,33 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+FAST_EXIT = frozenset({"run"})
+"""Commands after which the console script leaves the process with ``os._exit`` (:func:`entry`)."""
+
+
+def entry() -> None:
+    """The ``vlp-track`` console script: :func:`main`, then the exit.
+
+    After a command of :data:`FAST_EXIT` has returned, everything it writes is complete: its files are closed and
+    renamed (``tracking.io``'s atomic writes), a rerun recording is drained from memory before it is written, and
+    stdout / stderr are flushed here. What is left is the interpreter's teardown — finalising some 2000 modules
+    (numpy, scipy, pyarrow, rerun) and rerun's at-exit shutdown — measured at 0.1-0.15 s after ``run --no-rrd``
+    and 0.25-0.8 s after a run with its recording, on a loaded 2-core machine, against 0.02-0.05 s with
+    ``os._exit`` (``tests/bench/bench_startup.py``). So the process leaves with ``os._exit(status)``. If the flush
+    fails, or for other commands, it exits normally (``sys.exit``). :func:`main` itself never exits, so tests and
+    notebooks call it in-process."""
+    argv = sys.argv[1:]
+    rc = main(argv)
+    if command_of(argv) in FAST_EXIT:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError, AttributeError):
+            sys.exit(rc)
+        os._exit(rc)
+    sys.exit(rc)
+
+
 def _is_stdout_error(exc: OSError) -> bool:
     """A write to stdout failed (print / flush raise OSError without a file name)."""
     return isinstance(exc, BrokenPipeError) or (exc.filename is None and exc.errno in (
@@ -141,4 +168,4 @@ def _is_stdout_error(exc: OSError) -> bool:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
