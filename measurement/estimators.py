@@ -28,12 +28,15 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .angles import wrap_angle
 from .bounds import crlb, fisher_information
 from .errors import MeasurementError, SingularGeometryError, require_finite, require_positive
 from .geometry import AoA1, AoA2, PDoA, RToF
+from .lazy import lazy_module
+
+optimize = lazy_module("scipy.optimize")
+"""scipy.optimize, imported at the first fix (:mod:`measurement.lazy`)."""
 
 
 class PositionFix(NamedTuple):
@@ -172,7 +175,8 @@ def position_fix(model, z, variances, P0=None, *, max_nfev: int = 200) -> Positi
 
     nan_fix = PositionFix(np.full(p, np.nan), np.full((p, p), np.nan), False)
     try:
-        res = least_squares(fun, P0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+        res = optimize.least_squares(fun, P0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                                     max_nfev=max_nfev)
     except MeasurementError:
         # an iterate hit a degenerate point (TX at the receiver, zero AoA1 displacement)
         return nan_fix

@@ -21,14 +21,37 @@ distance travelled between steps (the odometry of AoA1, 000 eq. 11).
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .errors import ScenarioError, require_positive, require_range
 from .profiles import Constant
+from .trajectory_tables import read_states, table_name
+
+
+def _lazy_module(name: str):
+    """``name`` as a module whose code runs at its first attribute access (the standard library's
+    ``importlib.util.LazyLoader``); the module itself if it is already imported."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.find_spec(name)
+    loader = importlib.util.LazyLoader(spec.loader)
+    spec.loader = loader
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    loader.exec_module(module)
+    return module
+
+
+integrate = _lazy_module("scipy.integrate")
+"""scipy.integrate, imported when an integration is first needed: the built-in scenarios at their defaults use the
+shipped integrations of :mod:`.trajectory_tables` and never import it (0.2-0.4 s of start-up)."""
+
+METHOD = "DOP853"
 
 RTOL = 1e-12
 ATOL = 1e-12
@@ -221,6 +244,17 @@ class BicycleModel:
         if not np.all(np.isfinite(v_samples)):
             raise ScenarioError("speed must be finite at every sample time")
 
+        states = read_states(table_name(self.wheelbase, t, speed, steer, pose0, METHOD, RTOL, ATOL), t.size)
+        if states is None:
+            states = self.integrate_states(t, speed, steer, pose0)
+        steer_samples = np.asarray(steer(t), dtype=float)
+        return BicycleTrajectory(t=t, pose=states[:, :3].copy(), speed=v_samples, steer=steer_samples,
+                                 yaw_rate=self.yaw_rate(v_samples, steer_samples), odometer=states[:, 3].copy(),
+                                 wheelbase=float(self.wheelbase))
+
+    def integrate_states(self, t: np.ndarray, speed, steer, pose0: np.ndarray) -> np.ndarray:
+        """(x, y, h, odometer) at ``t`` [m, m, rad, m], shape (n, 4): DOP853 at rtol = atol = 1e-12, restarted at
+        every kink of the profiles (checked inputs: see :meth:`simulate`)."""
         ell = self.wheelbase
 
         def rhs(tau, state):
@@ -240,14 +274,11 @@ class BicycleModel:
             if b <= a:
                 continue
             idx = np.nonzero((t > a) & (t <= b))[0]
-            sol = solve_ivp(rhs, (a, b), y0, method="DOP853", rtol=RTOL, atol=ATOL,
-                            t_eval=t[idx] if idx.size else None, dense_output=True)
+            sol = integrate.solve_ivp(rhs, (a, b), y0, method=METHOD, rtol=RTOL, atol=ATOL,
+                                      t_eval=t[idx] if idx.size else None, dense_output=True)
             if not sol.success:  # pragma: no cover - DOP853 on smooth bounded inputs does not fail
                 raise ScenarioError(f"kinematic integration failed on [{a}, {b}] s: {sol.message}")
             if idx.size:
                 states[idx] = sol.y.T
             y0 = sol.sol(b)
-        steer_samples = np.asarray(steer(t), dtype=float)
-        return BicycleTrajectory(t=t, pose=states[:, :3].copy(), speed=v_samples, steer=steer_samples,
-                                 yaw_rate=self.yaw_rate(v_samples, steer_samples), odometer=states[:, 3].copy(),
-                                 wheelbase=float(ell))
+        return states

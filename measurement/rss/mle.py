@@ -5,12 +5,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..errors import MeasurementError, require_finite
 from ..layouts import custom
+from ..lazy import lazy_module
 from .checks import DEFAULT_FOV, finite_scalar, per_pd
 from .simo import simo_core, simo_model
+
+optimize = lazy_module("scipy.optimize")
+"""scipy.optimize, imported at the first fix (:mod:`measurement.lazy`)."""
 
 __all__ = ["SimoMLEResult", "simo_mle"]
 
@@ -115,7 +118,7 @@ def simo_mle(P_R, l_T, offsets, normals, m, P_T, areas, sigma2, x0=(0.0, 0.0, 0.
         def residual(x, row=row):
             return (row - evaluate(x)["f"]) / sigma
 
-        sol = least_squares(residual, start, jac=lambda x: evaluate(x)["jac"], method="lm", ftol=tol, xtol=tol,
+        sol = optimize.least_squares(residual, start, jac=lambda x: evaluate(x)["jac"], method="lm", ftol=tol, xtol=tol,
                             gtol=tol)
         estimates[k] = lift(sol.x)
         cost[k], nfev[k] = sol.cost, sol.nfev

@@ -1,5 +1,6 @@
-"""tracking.filters.filterpy_import: the run path imports no scipy.stats / scipy.ndimage / scipy.interpolate, and the
-deferred filterpy subpackages still behave as the real ones (same names, same results) once asked for."""
+"""tracking.filters.filterpy_import: a default ``vlp-track run`` (recording included) imports none of the heavy scipy
+subpackages, and the deferred filterpy subpackages still behave as the real ones (same names, same results) once
+asked for."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import numpy as np
 
 from tracking.filters.filterpy_import import DEFERRED, DeferredPackage
 
-HEAVY = ("scipy.stats", "scipy.ndimage", "scipy.interpolate")
+HEAVY = ("scipy.stats", "scipy.ndimage", "scipy.interpolate", "scipy.integrate", "scipy.optimize", "scipy.sparse",
+         "scipy.spatial")
+"""Not imported (or only bound lazily, measurement.lazy) on the path of a default run."""
 
 
 def _fresh(code: str) -> dict:
@@ -19,10 +22,14 @@ def _fresh(code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def test_run_path_does_not_import_the_heavy_scipy_subpackages():
-    doc = _fresh("import json, sys, tracking.cli.run, tracking.filters.registry\n"
-                 f"print(json.dumps({{m: m in sys.modules for m in {HEAVY!r}}}))")
-    assert not any(doc.values()), doc
+def test_run_path_does_not_import_the_heavy_scipy_subpackages(tmp_path):
+    doc = _fresh("import contextlib, io, json, sys\n"
+                 "from tracking.cli.main import main\n"
+                 "with contextlib.redirect_stdout(io.StringIO()):\n"
+                 f"    main(['run', '--rrd', {str(tmp_path / 'r.rrd')!r}])\n"
+                 f"print(json.dumps({{m: type(sys.modules[m]).__name__ if m in sys.modules else None "
+                 f"for m in {HEAVY!r}}}))")
+    assert all(v in (None, "_LazyModule") for v in doc.values()), doc
 
 
 def test_deferred_stats_equal_the_real_module():

@@ -7,10 +7,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from measurement.lazy import lazy_module
 from tracking.errors import TrackingError
 from tracking.views.rerun.entities import DEFAULT_N_SIGMA, ELLIPSE_POINTS
+
+spatial = lazy_module("scipy.spatial")
+"""scipy.spatial (for its ``transform.Rotation``), imported at the first ellipsoid (:mod:`measurement.lazy`)."""
 
 
 def check_n_sigma(n_sigma: float) -> float:
@@ -95,7 +98,7 @@ def ellipsoid_axes(cov, n_sigma: float = DEFAULT_N_SIGMA) -> tuple[np.ndarray, n
     # a rotation needs det +1: flip the last axis of left-handed eigenbases (an ellipsoid is symmetric)
     V[np.linalg.det(V) < 0, :, 2] *= -1.0
     half = n * np.sqrt(np.clip(w, 0.0, None))
-    quat = Rotation.from_matrix(V).as_quat() if V.shape[0] else np.zeros((0, 4))
+    quat = spatial.transform.Rotation.from_matrix(V).as_quat() if V.shape[0] else np.zeros((0, 4))
     return half, quat, keep
 
 
