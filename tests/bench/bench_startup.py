@@ -5,13 +5,18 @@ Run: ``python -m pytest tests/bench/bench_startup.py --benchmark-only -p no:rand
 Each command runs in a fresh subprocess (interpreter start-up and imports included, what a user waits for);
 the figure is the best wall time of ``REPEATS`` alternating runs (a shared machine only ever slows a run down).
 Target (DESIGN.md, Performance): ``vlp-track --help`` ≤ 3× ``import numpy``. ``vlp-track run --help`` (which
-imports the run's physics, filterpy and with it scipy.stats) is printed beside it, for information.
+imports the run's physics, filterpy, numpy, scipy.linalg and scipy.special) is printed beside it, for information.
+
+``test_run_real_time_factor_from_process_start``: ``vlp-track run`` on its defaults (recording included), ``RUNS``
+times; the median of the factor it prints (simulated 6 s / process start → end of work) and of the factor over the
+wall clock of the subprocess (start → exit, teardown included), against the 8× target — reported, not asserted.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -58,17 +63,57 @@ def _run_default(tmp: Path) -> dict:
     return json.loads(out.read_text())
 
 
+RUNS = 5
+
+
+def _timed_run(tmp: Path) -> dict:
+    t0 = time.perf_counter()
+    doc = _run_default(tmp)
+    doc["exit_wall_s"] = time.perf_counter() - t0
+    return doc
+
+
 def test_run_real_time_factor_from_process_start(benchmark, tmp_path):
-    """The factor ``vlp-track run`` prints (duration / process start → end of work), best of 3, with its split.
-    Reported against the 8× target, not asserted: on this shared 2-core machine the imports alone (filterpy →
-    scipy.stats, scipy.interpolate for the splines, rerun) take longer than 6 s / 8."""
-    docs = [_run_default(tmp_path) for _ in range(2)]
-    docs.append(benchmark.pedantic(_run_default, args=(tmp_path,), rounds=1, iterations=1))
-    best = max(docs, key=lambda d: d["real_time_factor"])
-    split = {k: best[k] for k in best if k.endswith("_wall_s") and not k.startswith("run_")}
-    benchmark.extra_info.update({"real_time_factor": best["real_time_factor"], "target": RUN_TARGET,
-                                 "meets_target": best["real_time_factor"] >= RUN_TARGET, **split})
-    print(f"\nvlp-track run (defaults, recording): {best['real_time_factor']:.2f}x real time from process start "
-          f"(target {RUN_TARGET}x); " + ", ".join(f"{k} {v:.3f}" for k, v in split.items()))
-    duration = best["n_steps"] / best["rate_hz"]
-    assert abs(best["real_time_factor"] - duration / best["total_wall_s"]) <= 1e-9 * best["real_time_factor"]
+    """The factor ``vlp-track run`` prints (duration / process start → end of work) and the factor to the exit of the
+    process, medians of ``RUNS``, with the printed split. Reported against the 8× target, not asserted (a shared
+    2-core machine: other processes only ever slow a run down)."""
+    docs = [_timed_run(tmp_path) for _ in range(RUNS - 1)]
+    docs.append(benchmark.pedantic(_timed_run, args=(tmp_path,), rounds=1, iterations=1))
+    duration = docs[0]["n_steps"] / docs[0]["rate_hz"]
+    keys = [k for k in docs[0] if k.endswith("_wall_s") and not k.startswith(("run_", "recording_wall_time"))]
+    med = {k: statistics.median(d[k] for d in docs) for k in keys}
+    printed = statistics.median(d["real_time_factor"] for d in docs)
+    to_exit = duration / med["exit_wall_s"]
+    benchmark.extra_info.update({"real_time_factor": printed, "real_time_factor_to_exit": to_exit,
+                                 "target": RUN_TARGET, "meets_target": to_exit >= RUN_TARGET, **med})
+    print(f"\nvlp-track run (defaults, recording), median of {RUNS}: {printed:.2f}x real time from process start "
+          f"to the end of the work (printed), {to_exit:.2f}x to the exit of the process (target {RUN_TARGET}x); "
+          + ", ".join(f"{k} {v:.3f}" for k, v in med.items()))
+    for d in docs:
+        assert abs(d["real_time_factor"] - duration / d["total_wall_s"]) <= 1e-9 * d["real_time_factor"]
+        assert d["total_wall_s"] <= d["exit_wall_s"]
+
+
+IMPORTS = {"import numpy": "import numpy", "import numpy, scipy.linalg": "import numpy, scipy.linalg",
+           "run path (tracking.cli.run)": "import tracking.cli.run", "rerun": "import rerun, rerun.blueprint"}
+
+
+def _import_walls() -> dict[str, float]:
+    best = dict.fromkeys(IMPORTS, float("inf"))
+    for _ in range(REPEATS):
+        for name, code in IMPORTS.items():
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
+
+
+def test_run_path_imports_over_import_numpy(benchmark):
+    """The start-up budget of ``run``: a fresh interpreter importing the run path, and rerun, against ``import
+    numpy`` (best of ``REPEATS``, interleaved). For information."""
+    best = benchmark.pedantic(_import_walls, rounds=1, iterations=1)
+    ratios = {k: v / best["import numpy"] for k, v in best.items()}
+    benchmark.extra_info.update({**{f"{k}_s": v for k, v in best.items()}, **{f"{k}_over_numpy": r
+                                                                            for k, r in ratios.items()}})
+    print("\n" + "\n".join(f"{k:30s} {best[k] * 1e3:8.1f} ms  {ratios[k]:5.2f}x import numpy" for k in best))
+    assert ratios["import numpy"] == 1.0
