@@ -86,10 +86,11 @@ def _stdout_error(command: str, exc: OSError) -> int:
     return 1
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, fork_recording: bool = False) -> int:
     """Run one subcommand. Exit status: 0 done; 2 bad input (one line on stderr, nothing written); 1 an output
     could not be written (full disk, file size limit, full or closed stdout: one line, no partial file); 130
-    interrupted."""
+    interrupted. ``fork_recording`` (the console script): ``run`` may write its recording in a forked process that
+    imports rerun during the run (:mod:`tracking.cli.recorder`)."""
     try:
         # a file size limit (ulimit -f) then fails the write with EFBIG instead of killing the process
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -109,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     if sys.stdout is None:
         _say(f"vlp-track {args.command}: error: stdout is closed; redirect it (e.g. > /dev/null) instead")
         return 1
+    args.fork_recording = fork_recording
     try:
         rc = int(args.func(args) or 0)
         sys.stdout.flush()
@@ -150,7 +152,7 @@ def entry() -> None:
     fails, or for other commands, it exits normally (``sys.exit``). :func:`main` itself never exits, so tests and
     notebooks call it in-process."""
     argv = sys.argv[1:]
-    rc = main(argv)
+    rc = main(argv, fork_recording=True)
     if command_of(argv) in FAST_EXIT:
         try:
             sys.stdout.flush()

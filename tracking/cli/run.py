@@ -50,6 +50,7 @@ from scenarios.highway import RATE_HZ
 from tracking.cli.clock import process_age
 from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_qrx_option, add_tracking_options, int_range
+from tracking.cli.recorder import ForkedRecorder, can_fork
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
@@ -179,14 +180,22 @@ def validate(args) -> dict:
 def run(args) -> int:
     startup = process_age()          # interpreter, imports, argument parsing: what the user waited for first
     s = validate(args)
+    recorder = start_recorder(args, s)
     t0 = time.perf_counter()
-    result = _run_study(args, s)
+    try:
+        result = _run_study(args, s)
+    except BaseException:
+        if recorder is not None:
+            recorder.abort()
+        raise
     run_wall = time.perf_counter() - t0
     rec_info = None
-    if s["rrd"] is not None:
+    if recorder is not None:
+        rec_info = recorder.finish(result)
+    elif s["rrd"] is not None:
         rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
-    clock = wall_split(startup, process_age(), run_wall, result, rec_info)
+    clock = wall_split(startup, process_age(), run_wall, result, rec_info, overlapped=recorder is not None)
     print(summary_table(result, cons, run_wall, rec_info, clock))
     for opt in s["ignored"]:
         print(f"note: {opt} does not apply to the robot (its noise models are analytic): ignored")
@@ -204,18 +213,37 @@ def run(args) -> int:
     return 0
 
 
-def wall_split(startup: float, total: float, run_wall: float, result, rec_info=None) -> dict:
+def start_recorder(args, s: dict):
+    """A :class:`tracking.cli.recorder.ForkedRecorder` importing rerun alongside the study, when the console script
+    asked for it (``args.fork_recording``), a recording is wanted and a fork is possible; else None (in-process)."""
+    if s["rrd"] is None or not getattr(args, "fork_recording", False) or not can_fork():
+        return None
+    try:
+        return ForkedRecorder(s["rrd"], args.n_sigma, CONFIDENCE)
+    except OSError:
+        return None
+
+
+def wall_split(startup: float, total: float, run_wall: float, result, rec_info=None, overlapped: bool = False
+               ) -> dict:
     """Where the wall time from process start went [s], and the real-time factor over all of it.
 
     ``startup``: process start (:func:`tracking.cli.clock.process_age`) to the start of the command (interpreter,
     imports, parsing); ``measurement`` and ``filter``: the run's own timers; ``other``: the rest of the run
     (truth, variances' cache look-up, bounds, PCRLB); ``recording``: writing the .rrd, its rerun import included;
     ``total``: process start to the end of the work. ``real_time_factor`` = simulated duration / ``total``.
+    ``overlapped``: rerun was imported by the recording process during the run (:mod:`tracking.cli.recorder`), so
+    ``recording`` is only the wait for it after the run; ``rerun_import`` is that import, ``recording_forked`` the
+    flag.
     """
-    recording = 0.0 if rec_info is None else rec_info.wall_time + rec_info.import_time
+    if rec_info is None:
+        recording = 0.0
+    else:
+        recording = rec_info.wall_time + (0.0 if overlapped else rec_info.import_time)
     out = {"startup": startup, "measurement": result.measurement_wall_time, "filter": result.filter_wall_time,
            "other": max(run_wall - result.measurement_wall_time - result.filter_wall_time, 0.0),
-           "recording": recording, "total": total}
+           "recording": recording, "total": total,
+           "rerun_import": 0.0 if rec_info is None else rec_info.import_time, "recording_forked": bool(overlapped)}
     out["real_time_factor"] = result.duration / total if total > 0 else math.inf
     return out
 
@@ -348,8 +376,9 @@ def summary_table(result, cons: dict, run_wall: float, rec_info=None, clock: dic
                  f"filter {result.filter_wall_time:.3f} s): {result.real_time_factor:.1f}x real time")
     if rec_info is not None:
         total = result.wall_time + rec_info.wall_time
+        beside = " (in a forked process, during the run)" if clock is not None and clock.get("recording_forked") else ""
         lines.append(f"            recording {rec_info.wall_time:.3f} s ({rec_info.n_bytes / 1e6:.1f} MB) + "
-                     f"{rec_info.import_time:.2f} s importing rerun: {result.duration / total:.1f}x real time "
+                     f"{rec_info.import_time:.2f} s importing rerun{beside}: {result.duration / total:.1f}x real time "
                      "with it")
     if clock is not None:
         lines.append(f"from start  {clock['total']:.3f} s = start-up and imports {clock['startup']:.3f} + measurement "
@@ -388,8 +417,9 @@ def summary_json(result, cons: dict, run_wall: float, rec_info=None, clock: dict
     out = summary_values(result)
     if clock is not None:
         out["real_time_factor"] = clock["real_time_factor"]
-        for part in ("startup", "measurement", "filter", "other", "recording", "total"):
+        for part in ("startup", "measurement", "filter", "other", "recording", "total", "rerun_import"):
             out[f"{part}_wall_s"] = clock[part]
+        out["recording_forked"] = clock["recording_forked"]
     out["trials"] = result.config.trials
     out["rrd"] = str(rec_info.path) if rec_info is not None else None
     out["confidence"] = cons["confidence"]

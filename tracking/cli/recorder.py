@@ -1,0 +1,157 @@
+"""The recording of ``vlp-track run`` written by a forked child that imports rerun while the parent runs the study.
+
+Importing rerun (with pyarrow and its generated archetypes) is the largest single start-up cost of a recorded run,
+0.3-0.75 s of CPU here, and it does not depend on the run. A thread cannot overlap it with the study (both hold the
+GIL), a fork can: :class:`ForkedRecorder` forks right after the arguments are checked — the child inherits every
+module imported so far, copy-on-write, and imports only rerun — and while the parent computes the study the child
+waits on a pipe. The parent then sends the pickled :class:`~tracking.studies.config.RunResult` (about 1 MB for
+the default 6 s run, a millisecond), the child builds and writes the .rrd exactly as in-process
+(:func:`tracking.views.rerun.write_recording`: in memory, written atomically) and answers with its
+:class:`~tracking.views.rerun.RecordingInfo` or the exception it raised, which the parent raises again (bad input:
+one line and exit 2; a failed write: exit 1, no partial file). The child leaves with ``os._exit``: no at-exit
+handler, no stdio buffer of the parent is run or flushed twice.
+
+Used only by the console script (``tracking.cli.main.entry``) on Linux (``os.fork``), when rerun is not yet
+imported and a CPU is idle (:func:`can_fork`); elsewhere, and when the fork fails, the recording is written
+in-process. ``import_time`` of the returned
+info is the child's rerun import, which overlapped the study; ``wall_time`` is what the parent waited for.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import sys
+import time
+from pathlib import Path
+
+from tracking.errors import TrackingError
+from tracking.views.rerun import RecordingInfo, write_recording
+
+__all__ = ["ForkedRecorder", "can_fork", "idle_cpus"]
+
+
+def idle_cpus() -> float:
+    """CPUs this process may use minus the 1-minute load average (≤ 0 when the machine is busy)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return 0.0
+    return cpus - load
+
+
+def can_fork() -> bool:
+    """Linux with ``os.fork``, rerun not imported yet (otherwise there is nothing to overlap) and a CPU to spare
+    (:func:`idle_cpus` ≥ 1): on a loaded 2-core machine (load 6) the child only competes with the study, and the
+    forked run was slower, 4.46 s against 3.71 s to exit (median of 5, interleaved)."""
+    return sys.platform.startswith("linux") and hasattr(os, "fork") and "rerun" not in sys.modules \
+        and idle_cpus() >= 1.0
+
+
+def _read_all(fd: int) -> bytes:
+    chunks = []
+    while True:
+        chunk = os.read(fd, 1 << 20)
+        if not chunk:
+            return b"".join(chunks)
+        chunks.append(chunk)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+class ForkedRecorder:
+    """Fork a child that imports rerun now and writes the recording of the result :meth:`finish` sends it.
+
+    Parameters
+    ----------
+    path : Path
+        Where the .rrd goes (checked writable by the caller).
+    n_sigma, confidence : float
+        As :func:`tracking.views.rerun.write_recording`.
+
+    Raises
+    ------
+    OSError
+        The fork or the pipes failed (the caller then records in-process).
+    """
+
+    def __init__(self, path, n_sigma: float, confidence: float):
+        self.path = Path(path)
+        self.n_sigma = float(n_sigma)
+        self.confidence = float(confidence)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        to_child_r, to_child_w = os.pipe()
+        to_parent_r, to_parent_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:                                                     # the child never returns
+            os.close(to_child_w)
+            os.close(to_parent_r)
+            self._child(to_child_r, to_parent_w)
+        os.close(to_child_r)
+        os.close(to_parent_w)
+        self.pid = pid
+        self._send = to_child_w
+        self._reply = to_parent_r
+
+    def _child(self, inbox: int, outbox: int) -> None:
+        status = 0
+        try:
+            t0 = time.perf_counter()
+            import rerun  # noqa: F401
+            import rerun.blueprint  # noqa: F401
+            import_time = time.perf_counter() - t0
+            data = _read_all(inbox)
+            if not data:                                                 # the parent gave up: nothing to write
+                os._exit(0)
+            result = pickle.loads(data)
+            info = write_recording(result, self.path, n_sigma=self.n_sigma, confidence=self.confidence)
+            reply = ("ok", (str(info.path), info.n_bytes, info.wall_time, import_time, info.recording_id))
+        except BaseException as exc:  # noqa: BLE001 - every failure goes back to the parent, which raises it
+            try:
+                pickle.dumps(exc)
+                reply = ("error", exc)
+            except Exception:  # noqa: BLE001
+                reply = ("error", TrackingError(f"writing the recording failed: {type(exc).__name__}: {exc}"))
+        try:
+            _write_all(outbox, pickle.dumps(reply))
+            os.close(outbox)
+        except BaseException:  # noqa: BLE001 - the parent sees no reply and says so
+            status = 1
+        os._exit(status)
+
+    def finish(self, result) -> RecordingInfo:
+        """Send ``result``, wait for the child; its :class:`RecordingInfo` (``wall_time``: this wait), or raise what
+        the child raised."""
+        t0 = time.perf_counter()
+        try:
+            _write_all(self._send, pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+        except BrokenPipeError:
+            pass                                                         # the child failed early: its reply says why
+        finally:
+            os.close(self._send)
+        data = _read_all(self._reply)
+        os.close(self._reply)
+        os.waitpid(self.pid, 0)
+        if not data:
+            raise TrackingError(f"the recording process (pid {self.pid}) exited without writing {self.path}")
+        kind, payload = pickle.loads(data)
+        if kind == "error":
+            raise payload
+        path, n_bytes, _, import_time, rid = payload
+        return RecordingInfo(path=Path(path), n_bytes=n_bytes, wall_time=time.perf_counter() - t0,
+                             import_time=import_time, recording_id=rid)
+
+    def abort(self) -> None:
+        """The study failed: tell the child there is nothing to write and reap it."""
+        for fd in (self._send, self._reply):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        os.waitpid(self.pid, 0)
