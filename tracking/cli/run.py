@@ -419,7 +419,6 @@ def summary_json(result, cons: dict, run_wall: float, rec_info=None, clock: dict
         out["real_time_factor"] = clock["real_time_factor"]
         for part in ("startup", "measurement", "filter", "other", "recording", "total", "rerun_import"):
             out[f"{part}_wall_s"] = clock[part]
-        out["recording_forked"] = clock["recording_forked"]
     out["trials"] = result.config.trials
     out["rrd"] = str(rec_info.path) if rec_info is not None else None
     out["confidence"] = cons["confidence"]
