@@ -86,10 +86,11 @@ def _stdout_error(command: str, exc: OSError) -> int:
     return 1
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, fork_recording: bool = False) -> int:
     """Run one subcommand. Exit status: 0 done; 2 bad input (one line on stderr, nothing written); 1 an output
     could not be written (full disk, file size limit, full or closed stdout: one line, no partial file); 130
-    interrupted."""
+    interrupted. ``fork_recording`` (the console script): ``run`` may write its recording in a forked process that
+    imports rerun during the run (:mod:`tracking.cli.recorder`)."""
     try:
         # a file size limit (ulimit -f) then fails the write with EFBIG instead of killing the process
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -109,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     if sys.stdout is None:
         _say(f"vlp-track {args.command}: error: stdout is closed; redirect it (e.g. > /dev/null) instead")
         return 1
+    args.fork_recording = fork_recording
     try:
         rc = int(args.func(args) or 0)
         sys.stdout.flush()
@@ -134,6 +136,33 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+FAST_EXIT = frozenset({"run"})
+"""Commands after which the console script leaves the process with ``os._exit`` (:func:`entry`)."""
+
+
+def entry() -> None:
+    """The ``vlp-track`` console script: :func:`main`, then the exit.
+
+    After a command of :data:`FAST_EXIT` has returned, everything it writes is complete: its files are closed and
+    renamed (``tracking.io``'s atomic writes), a rerun recording is drained from memory before it is written, and
+    stdout / stderr are flushed here. What is left is the interpreter's teardown — finalising some 2000 modules
+    (numpy, scipy, pyarrow, rerun) and rerun's at-exit shutdown — measured at 0.1-0.15 s after ``run --no-rrd``
+    and 0.25-0.8 s after a run with its recording, on a loaded 2-core machine, against 0.02-0.05 s with
+    ``os._exit`` (``tests/bench/bench_startup.py``). So the process leaves with ``os._exit(status)``. If the flush
+    fails, or for other commands, it exits normally (``sys.exit``). :func:`main` itself never exits, so tests and
+    notebooks call it in-process."""
+    argv = sys.argv[1:]
+    rc = main(argv, fork_recording=True)
+    if command_of(argv) in FAST_EXIT:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError, AttributeError):
+            sys.exit(rc)
+        os._exit(rc)
+    sys.exit(rc)
+
+
 def _is_stdout_error(exc: OSError) -> bool:
     """A write to stdout failed (print / flush raise OSError without a file name)."""
     return isinstance(exc, BrokenPipeError) or (exc.filename is None and exc.errno in (
@@ -141,4 +170,4 @@ def _is_stdout_error(exc: OSError) -> bool:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
