@@ -5,6 +5,14 @@ filterpy's names, :mod:`tracking.filters.protocol`); ``get_filter(name)`` return
 lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`). A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
+
+The batched path
+----------------
+The *filter* (``"ekf"``, ``"ukf"``) and the *path* that computes it are separate choices. A filter has a batched
+form (:mod:`tracking.filters.batched`: all runs of a Monte Carlo chunk advanced together, equal to the per-run
+filter to rounding) when :data:`BATCHED_FILTERS` pairs its per-run factory with a batched class:
+:func:`get_batched_filter` returns that class only while the name still maps to that same per-run factory, so a
+filter registered (or re-registered with ``replace=True``) by a user always runs per run.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from collections.abc import Callable
 from importlib.metadata import entry_points
 
 from tracking.errors import TrackingError
+from tracking.filters.batched import BatchedEKF, BatchedUKF
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
 
 ENTRY_POINT_GROUP = "vlp_track.filters"
@@ -87,3 +96,27 @@ def get_filter(name: str) -> FilterFactory:
 def filter_names() -> tuple[str, ...]:
     """Names of the registered filters, built-ins first."""
     return FILTERS.names()
+
+
+BATCHED_FILTERS: dict = {FilterpyEKF: BatchedEKF, FilterpyUKF: BatchedUKF}
+"""Per-run factory → its batched class ``cls(obs, process, config, x0 (B, nx), P0 (B, nx, nx))``."""
+
+FILTER_PATHS = ("batched", "filterpy")
+"""Ways to compute a Monte Carlo study's runs: all runs of a chunk at once (``batched``, built-in filters only) or
+one at a time through the registered per-run filter (``filterpy``)."""
+
+
+def has_batched_filter(name: str) -> bool:
+    """True if filter ``name`` has a batched form (a built-in that has not been replaced)."""
+    return get_filter(name) in BATCHED_FILTERS
+
+
+def get_batched_filter(name: str):
+    """The batched class of filter ``name``; a filter without one (registered by a user) raises TrackingError."""
+    factory = get_filter(name)
+    try:
+        return BATCHED_FILTERS[factory]
+    except (KeyError, TypeError):
+        batched = [n for n in filter_names() if has_batched_filter(n)]
+        raise TrackingError(f"filter {name!r} has no batched path (filters with one: {', '.join(batched)}); use the "
+                            f"filterpy path") from None

@@ -144,6 +144,32 @@ class ObservationFunction:
             return hs[0], Hs[0]
         return np.concatenate(hs), np.concatenate(Hs, axis=0)
 
+    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (n, m), H (n, m, 6)) on a stack of states by the members' ``batch_kernel`` (the batched EKF's call;
+        no validation); a member without one loops its single-state kernel, or the model composition.
+
+        ``offsets`` (n, 6): the previous-state offset of each state (:meth:`h_and_jacobian`'s ``offset``).
+        """
+        X = np.asarray(X, dtype=float)
+        hs, Hs = [], []
+        for spec, model in zip(self.specs, self.models):
+            off = offsets if spec.previous_instant else None
+            if spec.batch_kernel is not None:
+                h, H = spec.batch_kernel(X, self.L, self.D, self.dt) if off is None else \
+                    spec.batch_kernel(X, self.L, self.D, self.dt, off)
+            elif spec.kernel is not None:
+                rows = [spec.kernel(x, self.L, self.D, self.dt) if off is None else
+                        spec.kernel(x, self.L, self.D, self.dt, off[i]) for i, x in enumerate(X)]
+                h, H = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+            else:
+                P, dP = spec.parameters(X, self.D, self.dt)
+                h, H = model.h(P), np.einsum("nmp,npx->nmx", model.jacobian(P), dP)
+            hs.append(h)
+            Hs.append(H)
+        if len(hs) == 1:
+            return hs[0], Hs[0]
+        return np.concatenate(hs, axis=1), np.concatenate(Hs, axis=1)
+
     def model_h_and_jacobian(self, x) -> tuple[np.ndarray, np.ndarray]:
         """(h, H) at one state through the validated observation models (reference for the kernels)."""
         return self.h(x), self.jacobian(x)

@@ -324,6 +324,14 @@ class SimoObservation:
         H[:, : self._npos] = g[:, : self._npos]
         return f, H
 
+    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (n, N), H (n, N, nx)) on a stack of states by the fast kernel (the batched EKF's call); ``offsets``
+        ignored."""
+        f, g, _ = self.terms(self.position(X))
+        H = np.zeros(f.shape + (self.nx,))
+        H[..., : self._npos] = g[..., : self._npos]
+        return f, H
+
     def h_batch(self, X, offset=None) -> np.ndarray:
         """h on a stack of states (n, nx) → (n, N) by the fast kernel (the UKF's sigma points); ``offset`` ignored."""
         return self.terms(self.position(X))[0]

@@ -66,6 +66,9 @@ class MethodSpec:
         Fast single-state h and H (the EKF's per-step call); the model composition is used if None.
     batch_h : callable (X (n, nx), L, D, dt[, offset]) -> (n, m), optional
         Fast h on a stack of states (the UKF's sigma points); the model composition is used if None.
+    batch_kernel : callable (X (n, nx), L, D, dt[, offset]) -> (h (n, m), H (n, m, nx)), optional
+        ``kernel`` on a stack of states (the batched EKF's call, one per step for all runs); ``kernel`` is looped
+        over the stack if None.
     description : str
         One line for ``--help`` and listings.
     """
@@ -86,6 +89,7 @@ class MethodSpec:
     previous_instant: bool = False
     kernel: Callable | None = None
     batch_h: Callable | None = None
+    batch_kernel: Callable | None = None
     description: str = ""
 
     def __post_init__(self) -> None:

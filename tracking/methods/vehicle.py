@@ -51,6 +51,7 @@ import numpy as np
 from measurement import geometry
 from measurement.procedures import get_procedure
 from tracking.methods.spec import MethodSpec
+from tracking.methods.vehicle_batch import aoa1_batch_kernel, aoa2_batch_kernel, pdoa_batch_kernel, rtof_batch_kernel
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, IVY, IX, IY, NX, tx_from_state
 
 TX1_PREV = ("x11@prev", "y11@prev")
@@ -225,12 +226,13 @@ def pdoa_batch(X, L, D, dt):
 
 
 def aoa1_batch(X, L, D, dt, offset=None):
-    """h of :func:`aoa1_kernel` on a stack of states (n, 6) → (n, 6)."""
+    """h of :func:`aoa1_kernel` on a stack of states (n, 6) → (n, 6); ``offset`` (6,) or one per state (n, 6)."""
     x1, y1, vx, vy = X[:, IX], X[:, IY], X[:, IVX], X[:, IVY]
     psi_p = X[:, IPSI] - dt * X[:, IOMEGA]
     xa, ya = x1 - dt * vx, y1 - dt * vy
     if offset is not None:
-        xa, ya, psi_p = xa - offset[IX], ya - offset[IY], psi_p - offset[IPSI]
+        offset = np.asarray(offset, dtype=float)
+        xa, ya, psi_p = xa - offset[..., IX], ya - offset[..., IY], psi_p - offset[..., IPSI]
     c, s = D * np.cos(psi_p), D * np.sin(psi_p)
     return np.stack([np.arctan2(ya, xa), np.arctan2(y1, x1), np.arctan2(ya + s, xa + c), np.arctan2(y1 + s, x1 + c),
                      np.arctan2(x1 - xa, y1 - ya), np.hypot(x1 - xa, y1 - ya)], axis=1)
@@ -305,24 +307,26 @@ VEHICLE_METHODS: Mapping[str, MethodSpec] = MappingProxyType({
                        model_factory=model_factory("PDoA"), procedure_factory=procedure_factory("pdoa"),
                        parameters=pdoa_parameters, parameters_from_tx=pdoa_from_tx, style=STYLES["pdoa"],
                        invalid_scenarios={"join": _NOT_PARALLEL, "lane-change": _NOT_PARALLEL},
-                       requires_parallel=True, snapshot_names=TX1_NOW, kernel=pdoa_kernel, batch_h=pdoa_batch),
+                       requires_parallel=True, snapshot_names=TX1_NOW, kernel=pdoa_kernel, batch_h=pdoa_batch,
+                       batch_kernel=pdoa_batch_kernel),
     "rtof": MethodSpec("rtof", description="round-trip flight time, a two-leg transponder per link (000 eq. 7-8)",
                        model_factory=model_factory("RToF"), procedure_factory=procedure_factory("rtof"),
                        parameters=two_tx_parameters, parameters_from_tx=two_tx_from_tx, style=STYLES["rtof"],
                        snapshot_names=TX1_NOW + TX2_NOW,
-                       kernel=rtof_kernel, batch_h=rtof_batch),
+                       kernel=rtof_kernel, batch_h=rtof_batch, batch_kernel=rtof_batch_kernel),
     "aoa2": MethodSpec("aoa2", description="angles of arrival at two quadrant receivers (000 eq. 9-10)",
                        model_factory=model_factory("AoA2"), procedure_factory=procedure_factory("aoa2"),
                        parameters=two_tx_parameters, parameters_from_tx=two_tx_from_tx, style=STYLES["aoa2"],
                        snapshot_names=TX1_NOW + TX2_NOW,
-                       kernel=aoa2_kernel, batch_h=aoa2_batch),
+                       kernel=aoa2_kernel, batch_h=aoa2_batch, batch_kernel=aoa2_batch_kernel),
     "aoa1": MethodSpec("aoa1", description="angles at one receiver at two instants with odometry (000 eq. 11-13)",
                        model_factory=model_factory("AoA1"), procedure_factory=procedure_factory("aoa1"),
                        parameters=aoa1_parameters, true_parameters=aoa1_true_parameters,
                        parameters_from_tx=aoa1_from_tx, style=STYLES["aoa1"],
                        invalid_scenarios={"lane-change": _HEADING_CHANGES},
                        requires_constant_heading=True, requires_no_sideslip=True, previous_instant=True,
-                       snapshot_names=TX1_PREV + TX1_NOW + TX2_PREV, kernel=aoa1_kernel, batch_h=aoa1_batch),
+                       snapshot_names=TX1_PREV + TX1_NOW + TX2_PREV, kernel=aoa1_kernel, batch_h=aoa1_batch,
+                       batch_kernel=aoa1_batch_kernel),
 })
 """The vehicle methods of 000, in the order the CLI lists them."""
 

@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -102,6 +103,39 @@ DIVERGENCE_SIGMA_FACTOR = 10.0
 (:class:`tracking.filters.initiation.FixInitiator`)."""
 
 
+@dataclass(frozen=True)
+class PreparedVehicleRun:
+    """One run up to its filter (:func:`prepare_vehicle_run`): what :func:`filter_prepared` (or the batched path,
+    :mod:`tracking.studies.batch`) filters and :func:`finish_vehicle_run` turns into a :class:`RunResult`.
+    ``notes`` is the run's list of notes (the loose filter appends one)."""
+
+    config: StudyConfig
+    ss: np.random.SeedSequence
+    t_start: float
+    notes: list
+    t: np.ndarray
+    obs: object
+    process: ProcessModel
+    X_true: np.ndarray
+    z: np.ndarray
+    R: np.ndarray
+    R_filter: np.ndarray
+    bias: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    power: object
+    member_snr: list
+    faults: object
+    n_invalid: int
+    measurement_wall: float
+    P0: np.ndarray
+    x_hat0: np.ndarray
+    inputs: np.ndarray | None
+    offsets: np.ndarray | None
+    initiator: object
+
+
 def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
                   overrides: tuple = (), qrx: str = DEFAULT_QRX) -> list[tuple[float, float]]:
     """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
@@ -128,7 +162,18 @@ def link_from_states(X, t, L, D, ego_step, target_step):
 
 def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
                       registry: Mapping[str, MethodSpec] = METHODS) -> RunResult:
-    """One tracked run (module docstring).
+    """One tracked run (module docstring): :func:`prepare_vehicle_run`, its filter, :func:`finish_vehicle_run`.
+
+    Parameters and errors as :func:`prepare_vehicle_run`.
+    """
+    prep = prepare_vehicle_run(config, seed, cache, registry)
+    return finish_vehicle_run(prep, *filter_prepared(prep))
+
+
+def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
+                        registry: Mapping[str, MethodSpec] = METHODS) -> PreparedVehicleRun:
+    """Everything of one tracked run before its filter: truth, process model, variances, measurement, faults, the
+    prior and the initiator (module docstring, steps 1-4).
 
     Parameters
     ----------
@@ -143,7 +188,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
 
     Returns
     -------
-    RunResult
+    PreparedVehicleRun
 
     Raises
     ------
@@ -271,7 +316,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         notes.append(f"matched truth: {n_invalid} of {n} steps with observations outside the method's validity "
                      f"(left out of the update); first reason: {reason[~valid][0]}")
 
-    # --- filter
+    # --- filter inputs
     P0 = np.diag(np.square(config.initial_sigma))
     x_hat0 = X_true[0] + np.linalg.cholesky(P0) @ child_generator(ss, 1).standard_normal(NX)
     offsets = None
@@ -280,19 +325,35 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         offsets[0] = 0.0
     r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
     R_filter = R * r_factor if r_factor != 1.0 else R
-    if config.coupling == "loose":
-        fr = run_loose_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs)
-        notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS is the "
-                     "fixes' (dof = len(P)); per-observation residuals are not available")
-        residual = np.full_like(z, np.nan)
-        residual_var = np.full_like(z, np.nan)
-    else:
-        initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
-                     if config.reinitiate else None)
-        fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets,
-                        initiator=initiator)
-        residual, residual_var = fr.innovation, fr.innovation_var
+    initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
+                 if config.reinitiate and config.coupling != "loose" else None)
+    return PreparedVehicleRun(
+        config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
+        R=R, R_filter=R_filter, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason, power=power,
+        member_snr=member_snr, faults=faults, n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0,
+        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator)
 
+
+def filter_prepared(prep: PreparedVehicleRun):
+    """The filter of one prepared run: (FilterRun, residual, residual variance) (loose or tight coupling)."""
+    config = prep.config
+    if config.coupling == "loose":
+        fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
+                              prep.R_filter, prep.inputs)
+        prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS "
+                          "is the fixes' (dof = len(P)); per-observation residuals are not available")
+        return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
+    fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
+                    prep.inputs, prep.offsets, initiator=prep.initiator)
+    return fr, fr.innovation, fr.innovation_var
+
+
+def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var) -> RunResult:
+    """Consistency and bounds of a filtered run → :class:`RunResult`."""
+    config, obs, process, X_true, z, R, P0 = (prep.config, prep.obs, prep.process, prep.X_true, prep.z, prep.R,
+                                              prep.P0)
+    valid_obs, n, faults, notes, ss = prep.valid_obs, prep.t.shape[0], prep.faults, prep.notes, prep.ss
+    member_snr = prep.member_snr
     reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
 
     # --- consistency and bounds
@@ -308,20 +369,20 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
     else:
         pc, sp = None, np.full((n, 2), np.nan)
-    wall = time.perf_counter() - t_start
+    wall = time.perf_counter() - prep.t_start
     return RunResult(
-        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,
+        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
         x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis,
         nis_dof=fr.nis_dof, error_x=err[:, IX], error_y=err[:, IY],
         sigma_x=np.sqrt(fr.P[:, IX, IX]), sigma_y=np.sqrt(fr.P[:, IY, IY]),
         sqrt_crlb_x=crlb_xy[:, 0], sqrt_crlb_y=crlb_xy[:, 1], sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1],
-        pcrlb=pc, z=z, R=R, bias=bias, residual=residual, residual_var=residual_var,
-        observation_names=obs.observation_names, angular=obs.angular.copy(), valid=valid, reason=reason,
-        received_power=power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
-        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
+        pcrlb=pc, z=z, R=R, bias=prep.bias, residual=residual, residual_var=residual_var,
+        observation_names=obs.observation_names, angular=obs.angular.copy(), valid=prep.valid, reason=prep.reason,
+        received_power=prep.power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
+        n_invalid=prep.n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
         n_gated=fr.n_gated,
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, valid_obs=valid_obs, used=fr.used,
+        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, valid_obs=valid_obs, used=fr.used,
         reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)

@@ -1,0 +1,72 @@
+"""Several runs of one study at once: :func:`run_studies_batched` (config, seeds) → one :class:`RunResult` per
+seed, each equal to ``run_study(config, seed)`` (to rounding, 1e-9 relative; ``tests/tracking/test_batched.py``).
+
+Each run is prepared on its own (truth, variances, measurement, faults, prior: :func:`tracking.studies.
+vehicle_run.prepare_vehicle_run`, everything random from its own seed), the filters of all runs advance together
+(:func:`tracking.filters.batched_run.run_filter_batched`), and each run's consistency and bounds are computed on
+its own (:func:`~tracking.studies.vehicle_run.finish_vehicle_run`). So a run's numbers do not depend on which
+other runs share its batch.
+
+The batched filter applies to the vehicle methods with tight coupling and a filter that has a batched form
+(:func:`tracking.filters.registry.has_batched_filter`: the built-in ``ekf`` and ``ukf``). Other studies — the
+robot's fixed point over R at the predicted state (:mod:`tracking.studies.robot_filter`), loose coupling, a
+filter registered by a user — run per run through :func:`tracking.studies.run.run_study`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from tracking.filters.batched_run import run_filter_batched
+from tracking.filters.registry import has_batched_filter
+from tracking.methods.registry import METHODS, method_specs
+from tracking.methods.spec import MethodSpec
+from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
+from tracking.studies.vehicle_run import finish_vehicle_run, prepare_vehicle_run
+
+
+def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS) -> bool:
+    """True if the runs of ``config`` can be filtered together (module docstring)."""
+    return (method_specs(config.method, registry)[0].platform == "vehicle" and config.coupling != "loose"
+            and has_batched_filter(config.filter))
+
+
+def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
+                        registry: Mapping[str, MethodSpec] = METHODS) -> list[RunResult]:
+    """The runs of ``config`` for ``seed_sequences`` (ints or ``numpy.random.SeedSequence``), filtered together.
+
+    Returns
+    -------
+    list of RunResult
+        In the order of ``seed_sequences``; each equals ``run_study(config, seed, cache)`` except for the wall
+        times (a run's ``filter_wall_time`` is the batch's filter time over the number of runs).
+    """
+    seeds = list(seed_sequences)
+    if not seeds:
+        return []
+    if not batchable(config, registry):
+        return [run_study(config, s, cache, registry) for s in seeds]
+    preps = [prepare_vehicle_run(config, s, cache, registry) for s in seeds]
+    first = preps[0]
+    same_process = all(np.array_equal(p.process.F, first.process.F) and np.array_equal(p.process.Q, first.process.Q)
+                       for p in preps)
+    if not same_process:      # not produced by today's studies (the process depends on the config only)
+        return [finish_vehicle_run(p, *_single(p)) for p in preps]
+    stack = np.stack
+    inputs = None if first.inputs is None else stack([p.inputs for p in preps])
+    offsets = None if first.offsets is None else stack([p.offsets for p in preps])
+    runs = run_filter_batched(first.obs, first.process, config.filter_config(), stack([p.x_hat0 for p in preps]),
+                              stack([p.P0 for p in preps]), stack([p.z for p in preps]),
+                              stack([p.R_filter for p in preps]), inputs, offsets, [p.initiator for p in preps])
+    return [finish_vehicle_run(p, fr, fr.innovation, fr.innovation_var) for p, fr in zip(preps, runs)]
+
+
+def _single(prep):
+    fr = run_filter_batched(prep.obs, prep.process, prep.config.filter_config(), prep.x_hat0[None], prep.P0[None],
+                            prep.z[None], prep.R_filter[None], None if prep.inputs is None else prep.inputs[None],
+                            None if prep.offsets is None else prep.offsets[None], [prep.initiator])[0]
+    return fr, fr.innovation, fr.innovation_var
