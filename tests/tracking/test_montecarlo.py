@@ -104,7 +104,7 @@ def test_local_cluster_from_workers():
 
 def test_run_i_uses_child_i_of_one_seed_sequence():
     cache = VarianceCache()
-    res = run_monte_carlo(CFG, 4, seed=7, progress=False, cache=cache)
+    res = run_monte_carlo(CFG, 4, seed=7, progress=False, cache=cache, filter_path="filterpy")
     children = np.random.SeedSequence(7).spawn(4)
     for i in (0, 3):
         direct = run_study(CFG, children[i], cache=cache)
@@ -114,9 +114,9 @@ def test_run_i_uses_child_i_of_one_seed_sequence():
         assert rec.error_x.tobytes() == direct.error_x.tobytes()
         assert rec.arrays_equal(compute_run(CFG, children[i], i, cache))
     # the first k runs of a longer study are the runs of the shorter one
-    short = run_monte_carlo(CFG, 2, seed=7, progress=False, cache=cache)
+    short = run_monte_carlo(CFG, 2, seed=7, progress=False, cache=cache, filter_path="filterpy")
     assert all(a.arrays_equal(b) for a, b in zip(short.records, res.records[:2]))
-    other = run_monte_carlo(CFG, 2, seed=8, progress=False, cache=cache)
+    other = run_monte_carlo(CFG, 2, seed=8, progress=False, cache=cache, filter_path="filterpy")
     assert other.records[0].nees.tobytes() != res.records[0].nees.tobytes()
 
 
@@ -140,27 +140,27 @@ def counted(monkeypatch):
 
 def test_resume_computes_only_missing_runs(tmp_path, counted):
     d = tmp_path / "study"
-    full = run_monte_carlo(CFG, 7, seed=5, progress=False)
+    full = run_monte_carlo(CFG, 7, seed=5, progress=False, filter_path="filterpy")
     counted.clear()
-    first = run_monte_carlo(CFG, 3, seed=5, out_dir=d, progress=False)
+    first = run_monte_carlo(CFG, 3, seed=5, out_dir=d, progress=False, filter_path="filterpy")
     assert first.computed == (0, 1, 2) and first.loaded == () and len(counted) == 3
     counted.clear()
-    second = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False)
+    second = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False, filter_path="filterpy")
     assert second.loaded == (0, 1, 2) and second.computed == (3, 4, 5, 6)
     assert sorted(counted) == [(3,), (4,), (5,), (6,)]
     assert_same(second, full)
     # a lost run file is recomputed, and only that one
     (d / "run-000004.npz").unlink()
     counted.clear()
-    third = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False)
+    third = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False, filter_path="filterpy")
     assert third.computed == (4,) and counted == [(4,)]
     assert_same(third, full)
     # nothing missing: nothing computed; fewer runs use the first ones
     counted.clear()
-    again = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False)
-    fewer = run_monte_carlo(CFG, 4, seed=5, out_dir=d, progress=False)
+    again = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False, filter_path="filterpy")
+    fewer = run_monte_carlo(CFG, 4, seed=5, out_dir=d, progress=False, filter_path="filterpy")
     assert counted == [] and again.computed == () and fewer.loaded == (0, 1, 2, 3)
-    assert_same(fewer, run_monte_carlo(CFG, 4, seed=5, progress=False))
+    assert_same(fewer, run_monte_carlo(CFG, 4, seed=5, progress=False, filter_path="filterpy"))
 
 
 def test_interrupted_study_keeps_finished_runs(tmp_path, monkeypatch):
@@ -176,13 +176,13 @@ def test_interrupted_study_keeps_finished_runs(tmp_path, monkeypatch):
 
     monkeypatch.setattr(study, "run_study", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False)
+        run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False, filter_path="filterpy")
     files = sorted(p for p in os.listdir(d) if not p.startswith("variances"))
     assert files == ["run-000000.npz", "run-000001.npz", MANIFEST]       # no partial file either
     monkeypatch.setattr(study, "run_study", real)
-    resumed = run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False)
+    resumed = run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False, filter_path="filterpy")
     assert resumed.loaded == (0, 1) and resumed.computed == (2, 3, 4)
-    assert_same(resumed, run_monte_carlo(MATCHED, 5, seed=9, progress=False))
+    assert_same(resumed, run_monte_carlo(MATCHED, 5, seed=9, progress=False, filter_path="filterpy"))
 
 
 def test_resume_on_dask_after_serial(tmp_path, cluster):
@@ -251,7 +251,7 @@ def test_different_study_refused_and_nothing_written(tmp_path):
 
 def test_aggregates_match_a_direct_computation():
     M, seed = 5, 13
-    res = run_monte_carlo(MATCHED, M, seed=seed, progress=False)
+    res = run_monte_carlo(MATCHED, M, seed=seed, progress=False, filter_path="filterpy")
     runs = [run_study(MATCHED, s) for s in np.random.SeedSequence(seed).spawn(M)]
     nees = np.array([r.nees for r in runs])
     nis = np.array([r.nis for r in runs])

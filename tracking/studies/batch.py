@@ -10,7 +10,8 @@ other runs share its batch.
 The batched filter applies to the vehicle methods with tight coupling and a filter that has a batched form
 (:func:`tracking.filters.registry.has_batched_filter`: the built-in ``ekf`` and ``ukf``). Other studies — the
 robot's fixed point over R at the predicted state (:mod:`tracking.studies.robot_filter`), loose coupling, a
-filter registered by a user — run per run through :func:`tracking.studies.run.run_study`.
+filter registered by a user — run per run through :func:`tracking.studies.run.run_study` (looked up on its module
+at call time).
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from tracking.filters.batched_run import run_filter_batched
 from tracking.filters.registry import has_batched_filter
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
+from tracking.studies import run as study_run
 from tracking.studies.config import RunResult, StudyConfig
-from tracking.studies.run import run_study
 from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_run import finish_vehicle_run, prepare_vehicle_run
 
@@ -45,13 +46,35 @@ def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: Va
         In the order of ``seed_sequences``; each equals ``run_study(config, seed, cache)`` except for the wall
         times (a run's ``filter_wall_time`` is the batch's filter time over the number of runs).
     """
+    return [result for result, _ in run_studies_counted(config, seed_sequences, cache, registry)]
+
+
+def run_studies_counted(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
+                        registry: Mapping[str, MethodSpec] = METHODS) -> list[tuple[RunResult, int]]:
+    """:func:`run_studies_batched` with, per run, the variance computations (cache misses) of its preparation."""
     seeds = list(seed_sequences)
     if not seeds:
         return []
+    counted = cache is not None
     if not batchable(config, registry):
-        return [run_study(config, s, cache, registry) for s in seeds]
-    preps = [prepare_vehicle_run(config, s, cache, registry) for s in seeds]
+        out = []
+        for s in seeds:
+            before = cache.misses if counted else 0
+            result = study_run.run_study(config, s, cache, registry)
+            out.append((result, (cache.misses - before) if counted else 0))
+        return out
+    preps, misses = [], []
+    for s in seeds:
+        before = cache.misses if counted else 0
+        preps.append(prepare_vehicle_run(config, s, cache, registry))
+        misses.append((cache.misses - before) if counted else 0)
+    return list(zip(filter_together(preps), misses))
+
+
+def filter_together(preps: Sequence) -> list[RunResult]:
+    """Filter prepared runs of one study together (:func:`run_filter_batched`) and finish each."""
     first = preps[0]
+    config = first.config
     same_process = all(np.array_equal(p.process.F, first.process.F) and np.array_equal(p.process.Q, first.process.Q)
                        for p in preps)
     if not same_process:      # not produced by today's studies (the process depends on the config only)

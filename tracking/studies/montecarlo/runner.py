@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from tracking.errors import TrackingError
+from tracking.filters.registry import FILTER_PATHS
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
 from tracking.studies import run as study
 from tracking.studies.config import StudyConfig
@@ -23,7 +24,7 @@ from tracking.studies.montecarlo.records import RunRecord
 from tracking.studies.montecarlo.resources import check_study_size
 from tracking.studies.montecarlo.result import MonteCarloResult
 from tracking.studies.montecarlo.store import VARIANCE_DIR, StudyStore
-from tracking.studies.montecarlo.tasks import child_seed, compute_run, compute_run_worker_memo, preload
+from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, compute_chunk, compute_chunk_worker_memo, preload
 
 
 def _progress_bar(progress: bool, total: int, initial: int, label: str):
@@ -70,7 +71,8 @@ def _precheck(config) -> None:
 def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None, scheduler: str | None = None,
                     out_dir=None, progress: bool = True, cache=None, broadcast_variances: bool = True,
                     confidence: float = CONFIDENCE, timeout: float = 30.0, dashboard: str | None = None,
-                    memory_limit: int | None = None) -> MonteCarloResult:
+                    memory_limit: int | None = None, filter_path: str = "batched",
+                    chunk_runs: int = CHUNK_RUNS) -> MonteCarloResult:
     """M tracked runs of ``config`` and their consistency aggregates (module docstring).
 
     Parameters
@@ -103,6 +105,15 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     memory_limit : int [bytes], optional
         Refuse a study whose estimated memory exceeds this (default: half of this machine's memory,
         :mod:`tracking.studies.montecarlo.resources`).
+    filter_path : str
+        ``"batched"`` (default): the runs of a chunk are filtered together (:mod:`tracking.filters.batched`; a
+        filter registered by a user, the robot and loose coupling run per run there); ``"filterpy"``: each run
+        through the registered per-run filter. The path is a way of computing the same study, not part of its
+        identity (the config hash and the store's manifest do not hold it): the two paths agree to 1e-9 relative
+        (``tests/tracking/test_batched.py``), serial ≡ Dask and resume hold bit for bit within each path, and a
+        store resumed with the other path mixes runs that agree to that tolerance.
+    chunk_runs : int
+        Runs per chunk of the serial batched path (>= 1); it changes no number.
 
     Returns
     -------
@@ -117,6 +128,10 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     """
     t_call = time.perf_counter()
     _validate(config, runs, seed, workers, scheduler, confidence, timeout, dashboard)
+    if filter_path not in FILTER_PATHS:
+        raise TrackingError(f"filter_path must be one of {', '.join(FILTER_PATHS)}, got {filter_path!r}")
+    if isinstance(chunk_runs, bool) or not isinstance(chunk_runs, (int, np.integer)) or chunk_runs < 1:
+        raise TrackingError(f"chunk_runs must be an integer >= 1, got {chunk_runs!r}")
     _precheck(config)
     runs, seed = int(runs), int(seed)
     check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit)
@@ -150,13 +165,15 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
 
             if missing and workers is None and scheduler is None:
                 t_first = time.perf_counter()
-                _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache, finish)
+                _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache, finish,
+                                filter_path, int(chunk_runs))
             elif missing:
                 with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
                     # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
                     client.run(preload)
                     t_first = time.perf_counter()
-                    _compute_dask(client, run_config, seed, missing, shared and broadcast_variances, finish)
+                    _compute_dask(client, run_config, seed, missing, shared and broadcast_variances, finish,
+                                  filter_path)
         if store is not None and not store.manifest_written:
             store.write_manifest()      # every run was loaded, the requested count changed
         notes = tuple(store.notes) if store is not None else ()
@@ -173,33 +190,41 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         out_dir=None if store is None else str(store.dir), config_hash=digest, notes=notes)
 
 
-def _compute_serial(run_config, seed: int, missing, memo, finish) -> None:
-    """The missing runs in this process, in index order, through one variance memo."""
-    for i in missing:
-        finish(compute_run(run_config, child_seed(seed, i), i, memo))
+def _compute_serial(run_config, seed: int, missing, memo, finish, path: str = "batched",
+                    chunk_runs: int = CHUNK_RUNS) -> None:
+    """The missing runs in this process, in index order, through one variance memo: one run at a time on the
+    filterpy path, ``chunk_runs`` at a time on the batched path (each saved as its chunk finishes)."""
+    step = 1 if path == "filterpy" else chunk_runs
+    for a in range(0, len(missing), step):
+        chunk = missing[a:a + step]
+        for rec in compute_chunk(run_config, [child_seed(seed, i) for i in chunk], chunk, memo, path):
+            finish(rec)
 
 
-def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, finish) -> None:
-    """The missing runs on ``client``'s workers, finished as they complete. With ``broadcast`` (shared variances)
-    the first run is computed alone and the variance cache it filled is broadcast to every worker first."""
+def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, finish, path: str = "batched") -> None:
+    """The missing runs on ``client``'s workers (one task per run), finished as they complete. With ``broadcast``
+    (shared variances) the first run is computed alone and the variance cache it filled is broadcast to every
+    worker first."""
     from distributed import as_completed
     todo = list(missing)
     cache_future = None
     if broadcast:
         first = todo.pop(0)
-        rec, filled = client.submit(compute_run, run_config, child_seed(seed, first), first, None, True,
-                                    pure=False).result()
+        (rec,), filled = client.submit(compute_chunk, run_config, [child_seed(seed, first)], [first], None, path,
+                                       True, pure=False).result()
         finish(rec)
         if todo:
             cache_future = client.scatter(filled, broadcast=True, hash=False)
     if cache_future is not None:
-        futures = [client.submit(compute_run, run_config, child_seed(seed, i), i, cache_future, pure=False)
-                   for i in todo]
+        futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i)], [i], cache_future, path,
+                                 pure=False) for i in todo]
     else:
-        futures = [client.submit(compute_run_worker_memo, run_config, child_seed(seed, i), i, pure=False)
-                   for i in todo]
+        futures = [client.submit(compute_chunk_worker_memo, run_config, [child_seed(seed, i)], [i], path,
+                                 pure=False) for i in todo]
     try:
         for fut in as_completed(futures, loop=client.loop):
-            finish(fut.result())
+            for rec in fut.result():
+                finish(rec)
     finally:
         client.cancel(futures)
+
