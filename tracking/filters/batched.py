@@ -5,7 +5,9 @@ the state of every run in stacks, x (B, nx) and P (B, nx, nx), and advances a su
 array) per call. Each class reproduces, run by run, the algebra of the per-run adapter of
 :mod:`tracking.filters.filterpy_adapter` — the same equations in the same order, on stacks (``np.matmul``,
 ``np.linalg.inv`` / ``cholesky`` on (r, n, n) stacks); only the rounding of the BLAS kernels differs (≈ 1e-16
-relative), which ``tests/tracking/test_batched.py`` bounds at 1e-9 over whole studies:
+relative), which ``tests/tracking/test_batched.py`` bounds at 1e-9 over whole studies. Every product is one
+per run (stacked ``matmul``, never one BLAS call across runs), so a run's numbers do not depend on the other runs
+of its batch, bit for bit:
 
 * **EKF** (filterpy ``ExtendedKalmanFilter``): x⁻ = F x (+ u), P⁻ = F P Fᵀ + Q; S = H P Hᵀ + R,
   K = P Hᵀ S⁻¹, x⁺ = x + K y, P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form), y = z − h(x) with angles
@@ -107,7 +109,7 @@ class BatchedEKF(BatchedFilter):
 
     def predict(self, rows: np.ndarray, u=None) -> dict:
         """x = F x (+ u (r, nx)), P = F P Fᵀ + Q for the runs ``rows``; returns the runs that failed (none: {})."""
-        x = self.x[rows] @ self.FT
+        x = (self.x[rows][:, None, :] @ self.FT)[:, 0]       # one (1, n) product per run: no cross-run BLAS
         if u is not None:
             x = x + u
         self.x[rows] = x
@@ -147,7 +149,7 @@ class BatchedEKF(BatchedFilter):
                     failed[i] = exc
         K = PHT @ SI
         y = wrap_columns(z - h, angular) if angular.any() else z - h
-        x_new = x + np.einsum("rij,rj->ri", K, y)
+        x_new = x + (K @ y[:, :, None])[:, :, 0]
         I_KH = np.eye(self.nx) - K @ H
         KR = K * var[:, None, :]
         P_new = (I_KH @ P) @ np.swapaxes(I_KH, 1, 2) + KR @ np.swapaxes(K, 1, 2)
@@ -207,7 +209,7 @@ class BatchedUKF(BatchedFilter):
         sig = self.sigmas_f[rows] @ self.FT
         if u is not None:
             sig = sig + u[:, None, :]
-        x = np.einsum("s,rsn->rn", self.Wm, sig)
+        x = np.matmul(self.Wm, sig)
         d = sig - x[:, None, :]
         P = np.swapaxes(d, 1, 2) @ (d * self.Wc[None, :, None]) + self.Q
         self.x[rows], self.P[rows] = x, P
@@ -231,11 +233,11 @@ class BatchedUKF(BatchedFilter):
         if angular.any():
             ref = hz[:, 0, :]
             d = wrap_columns(hz - ref[:, None, :], angular)
-            dbar = np.einsum("s,rsm->rm", Wm, d)
+            dbar = np.matmul(Wm, d)
             res = d - dbar[:, None, :]
             zp = ref + dbar
         else:
-            zp = np.einsum("s,rsm->rm", Wm, hz)
+            zp = np.matmul(Wm, hz)
             res = hz - zp[:, None, :]
         S = np.swapaxes(res, 1, 2) @ (res * Wc[None, :, None])
         idx = np.arange(var.shape[1])
@@ -255,7 +257,7 @@ class BatchedUKF(BatchedFilter):
         Pxz = np.swapaxes(dx * Wc[None, :, None], 1, 2) @ res
         K = Pxz @ SI
         y = wrap_columns(z - zp, angular) if angular.any() else z - zp
-        x_new = x + np.einsum("rij,rj->ri", K, y)
+        x_new = x + (K @ y[:, :, None])[:, :, 0]
         P_new = self.P[rows] - K @ (S @ np.swapaxes(K, 1, 2))
         ok = np.ones(r, dtype=bool)
         ok[list(failed)] = False

@@ -290,7 +290,7 @@ def update_group(filt, rows, cols, k, z, variances, offsets, gate, m, config, mo
     for i, exc in failed.items():
         stop(int(rows[i]), k, exc)
     rows, x_prior, P_prior = rows[ok], x_prior[ok], P_prior[ok]
-    value = np.einsum("ri,ri->r", np.einsum("ri,rij->rj", y, SI), y)
+    value = ((y[:, None, :] @ SI) @ y[:, :, None])[:, 0, 0]
     diag = np.diagonal(S, axis1=1, axis2=2)
     if cols is None:
         innov[rows, k] = y

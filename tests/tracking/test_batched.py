@@ -1,0 +1,175 @@
+"""The batched filter path (tracking.filters.batched, batched_run, studies/batch.py) against the per-run filterpy
+path: every run's estimates, covariances, NEES, NIS and innovations equal to 1e-9 relative, every mask identical;
+the vectorised kernels against finite differences; the Monte Carlo chunking bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tracking.errors import TrackingError
+from tracking.filters.batched_run import run_filter_batched
+from tracking.filters.filterpy_adapter import FilterpyEKF
+from tracking.filters.initiation import FixInitiator
+from tracking.filters.protocol import FilterConfig
+from tracking.filters.registry import get_batched_filter, has_batched_filter, register_filter, unregister_filter
+from tracking.filters.run import run_filter
+from tracking.methods.observation import observation_function
+from tracking.studies.batch import run_studies_batched
+from tracking.studies.config import StudyConfig, r_correction_factor
+from tracking.studies.montecarlo import run_monte_carlo
+from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
+
+CACHE = VarianceCache()
+RTOL = 1e-9
+
+
+def assert_close(a, b, scale, what):
+    """|a − b| <= 1e-9 (|a| + scale): relative to the entry, or to its natural scale (σ) where it is near 0."""
+    assert np.array_equal(np.isnan(a), np.isnan(b)), f"{what}: NaN pattern differs"
+    m = np.isfinite(a)
+    bound = RTOL * (np.abs(a) + np.broadcast_to(scale, a.shape))
+    bad = np.abs(a - b)[m] > bound[m]
+    assert not bad.any(), f"{what}: {bad.sum()} entries differ by more than 1e-9 relative"
+
+
+def assert_same_filter_run(a, b):
+    sd = np.sqrt(np.abs(np.diagonal(a.P, axis1=1, axis2=2)))
+    assert_close(a.x, b.x, sd, "x")
+    assert_close(a.P, b.P, sd[:, :, None] * sd[:, None, :], "P")
+    assert_close(a.nis, b.nis, 0.0, "NIS")
+    assert_close(a.innovation, b.innovation, np.sqrt(np.abs(a.innovation_var)), "innovation")
+    assert_close(a.innovation_var, b.innovation_var, 0.0, "innovation variance")
+    for f in ("updated", "gated", "not_pd", "reinitialised", "used", "nis_dof"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    for f in ("cholesky_fallbacks", "eigen_clips", "diverged", "divergence_step", "divergence_reason"):
+        assert getattr(a, f) == getattr(b, f), f
+
+
+def assert_same_result(a, b):
+    sd = np.sqrt(np.abs(np.diagonal(a.P_est, axis1=1, axis2=2)))
+    assert_close(a.x_est, b.x_est, sd, "x")
+    assert_close(a.P_est, b.P_est, sd[:, :, None] * sd[:, None, :], "P")
+    assert_close(a.nees, b.nees, 0.0, "NEES")
+    assert_close(a.nis, b.nis, 0.0, "NIS")
+    assert_close(a.residual, b.residual, np.sqrt(np.abs(a.residual_var)), "innovation")
+    for f in ("updated", "gated", "reinitialised", "used", "nis_dof", "dropped", "outlier", "valid_obs"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    for f in ("n_gated", "n_not_pd", "n_predict_only", "cholesky_fallbacks", "eigen_clips", "diverged",
+              "divergence_step", "divergence_reason", "notes"):
+        assert getattr(a, f) == getattr(b, f), f
+    for f in ("sqrt_crlb_x", "sqrt_pcrlb_x", "error_x", "z", "R"):
+        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) or f == "error_x", f
+
+
+# --- the vectorised kernels
+
+
+@pytest.mark.parametrize("method", ["pdoa", "rtof", "aoa2", "aoa1", "rtof+aoa2"])
+def test_batch_kernels_equal_the_single_state_kernels_and_finite_differences(method, rng):
+    obs = observation_function(method, 1.6, 1.6, 0.005)
+    X = np.column_stack([rng.uniform(-2, 3, 7), rng.uniform(4, 9, 7), rng.normal(0, 1, 7), rng.normal(2, 1, 7),
+                         rng.normal(0, 0.2, 7), rng.normal(0, 0.1, 7)])
+    offsets = rng.normal(0, 1e-3, (7, 6))
+    for off in (None, offsets):
+        h, H = obs.h_and_jacobian_batch(X, off)
+        for i, x in enumerate(X):
+            h1, H1 = obs.h_and_jacobian(x, None if off is None else off[i])
+            np.testing.assert_allclose(h[i], h1, rtol=1e-14, atol=1e-15)
+            np.testing.assert_allclose(H[i], H1, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(h, obs.h_batch(X, off), rtol=1e-14, atol=1e-15)
+        eps = 1e-6
+        for j in range(6):
+            d = np.zeros(6)
+            d[j] = eps
+            fd = (obs.h_and_jacobian_batch(X + d, off)[0] - obs.h_and_jacobian_batch(X - d, off)[0]) / (2 * eps)
+            np.testing.assert_allclose(H[:, :, j], fd, rtol=1e-6, atol=1e-8)
+
+
+
+
+# --- the study path: run_studies_batched against run_study
+
+
+CASES = [
+    dict(scenario="platoon", method="pdoa", filter="ekf", duration=0.6, dropout=0.2, outliers=0.05),
+    dict(scenario="platoon", method="rtof", filter="ukf", duration=0.6),
+    dict(scenario="lane-change", method="aoa2", filter="ekf", duration=0.6, dropout=0.2, outliers=0.05),
+    dict(scenario="platoon", method="aoa1", filter="ukf", truth="matched", duration=0.6),
+    dict(scenario="platoon", method="aoa1", filter="ekf", truth="matched", duration=0.6, dropout=0.1),
+    dict(scenario="lane-change", method="rtof+aoa2", filter="ukf", duration=0.6, dropout=0.2, outliers=0.05),
+    dict(scenario="join", method="rtof", filter="ekf", start=0.0, duration=1.2, truth="matched"),
+    dict(scenario="join", method="rtof+aoa2", filter="ukf", start=0.0, duration=1.2, dropout=0.1),
+]
+
+
+@pytest.mark.parametrize("kw", CASES, ids=lambda kw: "-".join(str(v) for v in kw.values()))
+def test_batched_study_equals_per_run_study(kw):
+    config = StudyConfig(**kw)
+    seeds = [np.random.SeedSequence(11, spawn_key=(i,)) for i in range(3)]
+    got = run_studies_batched(config, seeds, cache=CACHE)
+    for s, b in zip(seeds, got):
+        assert_same_result(run_study(config, s, cache=CACHE), b)
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+def test_reinitiation_and_divergence_paths_equal_per_run(kind):
+    """A long gap (re-initiation from the fix after it), a persistent +3 m range bias on one run (20 gated updates
+    declare divergence, forced re-initiation) and a clean run, filtered together, equal run_filter run by run."""
+    base = run_study(StudyConfig(method="rtof", filter=kind, duration=3.0), 3, cache=CACHE)
+    obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
+    R = base.R * r_correction_factor(100)
+    z = np.repeat(base.z[None], 3, axis=0)
+    z[0, 100:400] = np.nan
+    z[1, 200:] += 3.0
+    x0 = np.repeat(base.x_est[:1], 3, axis=0)
+    fc = FilterConfig(kind=kind)
+    inits = [FixInitiator(obs, divergence_sigma=10 * np.asarray(base.config.initial_sigma)) for _ in range(3)]
+    got = run_filter_batched(obs, base.process, fc, x0, base.P0, z, np.repeat(R[None], 3, axis=0),
+                             initiators=inits)
+    assert got[0].reinitialised[400] and got[1].diverged and got[1].n_reinitialised >= 2
+    for b in range(3):
+        assert_same_filter_run(run_filter(obs, base.process, fc, x0[b], base.P0, z[b], R, initiator=inits[b]),
+                               got[b])
+
+
+# --- registration and Monte Carlo chunks
+
+
+class MyEKF(FilterpyEKF):
+    """A user's filter (here filterpy's EKF under another class): it has no batched form."""
+
+
+def test_a_user_filter_has_no_batched_path():
+    register_filter("mine", MyEKF)
+    try:
+        assert has_batched_filter("mine") is False and has_batched_filter("ekf") and has_batched_filter("ukf")
+        with pytest.raises(TrackingError, match="no batched path"):
+            get_batched_filter("mine")
+        config = StudyConfig(method="rtof", filter="mine", duration=0.2)
+        seeds = [np.random.SeedSequence(2, spawn_key=(i,)) for i in range(2)]
+        got = run_studies_batched(config, seeds, cache=CACHE)          # the per-run path, bit for bit
+        for s, b in zip(seeds, got):
+            assert b.nees.tobytes() == run_study(config, s, cache=CACHE).nees.tobytes()
+    finally:
+        unregister_filter("mine")
+
+
+def test_chunk_size_changes_no_number_and_paths_agree(tmp_path):
+    config = StudyConfig(method="rtof", duration=0.3, dropout=0.1)
+    by_chunk = [run_monte_carlo(config, 7, seed=4, progress=False, cache=CACHE, chunk_runs=c) for c in (1, 3, 7)]
+    for other in by_chunk[1:]:
+        assert all(a.arrays_equal(b) for a, b in zip(by_chunk[0].records, other.records))
+    per_run = run_monte_carlo(config, 7, seed=4, progress=False, cache=CACHE, filter_path="filterpy")
+    for a, b in zip(per_run.records, by_chunk[0].records):
+        np.testing.assert_allclose(b.nees, a.nees, rtol=RTOL)
+        np.testing.assert_allclose(b.nis, a.nis, rtol=RTOL)
+    # resume on the batched path: bit for bit
+    d = tmp_path / "study"
+    run_monte_carlo(config, 3, seed=4, out_dir=d, progress=False, chunk_runs=2)
+    resumed = run_monte_carlo(config, 7, seed=4, out_dir=d, progress=False, chunk_runs=3)
+    assert resumed.loaded == (0, 1, 2)
+    assert all(a.arrays_equal(b) for a, b in zip(by_chunk[0].records, resumed.records))
+    with pytest.raises(TrackingError, match="filter_path"):
+        run_monte_carlo(config, 2, progress=False, filter_path="numba")
