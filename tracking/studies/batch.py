@@ -5,7 +5,9 @@ Each run is prepared on its own (truth, variances, measurement, faults, prior: :
 vehicle_run.prepare_vehicle_run`, everything random from its own seed), the filters of all runs advance together
 (:func:`tracking.filters.batched_run.run_filter_batched`), and each run's consistency and bounds are computed on
 its own (:func:`~tracking.studies.vehicle_run.finish_vehicle_run`). So a run's numbers do not depend on which
-other runs share its batch.
+other runs share its batch. The bounds (snapshot CRLB, J_z, PCRLB) depend only on the truth, R and the masks
+(:func:`~tracking.studies.vehicle_run.bounds_key`): runs of a chunk with the same key (a scenario-truth study
+without injected dropouts) share one computation, the same function on the same inputs.
 
 The batched filter applies to the vehicle methods with tight coupling and a filter that has a batched form
 (:func:`tracking.filters.registry.has_batched_filter`: the built-in ``ekf`` and ``ukf``). Other studies — the
@@ -27,7 +29,7 @@ from tracking.methods.spec import MethodSpec
 from tracking.studies import run as study_run
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.variances import VarianceCache
-from tracking.studies.vehicle_run import finish_vehicle_run, prepare_vehicle_run
+from tracking.studies.vehicle_run import bounds_key, finish_vehicle_run, prepare_vehicle_run, run_bounds
 
 
 def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS) -> bool:
@@ -85,7 +87,15 @@ def filter_together(preps: Sequence) -> list[RunResult]:
     runs = run_filter_batched(first.obs, first.process, config.filter_config(), stack([p.x_hat0 for p in preps]),
                               stack([p.P0 for p in preps]), stack([p.z for p in preps]),
                               stack([p.R_filter for p in preps]), inputs, offsets, [p.initiator for p in preps])
-    return [finish_vehicle_run(p, fr, fr.innovation, fr.innovation_var) for p, fr in zip(preps, runs)]
+    memo: dict = {}
+    out = []
+    for p, fr in zip(preps, runs):
+        key = bounds_key(p)
+        if key not in memo:
+            memo[key] = run_bounds(p)
+        bounds = tuple(None if a is None else a.copy() for a in memo[key])
+        out.append(finish_vehicle_run(p, fr, fr.innovation, fr.innovation_var, bounds))
+    return out
 
 
 def _single(prep):

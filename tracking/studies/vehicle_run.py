@@ -348,8 +348,35 @@ def filter_prepared(prep: PreparedVehicleRun):
     return fr, fr.innovation, fr.innovation_var
 
 
-def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var) -> RunResult:
-    """Consistency and bounds of a filtered run → :class:`RunResult`."""
+def bounds_key(prep: PreparedVehicleRun) -> bytes:
+    """What :func:`run_bounds` depends on: runs with equal keys have equal bounds (a scenario-truth study without
+    injected dropouts: every run)."""
+    return b"|".join(np.ascontiguousarray(a).tobytes() for a in
+                     (prep.X_true, prep.R, np.isfinite(prep.z), prep.valid_obs, prep.P0, prep.process.F,
+                      prep.process.Q)) + repr(prep.config.compute_pcrlb).encode()
+
+
+def run_bounds(prep: PreparedVehicleRun):
+    """(√CRLB (n, 2) of (x11, y11), PCRLB (n, nx, nx) or None, √PCRLB (n, 2)) of a run: the snapshot bound from
+    each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5)."""
+    config, obs, process, X_true, z, R = prep.config, prep.obs, prep.process, prep.X_true, prep.z, prep.R
+    valid_obs, n = prep.valid_obs, prep.t.shape[0]
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
+    if config.compute_pcrlb:
+        Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
+        pb = pcrlb(process.F, process.Q, prep.P0, Jz)
+        pc = pb.bound
+        sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
+    else:
+        pc, sp = None, np.full((n, 2), np.nan)
+    return crlb_xy, pc, sp
+
+
+def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bounds=None) -> RunResult:
+    """Consistency and bounds of a filtered run → :class:`RunResult` (``bounds``: :func:`run_bounds` of this run,
+    when already computed for a run with the same :func:`bounds_key`)."""
     config, obs, process, X_true, z, R, P0 = (prep.config, prep.obs, prep.process, prep.X_true, prep.z, prep.R,
                                               prep.P0)
     valid_obs, n, faults, notes, ss = prep.valid_obs, prep.t.shape[0], prep.faults, prep.notes, prep.ss
@@ -359,16 +386,7 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var) -> 
     # --- consistency and bounds
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
-    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
-               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
-    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
-    if config.compute_pcrlb:
-        Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
-        pb = pcrlb(process.F, process.Q, P0, Jz)
-        pc = pb.bound
-        sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
-    else:
-        pc, sp = None, np.full((n, 2), np.nan)
+    crlb_xy, pc, sp = run_bounds(prep) if bounds is None else bounds
     wall = time.perf_counter() - prep.t_start
     return RunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
