@@ -59,8 +59,10 @@ def assert_same_result(a, b):
     for f in ("n_gated", "n_not_pd", "n_predict_only", "cholesky_fallbacks", "eigen_clips", "diverged",
               "divergence_step", "divergence_reason", "notes"):
         assert getattr(a, f) == getattr(b, f), f
-    for f in ("sqrt_crlb_x", "sqrt_pcrlb_x", "error_x", "z", "R"):
-        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) or f == "error_x", f
+    for f in ("sqrt_crlb_x", "sqrt_pcrlb_x", "z"):         # computed from the truth and the measurement alone
+        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
+    assert_close(a.error_x, b.error_x, sd[:, 0], "error_x")
+    assert_close(a.R, b.R, 0.0, "R")                       # the robot's R at the filter's predicted state
 
 
 # --- the vectorised kernels
@@ -173,3 +175,19 @@ def test_chunk_size_changes_no_number_and_paths_agree(tmp_path):
     assert all(a.arrays_equal(b) for a, b in zip(by_chunk[0].records, resumed.records))
     with pytest.raises(TrackingError, match="filter_path"):
         run_monte_carlo(config, 2, progress=False, filter_path="numba")
+
+
+@pytest.mark.parametrize("kw", [dict(scenario="robot", filter="ekf", duration=0.8, dropout=0.1, outliers=0.05),
+                                dict(scenario="robot-3d", filter="ukf", duration=0.8, truth="matched")],
+                         ids=["robot-ekf-faults", "robot-3d-ukf-matched"])
+def test_batched_robot_study_equals_per_run_study(kw):
+    """The robot's SIMO RSS with R at the predicted state: each run's fixed-point passes, its R, and the results
+    equal the per-run study."""
+    config = StudyConfig(method="rss", **kw)
+    seeds = [np.random.SeedSequence(12, spawn_key=(i,)) for i in range(3)]
+    got = run_studies_batched(config, seeds, cache=CACHE)
+    for s, b in zip(seeds, got):
+        a = run_study(config, s, cache=CACHE)
+        assert_same_result(a, b)
+        assert a.r_passes == b.r_passes
+        np.testing.assert_allclose(b.R, a.R, rtol=RTOL)

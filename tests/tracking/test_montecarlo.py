@@ -371,12 +371,12 @@ def test_progress_bar_on_stderr(capsys):
 
 
 def test_robot_runs_through_the_study_function():
-    # the runner only calls tracking.study.run_study, which hands the robot's method to its tracker: a 4- and a
+    # the filterpy path calls tracking.study.run_study, which hands the robot's method to its tracker: a 4- and a
     # 6-entry robot state are aggregated like a vehicle's
     from tracking.studies.robot_run import run_robot_study
     for scenario, nx in (("robot", 4), ("robot-3d", 6)):
         cfg = StudyConfig(scenario=scenario, method="rss", filter="ekf", truth="matched", duration=0.25)
-        res = run_monte_carlo(cfg, 3, seed=1, progress=False)
+        res = run_monte_carlo(cfg, 3, seed=1, progress=False, filter_path="filterpy")
         direct = [run_robot_study(cfg, s) for s in np.random.SeedSequence(1).spawn(3)]
         nees = np.array([r.nees for r in direct])
         assert res.nx == nx and res.tracked_point == "receiver" and res.variance_computations == 0

@@ -9,11 +9,11 @@ other runs share its batch. The bounds (snapshot CRLB, J_z, PCRLB) depend only o
 (:func:`~tracking.studies.vehicle_run.bounds_key`): runs of a chunk with the same key (a scenario-truth study
 without injected dropouts) share one computation, the same function on the same inputs.
 
-The batched filter applies to the vehicle methods with tight coupling and a filter that has a batched form
-(:func:`tracking.filters.registry.has_batched_filter`: the built-in ``ekf`` and ``ukf``). Other studies — the
-robot's fixed point over R at the predicted state (:mod:`tracking.studies.robot_filter`), loose coupling, a
-filter registered by a user — run per run through :func:`tracking.studies.run.run_study` (looked up on its module
-at call time).
+The batched filter applies to a filter that has a batched form (:func:`tracking.filters.registry.
+has_batched_filter`: the built-in ``ekf`` and ``ukf``): the vehicle methods with tight coupling, and the robot,
+whose fixed point over R at the predicted state (:mod:`tracking.studies.robot_filter`) runs its passes on the
+runs not yet converged together. Loose coupling and a filter registered by a user run per run through
+:func:`tracking.studies.run.run_study` (looked up on its module at call time).
 """
 
 from __future__ import annotations
@@ -28,14 +28,16 @@ from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.studies import run as study_run
 from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.robot_filter import filter_with_predicted_noise_batched
+from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
 from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_run import bounds_key, finish_vehicle_run, prepare_vehicle_run, run_bounds
 
 
 def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS) -> bool:
     """True if the runs of ``config`` can be filtered together (module docstring)."""
-    return (method_specs(config.method, registry)[0].platform == "vehicle" and config.coupling != "loose"
-            and has_batched_filter(config.filter))
+    platform = method_specs(config.method, registry)[0].platform
+    return (platform == "robot" or config.coupling != "loose") and has_batched_filter(config.filter)
 
 
 def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
@@ -65,12 +67,26 @@ def run_studies_counted(config: StudyConfig, seed_sequences: Sequence, cache: Va
             result = study_run.run_study(config, s, cache, registry)
             out.append((result, (cache.misses - before) if counted else 0))
         return out
+    if method_specs(config.method, registry)[0].platform == "robot":
+        return [(r, 0) for r in robot_together([prepare_robot_run(config, s, cache, registry) for s in seeds])]
     preps, misses = [], []
     for s in seeds:
         before = cache.misses if counted else 0
         preps.append(prepare_vehicle_run(config, s, cache, registry))
         misses.append((cache.misses - before) if counted else 0)
     return list(zip(filter_together(preps), misses))
+
+
+def robot_together(preps: Sequence) -> list[RunResult]:
+    """The robot's filter with R at the predicted state (:func:`tracking.studies.robot_filter.
+    filter_with_predicted_noise_batched`) for prepared robot runs of one study, each finished on its own."""
+    first = preps[0]
+    config = first.config
+    inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
+    prs = filter_with_predicted_noise_batched(first.obs, first.process, config.filter_config(),
+                                              np.stack([p.x_hat0 for p in preps]), np.stack([p.P0 for p in preps]),
+                                              np.stack([p.z_filter for p in preps]), inputs, r_scale=config.r_scale)
+    return [finish_robot_run(p, pr) for p, pr in zip(preps, prs)]
 
 
 def filter_together(preps: Sequence) -> list[RunResult]:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tracking.filters.batched_run import run_filter_batched
 from tracking.filters.protocol import FilterRun
 from tracking.filters.run import run_filter
 from tracking.methods.rss import SimoObservation
@@ -96,3 +97,62 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
         if passes < max_passes:
             R, used = R_new, used_new
     return PredictedNoiseRun(run=fr, R=R, used=used, passes=passes, mismatch=mismatch, converged=converged)
+
+
+def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
+                                        inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
+                                        r_scale: float = 1.0) -> list[PredictedNoiseRun]:
+    """:func:`filter_with_predicted_noise` for B runs at once: each pass filters the runs whose fixed point has not
+    converged together (:func:`tracking.filters.batched_run.run_filter_batched`), and each run follows its own
+    sequence of passes, the one of the per-run function.
+
+    Parameters
+    ----------
+    x0 : (B, nx)
+    P0 : (B, nx, nx)
+    z : (B, n, N) [W]
+    inputs : (B, n, nx), optional
+    """
+    z = np.asarray(z, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    P0 = np.asarray(P0, dtype=float)
+    B = z.shape[0]
+    observed = np.isfinite(z)
+    used = observed.copy()
+    R = np.where(used, obs.noise.constant_variance(), np.nan)
+    mismatch = np.full(B, math.inf)
+    passes = np.zeros(B, dtype=int)
+    converged = np.zeros(B, dtype=bool)
+    runs: list = [None] * B
+    R_used, used_out = R.copy(), used.copy()
+    todo = np.arange(B)
+    for p in range(1, int(max_passes) + 1):
+        R_filter = R[todo] * r_scale if r_scale != 1.0 else R[todo]
+        frs = run_filter_batched(obs, process, fconfig, x0[todo], P0[todo], np.where(used[todo], z[todo], np.nan),
+                                 R_filter, None if inputs is None else inputs[todo])
+        keep = []
+        for b, fr in zip(todo.tolist(), frs):
+            runs[b], passes[b] = fr, p
+            R_used[b], used_out[b] = R[b], used[b]
+            prior = predicted_states(process, fr.x, x0[b], None if inputs is None else inputs[b])
+            good = np.all(np.isfinite(prior), axis=1)
+            R_new = R[b].copy()
+            used_new = used[b].copy()
+            if np.any(good):
+                f_prior, _, vis_prior = obs.terms(obs.position(prior[good]))
+                R_new[good] = obs.noise.variance(f_prior)
+                used_new[good] = observed[b][good] & vis_prior
+            R_new = np.where(used_new, R_new, np.nan)
+            both = used_new & used[b]
+            mismatch[b] = float(np.max(np.abs(R_new[both] - R[b][both]) / R_new[both])) if np.any(both) else 0.0
+            if mismatch[b] <= rtol and np.array_equal(used_new, used[b]):
+                converged[b] = True
+                continue
+            if p < max_passes:
+                R[b], used[b] = R_new, used_new
+                keep.append(b)
+        todo = np.array(keep, dtype=int)
+        if not todo.size:
+            break
+    return [PredictedNoiseRun(run=runs[b], R=R_used[b], used=used_out[b], passes=int(passes[b]),
+                              mismatch=float(mismatch[b]), converged=bool(converged[b])) for b in range(B)]

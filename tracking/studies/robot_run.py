@@ -178,10 +178,59 @@ class RobotRunResult(RunResult):
     noise_model: RobotNoise | ConstantNoise
 
 
+@dataclass(frozen=True)
+class PreparedRobotRun:
+    """A robot run up to its filter (:func:`prepare_robot_run`); :func:`finish_robot_run` completes it."""
+
+    config: object
+    ss: object
+    t_start: object
+    notes: object
+    t: object
+    n: object
+    known: object
+    dim: object
+    noise: object
+    receiver: object
+    obs: object
+    scn: object
+    X_true: object
+    process: object
+    scale: object
+    L_true: object
+    f_true: object
+    visible: object
+    R_true: object
+    R_true_obs: object
+    z: object
+    faults: object
+    measurement_wall: object
+    valid: object
+    reason: object
+    n_invalid: object
+    P0: object
+    x_hat0: object
+    P0_bound: object
+    z_filter: object
+    inputs: object
+
+
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
                     noise: RobotNoise | None = None, initialise: str = "mle") -> RobotRunResult:
     """One tracked robot run with the SIMO RSS tracker (module docstring); the signature of
-    :func:`tracking.studies.run.run_study`.
+    :func:`tracking.studies.run.run_study`: :func:`prepare_robot_run`, the filter with R at the predicted state
+    (:func:`tracking.studies.robot_filter.filter_with_predicted_noise`), :func:`finish_robot_run`. Parameters as
+    :func:`prepare_robot_run`.
+    """
+    prep = prepare_robot_run(config, seed, cache, registry, window_s=window_s, noise=noise, initialise=initialise)
+    pr = filter_with_predicted_noise(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0,
+                                     prep.z_filter, prep.inputs, r_scale=config.r_scale)
+    return finish_robot_run(prep, pr)
+
+
+def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
+                      noise: RobotNoise | None = None, initialise: str = "mle") -> PreparedRobotRun:
+    """One robot run up to its filter: truth, process, measurements, faults, the prior (module docstring).
 
     Parameters
     ----------
@@ -207,7 +256,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
 
     Returns
     -------
-    RobotRunResult
+    PreparedRobotRun
 
     Raises
     ------
@@ -331,8 +380,45 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
             z_filter[0] = np.nan
             # the bound sees the same data: z_0 as a measurement, an uninformative position prior
             P0_bound = np.diag(np.concatenate([np.full(dim, MLE_BOUND_PRIOR_SIGMA**2), sig0[dim:] ** 2]))
-    pr = filter_with_predicted_noise(obs, process, config.filter_config(), x_hat0, P0, z_filter, inputs,
-                                     r_scale=config.r_scale)
+    return PreparedRobotRun(config=config, ss=ss, t_start=t_start, notes=notes, t=t, n=n, known=known, dim=dim,
+        noise=noise, receiver=receiver, obs=obs, scn=scn, X_true=X_true, process=process, scale=scale,
+        L_true=L_true, f_true=f_true, visible=visible, R_true=R_true, R_true_obs=R_true_obs, z=z, faults=faults,
+        measurement_wall=measurement_wall, valid=valid, reason=reason, n_invalid=n_invalid, P0=P0, x_hat0=x_hat0,
+        P0_bound=P0_bound, z_filter=z_filter, inputs=inputs)
+
+
+def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
+    """Consistency and bounds of a filtered robot run (``pr``: its
+    :class:`~tracking.studies.robot_filter.PredictedNoiseRun`) → :class:`RobotRunResult`."""
+    config = prep.config
+    t_start = prep.t_start
+    notes = prep.notes
+    t = prep.t
+    n = prep.n
+    known = prep.known
+    dim = prep.dim
+    noise = prep.noise
+    receiver = prep.receiver
+    obs = prep.obs
+    scn = prep.scn
+    X_true = prep.X_true
+    process = prep.process
+    scale = prep.scale
+    L_true = prep.L_true
+    f_true = prep.f_true
+    visible = prep.visible
+    R_true = prep.R_true
+    R_true_obs = prep.R_true_obs
+    z = prep.z
+    faults = prep.faults
+    measurement_wall = prep.measurement_wall
+    valid = prep.valid
+    reason = prep.reason
+    n_invalid = prep.n_invalid
+    P0 = prep.P0
+    P0_bound = prep.P0_bound
+    z_filter = prep.z_filter
+    ss = prep.ss
     fr = pr.run
     extra = int(np.count_nonzero(np.isfinite(z_filter) & ~pr.used))
     if extra:
