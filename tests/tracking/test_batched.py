@@ -4,17 +4,23 @@ the vectorised kernels against finite differences; the Monte Carlo chunking bit 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from tracking.cli.main import main
 from tracking.errors import TrackingError
+from tracking.filters.batched import BatchedUKF
 from tracking.filters.batched_run import run_filter_batched
-from tracking.filters.filterpy_adapter import FilterpyEKF
+from tracking.filters.filterpy_adapter import FastSigmaPoints, FilterpyEKF
 from tracking.filters.initiation import FixInitiator
+from tracking.filters.numerics import RobustSqrt
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import get_batched_filter, has_batched_filter, register_filter, unregister_filter
 from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
+from tracking.models.vehicle import ProcessModel
 from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig, r_correction_factor
 from tracking.studies.montecarlo import run_monte_carlo
@@ -191,3 +197,54 @@ def test_batched_robot_study_equals_per_run_study(kw):
         assert_same_result(a, b)
         assert a.r_passes == b.r_passes
         np.testing.assert_allclose(b.R, a.R, rtol=RTOL)
+
+
+def test_ukf_square_root_fallbacks_are_counted_per_run(rng):
+    """A stack whose second covariance is indefinite: that run's square root falls back (symmetrise, then clip the
+    eigenvalues) and is counted as RobustSqrt counts it; the other runs' sigma points are the Cholesky ones."""
+    obs = observation_function("rtof", 1.6, 1.6, 0.005)
+    process = ProcessModel(q_long=0.5, q_lat=0.05, q_yaw=1e-3)
+    A = rng.normal(size=(6, 6))
+    P = A @ A.T + 6 * np.eye(6)
+    filt = BatchedUKF(obs, process, FilterConfig(kind="ukf"), np.zeros((3, 6)), np.stack([P, P, P]))
+    bad = P - 2 * np.linalg.eigvalsh(P)[-1] * np.outer(np.eye(6)[0], np.eye(6)[0])   # one negative eigenvalue
+    x = rng.normal(size=(3, 6))
+    filt.sigma_points(np.arange(3), x, np.stack([P, bad, P]))
+    assert filt.cholesky_fallbacks.tolist() == [0, 1, 0] and filt.eigen_clips.tolist() == [0, 1, 0]
+    ref = FastSigmaPoints(6, alpha=1.0, beta=2.0, kappa=0.0, sqrt_method=RobustSqrt(1e-12))
+    for b, Pb in enumerate((P, bad, P)):
+        np.testing.assert_allclose(filt.sigmas_f[b], ref.sigma_points(x[b], Pb), rtol=1e-12, atol=1e-12)
+
+
+def test_cli_filter_path_choice(tmp_path, capsys):
+    """``vlp-track mc --filter-path``: both paths' summaries agree to 1e-9; an unknown path is refused."""
+    argv = ["mc", "--no-progress", "--scenario", "platoon", "--method", "aoa2", "--filter", "ukf", "--runs", "3",
+            "--duration", "0.25", "--trials", "30"]
+    out = {}
+    for path in ("batched", "filterpy"):
+        j = tmp_path / f"{path}.json"
+        assert main(argv + ["--filter-path", path, "--json", str(j)]) == 0
+        out[path] = json.loads(j.read_text())
+    for key in ("anees", "anis"):
+        np.testing.assert_allclose(out["batched"][key], out["filterpy"][key], rtol=RTOL)
+    with pytest.raises(SystemExit) as exc:
+        main(argv + ["--filter-path", "numba"])
+    assert exc.value.code == 2
+
+
+SLOW_GRID = [(m, s) for s in ("platoon", "join", "lane-change") for m in ("rtof", "aoa2", "rtof+aoa2")] + \
+    [("pdoa", "platoon"), ("aoa1", "platoon"), ("aoa1", "join")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("truth", ["scenario", "matched"])
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("method,scenario", SLOW_GRID)
+def test_batched_grid_equals_per_run(method, scenario, kind, truth):
+    """The bigger grid: every method in every scenario where it is valid, both filters, both truths, 2 s from
+    t = 0 (join: the initial gap and the track's initiation), dropouts and outliers on."""
+    config = StudyConfig(scenario=scenario, method=method, filter=kind, truth=truth, start=0.0, duration=2.0,
+                         dropout=0.05, outliers=0.02)
+    seeds = [np.random.SeedSequence(21, spawn_key=(i,)) for i in range(2)]
+    for s, b in zip(seeds, run_studies_batched(config, seeds, cache=CACHE)):
+        assert_same_result(run_study(config, s, cache=CACHE), b)
