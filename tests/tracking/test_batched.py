@@ -164,8 +164,11 @@ def test_a_user_filter_has_no_batched_path():
         unregister_filter("mine")
 
 
-def test_chunk_size_changes_no_number_and_paths_agree(tmp_path):
-    config = StudyConfig(method="rtof", duration=0.3, dropout=0.1)
+@pytest.mark.parametrize("kw", [dict(method="rtof", dropout=0.1),
+                                dict(method="aoa1", filter="ukf", truth="matched", outliers=0.05)],
+                         ids=["rtof-ekf-dropout", "aoa1-ukf-matched-outliers"])
+def test_chunk_size_changes_no_number_and_paths_agree(tmp_path, kw):
+    config = StudyConfig(duration=0.3, **kw)
     by_chunk = [run_monte_carlo(config, 7, seed=4, progress=False, cache=CACHE, chunk_runs=c) for c in (1, 3, 7)]
     for other in by_chunk[1:]:
         assert all(a.arrays_equal(b) for a, b in zip(by_chunk[0].records, other.records))
