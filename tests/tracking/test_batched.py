@@ -20,6 +20,7 @@ from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import get_batched_filter, has_batched_filter, register_filter, unregister_filter
 from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
+from tracking.metrics.pcrlb import pcrlb, pcrlb_batched
 from tracking.models.vehicle import ProcessModel
 from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig, r_correction_factor
@@ -65,8 +66,10 @@ def assert_same_result(a, b):
     for f in ("n_gated", "n_not_pd", "n_predict_only", "cholesky_fallbacks", "eigen_clips", "diverged",
               "divergence_step", "divergence_reason", "notes"):
         assert getattr(a, f) == getattr(b, f), f
-    for f in ("sqrt_crlb_x", "sqrt_pcrlb_x", "z"):         # computed from the truth and the measurement alone
+    for f in ("sqrt_crlb_x", "sqrt_crlb_y", "z"):          # computed from the truth and the measurement alone
         assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
+    for f in ("sqrt_pcrlb_x", "sqrt_pcrlb_y"):              # the PCRLB recursions of a batch run together
+        assert_close(getattr(a, f), getattr(b, f), 0.0, f)
     assert_close(a.error_x, b.error_x, sd[:, 0], "error_x")
     assert_close(a.R, b.R, 0.0, "R")                       # the robot's R at the filter's predicted state
 
@@ -251,3 +254,20 @@ def test_batched_grid_equals_per_run(method, scenario, kind, truth):
     seeds = [np.random.SeedSequence(21, spawn_key=(i,)) for i in range(2)]
     for s, b in zip(seeds, run_studies_batched(config, seeds, cache=CACHE)):
         assert_same_result(run_study(config, s, cache=CACHE), b)
+
+
+def test_pcrlb_batched_equals_the_per_run_recursion(rng):
+    """pcrlb_batched on 4 runs (own P0, own J_z with predict-only steps) equals pcrlb run by run."""
+    process = ProcessModel(q_long=0.5, q_lat=0.05, q_yaw=1e-3)
+    n, runs = 60, 4
+    H = rng.normal(size=(runs, n, 4, 6))
+    Jz = np.einsum("bnmi,bnmj->bnij", H, H) / 0.02**2
+    Jz[:, 10:20] = 0.0
+    Jz[1, 30:35] = 0.0
+    P0 = np.stack([np.diag(rng.uniform(0.01, 1.0, 6)) for _ in range(runs)])
+    got = pcrlb_batched(process.F, process.Q, P0, Jz)
+    for b in range(runs):
+        ref = pcrlb(process.F, process.Q, P0[b], Jz[b])
+        np.testing.assert_allclose(got[b].bound, ref.bound, rtol=1e-10, atol=1e-12 * np.abs(ref.bound).max())
+        np.testing.assert_allclose(got[b].information, ref.information, rtol=1e-9,
+                                   atol=1e-12 * np.abs(ref.information).max())

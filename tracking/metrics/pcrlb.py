@@ -146,6 +146,49 @@ def pcrlb(F, Q, P0, Jz) -> PosteriorBound:
     return PosteriorBound(information=0.5 * (J + np.swapaxes(J, 1, 2)), bound=B)
 
 
+def pcrlb_batched(F, Q, P0, Jz) -> list[PosteriorBound]:
+    """:func:`pcrlb` for B runs of one process model at once: the same recursion on (B, nx, nx) stacks (one
+    stacked LU solve per step), one :class:`PosteriorBound` per run, equal to :func:`pcrlb` run by run to rounding.
+
+    Parameters
+    ----------
+    F, Q : (nx, nx)
+    P0 : (B, nx, nx)
+    Jz : (B, n, nx, nx)
+    """
+    F = np.asarray(F, dtype=float)
+    Q = np.asarray(Q, dtype=float)
+    P0 = np.asarray(P0, dtype=float)
+    Jz = np.asarray(Jz, dtype=float)
+    if Jz.ndim != 4 or P0.shape != (Jz.shape[0],) + Jz.shape[2:]:
+        raise TrackingError(f"P0 must be (B, nx, nx) and Jz (B, n, nx, nx), got {P0.shape} and {Jz.shape}")
+    runs, n, nx = Jz.shape[0], Jz.shape[1], F.shape[0]
+    for b in range(runs):
+        try:
+            np.linalg.cholesky(P0[b])
+        except np.linalg.LinAlgError:
+            raise TrackingError("P0 must be positive definite") from None
+    Bs = np.empty((runs, n, nx, nx))
+    eye = np.eye(nx)
+    FT = F.T
+    informative = np.any(Jz != 0, axis=(2, 3))
+    pred = P0
+    try:
+        for k in range(n):
+            if k:
+                pred = (F @ Bs[:, k - 1]) @ FT + Q
+            rows = np.flatnonzero(informative[:, k])
+            Bs[:, k] = pred
+            if rows.size:
+                Bk = np.linalg.solve(eye + pred[rows] @ Jz[rows, k], pred[rows])
+                Bs[rows, k] = 0.5 * (Bk + np.swapaxes(Bk, 1, 2))
+        J = np.linalg.inv(Bs)
+    except np.linalg.LinAlgError:
+        return [pcrlb(F, Q, P0[b], Jz[b]) for b in range(runs)]      # the per-run error, run by run
+    J = 0.5 * (J + np.swapaxes(J, 2, 3))
+    return [PosteriorBound(information=J[b], bound=Bs[b]) for b in range(runs)]
+
+
 def pcrlb_information_form(F, Q, P0, Jz) -> PosteriorBound:
     """Tichavský et al. (1998) eq. (21) in its D11 / D12 / D22 form (needs an invertible Q); for cross-checks."""
     F = np.asarray(F, dtype=float)

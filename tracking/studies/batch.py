@@ -7,7 +7,8 @@ vehicle_run.prepare_vehicle_run`, everything random from its own seed), the filt
 its own (:func:`~tracking.studies.vehicle_run.finish_vehicle_run`). So a run's numbers do not depend on which
 other runs share its batch. The bounds (snapshot CRLB, J_z, PCRLB) depend only on the truth, R and the masks
 (:func:`~tracking.studies.vehicle_run.bounds_key`): runs of a chunk with the same key (a scenario-truth study
-without injected dropouts) share one computation, the same function on the same inputs.
+without injected dropouts) share one computation, and the PCRLB recursions of the distinct ones run together
+(:func:`tracking.metrics.pcrlb.pcrlb_batched`, equal to the per-run recursion to rounding).
 
 The batched filter applies to a filter that has a batched form (:func:`tracking.filters.registry.
 has_batched_filter`: the built-in ``ekf`` and ``ukf``): the vehicle methods with tight coupling, and the robot,
@@ -26,12 +27,19 @@ from tracking.filters.batched_run import run_filter_batched
 from tracking.filters.registry import has_batched_filter
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
+from tracking.metrics.pcrlb import pcrlb_batched
 from tracking.studies import run as study_run
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.robot_filter import filter_with_predicted_noise_batched
 from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
 from tracking.studies.variances import VarianceCache
-from tracking.studies.vehicle_run import bounds_key, finish_vehicle_run, prepare_vehicle_run, run_bounds
+from tracking.studies.vehicle_run import (
+    bounds_from,
+    bounds_key,
+    finish_vehicle_run,
+    prepare_vehicle_run,
+    snapshot_and_information,
+)
 
 
 def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS) -> bool:
@@ -103,15 +111,29 @@ def filter_together(preps: Sequence) -> list[RunResult]:
     runs = run_filter_batched(first.obs, first.process, config.filter_config(), stack([p.x_hat0 for p in preps]),
                               stack([p.P0 for p in preps]), stack([p.z for p in preps]),
                               stack([p.R_filter for p in preps]), inputs, offsets, [p.initiator for p in preps])
-    memo: dict = {}
+    memo = shared_bounds(preps)
     out = []
     for p, fr in zip(preps, runs):
-        key = bounds_key(p)
-        if key not in memo:
-            memo[key] = run_bounds(p)
-        bounds = tuple(None if a is None else a.copy() for a in memo[key])
+        bounds = tuple(None if a is None else a.copy() for a in memo[bounds_key(p)])
         out.append(finish_vehicle_run(p, fr, fr.innovation, fr.innovation_var, bounds))
     return out
+
+
+def shared_bounds(preps: Sequence) -> dict:
+    """bounds key → :func:`~tracking.studies.vehicle_run.run_bounds` for the distinct keys among ``preps``: the
+    snapshot bound and J_z per distinct run, the PCRLB recursions of all of them together
+    (:func:`tracking.metrics.pcrlb.pcrlb_batched`)."""
+    reps: dict = {}
+    for p in preps:
+        reps.setdefault(bounds_key(p), p)
+    parts = {key: snapshot_and_information(p) for key, p in reps.items()}
+    keys = list(reps)
+    if not preps[0].config.compute_pcrlb:
+        return {key: bounds_from(reps[key], parts[key][0], None) for key in keys}
+    process = preps[0].process
+    posts = pcrlb_batched(process.F, process.Q, np.stack([reps[key].P0 for key in keys]),
+                          np.stack([parts[key][1] for key in keys]))
+    return {key: bounds_from(reps[key], parts[key][0], post) for key, post in zip(keys, posts)}
 
 
 def _single(prep):

@@ -359,19 +359,28 @@ def bounds_key(prep: PreparedVehicleRun) -> bytes:
 def run_bounds(prep: PreparedVehicleRun):
     """(√CRLB (n, 2) of (x11, y11), PCRLB (n, nx, nx) or None, √PCRLB (n, 2)) of a run: the snapshot bound from
     each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5)."""
-    config, obs, process, X_true, z, R = prep.config, prep.obs, prep.process, prep.X_true, prep.z, prep.R
-    valid_obs, n = prep.valid_obs, prep.t.shape[0]
+    crlb_xy, Jz = snapshot_and_information(prep)
+    return bounds_from(prep, crlb_xy, None if Jz is None else pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz))
+
+
+def snapshot_and_information(prep: PreparedVehicleRun):
+    """The run's snapshot √CRLB of (x11, y11) (n, 2) and J_z (n, nx, nx) on the truth (None without PCRLB)."""
+    obs, X_true, z, R, valid_obs = prep.obs, prep.X_true, prep.z, prep.R, prep.valid_obs
     members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
-    if config.compute_pcrlb:
-        Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
-        pb = pcrlb(process.F, process.Q, prep.P0, Jz)
-        pc = pb.bound
-        sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
-    else:
-        pc, sp = None, np.full((n, 2), np.nan)
-    return crlb_xy, pc, sp
+    if not prep.config.compute_pcrlb:
+        return crlb_xy, None
+    return crlb_xy, true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan),
+                                                 valid_obs.any(axis=1))
+
+
+def bounds_from(prep: PreparedVehicleRun, crlb_xy, posterior):
+    """:func:`run_bounds`'s triple from the snapshot bound and the run's PCRLB (a PosteriorBound, or None)."""
+    if posterior is None:
+        return crlb_xy, None, np.full((prep.t.shape[0], 2), np.nan)
+    pc = posterior.bound
+    return crlb_xy, pc, np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
 
 
 def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bounds=None) -> RunResult:
