@@ -30,10 +30,10 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
-from filterpy.kalman import MerweScaledSigmaPoints
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
+from tracking.filters.filterpy_import import MerweScaledSigmaPoints
 from tracking.filters.numerics import RobustSqrt
 
 
