@@ -17,26 +17,43 @@ When (the rule)
 ---------------
 * **a track starts** or **after a gap** (steps without an accepted update): the prior is useless *for a Kalman
   update* when the measurement function is no longer linear over it. The EKF predicts the measurement by
-  h(x⁻) and the UKF by its unscented mean; both neglect (EKF) or only partly capture the second-order term
-  b_j = ½ tr(∇²h_j P⁻), the mean linearisation error of observation j over the prior's spread. With the
-  eigen-decomposition P⁻ = Σ_i λ_i v_i v_iᵀ, b_j = ½ Σ_i v_iᵀ ∇²h_j v_i λ_i is evaluated by central differences
-  at the prior's own scale, ½ Σ_i (h_j(x⁻ + √λ_i v_i) − 2 h_j(x⁻) + h_j(x⁻ − √λ_i v_i)) (exact for a quadratic h,
-  the second-order sigma-point estimate otherwise; one batched call of ``h_batch`` on 2 n_x + 1 points). The
-  track is initiated from the fix when η = max_j |b_j| / σ_w,j > 1: the predicted measurement is then off by
-  more than the measurement's noise, the innovation is dominated by the linearisation, and a single update at
-  the prior point is not the Bayesian one (the failure of ``--start 0`` in ``join``: after the initial gap the
-  lateral σ is metres at a few metres' range). A well-tracked filter has η ≪ 1 (P ≪ the fix, 10 cm of lateral
-  prior at 10 m gives b = 0.5 mm on a range); it grows with the gap as σ², so short gaps (dropouts, a gated
-  outlier) do not re-initiate. The prior is kept in the iterated update (P_b = P⁻): nothing is thrown away, the
-  result is the posterior without the linearisation error.
+  h(x⁻) + H e for a state error e ~ N(0, P⁻); the neglected second-order term of observation j is
+  q_j = ½ eᵀ A_j e (A_j = ∇²h_j), whose mean and variance over the prior are (Gaussian quadratic forms)
+
+      b_j = E q_j = ½ tr(A_j P⁻),     v_j = Var q_j = ½ tr((A_j P⁻)²)
+
+  (the mean and the extra innovation variance of the second-order EKF, Bar-Shalom et al. 2001, Ch. 10). With
+  P⁻ = S Sᵀ (S = V √Λ, the eigen-decomposition) both follow from the matrix M_j = Sᵀ A_j S, b_j = ½ tr M_j and
+  v_j = ½ ‖M_j‖²_F, whose entries are central differences of h at the prior's own scale:
+  M_ii = h(x + s_i) − 2 h(x) + h(x − s_i) and M_il = ¼ (h(x + s_i + s_l) − h(x + s_i − s_l) − h(x − s_i + s_l)
+  + h(x − s_i − s_l)) (exact for a quadratic h; one batched call of ``h_batch`` on 2 n_x² + 1 points). The track
+  is initiated from the fix when the RMS of the second-order term exceeds the measurement's noise,
+  η = max_j √(b_j² + v_j) / σ_w,j > 1: the innovation is then dominated by the linearisation, and a single update
+  at the prior point is not the Bayesian one. The spread v_j matters as much as the mean: a bearing
+  θ = atan2(Δy, Δx) is harmonic in the TX position (∇²θ = 0), so with an isotropic positional prior of σ its
+  b_j vanishes, while its second-order error has RMS σ²/r² at range r (the Hessian's eigenvalues are ±1/r²).
+  With 000 Table I and the lens QRX of 000 ref. [9] (σ_θ ≈ 65 µrad at 5 m), the default 10 cm prior gives
+  4e-4 rad, six σ_θ: the mean alone (η ≈ 0.9) let the EKF and UKF update at the prior point, and two of four
+  matched ``platoon`` runs had their first updates gated and diverged. A well-tracked filter has η ≪ 1
+  (10 cm of lateral prior at 10 m gives ≈ 0.5 mm on a range); η grows with the gap as σ², so short gaps
+  (dropouts, a gated outlier) do not re-initiate. The prior is kept in the iterated update (P_b = P⁻): nothing
+  is thrown away, the result is the posterior without the linearisation error.
 * **after the divergence test fired** (``forced``): the prior is wrong, not merely wide; P_b = P⁻ + diag(s²)
   with s = ``divergence_sigma`` (by default ten times the initial σ of the study), so that the fix decides the
   observed directions.
 
 The fix is the better (smaller weighted residual) of the least-squares solutions started from 000's geometric
 guess and from the prior's parameters (close to the receivers the ranges' least squares has a second minimum a
-metre away). Except after a divergence, a fix outside the prior's χ² gate (the squared Mahalanobis distance of
-P̂ − P(x⁻) under Σ + C above the gate quantile) is refused: a wide prior still excludes a wrong minimum.
+metre away). Except after a divergence, a fix that the prior excludes is refused: a wide prior still excludes a
+wrong minimum. The test is the minimised MAP cost of the prior and that fix alone,
+
+    J = (x̂ − x⁻)ᵀ P_b⁻¹ (x̂ − x⁻) + (P̂ − P(x̂))ᵀ C⁻¹ (P̂ − P(x̂)),   x̂ the Gauss-Newton MAP,
+
+against the gate quantile of χ²(p) (:func:`map_cost`). For a linear P(x) it is the squared Mahalanobis distance
+of P̂ − P(x⁻) under H P_b Hᵀ + C; evaluated at the MAP it stays χ²(p) when P(x) is nonlinear over the prior. With
+the lens QRX's sub-millimetre fixes it must be: TX2 − TX1 = D (cos ψ, sin ψ) is quadratic in ψ about the truth's
+ψ = 0, and the distance linearised at the prior's ψ̂ (σ_ψ = 0.02 rad) refused 9 of 300 correct fixes at 5 m in
+``platoon`` (expected at the 0.9999 gate: 0.03).
 A step where no member has a complete observation set (or every fix fails) gives no fix: the filter's own
 update runs (a partial update), and the initiator is asked again at the next step.
 
@@ -55,7 +72,8 @@ from tracking.errors import TrackingError
 from tracking.filters.numerics import gate_thresholds
 
 MAX_LINEARISATION_ERROR = 1.0
-"""Initiate from the fix when the mean linearisation error over the prior exceeds this many σ_w (module docstring)."""
+"""Initiate from the fix when the RMS second-order (linearisation) error over the prior exceeds this many σ_w
+(module docstring)."""
 
 
 def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10):
@@ -99,6 +117,56 @@ def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10)
     A = np.eye(xi.size) - K @ H
     P = A @ P_b @ A.T + K @ C @ K.T
     return xi, 0.5 * (P + P.T)
+
+
+def map_cost(x_prior, P_b, fixes, x) -> float:
+    """J(x) = (x − x⁻)ᵀ P_b⁻¹ (x − x⁻) + Σ_j (P̂_j − P_j(x))ᵀ C_j⁻¹ (P̂_j − P_j(x)), the MAP cost of the prior and
+    the fixes (``fixes`` as in :func:`iterated_fix_update`) at the state ``x`` (module docstring)."""
+    dx = np.asarray(x, dtype=float) - np.asarray(x_prior, dtype=float)
+    cost = float(dx @ np.linalg.solve(P_b, dx))
+    for parameters, P_hat, C in fixes:
+        r = P_hat - parameters(np.asarray(x, dtype=float)[None, :])[0][0]
+        cost += float(r @ np.linalg.solve(C, r))
+    return cost
+
+
+def second_order_moments(obs, x, P, offset=None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean b_j = ½ tr(A_j P) and variance v_j = ½ tr((A_j P)²) of the second-order term ½ eᵀ A_j e, e ~ N(0, P).
+
+    A_j = ∇²h_j at ``x``, by central differences of ``obs.h_batch`` at the scale of P (module docstring; exact for
+    a quadratic h), angular differences wrapped.
+
+    Parameters
+    ----------
+    obs
+        ``h_batch(X (N, nx), offset) -> (N, m)`` and ``angular`` ((m,) bool).
+    x : (nx,)
+    P : (nx, nx)
+        Symmetric positive semi-definite.
+
+    Returns
+    -------
+    (b (m,), v (m,)) [unit of h, unit of h²]
+    """
+    x = np.asarray(x, dtype=float)
+    w, V = np.linalg.eigh(0.5 * (P + P.T))
+    s = (V * np.sqrt(np.maximum(w, 0.0))).T                     # rows: the columns s_i of S
+    n = x.size
+    iu, ju = np.triu_indices(n, 1)
+    X = np.concatenate([x[None, :], x + s, x - s, x + s[iu] + s[ju], x + s[iu] - s[ju], x - s[iu] + s[ju],
+                        x - s[iu] - s[ju]], axis=0)
+    d = obs.h_batch(X, offset)
+    d = d - d[0]
+    ang = np.asarray(obs.angular, dtype=bool)
+    if ang.any():
+        d[:, ang] = wrap_angle(d[:, ang])
+    q = iu.size
+    pp, pm, mp, mm = (d[1 + 2 * n + i * q:1 + 2 * n + (i + 1) * q] for i in range(4))
+    diag = d[1:n + 1] + d[n + 1:2 * n + 1]                      # M_ii, (n, m)
+    off = 0.25 * (pp - pm - mp + mm)                           # M_il for i < l, (q, m)
+    b = 0.5 * diag.sum(axis=0)
+    v = 0.5 * (np.sum(diag * diag, axis=0) + 2.0 * np.sum(off * off, axis=0))
+    return b, v
 
 
 class FixInitiator:
@@ -148,21 +216,11 @@ class FixInitiator:
         return best
 
     def linearisation_error(self, x, P, variances, usable, offset=None) -> float:
-        """η = max_j |½ tr(∇²h_j P)| / σ_w,j over the usable observations (module docstring)."""
-        x = np.asarray(x, dtype=float)
-        w, V = np.linalg.eigh(0.5 * (P + P.T))
-        S = V * np.sqrt(np.maximum(w, 0.0))
-        X = np.concatenate([x[None, :], x + S.T, x - S.T], axis=0)
-        h = self.obs.h_batch(X, offset)
-        nx = x.size
-        d_plus, d_minus = h[1:nx + 1] - h[0], h[nx + 1:] - h[0]
-        ang = np.asarray(self.obs.angular, dtype=bool)
-        if ang.any():
-            d_plus[:, ang], d_minus[:, ang] = wrap_angle(d_plus[:, ang]), wrap_angle(d_minus[:, ang])
-        b = 0.5 * np.sum(d_plus + d_minus, axis=0)
+        """η = max_j √(b_j² + v_j) / σ_w,j over the usable observations (module docstring)."""
+        b, v = second_order_moments(self.obs, x, P, offset)
         sig = np.sqrt(np.where(usable, variances, np.nan))
         with np.errstate(invalid="ignore"):
-            eta = np.abs(b[usable]) / sig[usable]
+            eta = np.sqrt(b[usable] ** 2 + v[usable]) / sig[usable]
         return float(np.max(eta)) if eta.size and np.all(np.isfinite(eta)) else float("inf")
 
     def __call__(self, k, x, P, z, variances, usable, forced):
@@ -173,15 +231,14 @@ class FixInitiator:
         for model, sl, parameters in self.members:
             if not usable[sl].all():
                 continue
-            Pm, dP = parameters(x[None, :])
+            Pm, _ = parameters(x[None, :])
             fix = self._best_fix(model, z[sl], variances[sl], Pm[0])
             if fix is None:
                 continue
             if not forced:
                 # a fix that the (wide but valid) prior excludes is a wrong local minimum, not a measurement
-                d = fix.P_hat - Pm[0]
-                d2 = float(d @ np.linalg.solve(dP[0] @ P @ dP[0].T + fix.cov, d))
-                if not d2 <= self.gate[d.size]:
+                one = [(parameters, fix.P_hat, fix.cov)]
+                if not map_cost(x, P, one, iterated_fix_update(x, P, one)[0]) <= self.gate[fix.P_hat.size]:
                     continue
             fixes.append((parameters, fix.P_hat, fix.cov))
         if not fixes:
