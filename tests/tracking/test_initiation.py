@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize
 from scipy.stats import chi2
 
 import scenarios
@@ -16,7 +17,7 @@ from measurement.presets import vehicle_preset
 from measurement.procedures import get_procedure
 from measurement.procedures.base import residual
 from tracking import StudyConfig, run_study
-from tracking.filters.initiation import FixInitiator, iterated_fix_update, map_cost, second_order_moments
+from tracking.filters.initiation import FixInitiator, iterated_update, second_order_moments
 from tracking.methods.observation import observation_function
 from tracking.models.vehicle import state_error, state_from_scenario
 from tracking.studies.config import DEFAULT_INITIAL_SIGMA
@@ -155,12 +156,65 @@ def test_matched_platoon_lens_aoa2_starts_from_the_fix(kind):
         assert r.n_gated == 0 and not r.diverged, (seed, r.n_gated, r.divergence_reason)
 
 
-def test_map_cost_is_the_mahalanobis_distance_for_a_linear_map(rng):
-    """For P(x) = H x the minimised MAP cost of prior and fix is (P̂ − H x⁻)ᵀ (H P Hᵀ + C)⁻¹ (P̂ − H x⁻)."""
-    H = rng.standard_normal((2, 4))
+class Linear:
+    """h(x) = H x (non-angular), with the interface of an observation function."""
+
+    def __init__(self, H):
+        self.H = H
+        self.angular = np.zeros(H.shape[0], dtype=bool)
+
+    def h_and_jacobian(self, x, offset=None):
+        return self.H @ x, self.H
+
+
+class Bearings:
+    """Bearings θ_i = atan2(y − y_i, x − x_i) of the point (x, y) = state[:2] from receivers at ``rx`` (k, 2)."""
+
+    def __init__(self, rx):
+        self.rx = np.asarray(rx, dtype=float)
+        self.angular = np.ones(len(rx), dtype=bool)
+
+    def h_and_jacobian(self, x, offset=None):
+        d = x[:2] - self.rx
+        r2 = np.sum(d * d, axis=1)
+        H = np.zeros((len(self.rx), x.size))
+        H[:, 0], H[:, 1] = -d[:, 1] / r2, d[:, 0] / r2
+        return np.arctan2(d[:, 1], d[:, 0]), H
+
+
+def test_iterated_update_is_the_kalman_update_for_a_linear_h(rng):
+    """For h = H x: the Kalman update in closed form, and the MAP cost at it is the NIS νᵀ S⁻¹ ν."""
+    H = rng.standard_normal((3, 4))
     x, P = rng.standard_normal(4), np.diag([1.0, 2.0, 3.0, 4.0])
-    C = np.diag([0.1, 0.2])
-    fix = [(lambda X: (X @ H.T, np.broadcast_to(H, (1, 2, 4))), rng.standard_normal(2), C)]
-    d = fix[0][1] - H @ x
-    xn, _ = iterated_fix_update(x, P, fix)
-    assert map_cost(x, P, fix, xn) == pytest.approx(d @ np.linalg.solve(H @ P @ H.T + C, d), rel=1e-9)
+    var = np.array([0.1, 0.2, 0.3])
+    z = rng.standard_normal(3)
+    xn, Pn, J = iterated_update(Linear(H), x, P, z, var, np.ones(3, dtype=bool))
+    S = H @ P @ H.T + np.diag(var)
+    K = P @ H.T @ np.linalg.inv(S)
+    nu = z - H @ x
+    assert np.allclose(xn, x + K @ nu) and np.allclose(Pn, (np.eye(4) - K @ H) @ P)
+    assert J == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-9)
+
+
+def test_iterated_update_finds_the_map_of_precise_bearings(rng):
+    """Two bearings of 65 µrad (the lens QRX at 5 m) and a 10 cm prior: the Gauss-Newton MAP equals a direct
+    minimisation of J (scipy, Nelder-Mead from the truth), where one EKF step misses it by many posterior σ."""
+    obs = Bearings([[0.0, 0.0], [1.6, 0.0]])
+    truth = np.array([0.3, 5.0, 0.0])
+    P = np.diag([0.01, 0.01, 1.0])
+    var = np.full(2, 65e-6**2)
+    x0 = truth + np.array([0.1, -0.1, 0.0])
+    z = obs.h_and_jacobian(truth)[0] + 65e-6 * rng.standard_normal(2)
+    use = np.ones(2, dtype=bool)
+    xn, Pn, J = iterated_update(obs, x0, P, z, var, use)
+
+    def cost(p):
+        x = np.array([p[0], p[1], x0[2]])
+        r = z - obs.h_and_jacobian(x)[0]
+        return float(np.sum((x - x0)[:2] ** 2 / 0.01) + np.sum(r * r / var))
+
+    ref = minimize(cost, truth[:2], method="Nelder-Mead", options=dict(xatol=1e-10, fatol=1e-12, maxiter=4000))
+    sd = np.sqrt(np.diag(Pn)[:2])
+    assert np.all(np.abs(xn[:2] - ref.x) < 1e-3 * sd) and J == pytest.approx(ref.fun, rel=1e-6, abs=1e-9)
+    ekf = iterated_update(obs, x0, P, z, var, use, iterations=1)[0]       # one step: the EKF update
+    assert np.max(np.abs(ekf[:2] - ref.x) / sd) > 3.0

@@ -1,17 +1,30 @@
-"""Track initiation and re-initiation from the two-step position fix (000 Fig. 2) of the measured parameters.
+"""Track initiation and re-initiation: the iterated (Gauss-Newton) update of the prior with the step's measurement,
+started from the prior and from the two-step position fix (000 Fig. 2) of the measured parameters.
 
-:class:`FixInitiator` is the initiator hook of :func:`tracking.filters.run.run_filter` for the vehicle methods:
-each member of the method whose observations are all usable at the step gives a position fix P̂ with covariance
-C = F(P̂)⁻¹ (:func:`measurement.estimators.position_fix`, the same two-step estimator as
-:mod:`tracking.filters.loose`, started from its own geometric guess, not from the filter), and the new state is the
-maximum a posteriori estimate of the prior N(x⁻, P_b) and the fixes P̂_j ~ N(P_j(x), C_j), found by Gauss-Newton
-(the iterated update)::
+:class:`FixInitiator` is the initiator hook of :func:`tracking.filters.run.run_filter` for the vehicle methods.
+When it initiates (the rule below), the new state is the maximum a posteriori estimate of the prior N(x⁻, P_b)
+and the step's measurement z ~ N(h(x), R) (the usable observations, R = diag(σ_w²)), found by Gauss-Newton: the
+iterated EKF update (Bell & Cathey, IEEE TAC 38(2), 1993)::
 
-    x_{i+1} = x⁻ + K_i (P̂ − P(x_i) − H_i (x⁻ − x_i)),   K_i = P_b H_iᵀ (H_i P_b H_iᵀ + C)⁻¹,   H_i = ∂P/∂x (x_i),
-    P⁺ = (I − K H) P_b (I − K H)ᵀ + K C Kᵀ   at the last iterate.
+    x_{i+1} = x⁻ + K_i (z − h(x_i) − H_i (x⁻ − x_i)),   K_i = P_b H_iᵀ (H_i P_b H_iᵀ + R)⁻¹,   H_i = ∂h/∂x (x_i),
+    P⁺ = (I − K H) P_b (I − K H)ᵀ + K R Kᵀ   at the last iterate,
 
-P(x) is the method's state → parameter map (TX positions: linear in x11, y11, nonlinear only through ψ), so the
-iterations converge in a few steps from any prior, where a single EKF linearisation at a distant prior does not.
+(angle residuals wrapped), which relinearises h at the estimate instead of at the prior point and is the
+Bayesian update whenever h is linear over the posterior's spread. Least squares can have local minima (close to
+the receivers the ranges' least squares has a second minimum a metre away, and a wide prior may lie nearer to
+it), so the iterations are started from x⁻ and from the state that each member's position fix gives with the
+prior: the member's fix P̂ with covariance C = F(P̂)⁻¹ (:func:`measurement.estimators.position_fix`, the
+two-step estimator of :mod:`tracking.filters.loose`, started from 000's geometric guess and from the prior's
+parameters), combined with the prior by the same Gauss-Newton in parameter space (:func:`iterated_fix_update`,
+P(x) the method's state → parameter map, linear in x11, y11, nonlinear only through ψ). The run with the smallest
+MAP cost J = (x − x⁻)ᵀ P_b⁻¹ (x − x⁻) + r(x)ᵀ R⁻¹ r(x) wins. The fix is only a starting point, not a
+measurement: its linearised covariance F(P̂)⁻¹ is consistent where the fix is nearly linear (AoA2 with the lens QRX
+of 000 ref. [9]; ``tests/tracking/test_initiation.py``), but not for AoA1 in ``join``, whose one-step fix has
+metres of range error (a 1 cm parallax baseline) with a CRLB at P̂ that claims decimetres.
+
+Except after a divergence, the update is refused when the measurement is inconsistent with the prior even at the
+MAP, J > the gate quantile of χ²(m) (for a linear h, J is the NIS of the Kalman update): the step then goes to
+the filter's own update and its χ² gate (an outlier at a track's start is gated, not initiated from).
 
 When (the rule)
 ---------------
@@ -38,27 +51,17 @@ When (the rule)
   (10 cm of lateral prior at 10 m gives ≈ 0.5 mm on a range); η grows with the gap as σ², so short gaps
   (dropouts, a gated outlier) do not re-initiate. The prior is kept in the iterated update (P_b = P⁻): nothing
   is thrown away, the result is the posterior without the linearisation error.
+  Why not the fix alone: the first lens QRX version initiated from the fix (prior + fix) only when one was
+  accepted; in matched ``join`` AoA1 runs whose metre-off fix the prior's gate refused, the EKF then updated at the
+  prior point (η ≈ 3.5) and ended with NEES ≈ 80.
 * **after the divergence test fired** (``forced``): the prior is wrong, not merely wide; P_b = P⁻ + diag(s²)
-  with s = ``divergence_sigma`` (by default ten times the initial σ of the study), so that the fix decides the
-  observed directions.
+  with s = ``divergence_sigma`` (by default ten times the initial σ of the study), so that the measurement
+  decides the observed directions; no gate.
 
-The fix is the better (smaller weighted residual) of the least-squares solutions started from 000's geometric
-guess and from the prior's parameters (close to the receivers the ranges' least squares has a second minimum a
-metre away). Except after a divergence, a fix that the prior excludes is refused: a wide prior still excludes a
-wrong minimum. The test is the minimised MAP cost of the prior and that fix alone,
-
-    J = (x̂ − x⁻)ᵀ P_b⁻¹ (x̂ − x⁻) + (P̂ − P(x̂))ᵀ C⁻¹ (P̂ − P(x̂)),   x̂ the Gauss-Newton MAP,
-
-against the gate quantile of χ²(p) (:func:`map_cost`). For a linear P(x) it is the squared Mahalanobis distance
-of P̂ − P(x⁻) under H P_b Hᵀ + C; evaluated at the MAP it stays χ²(p) when P(x) is nonlinear over the prior. With
-the lens QRX's sub-millimetre fixes it must be: TX2 − TX1 = D (cos ψ, sin ψ) is quadratic in ψ about the truth's
-ψ = 0, and the distance linearised at the prior's ψ̂ (σ_ψ = 0.02 rad) refused 9 of 300 correct fixes at 5 m in
-``platoon`` (expected at the 0.9999 gate: 0.03).
-A step where no member has a complete observation set (or every fix fails) gives no fix: the filter's own
-update runs (a partial update), and the initiator is asked again at the next step.
-
-Limits: the known previous-state offset of AoA1 in matched studies (:func:`tracking.filters.run.run_filter`'s
-``offsets``, ~5e-5 m) is not applied to the fix's parameter map, as in :mod:`tracking.filters.loose`.
+A step where no member has a complete observation set (or every fix fails) starts from x⁻ alone. The known
+previous-state offsets of AoA1 in matched studies (:func:`tracking.filters.run.run_filter`'s ``offsets``) enter
+h (``offsets`` of :class:`FixInitiator`); they are not applied to the fix's parameter map (as in
+:mod:`tracking.filters.loose`), which only gives a starting point.
 """
 
 from __future__ import annotations
@@ -119,15 +122,64 @@ def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10)
     return xi, 0.5 * (P + P.T)
 
 
-def map_cost(x_prior, P_b, fixes, x) -> float:
-    """J(x) = (x − x⁻)ᵀ P_b⁻¹ (x − x⁻) + Σ_j (P̂_j − P_j(x))ᵀ C_j⁻¹ (P̂_j − P_j(x)), the MAP cost of the prior and
-    the fixes (``fixes`` as in :func:`iterated_fix_update`) at the state ``x`` (module docstring)."""
-    dx = np.asarray(x, dtype=float) - np.asarray(x_prior, dtype=float)
-    cost = float(dx @ np.linalg.solve(P_b, dx))
-    for parameters, P_hat, C in fixes:
-        r = P_hat - parameters(np.asarray(x, dtype=float)[None, :])[0][0]
-        cost += float(r @ np.linalg.solve(C, r))
-    return cost
+def iterated_update(obs, x_prior, P_b, z, variances, usable, offset=None, x_start=None, iterations: int = 30,
+                     tol: float = 1e-10):
+    """MAP state of the prior N(x⁻, P_b) and the usable observations of z (module docstring), by Gauss-Newton.
+
+    Parameters
+    ----------
+    obs
+        ``h_and_jacobian(x, offset) -> (h (m,), H (m, nx))`` and ``angular`` ((m,) bool).
+    x_prior : (nx,)
+    P_b : (nx, nx)
+    z, variances : (m,)
+        Measurement and σ_w²; only ``usable`` entries are used.
+    usable : (m,) bool
+    offset : (nx,), optional
+        Known previous-state offset (AoA1).
+    x_start : (nx,), optional
+        First iterate (default x⁻).
+
+    Returns
+    -------
+    (x (nx,), P (nx, nx), J float)
+        The iterate of smallest MAP cost J = (x − x⁻)ᵀ P_b⁻¹ (x − x⁻) + rᵀ R⁻¹ r, its covariance (Joseph form at
+        that iterate) and J.
+    """
+    x_prior = np.asarray(x_prior, dtype=float)
+    P_b = np.asarray(P_b, dtype=float)
+    use = np.asarray(usable, dtype=bool)
+    zz = np.asarray(z, dtype=float)[use]
+    var = np.asarray(variances, dtype=float)[use]
+    ang = np.asarray(obs.angular, dtype=bool)[use]
+    Pinv = np.linalg.inv(P_b)
+
+    def linearise(x):
+        h, H = obs.h_and_jacobian(x, offset)
+        r = zz - h[use]
+        r[ang] = wrap_angle(r[ang])
+        dx = x - x_prior
+        return r, H[use], float(dx @ Pinv @ dx + np.sum(r * r / var))
+
+    xi = x_prior.copy() if x_start is None else np.asarray(x_start, dtype=float).copy()
+    r, H, cost = linearise(xi)
+    best = (xi, r, H, cost)
+    for _ in range(iterations):
+        S = H @ P_b @ H.T + np.diag(var)
+        K = np.linalg.solve(S, H @ P_b).T
+        x_new = x_prior + K @ (r - H @ (x_prior - xi))
+        done = np.max(np.abs(x_new - xi)) <= tol * (1.0 + np.max(np.abs(xi)))
+        xi = x_new
+        r, H, cost = linearise(xi)
+        if cost < best[3]:
+            best = (xi, r, H, cost)
+        if done:
+            break
+    xi, _, H, cost = best
+    K = np.linalg.solve(H @ P_b @ H.T + np.diag(var), H @ P_b).T
+    A = np.eye(xi.size) - K @ H
+    P = A @ P_b @ A.T + (K * var) @ K.T
+    return xi, 0.5 * (P + P.T), cost
 
 
 def second_order_moments(obs, x, P, offset=None) -> tuple[np.ndarray, np.ndarray]:
@@ -180,16 +232,21 @@ class FixInitiator:
         σ added to the prior after a divergence.
     max_error : float
         Threshold of η, the linearisation error over the prior in units of σ_w (> 0; module docstring).
+    gate_probability : float
+        Quantile of the χ²(m) gate on the MAP cost (module docstring).
+    offsets : (n, nx), optional
+        Known previous-state offsets per step (AoA1 in matched studies; :func:`tracking.filters.run.run_filter`).
     """
 
     def __init__(self, obs, divergence_sigma, max_error: float = MAX_LINEARISATION_ERROR,
-                 gate_probability: float = 0.9999) -> None:
+                 gate_probability: float = 0.9999, offsets=None) -> None:
         if not (np.isfinite(max_error) and max_error > 0.0):
             raise TrackingError(f"max_error must be finite and > 0, got {max_error!r}")
         self.obs = obs
         self.divergence_var = np.square(np.asarray(divergence_sigma, dtype=float))
         self.max_error = float(max_error)
-        self.gate = gate_thresholds(gate_probability, max(len(m.parameter_names) for m in obs.models))
+        self.gate = gate_thresholds(gate_probability, obs.n_obs)
+        self.offsets = None if offsets is None else np.asarray(offsets, dtype=float)
         D, dt = obs.D, obs.dt
         self.members = [(model, sl, (lambda X, s=spec: s.parameters(X, D, dt)))
                         for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
@@ -224,24 +281,26 @@ class FixInitiator:
         return float(np.max(eta)) if eta.size and np.all(np.isfinite(eta)) else float("inf")
 
     def __call__(self, k, x, P, z, variances, usable, forced):
-        if not forced and not self.linearisation_error(x, P, variances, usable) > self.max_error:
+        offset = None if self.offsets is None else self.offsets[k]
+        if not forced and not self.linearisation_error(x, P, variances, usable, offset) > self.max_error:
             return None
-        fixes = []
         x = np.asarray(x, dtype=float)
+        P_b = P + np.diag(self.divergence_var) if forced else P
+        starts = [x]
         for model, sl, parameters in self.members:
             if not usable[sl].all():
                 continue
-            Pm, _ = parameters(x[None, :])
-            fix = self._best_fix(model, z[sl], variances[sl], Pm[0])
-            if fix is None:
+            fix = self._best_fix(model, z[sl], variances[sl], parameters(x[None, :])[0][0])
+            if fix is not None:
+                starts.append(iterated_fix_update(x, P_b, [(parameters, fix.P_hat, fix.cov)])[0])
+        best = None
+        for x_start in starts:
+            try:
+                out = iterated_update(self.obs, x, P_b, z, variances, usable, offset, x_start)
+            except np.linalg.LinAlgError:
                 continue
-            if not forced:
-                # a fix that the (wide but valid) prior excludes is a wrong local minimum, not a measurement
-                one = [(parameters, fix.P_hat, fix.cov)]
-                if not map_cost(x, P, one, iterated_fix_update(x, P, one)[0]) <= self.gate[fix.P_hat.size]:
-                    continue
-            fixes.append((parameters, fix.P_hat, fix.cov))
-        if not fixes:
+            if np.all(np.isfinite(out[0])) and (best is None or out[2] < best[2]):
+                best = out
+        if best is None or not (forced or best[2] <= self.gate[int(np.count_nonzero(usable))]):
             return None
-        P_b = P + np.diag(self.divergence_var) if forced else P
-        return iterated_fix_update(x, P_b, fixes)
+        return best[0], best[1]

@@ -287,7 +287,8 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         residual = np.full_like(z, np.nan)
         residual_var = np.full_like(z, np.nan)
     else:
-        initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
+        initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
+                                  gate_probability=config.gate_probability, offsets=offsets)
                      if config.reinitiate else None)
         fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets,
                         initiator=initiator)
