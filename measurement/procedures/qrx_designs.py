@@ -1,16 +1,14 @@
 """The QRX designs an AoA procedure can use, by name (``--qrx`` of the CLI).
 
-* ``planoconvex``: the plano-convex lens QRX of 000 ref. [9], ray-traced (:class:`.qrx_planoconvex.PlanoConvexQRX`);
-  000 Sec. IV uses the QRXs of [9] for AoA2 and AoA1, and the Section IV reproduction (``docs/SECTION_IV.md``)
-  uses it.
-* ``aperture`` (default): the aperture QRX of :class:`.qrx.QRXOptics` (saturating at the ±80° FOV of 000 Table I).
+* ``planoconvex`` (default): the plano-convex lens QRX of 000 ref. [9], ray-traced
+  (:class:`.qrx_planoconvex.PlanoConvexQRX`); 000 Sec. IV: "QRXs in [9] are used" for AoA2 and AoA1.
+* ``aperture``: the aperture QRX of :class:`.qrx.QRXOptics` (saturating at the ±80° FOV of 000 Table I), the
+  design used before the lens; it stays selectable.
 
-Why the default is still the aperture QRX: the lens measures angles about 9× more precisely at the same SNR
-(dθ/dρ = 1.27 rad against 11.3 rad at normal incidence), and at that precision the EKF / UKF trackers are not yet
-consistent from their default prior: in matched ``platoon`` AoA2 studies (K = 277, 4 seeds) two of four runs have
-their first updates rejected by the χ² gate and are re-initialised after 20 consecutive rejections (NEES mean
-6.9 and 13.4 against 6), where the aperture QRX gives four consistent runs. The bounds are unaffected; the trackers
-need an initiation matched to millimetre-level bearings first.
+The lens measures angles about 9× more precisely at the same SNR (dθ/dρ = 1.27 rad against 11.3 rad at normal
+incidence). At that precision a single EKF / UKF update at the default prior (10 cm at 5 m) is off by several σ_θ
+(a bearing's second-order error has RMS σ²/r² although its mean vanishes), so tracks start with the iterated
+update of :mod:`tracking.filters.initiation`, which the rule there triggers from the RMS of that error.
 """
 
 from __future__ import annotations
@@ -21,7 +19,10 @@ from .qrx import QRXOptics
 from .qrx_planoconvex import PlanoConvexQRX
 
 QRX_DESIGNS = ("planoconvex", "aperture")
-DEFAULT_QRX = "aperture"
+DEFAULT_QRX = "planoconvex"
+QRX_LABELS = {"planoconvex": "the plano-convex lens QRX of 000 ref. [9] (ray-traced, FOV ±52°)",
+              "aperture": "the aperture QRX (saturating at the ±80° FOV of 000 Table I)"}
+"""One phrase per design, for captions and summaries."""
 
 
 def check_qrx(name) -> str:

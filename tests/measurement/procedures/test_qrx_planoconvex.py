@@ -158,7 +158,7 @@ def test_link_outside_lens_fov_invalid_with_reason():
 
 def test_qrx_choice_and_bad_name():
     assert isinstance(qrx_optics("planoconvex", TABLE_I_LOW), PlanoConvexQRX)
-    assert AoA2Procedure().qrx == "aperture" and AoA1Procedure().qrx == "aperture"   # qrx_designs: why
+    assert AoA2Procedure().qrx == "planoconvex" and AoA1Procedure().qrx == "planoconvex"   # 000 Sec. IV: [9]
     with pytest.raises(MeasurementError, match="qrx must be one of"):
         AoA2Procedure(qrx="lens")
     with pytest.raises(MeasurementError, match="qrx must be one of"):

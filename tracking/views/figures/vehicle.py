@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 import scenarios
 from measurement.bounds import fisher_information
+from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_LABELS
 from scenarios.plotting import plot_relative_trajectory
 from tracking.methods.registry import get_method, method_names
 from tracking.studies.bounds import applicability, bound_sweep, observation_model
@@ -303,6 +304,7 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
         f"{scenario.tx[:, 0, 1].min():.1f}-{scenario.tx[:, 0, 1].max():.1f} m), methods "
         f"{', '.join(get_method(m).label for m in used) or 'none'}"
         + (f"; excluded as in the paper: {'; '.join(excluded)}" if excluded else "")
+        + f"; AoA angles from {QRX_LABELS[DEFAULT_QRX]}, the default (000 Sec. IV: \"QRXs in [9] are used\")"
         + f". Dotted / dashed lines: 1 cm and 10 cm. Computed: {stats}. "
         f"Seed: {SEED_CLAIMS[scenario_name]} Ours: {compare_with_seed(scenario_name, sweeps)}"
         + (f" Skipped: {'; '.join(notes)}." if notes else ""))
