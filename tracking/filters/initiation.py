@@ -1,47 +1,67 @@
-"""Track initiation and re-initiation from the two-step position fix (000 Fig. 2) of the measured parameters.
+"""Track initiation and re-initiation: the iterated (Gauss-Newton) update of the prior with the step's measurement,
+started from the prior and from the two-step position fix (000 Fig. 2) of the measured parameters.
 
-:class:`FixInitiator` is the initiator hook of :func:`tracking.filters.run.run_filter` for the vehicle methods:
-each member of the method whose observations are all usable at the step gives a position fix P̂ with covariance
-C = F(P̂)⁻¹ (:func:`measurement.estimators.position_fix`, the same two-step estimator as
-:mod:`tracking.filters.loose`, started from its own geometric guess, not from the filter), and the new state is the
-maximum a posteriori estimate of the prior N(x⁻, P_b) and the fixes P̂_j ~ N(P_j(x), C_j), found by Gauss-Newton
-(the iterated update)::
+:class:`FixInitiator` is the initiator hook of :func:`tracking.filters.run.run_filter` for the vehicle methods.
+When it initiates (the rule below), the new state is the maximum a posteriori estimate of the prior N(x⁻, P_b)
+and the step's measurement z ~ N(h(x), R) (the usable observations, R = diag(σ_w²)), found by Gauss-Newton: the
+iterated EKF update (Bell & Cathey, IEEE TAC 38(2), 1993)::
 
-    x_{i+1} = x⁻ + K_i (P̂ − P(x_i) − H_i (x⁻ − x_i)),   K_i = P_b H_iᵀ (H_i P_b H_iᵀ + C)⁻¹,   H_i = ∂P/∂x (x_i),
-    P⁺ = (I − K H) P_b (I − K H)ᵀ + K C Kᵀ   at the last iterate.
+    x_{i+1} = x⁻ + K_i (z − h(x_i) − H_i (x⁻ − x_i)),   K_i = P_b H_iᵀ (H_i P_b H_iᵀ + R)⁻¹,   H_i = ∂h/∂x (x_i),
+    P⁺ = (I − K H) P_b (I − K H)ᵀ + K R Kᵀ   at the last iterate,
 
-P(x) is the method's state → parameter map (TX positions: linear in x11, y11, nonlinear only through ψ), so the
-iterations converge in a few steps from any prior, where a single EKF linearisation at a distant prior does not.
+(angle residuals wrapped), which relinearises h at the estimate instead of at the prior point and is the
+Bayesian update whenever h is linear over the posterior's spread. Least squares can have local minima (close to
+the receivers the ranges' least squares has a second minimum a metre away, and a wide prior may lie nearer to
+it), so the iterations are started from x⁻ and from the state that each member's position fix gives with the
+prior: the member's fix P̂ with covariance C = F(P̂)⁻¹ (:func:`measurement.estimators.position_fix`, the
+two-step estimator of :mod:`tracking.filters.loose`, started from 000's geometric guess and from the prior's
+parameters), combined with the prior by the same Gauss-Newton in parameter space (:func:`iterated_fix_update`,
+P(x) the method's state → parameter map, linear in x11, y11, nonlinear only through ψ). The run with the smallest
+MAP cost J = (x − x⁻)ᵀ P_b⁻¹ (x − x⁻) + r(x)ᵀ R⁻¹ r(x) wins. The fix is only a starting point, not a
+measurement: its linearised covariance F(P̂)⁻¹ is consistent where the fix is nearly linear (AoA2 with the lens QRX
+of 000 ref. [9]; ``tests/tracking/test_initiation.py``), but not for AoA1 in ``join``, whose one-step fix has
+metres of range error (a 1 cm parallax baseline) with a CRLB at P̂ that claims decimetres.
+
+Except after a divergence, the update is refused when the measurement is inconsistent with the prior even at the
+MAP, J > the gate quantile of χ²(m) (for a linear h, J is the NIS of the Kalman update): the step then goes to
+the filter's own update and its χ² gate (an outlier at a track's start is gated, not initiated from).
 
 When (the rule)
 ---------------
 * **a track starts** or **after a gap** (steps without an accepted update): the prior is useless *for a Kalman
   update* when the measurement function is no longer linear over it. The EKF predicts the measurement by
-  h(x⁻) and the UKF by its unscented mean; both neglect (EKF) or only partly capture the second-order term
-  b_j = ½ tr(∇²h_j P⁻), the mean linearisation error of observation j over the prior's spread. With the
-  eigen-decomposition P⁻ = Σ_i λ_i v_i v_iᵀ, b_j = ½ Σ_i v_iᵀ ∇²h_j v_i λ_i is evaluated by central differences
-  at the prior's own scale, ½ Σ_i (h_j(x⁻ + √λ_i v_i) − 2 h_j(x⁻) + h_j(x⁻ − √λ_i v_i)) (exact for a quadratic h,
-  the second-order sigma-point estimate otherwise; one batched call of ``h_batch`` on 2 n_x + 1 points). The
-  track is initiated from the fix when η = max_j |b_j| / σ_w,j > 1: the predicted measurement is then off by
-  more than the measurement's noise, the innovation is dominated by the linearisation, and a single update at
-  the prior point is not the Bayesian one (the failure of ``--start 0`` in ``join``: after the initial gap the
-  lateral σ is metres at a few metres' range). A well-tracked filter has η ≪ 1 (P ≪ the fix, 10 cm of lateral
-  prior at 10 m gives b = 0.5 mm on a range); it grows with the gap as σ², so short gaps (dropouts, a gated
-  outlier) do not re-initiate. The prior is kept in the iterated update (P_b = P⁻): nothing is thrown away, the
-  result is the posterior without the linearisation error.
+  h(x⁻) + H e for a state error e ~ N(0, P⁻); the neglected second-order term of observation j is
+  q_j = ½ eᵀ A_j e (A_j = ∇²h_j), whose mean and variance over the prior are (Gaussian quadratic forms)
+
+      b_j = E q_j = ½ tr(A_j P⁻),     v_j = Var q_j = ½ tr((A_j P⁻)²)
+
+  (the mean and the extra innovation variance of the second-order EKF, Bar-Shalom et al. 2001, Ch. 10). With
+  P⁻ = S Sᵀ (S = V √Λ, the eigen-decomposition) both follow from the matrix M_j = Sᵀ A_j S, b_j = ½ tr M_j and
+  v_j = ½ ‖M_j‖²_F, whose entries are central differences of h at the prior's own scale:
+  M_ii = h(x + s_i) − 2 h(x) + h(x − s_i) and M_il = ¼ (h(x + s_i + s_l) − h(x + s_i − s_l) − h(x − s_i + s_l)
+  + h(x − s_i − s_l)) (exact for a quadratic h; one batched call of ``h_batch`` on 2 n_x² + 1 points). The track
+  is initiated from the fix when the RMS of the second-order term exceeds the measurement's noise,
+  η = max_j √(b_j² + v_j) / σ_w,j > 1: the innovation is then dominated by the linearisation, and a single update
+  at the prior point is not the Bayesian one. The spread v_j matters as much as the mean: a bearing
+  θ = atan2(Δy, Δx) is harmonic in the TX position (∇²θ = 0), so with an isotropic positional prior of σ its
+  b_j vanishes, while its second-order error has RMS σ²/r² at range r (the Hessian's eigenvalues are ±1/r²).
+  With 000 Table I and the lens QRX of 000 ref. [9] (σ_θ ≈ 65 µrad at 5 m), the default 10 cm prior gives
+  4e-4 rad, six σ_θ: the mean alone (η ≈ 0.9) let the EKF and UKF update at the prior point, and two of four
+  matched ``platoon`` runs had their first updates gated and diverged. A well-tracked filter has η ≪ 1
+  (10 cm of lateral prior at 10 m gives ≈ 0.5 mm on a range); η grows with the gap as σ², so short gaps
+  (dropouts, a gated outlier) do not re-initiate. The prior is kept in the iterated update (P_b = P⁻): nothing
+  is thrown away, the result is the posterior without the linearisation error.
+  Why not the fix alone: the first lens QRX version initiated from the fix (prior + fix) only when one was
+  accepted; in matched ``join`` AoA1 runs whose metre-off fix the prior's gate refused, the EKF then updated at the
+  prior point (η ≈ 3.5) and ended with NEES ≈ 80.
 * **after the divergence test fired** (``forced``): the prior is wrong, not merely wide; P_b = P⁻ + diag(s²)
-  with s = ``divergence_sigma`` (by default ten times the initial σ of the study), so that the fix decides the
-  observed directions.
+  with s = ``divergence_sigma`` (by default ten times the initial σ of the study), so that the measurement
+  decides the observed directions; no gate.
 
-The fix is the better (smaller weighted residual) of the least-squares solutions started from 000's geometric
-guess and from the prior's parameters (close to the receivers the ranges' least squares has a second minimum a
-metre away). Except after a divergence, a fix outside the prior's χ² gate (the squared Mahalanobis distance of
-P̂ − P(x⁻) under Σ + C above the gate quantile) is refused: a wide prior still excludes a wrong minimum.
-A step where no member has a complete observation set (or every fix fails) gives no fix: the filter's own
-update runs (a partial update), and the initiator is asked again at the next step.
-
-Limits: the known previous-state offset of AoA1 in matched studies (:func:`tracking.filters.run.run_filter`'s
-``offsets``, ~5e-5 m) is not applied to the fix's parameter map, as in :mod:`tracking.filters.loose`.
+A step where no member has a complete observation set (or every fix fails) starts from x⁻ alone. The known
+previous-state offsets of AoA1 in matched studies (:func:`tracking.filters.run.run_filter`'s ``offsets``) enter
+h (``offsets`` of :class:`FixInitiator`); they are not applied to the fix's parameter map (as in
+:mod:`tracking.filters.loose`), which only gives a starting point.
 """
 
 from __future__ import annotations
@@ -55,7 +75,8 @@ from tracking.errors import TrackingError
 from tracking.filters.numerics import gate_thresholds
 
 MAX_LINEARISATION_ERROR = 1.0
-"""Initiate from the fix when the mean linearisation error over the prior exceeds this many σ_w (module docstring)."""
+"""Initiate from the fix when the RMS second-order (linearisation) error over the prior exceeds this many σ_w
+(module docstring)."""
 
 
 def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10):
@@ -101,6 +122,105 @@ def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10)
     return xi, 0.5 * (P + P.T)
 
 
+def iterated_update(obs, x_prior, P_b, z, variances, usable, offset=None, x_start=None, iterations: int = 30,
+                     tol: float = 1e-10):
+    """MAP state of the prior N(x⁻, P_b) and the usable observations of z (module docstring), by Gauss-Newton.
+
+    Parameters
+    ----------
+    obs
+        ``h_and_jacobian(x, offset) -> (h (m,), H (m, nx))`` and ``angular`` ((m,) bool).
+    x_prior : (nx,)
+    P_b : (nx, nx)
+    z, variances : (m,)
+        Measurement and σ_w²; only ``usable`` entries are used.
+    usable : (m,) bool
+    offset : (nx,), optional
+        Known previous-state offset (AoA1).
+    x_start : (nx,), optional
+        First iterate (default x⁻).
+
+    Returns
+    -------
+    (x (nx,), P (nx, nx), J float)
+        The iterate of smallest MAP cost J = (x − x⁻)ᵀ P_b⁻¹ (x − x⁻) + rᵀ R⁻¹ r, its covariance (Joseph form at
+        that iterate) and J.
+    """
+    x_prior = np.asarray(x_prior, dtype=float)
+    P_b = np.asarray(P_b, dtype=float)
+    use = np.asarray(usable, dtype=bool)
+    zz = np.asarray(z, dtype=float)[use]
+    var = np.asarray(variances, dtype=float)[use]
+    ang = np.asarray(obs.angular, dtype=bool)[use]
+    Pinv = np.linalg.inv(P_b)
+
+    def linearise(x):
+        h, H = obs.h_and_jacobian(x, offset)
+        r = zz - h[use]
+        r[ang] = wrap_angle(r[ang])
+        dx = x - x_prior
+        return r, H[use], float(dx @ Pinv @ dx + np.sum(r * r / var))
+
+    xi = x_prior.copy() if x_start is None else np.asarray(x_start, dtype=float).copy()
+    r, H, cost = linearise(xi)
+    best = (xi, r, H, cost)
+    for _ in range(iterations):
+        S = H @ P_b @ H.T + np.diag(var)
+        K = np.linalg.solve(S, H @ P_b).T
+        x_new = x_prior + K @ (r - H @ (x_prior - xi))
+        done = np.max(np.abs(x_new - xi)) <= tol * (1.0 + np.max(np.abs(xi)))
+        xi = x_new
+        r, H, cost = linearise(xi)
+        if cost < best[3]:
+            best = (xi, r, H, cost)
+        if done:
+            break
+    xi, _, H, cost = best
+    K = np.linalg.solve(H @ P_b @ H.T + np.diag(var), H @ P_b).T
+    A = np.eye(xi.size) - K @ H
+    P = A @ P_b @ A.T + (K * var) @ K.T
+    return xi, 0.5 * (P + P.T), cost
+
+
+def second_order_moments(obs, x, P, offset=None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean b_j = ½ tr(A_j P) and variance v_j = ½ tr((A_j P)²) of the second-order term ½ eᵀ A_j e, e ~ N(0, P).
+
+    A_j = ∇²h_j at ``x``, by central differences of ``obs.h_batch`` at the scale of P (module docstring; exact for
+    a quadratic h), angular differences wrapped.
+
+    Parameters
+    ----------
+    obs
+        ``h_batch(X (N, nx), offset) -> (N, m)`` and ``angular`` ((m,) bool).
+    x : (nx,)
+    P : (nx, nx)
+        Symmetric positive semi-definite.
+
+    Returns
+    -------
+    (b (m,), v (m,)) [unit of h, unit of h²]
+    """
+    x = np.asarray(x, dtype=float)
+    w, V = np.linalg.eigh(0.5 * (P + P.T))
+    s = (V * np.sqrt(np.maximum(w, 0.0))).T                     # rows: the columns s_i of S
+    n = x.size
+    iu, ju = np.triu_indices(n, 1)
+    X = np.concatenate([x[None, :], x + s, x - s, x + s[iu] + s[ju], x + s[iu] - s[ju], x - s[iu] + s[ju],
+                        x - s[iu] - s[ju]], axis=0)
+    d = obs.h_batch(X, offset)
+    d = d - d[0]
+    ang = np.asarray(obs.angular, dtype=bool)
+    if ang.any():
+        d[:, ang] = wrap_angle(d[:, ang])
+    q = iu.size
+    pp, pm, mp, mm = (d[1 + 2 * n + i * q:1 + 2 * n + (i + 1) * q] for i in range(4))
+    diag = d[1:n + 1] + d[n + 1:2 * n + 1]                      # M_ii, (n, m)
+    off = 0.25 * (pp - pm - mp + mm)                           # M_il for i < l, (q, m)
+    b = 0.5 * diag.sum(axis=0)
+    v = 0.5 * (np.sum(diag * diag, axis=0) + 2.0 * np.sum(off * off, axis=0))
+    return b, v
+
+
 class FixInitiator:
     """Initiator hook (:func:`tracking.filters.run.run_filter`) from per-member position fixes (module docstring).
 
@@ -112,16 +232,21 @@ class FixInitiator:
         σ added to the prior after a divergence.
     max_error : float
         Threshold of η, the linearisation error over the prior in units of σ_w (> 0; module docstring).
+    gate_probability : float
+        Quantile of the χ²(m) gate on the MAP cost (module docstring).
+    offsets : (n, nx), optional
+        Known previous-state offsets per step (AoA1 in matched studies; :func:`tracking.filters.run.run_filter`).
     """
 
     def __init__(self, obs, divergence_sigma, max_error: float = MAX_LINEARISATION_ERROR,
-                 gate_probability: float = 0.9999) -> None:
+                 gate_probability: float = 0.9999, offsets=None) -> None:
         if not (np.isfinite(max_error) and max_error > 0.0):
             raise TrackingError(f"max_error must be finite and > 0, got {max_error!r}")
         self.obs = obs
         self.divergence_var = np.square(np.asarray(divergence_sigma, dtype=float))
         self.max_error = float(max_error)
-        self.gate = gate_thresholds(gate_probability, max(len(m.parameter_names) for m in obs.models))
+        self.gate = gate_thresholds(gate_probability, obs.n_obs)
+        self.offsets = None if offsets is None else np.asarray(offsets, dtype=float)
         D, dt = obs.D, obs.dt
         self.members = [(model, sl, (lambda X, s=spec: s.parameters(X, D, dt)))
                         for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
@@ -148,43 +273,34 @@ class FixInitiator:
         return best
 
     def linearisation_error(self, x, P, variances, usable, offset=None) -> float:
-        """η = max_j |½ tr(∇²h_j P)| / σ_w,j over the usable observations (module docstring)."""
-        x = np.asarray(x, dtype=float)
-        w, V = np.linalg.eigh(0.5 * (P + P.T))
-        S = V * np.sqrt(np.maximum(w, 0.0))
-        X = np.concatenate([x[None, :], x + S.T, x - S.T], axis=0)
-        h = self.obs.h_batch(X, offset)
-        nx = x.size
-        d_plus, d_minus = h[1:nx + 1] - h[0], h[nx + 1:] - h[0]
-        ang = np.asarray(self.obs.angular, dtype=bool)
-        if ang.any():
-            d_plus[:, ang], d_minus[:, ang] = wrap_angle(d_plus[:, ang]), wrap_angle(d_minus[:, ang])
-        b = 0.5 * np.sum(d_plus + d_minus, axis=0)
+        """η = max_j √(b_j² + v_j) / σ_w,j over the usable observations (module docstring)."""
+        b, v = second_order_moments(self.obs, x, P, offset)
         sig = np.sqrt(np.where(usable, variances, np.nan))
         with np.errstate(invalid="ignore"):
-            eta = np.abs(b[usable]) / sig[usable]
+            eta = np.sqrt(b[usable] ** 2 + v[usable]) / sig[usable]
         return float(np.max(eta)) if eta.size and np.all(np.isfinite(eta)) else float("inf")
 
     def __call__(self, k, x, P, z, variances, usable, forced):
-        if not forced and not self.linearisation_error(x, P, variances, usable) > self.max_error:
+        offset = None if self.offsets is None else self.offsets[k]
+        if not forced and not self.linearisation_error(x, P, variances, usable, offset) > self.max_error:
             return None
-        fixes = []
         x = np.asarray(x, dtype=float)
+        P_b = P + np.diag(self.divergence_var) if forced else P
+        starts = [x]
         for model, sl, parameters in self.members:
             if not usable[sl].all():
                 continue
-            Pm, dP = parameters(x[None, :])
-            fix = self._best_fix(model, z[sl], variances[sl], Pm[0])
-            if fix is None:
+            fix = self._best_fix(model, z[sl], variances[sl], parameters(x[None, :])[0][0])
+            if fix is not None:
+                starts.append(iterated_fix_update(x, P_b, [(parameters, fix.P_hat, fix.cov)])[0])
+        best = None
+        for x_start in starts:
+            try:
+                out = iterated_update(self.obs, x, P_b, z, variances, usable, offset, x_start)
+            except np.linalg.LinAlgError:
                 continue
-            if not forced:
-                # a fix that the (wide but valid) prior excludes is a wrong local minimum, not a measurement
-                d = fix.P_hat - Pm[0]
-                d2 = float(d @ np.linalg.solve(dP[0] @ P @ dP[0].T + fix.cov, d))
-                if not d2 <= self.gate[d.size]:
-                    continue
-            fixes.append((parameters, fix.P_hat, fix.cov))
-        if not fixes:
+            if np.all(np.isfinite(out[0])) and (best is None or out[2] < best[2]):
+                best = out
+        if best is None or not (forced or best[2] <= self.gate[int(np.count_nonzero(usable))]):
             return None
-        P_b = P + np.diag(self.divergence_var) if forced else P
-        return iterated_fix_update(x, P_b, fixes)
+        return best[0], best[1]

@@ -325,7 +325,8 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         offsets[0] = 0.0
     r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
     R_filter = R * r_factor if r_factor != 1.0 else R
-    initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
+    initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
+                              gate_probability=config.gate_probability, offsets=offsets)
                  if config.reinitiate and config.coupling != "loose" else None)
     return PreparedVehicleRun(
         config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
