@@ -79,6 +79,11 @@ MAX_LINEARISATION_ERROR = 1.0
 (module docstring)."""
 
 
+COST_MARGIN = 1e-9
+"""Relative decrease of the MAP cost that makes an iterate (or a start) better than the best so far
+(:func:`iterated_update`): far above rounding of the cost, far below any decrease that matters."""
+
+
 def iterated_fix_update(x, P_b, fixes, iterations: int = 20, tol: float = 1e-10):
     """MAP state of the prior N(x, P_b) and the fixes (module docstring), by Gauss-Newton.
 
@@ -140,6 +145,11 @@ def iterated_update(obs, x_prior, P_b, z, variances, usable, offset=None, x_star
     x_start : (nx,), optional
         First iterate (default x⁻).
 
+    An iterate replaces the best one only if its cost is lower by more than :data:`COST_MARGIN` (relative): near
+    the optimum Gauss-Newton iterates wander by rounding (~1e-9 m here) at costs equal to ~1e-13, and picking the
+    lowest of such near-ties would make the result jump by that wander for inputs equal to rounding (the batched
+    and per-run filter paths).
+
     Returns
     -------
     (x (nx,), P (nx, nx), J float)
@@ -171,7 +181,7 @@ def iterated_update(obs, x_prior, P_b, z, variances, usable, offset=None, x_star
         done = np.max(np.abs(x_new - xi)) <= tol * (1.0 + np.max(np.abs(xi)))
         xi = x_new
         r, H, cost = linearise(xi)
-        if cost < best[3]:
+        if cost < best[3] - COST_MARGIN * (1.0 + best[3]):
             best = (xi, r, H, cost)
         if done:
             break
@@ -299,7 +309,7 @@ class FixInitiator:
                 out = iterated_update(self.obs, x, P_b, z, variances, usable, offset, x_start)
             except np.linalg.LinAlgError:
                 continue
-            if np.all(np.isfinite(out[0])) and (best is None or out[2] < best[2]):
+            if np.all(np.isfinite(out[0])) and (best is None or out[2] < best[2] - COST_MARGIN * (1.0 + best[2])):
                 best = out
         if best is None or not (forced or best[2] <= self.gate[int(np.count_nonzero(usable))]):
             return None
