@@ -39,7 +39,7 @@ from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, Unscen
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
-from tracking.filters.numerics import RobustSqrt
+from tracking.filters.numerics import RobustSqrt, psd_to_rounding
 
 
 class FastSigmaPoints(MerweScaledSigmaPoints):
@@ -136,7 +136,8 @@ class FilterpyAdapter:
     x0 : (nx,)
         Prior mean at the first step.
     P0 : (nx, nx)
-        Prior covariance (symmetric positive definite).
+        Prior covariance (symmetric positive definite, or positive semi-definite to rounding: a delayed-state prior,
+        :mod:`tracking.models.delayed`).
     """
 
     def __init__(self, obs, process, config, x0, P0) -> None:
@@ -147,11 +148,9 @@ class FilterpyAdapter:
             raise TrackingError(f"x0 must be a finite vector of shape ({nx},), got {x0.tolist()!r}")
         if P0.shape != (nx, nx) or not np.all(np.isfinite(P0)) or not np.allclose(P0, P0.T):
             raise TrackingError(f"P0 must be a finite symmetric ({nx}, {nx}) matrix, got shape {P0.shape}")
-        try:
-            np.linalg.cholesky(P0)
-        except np.linalg.LinAlgError:
-            raise TrackingError(f"P0 must be positive definite, got eigenvalues {np.linalg.eigvalsh(P0).tolist()!r}"
-                                ) from None
+        if not psd_to_rounding(P0):
+            raise TrackingError(f"P0 must be positive definite (or semi-definite to rounding), got eigenvalues "
+                                f"{np.linalg.eigvalsh(P0).tolist()!r}")
         self.obs = obs
         self.process = process
         self.config = config

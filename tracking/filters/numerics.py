@@ -21,19 +21,49 @@ def repair_covariance(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
     return (V * w) @ V.T
 
 
+PSD_TOLERANCE = 1e-9
+"""Largest negative eigenvalue of the correlation matrix D^{-1/2} P D^{-1/2} accepted as rounding
+(:func:`psd_to_rounding`)."""
+
+
+def psd_to_rounding(P: np.ndarray, tol: float = PSD_TOLERANCE) -> bool:
+    """Whether a symmetric P is positive semi-definite up to rounding: its diagonal is >= 0, a zero variance has a zero
+    row, and the correlation matrix C = D^{-1/2} P D^{-1/2} (D = diag P) has eigenvalues >= −``tol``.
+
+    A covariance may be singular by construction: a delayed-state filter (:mod:`tracking.models.delayed`) whose
+    process noise has zero blocks holds components that are exact functions of others. Scaling to correlations
+    makes the test independent of the units of the state (m², rad², …).
+    """
+    P = 0.5 * (P + P.T)
+    d = np.diagonal(P).copy()
+    if not np.all(np.isfinite(P)) or np.any(d < 0):
+        return False
+    zero = d == 0
+    if np.any(zero) and np.any(P[zero] != 0):
+        return False
+    keep = ~zero
+    r = 1.0 / np.sqrt(d[keep])
+    C = P[np.ix_(keep, keep)] * r[:, None] * r[None, :]
+    return bool(C.size == 0 or np.linalg.eigvalsh(C)[0] >= -tol)
+
+
 class RobustSqrt:
     """Matrix square root U (upper, Uᵀ U = A) for the sigma points, with a counted, documented fallback.
 
     1. the upper Cholesky factor by LAPACK ``dpotrf`` (what filterpy's default ``scipy.linalg.cholesky`` computes);
     2. on failure: symmetrise A and retry (``fallbacks`` += 1);
-    3. on failure again: clip the eigenvalues of the symmetrised A at ``floor`` · λ_max and return
-       diag(√w) Vᵀ (``eigen_clips`` += 1: A was not positive definite).
+    3. on failure again, if A is positive semi-definite to rounding (:func:`psd_to_rounding`: a covariance that is
+       singular by construction, e.g. a delayed state): the exact square root diag(√w⁺) Vᵀ D^{1/2} of its
+       correlation form C = V diag(w) Vᵀ, w⁺ = max(w, 0) (``psd_roots`` += 1; no information is added or lost);
+    4. otherwise: clip the eigenvalues of the symmetrised A at ``floor`` · λ_max and return diag(√w) Vᵀ
+       (``eigen_clips`` += 1: A was not positive semi-definite).
     """
 
     def __init__(self, floor: float = 1e-12) -> None:
         self.floor = float(floor)
         self.fallbacks = 0
         self.eigen_clips = 0
+        self.psd_roots = 0
 
     def __call__(self, A: np.ndarray) -> np.ndarray:
         U, info = dpotrf(A, lower=0, clean=1)
@@ -44,6 +74,12 @@ class RobustSqrt:
         U, info = dpotrf(A, lower=0, clean=1)
         if info == 0:
             return U
+        if psd_to_rounding(A):
+            self.psd_roots += 1
+            d = np.sqrt(np.maximum(np.diagonal(A), 0.0))
+            r = np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0)
+            w, V = np.linalg.eigh(A * r[:, None] * r[None, :])
+            return (V * np.sqrt(np.maximum(w, 0.0))).T * d[None, :]
         self.eigen_clips += 1
         w, V = np.linalg.eigh(A)
         top = max(float(w[-1]), np.finfo(float).tiny)

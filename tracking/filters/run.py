@@ -22,13 +22,13 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
-from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, repair_covariance
+from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, psd_to_rounding, repair_covariance
 from tracking.filters.protocol import FilterConfig, FilterRun
 from tracking.filters.registry import get_filter
 
 
 def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
-               initiator=None) -> FilterRun:
+               initiator=None, correlations=None) -> FilterRun:
     """Filter a whole measurement sequence: update at step 0, then predict + update at every step.
 
     The filter is the registered factory ``config.kind`` (:func:`tracking.filters.registry.get_filter`). The χ²
@@ -58,6 +58,9 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
     offsets : (n, nx), optional
         Known previous-state offsets per step for methods observing the previous instant (AoA1): with a known
         input, x_{k−1} = F⁻¹ x_k − F⁻¹ u_k (+ noise), so ``offsets[k] = F⁻¹ inputs[k]``.
+    correlations : (n, m, m), optional
+        Correlation matrices of the observations' errors (AoA1's α̂ and d̂_tr share one sensed displacement):
+        R = diag(σ) ρ diag(σ), σ² = ``variances``; None: R = diag(variances).
 
     Returns
     -------
@@ -79,6 +82,10 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
         offsets = np.asarray(offsets, dtype=float)
         if offsets.shape != (n, nx) or not np.all(np.isfinite(offsets)):
             raise TrackingError(f"offsets must be a finite array of shape ({n}, {nx}), got shape {offsets.shape}")
+    if correlations is not None:
+        correlations = np.asarray(correlations, dtype=float)
+        if correlations.shape != (n, m, m):
+            raise TrackingError(f"correlations must have shape ({n}, {m}, {m}), got {correlations.shape}")
     filt = get_filter(config.kind)(obs, process, config, x0, P0)
     gate = gate_thresholds(config.gate_probability, m)
     R_full = np.zeros((m, m))
@@ -126,6 +133,9 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                 x_prior, P_prior = filt.x, filt.P
                 if full_l[k]:
                     R_full.flat[diag] = variances[k]     # the filters read R within update and keep no reference
+                    if correlations is not None:
+                        sd = np.sqrt(variances[k])
+                        R_full[:] = correlations[k] * sd[:, None] * sd[None, :]
                     if off is None:
                         filt.update(z[k], R=R_full)
                     else:
@@ -134,7 +144,12 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                 else:
                     mask = usable[k]
                     zz = z[k][mask]
-                    filt.update(zz, R=np.diag(variances[k][mask]), mask=mask, offset=off)
+                    if correlations is None:
+                        Rm = np.diag(variances[k][mask])
+                    else:
+                        sd = np.sqrt(variances[k][mask])
+                        Rm = correlations[k][np.ix_(mask, mask)] * sd[:, None] * sd[None, :]
+                    filt.update(zz, R=Rm, mask=mask, offset=off)
                     zdim = zz.shape[0]
                 y, S = filt.y, filt.S
                 if has_si is None:
@@ -150,7 +165,7 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                 if value <= gate[zdim]:                 # also rejects a NaN NIS
                     updated[k] = True
                     P = filt.P
-                    if dpotrf(P, lower=1, clean=0)[1] != 0:
+                    if dpotrf(P, lower=1, clean=0)[1] != 0 and not psd_to_rounding(P):
                         not_pd[k] = True
                         filt.P = repair_covariance(P, config.eig_floor)
                         if divergence_step < 0:

@@ -66,6 +66,13 @@ class MethodSpec:
         Fast single-state h and H (the EKF's per-step call); the model composition is used if None.
     batch_h : callable (X (n, nx), L, D, dt[, offset]) -> (n, m), optional
         Fast h on a stack of states (the UKF's sigma points); the model composition is used if None.
+    delayed_kernel : callable (x (nx,), prev (c,), L, D) -> (h (m,), H_now (m, nx), H_prev (m, c)), optional
+        A method with ``previous_instant``: h on the current state and the clone ``prev`` = S x_{k−d} of the
+        delayed-state filter (:mod:`tracking.models.delayed`), with both Jacobians.
+    delayed_batch_h : callable (X (n, nx), prev (n, c), L, D) -> (n, m), optional
+        The same h on stacks (the UKF's sigma points).
+    clone : tuple[int, ...]
+        The state components S that the delayed-state filter clones for this method (AoA1: x11, y11, ψ).
     description : str
         One line for ``--help`` and listings.
     """
@@ -86,6 +93,9 @@ class MethodSpec:
     previous_instant: bool = False
     kernel: Callable | None = None
     batch_h: Callable | None = None
+    delayed_kernel: Callable | None = None
+    delayed_batch_h: Callable | None = None
+    clone: tuple = ()
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -116,8 +126,11 @@ class MethodSpec:
         """Display name (``style['label']``, else the upper-case name)."""
         return self.style.get("label", self.name.upper())
 
-    def truth(self, X_true: np.ndarray, D: float, dt: float) -> np.ndarray:
-        """The true P along ``X_true`` (n, nx): :attr:`true_parameters`, else the state map."""
+    def truth(self, X_true: np.ndarray, D: float, dt: float, lag: int = 1) -> np.ndarray:
+        """The true P along ``X_true`` (n, nx): :attr:`true_parameters`, else the state map. ``dt`` is the method's
+        Δt; a method with :attr:`previous_instant` takes its earlier instant ``lag`` steps back."""
         if self.true_parameters is not None:
+            if self.previous_instant:
+                return self.true_parameters(X_true, D, dt, lag)
             return self.true_parameters(X_true, D, dt)
         return self.parameters(X_true, D, dt)[0]

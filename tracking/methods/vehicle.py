@@ -202,6 +202,68 @@ def aoa1_kernel(x, L, D, dt, offset=None):
     return h, H
 
 
+AOA1_CLONE = (IX, IY, IPSI)
+"""The state components AoA1's delayed-state filter clones: TX1 and ψ at t − Δt (:mod:`tracking.models.delayed`)."""
+
+
+def aoa1_delayed_kernel(x, prev, L, D):
+    """AoA1 (000 eq. 12-13, 24) on the pair (x_k, S x_{k−d}) of the delayed-state filter, with its Jacobians.
+
+    ``prev`` = (x11, y11, ψ) at t − Δt (:data:`AOA1_CLONE`). P = [a, b, c] with a = TX1(t − Δt), b = TX1(t) from
+    x_k, c = TX2(t − Δt) = a + D (cos ψ_p, sin ψ_p); the model's TX2(t) is e = c + (b − a) = b + D (cos ψ_p,
+    sin ψ_p) (constant heading over Δt). With the bearing gradient g(p) = (−p_y, p_x)/|p|² (000 eq. 23a,
+    corrected) and the displacement δ = b − a, s = |δ|:
+
+    * θ11(t) = θ(a):            ∂/∂a = g(a);
+    * θ11(t+Δt) = θ(b):         ∂/∂b = g(b);
+    * θ12(t) = θ(c):            ∂/∂a = g(c), ∂/∂ψ_p = D g(c)·(−sin ψ_p, cos ψ_p);
+    * θ12(t+Δt) = θ(e):         ∂/∂b = g(e), ∂/∂ψ_p = D g(e)·(−sin ψ_p, cos ψ_p);
+    * α = atan2(δ_x, δ_y):      ∂/∂b = (δ_y, −δ_x)/s² = −∂/∂a;
+    * d_tr = s:                 ∂/∂b = (δ_x, δ_y)/s = −∂/∂a.
+
+    Returns
+    -------
+    h : (6,) [rad, m]
+    H_now : (6, 6)
+        ∂h/∂x_k (only x11, y11 enter).
+    H_prev : (6, 3)
+        ∂h/∂(x11, y11, ψ) at t − Δt.
+    """
+    xa, ya, psi_p = float(prev[0]), float(prev[1]), float(prev[2])
+    xb, yb = float(x[IX]), float(x[IY])
+    c, s = math.cos(psi_p), math.sin(psi_p)
+    h = np.empty(6)
+    Hn = np.zeros((6, NX))
+    Hp = np.zeros((6, 3))
+    g, gx, gy = _bearing_row(xa, ya, 0.0)
+    h[0], Hp[0, 0], Hp[0, 1] = g, gx, gy
+    g, gx, gy = _bearing_row(xb, yb, 0.0)
+    h[1], Hn[1, IX], Hn[1, IY] = g, gx, gy
+    g, gx, gy = _bearing_row(xa + D * c, ya + D * s, 0.0)
+    h[2], Hp[2, 0], Hp[2, 1], Hp[2, 2] = g, gx, gy, D * (gy * c - gx * s)
+    g, gx, gy = _bearing_row(xb + D * c, yb + D * s, 0.0)
+    h[3], Hn[3, IX], Hn[3, IY], Hp[3, 2] = g, gx, gy, D * (gy * c - gx * s)
+    dx, dy = xb - xa, yb - ya
+    s2 = dx * dx + dy * dy
+    sv = math.sqrt(s2)
+    h[4], h[5] = math.atan2(dx, dy), sv
+    Hn[4, IX], Hn[4, IY] = dy / s2, -dx / s2
+    Hn[5, IX], Hn[5, IY] = dx / sv, dy / sv
+    Hp[4, 0], Hp[4, 1] = -dy / s2, dx / s2
+    Hp[5, 0], Hp[5, 1] = -dx / sv, -dy / sv
+    return h, Hn, Hp
+
+
+def aoa1_delayed_batch(X, prev, L, D):
+    """h of :func:`aoa1_delayed_kernel` on stacks: X (n, 6), prev (n, 3) → (n, 6)."""
+    xa, ya, psi_p = prev[:, 0], prev[:, 1], prev[:, 2]
+    xb, yb = X[:, IX], X[:, IY]
+    c, s = D * np.cos(psi_p), D * np.sin(psi_p)
+    dx, dy = xb - xa, yb - ya
+    return np.stack([np.arctan2(ya, xa), np.arctan2(yb, xb), np.arctan2(ya + s, xa + c), np.arctan2(yb + s, xb + c),
+                     np.arctan2(dx, dy), np.hypot(dx, dy)], axis=1)
+
+
 def rtof_batch(X, L, D, dt):
     """h of :data:`rtof_kernel` on a stack of states (n, 6) → (n, 4)."""
     x1, y1 = X[:, IX], X[:, IY]
@@ -236,14 +298,15 @@ def aoa1_batch(X, L, D, dt, offset=None):
                      np.arctan2(x1 - xa, y1 - ya), np.hypot(x1 - xa, y1 - ya)], axis=1)
 
 
-def aoa1_true_parameters(X: np.ndarray, D: float, dt: float) -> np.ndarray:
-    """AoA1's true P along a true state sequence: the previous instant is the previous true state (the back-step is
-    only used at step 0)."""
+def aoa1_true_parameters(X: np.ndarray, D: float, dt: float, lag: int = 1) -> np.ndarray:
+    """AoA1's true P along a true state sequence: the earlier instant is the true state ``lag`` steps before
+    (Δt = ``dt``; the back-step over Δt is only used at the first ``lag`` steps, which have no measurement)."""
     prev = np.empty_like(X)
-    prev[1:] = X[:-1]
-    prev[0] = X[0]
-    prev[0, [IX, IY]] -= dt * X[0, [IVX, IVY]]
-    prev[0, IPSI] -= dt * X[0, IOMEGA]
+    prev[lag:] = X[:-lag]
+    prev[:lag] = X[:lag]
+    prev[:lag, IX] -= dt * X[:lag, IVX]
+    prev[:lag, IY] -= dt * X[:lag, IVY]
+    prev[:lag, IPSI] -= dt * X[:lag, IOMEGA]
     tp = tx_from_state(prev, D)
     return np.concatenate([tp[:, 0], X[:, [IX, IY]], tp[:, 1]], axis=1)
 
@@ -262,12 +325,12 @@ def two_tx_from_tx(tx: np.ndarray, D: float) -> tuple[np.ndarray, np.ndarray]:
     return tx.reshape(tx.shape[0], 4).copy(), np.ones(tx.shape[0], dtype=bool)
 
 
-def aoa1_from_tx(tx: np.ndarray, D: float) -> tuple[np.ndarray, np.ndarray]:
+def aoa1_from_tx(tx: np.ndarray, D: float, lag: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """AoA1 stacks TX1 at t − Δt, TX1 at t and TX2 at t − Δt (000 eq. 24b with t − Δt, t in the roles of t,
-    t + Δt); step 0 has no previous instant (``ok`` False)."""
-    prev = np.concatenate([tx[:1], tx[:-1]], axis=0)
+    t + Δt), Δt = ``lag`` steps; the first ``lag`` steps have no earlier instant (``ok`` False)."""
+    prev = np.concatenate([np.repeat(tx[:1], lag, axis=0), tx[:-lag]], axis=0)[:tx.shape[0]]
     ok = np.ones(tx.shape[0], dtype=bool)
-    ok[0] = False
+    ok[:lag] = False
     return np.concatenate([prev[:, 0], tx[:, 0], prev[:, 1]], axis=1), ok
 
 
@@ -322,7 +385,9 @@ VEHICLE_METHODS: Mapping[str, MethodSpec] = MappingProxyType({
                        parameters_from_tx=aoa1_from_tx, style=STYLES["aoa1"],
                        invalid_scenarios={"lane-change": _HEADING_CHANGES},
                        requires_constant_heading=True, requires_no_sideslip=True, previous_instant=True,
-                       snapshot_names=TX1_PREV + TX1_NOW + TX2_PREV, kernel=aoa1_kernel, batch_h=aoa1_batch),
+                       snapshot_names=TX1_PREV + TX1_NOW + TX2_PREV, kernel=aoa1_kernel, batch_h=aoa1_batch,
+                       delayed_kernel=aoa1_delayed_kernel, delayed_batch_h=aoa1_delayed_batch,
+                       clone=AOA1_CLONE),
 })
 """The vehicle methods of 000, in the order the CLI lists them."""
 

@@ -115,6 +115,22 @@ def pcrlb(F, Q, P0, Jz) -> PosteriorBound:
     -------
     PosteriorBound
     """
+    try:
+        np.linalg.cholesky(np.asarray(P0, dtype=float))
+    except np.linalg.LinAlgError:
+        raise TrackingError("P0 must be positive definite") from None
+    B = pcrlb_covariance(F, Q, P0, Jz)
+    J = np.linalg.inv(B)
+    return PosteriorBound(information=0.5 * (J + np.swapaxes(J, 1, 2)), bound=B)
+
+
+def pcrlb_covariance(F, Q, P0, Jz) -> np.ndarray:
+    """The bound B_k of :func:`pcrlb` alone, in covariance form, (n, nx, nx).
+
+    B_k = (I + B⁻_k J_z,k)⁻¹ B⁻_k with B⁻_k = F B_{k−1} Fᵀ + Q is (B⁻⁻¹ + J_z)⁻¹ without inverting B⁻, so P0 (and
+    B) may be singular: a delayed-state model (:mod:`tracking.models.delayed`) has clones that are exact functions
+    of the current state. Its information matrix is then not defined; take the bound of the blocks of interest.
+    """
     F = np.asarray(F, dtype=float)
     Q = np.asarray(Q, dtype=float)
     P0 = np.asarray(P0, dtype=float)
@@ -123,10 +139,6 @@ def pcrlb(F, Q, P0, Jz) -> PosteriorBound:
     if F.shape != (nx, nx) or Q.shape != (nx, nx) or P0.shape != (nx, nx) or Jz.ndim != 3 or Jz.shape[1:] != (nx, nx):
         raise TrackingError(f"F, Q, P0 must be ({nx}, {nx}) and Jz (n, {nx}, {nx}), got {F.shape}, {Q.shape}, "
                             f"{P0.shape}, {Jz.shape}")
-    try:
-        np.linalg.cholesky(P0)
-    except np.linalg.LinAlgError:
-        raise TrackingError("P0 must be positive definite") from None
     n = Jz.shape[0]
     B = np.empty((n, nx, nx))
     eye = np.eye(nx)
@@ -142,8 +154,7 @@ def pcrlb(F, Q, P0, Jz) -> PosteriorBound:
             B[k] = 0.5 * (Bk + Bk.T)
         else:                                    # predict-only step: no information
             B[k] = pred
-    J = np.linalg.inv(B)
-    return PosteriorBound(information=0.5 * (J + np.swapaxes(J, 1, 2)), bound=B)
+    return B
 
 
 def pcrlb_information_form(F, Q, P0, Jz) -> PosteriorBound:

@@ -19,7 +19,8 @@ from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import method_specs
 from tracking.methods.rss import ROBOT_NOISE_MODELS
-from tracking.models.vehicle import NX, ProcessModel
+from tracking.models.delayed import baseline_steps
+from tracking.models.vehicle import DEFAULT_DT, NX, ProcessModel
 
 TRUTH_KINDS = ("scenario", "matched")
 COUPLINGS = ("tight", "loose")
@@ -28,6 +29,9 @@ COUPLINGS = ("tight", "loose")
 MATCHED_VARIANCES = ("nominal", "truth")
 
 DEFAULT_INITIAL_SIGMA = (0.1, 0.1, 0.3, 0.3, 0.02, 0.01)
+
+DEFAULT_AOA1_DT = 0.005
+"""AoA1's baseline Δt [s] (000 does not state it; :mod:`tracking.views.figures.aoa1_baseline` argues the value)."""
 """σ of the initial estimation error per state entry [m, m, m/s, m/s, rad, rad/s]."""
 
 MATCHED_Q = {"q_long": 0.05, "q_lat": 0.005, "q_yaw": 1e-5}
@@ -145,6 +149,10 @@ class StudyConfig:
         Probability in [0, 1] that each kept observation is replaced by an outlier of ± ``outlier_sigma`` σ_w.
     outlier_sigma : float
         Outlier size S in units of the observation's σ_w (finite, > 0; default 20).
+    aoa1_dt : float [s]
+        AoA1's baseline Δt between its two instants (000 eq. 12-13), a positive multiple of the scenario's step
+        (default :data:`DEFAULT_AOA1_DT`); the tracker then holds Δt / step clones of the earlier state
+        (:mod:`tracking.models.delayed`).
     reinitiate : bool
         Track (re)initiation from the two-step position fix at the start, after a gap that makes the prior useless,
         and after a divergence (:mod:`tracking.filters.initiation`; default True).
@@ -184,8 +192,11 @@ class StudyConfig:
     outliers: float = 0.0
     outlier_sigma: float = 20.0
     reinitiate: bool = True
+    aoa1_dt: float = DEFAULT_AOA1_DT
 
     def __post_init__(self) -> None:
+        baseline_steps(self.aoa1_dt, DEFAULT_DT, "aoa1_dt")
+        object.__setattr__(self, "aoa1_dt", float(self.aoa1_dt))
         platform = method_specs(self.method)[0].platform
         valid = noise_choices(platform)
         if self.noise is None:
@@ -244,9 +255,14 @@ class StudyConfig:
         FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta, ukf_kappa=self.ukf_kappa,
                      gate_probability=self.gate_probability, divergence_window=self.divergence_window)
 
+    @property
+    def aoa1_lag(self) -> int:
+        """AoA1's baseline in steps of the vehicle scenarios' 200 Hz (000 Section IV)."""
+        return baseline_steps(self.aoa1_dt, DEFAULT_DT, "aoa1_dt")
+
     def procedure_options(self, spec) -> dict:
         """Options of ``spec``'s procedure from this config (:func:`procedure_options`)."""
-        return procedure_options(spec, self.qrx)
+        return procedure_options(spec, self.qrx, self.aoa1_lag)
 
     def filter_config(self) -> FilterConfig:
         return FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta,
@@ -442,8 +458,13 @@ class RunResult:
         }
 
 
-def procedure_options(spec, qrx: str = DEFAULT_QRX) -> dict:
-    """``{"qrx": qrx}`` when the procedure of ``spec`` has a ``qrx`` option (the AoA methods), else ``{}``."""
-    if spec.procedure_factory is None or not hasattr(spec.procedure_factory(), "qrx"):
+def procedure_options(spec, qrx: str = DEFAULT_QRX, lag: int = 1) -> dict:
+    """``{"qrx": qrx}`` when the procedure of ``spec`` has a ``qrx`` option (the AoA methods), plus ``{"lag": lag}``
+    when it has a baseline in steps (AoA1); ``{}`` for the others."""
+    if spec.procedure_factory is None:
         return {}
-    return {"qrx": qrx}
+    proc = spec.procedure_factory()
+    out = {"qrx": qrx} if hasattr(proc, "qrx") else {}
+    if hasattr(proc, "lag"):
+        out["lag"] = int(lag)
+    return out

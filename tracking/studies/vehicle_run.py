@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
@@ -73,12 +74,14 @@ from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
+from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, check_scenario, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
-from tracking.metrics.pcrlb import pcrlb
+from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
+from tracking.models.delayed import DelayedStateProcess
 from tracking.models.vehicle import (
     IPSI,
     IX,
@@ -103,7 +106,7 @@ DIVERGENCE_SIGMA_FACTOR = 10.0
 
 
 def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
-                  overrides: tuple = (), qrx: str = DEFAULT_QRX) -> list[tuple[float, float]]:
+                  overrides: tuple = (), qrx: str = DEFAULT_QRX, aoa1_lag: int = 1) -> list[tuple[float, float]]:
     """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
 
     Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
@@ -116,7 +119,7 @@ def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapp
     params = vehicle_preset(noise)
     ok = np.ones(scn.n_steps, dtype=bool)
     for spec in method_specs(method, registry):
-        ok &= spec.procedure_factory(**procedure_options(spec, qrx)).validity(link, params).valid
+        ok &= spec.procedure_factory(**procedure_options(spec, qrx, aoa1_lag)).validity(link, params).valid
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
     return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 
@@ -124,6 +127,20 @@ def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapp
 def link_from_states(X, t, L, D, ego_step, target_step):
     """The link geometry of a state sequence (TX from the rigid body, ψ from the state)."""
     return link_geometry(t, tx_from_state(X, D), X[:, IPSI], L, ego_step, target_step)
+
+
+def observation_correlations(procedures, link, params, slices, shape):
+    """The correlation matrices ρ (n, m, m) of the stacked observations, block-diagonal over the members (independent
+    noise between methods), each member's from its procedure's ``correlation`` (AoA1's α̂, d̂_tr); None when no
+    member has correlated observations (R = diag σ_w²)."""
+    if not any(hasattr(proc, "correlation") for proc in procedures):
+        return None
+    n, m = shape
+    rho = np.broadcast_to(np.eye(m), (n, m, m)).copy()
+    for proc, sl in zip(procedures, slices):
+        if hasattr(proc, "correlation"):
+            rho[:, sl, sl] = proc.correlation(link, params)
+    return rho
 
 
 def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
@@ -171,7 +188,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     start = config.start
     if start == "valid":
         windows = valid_windows(config.scenario, config.method, config.noise, registry,
-                                tuple(config.scenario_overrides), config.qrx)
+                                tuple(config.scenario_overrides), config.qrx, config.aoa1_lag)
         if not windows:
             raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
                                 f"{config.scenario!r} ({config.noise} noise)")
@@ -179,7 +196,8 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     win = scenario_window(scn, start, config.duration)
     t = scn.t[win].copy()
     n = t.shape[0]
-    obs = observation_function(config.method, scn.L, scn.D, dt, registry)
+    lag = config.aoa1_lag
+    obs = observation_function(config.method, scn.L, scn.D, lag * dt, registry)     # its dt: AoA1's Δt
     params = vehicle_preset(config.noise)
     procedures = [spec.procedure_factory(**config.procedure_options(spec)) for spec in obs.specs]
 
@@ -255,6 +273,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         if power is None:
             power = sv.received_power if on_run_link else proc.received_power(link, params)
     R = np.concatenate(R_parts, axis=1)
+    correlations = observation_correlations(procedures, link, params, obs.slices, R.shape)
     z = np.concatenate(z_parts, axis=1)
     bias = np.concatenate(bias_parts, axis=1)
     valid_obs = np.concatenate(obs_parts, axis=1)
@@ -274,10 +293,10 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     # --- filter
     P0 = np.diag(np.square(config.initial_sigma))
     x_hat0 = X_true[0] + np.linalg.cholesky(P0) @ child_generator(ss, 1).standard_normal(NX)
-    offsets = None
-    if inputs is not None and any(spec.previous_instant for spec in obs.specs):
-        offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
-        offsets[0] = 0.0
+    delayed = None
+    if config.coupling == "tight" and any(spec.previous_instant for spec in obs.specs):
+        clone = next(spec.clone for spec in obs.specs if spec.previous_instant)
+        delayed = DelayedStateProcess(process, lag, clone)     # stochastic cloning (tracking.models.delayed)
     r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
     R_filter = R * r_factor if r_factor != 1.0 else R
     if config.coupling == "loose":
@@ -289,8 +308,16 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     else:
         initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
                      if config.reinitiate else None)
-        fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets,
-                        initiator=initiator)
+        if delayed is None:
+            fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs,
+                            initiator=initiator, correlations=correlations)
+        else:
+            x_aug0, P_aug0 = delayed.prior(x_hat0, P0)
+            fr = run_filter(DelayedObservation(obs, delayed), delayed, config.filter_config(), x_aug0, P_aug0, z,
+                            R_filter, delayed.augment_input(inputs),
+                            initiator=None if initiator is None else DelayedInitiator(initiator, NX),
+                            correlations=correlations)
+            fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])     # NEES, bounds, metrics: the current state
         residual, residual_var = fr.innovation, fr.innovation_var
 
     reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
@@ -298,13 +325,18 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     # --- consistency and bounds
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
-    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, lag), R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
     if config.compute_pcrlb:
-        Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
-        pb = pcrlb(process.F, process.Q, P0, Jz)
-        pc = pb.bound
+        if delayed is None:
+            Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
+            pc = pcrlb(process.F, process.Q, P0, Jz).bound
+        else:
+            # the delayed-state model's bound (its P0 is singular: covariance form), the current block
+            Jz = DelayedObservation(obs, delayed).measurement_information(
+                delayed.true_states(X_true), np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1), correlations)
+            pc = pcrlb_covariance(delayed.F, delayed.Q, delayed.prior(X_true[0], P0)[1], Jz)[:, :NX, :NX]
         sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
     else:
         pc, sp = None, np.full((n, 2), np.nan)

@@ -1,0 +1,157 @@
+"""The measurement function of a delayed-state (stochastic cloning) filter: h(x_aug) for a vehicle method or a fusion
+whose members observe two instants (AoA1, 000 eq. 12-13, 24), on the augmented state of
+:class:`tracking.models.delayed.DelayedStateProcess`.
+
+A member with :attr:`~tracking.methods.spec.MethodSpec.previous_instant` is evaluated on the current block x_k and
+the oldest clone S x_{k−d} (its ``delayed_kernel`` / ``delayed_batch_h``: h and both Jacobians, exact, no
+back-step); every other member of a fusion on x_k alone (its own kernel), with zero Jacobian columns for the
+clones. The Jacobian of the stacked h with respect to x_aug is therefore H_aug = [H_now, 0, …, 0, H_prev].
+
+:class:`DelayedInitiator` adapts a (re)initiator of the current state (:class:`tracking.filters.initiation.
+FixInitiator`) to the augmented state: the returned (x_k⁺, P_kk⁺) replaces the current block and the clones are
+updated by Gaussian conditioning on it (the clones' conditional law given x_k is kept):
+G = P_ck P_kk⁻¹, x_c⁺ = x_c + G (x_k⁺ − x_k), P_ck⁺ = G P_kk⁺, P_cc⁺ = P_cc − G P_kc + G P_kk⁺ Gᵀ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tracking.errors import TrackingError
+from tracking.metrics.pcrlb import measurement_information
+
+
+class DelayedObservation:
+    """h(x_aug), H_aug of a vehicle method or fusion on a delayed state (module docstring).
+
+    Parameters
+    ----------
+    obs : tracking.methods.observation.ObservationFunction
+        The method on one state (its ``dt`` is the methods' Δt).
+    process : tracking.models.delayed.DelayedStateProcess
+        The augmentation (its ``clone`` must be the previous-instant members' ``clone``).
+    """
+
+    def __init__(self, obs, process) -> None:
+        for spec in obs.specs:
+            if spec.previous_instant:
+                if spec.delayed_kernel is None or spec.delayed_batch_h is None:
+                    raise TrackingError(f"method {spec.name!r} observes two instants but has no delayed_kernel / "
+                                        "delayed_batch_h for the delayed-state filter")
+                if tuple(spec.clone) != tuple(process.clone):
+                    raise TrackingError(f"method {spec.name!r} needs the clone {spec.clone!r}, the process clones "
+                                        f"{process.clone!r}")
+        self.base = obs
+        self.process = process
+        self.nx = process.nx
+        self.n = process.n_base
+        self.prev = process.oldest
+        self.name = obs.name
+        self.methods = obs.methods
+        self.specs = obs.specs
+        self.models = obs.models
+        self.slices = obs.slices
+        self.observation_names = obs.observation_names
+        self.angular = obs.angular
+        self.L, self.D, self.dt = obs.L, obs.D, obs.dt
+        self.lag = process.lag
+        self._members = [(spec, obs.member(spec.name) if len(obs.specs) > 1 else obs, sl)
+                         for spec, sl in zip(obs.specs, obs.slices)]
+
+    @property
+    def n_obs(self) -> int:
+        return self.base.n_obs
+
+    @property
+    def any_angular(self) -> bool:
+        return self.base.any_angular
+
+    def residual(self, z, zhat) -> np.ndarray:
+        return self.base.residual(z, zhat)
+
+    def h_and_jacobian(self, x, offset=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (m,), H_aug (m, nx)) at one augmented state (the EKF's per-step call). ``offset`` is not used: the
+        clones hold the earlier state itself."""
+        x = np.asarray(x, dtype=float)
+        now, prev = x[:self.n], x[self.prev]
+        h = np.empty(self.n_obs)
+        H = np.zeros((self.n_obs, self.nx))
+        for spec, member, sl in self._members:
+            if spec.previous_instant:
+                h[sl], H[sl, :self.n], H[sl, self.prev] = spec.delayed_kernel(now, prev, self.L, self.D)
+            else:
+                h[sl], H[sl, :self.n] = member.h_and_jacobian(now)
+        return h, H
+
+    def h_batch(self, X, offset=None) -> np.ndarray:
+        """h on a stack of augmented states (k, nx) → (k, m) (the UKF's sigma points)."""
+        X = np.asarray(X, dtype=float)
+        now, prev = X[:, :self.n], X[:, self.prev]
+        out = np.empty((X.shape[0], self.n_obs))
+        for spec, member, sl in self._members:
+            if spec.previous_instant:
+                out[:, sl] = spec.delayed_batch_h(now, prev, self.L, self.D)
+            else:
+                out[:, sl] = member.h_batch(now)
+        return out
+
+    def measurement_information(self, X_aug: np.ndarray, variances: np.ndarray, valid: np.ndarray,
+                                correlations=None) -> np.ndarray:
+        """J_z,k = H_aug(x_aug,k)ᵀ R_k⁻¹ H_aug(x_aug,k) on the augmented truth over the observations with a finite,
+        positive σ_w², zero at invalid steps, (n, nx, nx) (the PCRLB of the delayed-state model); R_k =
+        diag(σ) ρ_k diag(σ) with ``correlations`` ρ (n, m, m), diag(σ²) if None."""
+        var = np.where(np.asarray(valid, dtype=bool)[:, None], variances, np.nan)
+        H = np.zeros((X_aug.shape[0], self.n_obs, self.nx))
+        for k in np.flatnonzero(np.any(np.isfinite(var), axis=1)):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                Hk = self.h_and_jacobian(X_aug[k])[1]
+            bad = ~np.all(np.isfinite(Hk), axis=1)
+            var[k, bad] = np.nan
+            H[k] = np.where(bad[:, None], 0.0, Hk)
+        if correlations is None:
+            return measurement_information(H, var)
+        J = np.zeros((X_aug.shape[0], self.nx, self.nx))
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(var) & (var > 0)
+        for k in np.flatnonzero(ok.any(axis=1)):
+            o = ok[k]
+            sd = np.sqrt(var[k, o])
+            R = correlations[k][np.ix_(o, o)] * sd[:, None] * sd[None, :]
+            Hk = H[k, o]
+            J[k] = Hk.T @ np.linalg.solve(R, Hk)
+        return 0.5 * (J + np.swapaxes(J, 1, 2))
+
+
+class DelayedInitiator:
+    """A (re)initiator of the current state applied to the delayed state by conditioning (module docstring).
+
+    Parameters
+    ----------
+    initiator
+        ``initiator(k, x, P, z, variances, usable, forced)`` on one state (n,), returning (x, P) or None.
+    n : int
+        Dimension of the current block x_k (the first n entries of x_aug).
+    """
+
+    def __init__(self, initiator, n: int) -> None:
+        self.initiator = initiator
+        self.n = int(n)
+
+    def __call__(self, k, x, P, z, variances, usable, forced):
+        n = self.n
+        x = np.asarray(x, dtype=float)
+        P = np.asarray(P, dtype=float)
+        new = self.initiator(k, x[:n], P[:n, :n], z, variances, usable, forced)
+        if new is None:
+            return None
+        xk, Pk = new
+        G = np.linalg.solve(P[:n, :n], P[:n, n:]).T                  # P_ck P_kk⁻¹ (P_kk symmetric)
+        x_out = x.copy()
+        x_out[:n] = xk
+        x_out[n:] = x[n:] + G @ (xk - x[:n])
+        P_out = np.empty_like(P)
+        P_out[:n, :n] = Pk
+        P_out[n:, :n] = G @ Pk
+        P_out[:n, n:] = P_out[n:, :n].T
+        P_out[n:, n:] = P[n:, n:] - G @ P[:n, n:] + G @ Pk @ G.T
+        return x_out, 0.5 * (P_out + P_out.T)
