@@ -9,7 +9,7 @@ import numpy as np
 
 import scenarios
 from scenarios.highway import RATE_HZ
-from tracking.cli.options import add_qrx_option, int_range
+from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, int_range
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
@@ -50,6 +50,7 @@ def add_parser(sub) -> None:
     p.add_argument("--path", choices=("fast", "waveform"), default="fast",
                    help="signal simulation: sufficient statistics (fast) or the full 10 MHz waveform (slow)")
     add_qrx_option(p)
+    add_aoa1_dt_option(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--png", metavar="PATH", help="write the figure of 000 Figs. 4-6 for this method")
@@ -71,7 +72,7 @@ def run(args) -> int:
     start = time.perf_counter()
     scenario = scenarios.get(args.scenario)
     sweep = bound_sweep(scenario, args.method, args.noise, trials=args.trials, seed=args.seed, path=args.path,
-                        allow_invalid=args.allow_invalid, qrx=args.qrx)
+                        allow_invalid=args.allow_invalid, qrx=args.qrx, aoa1_dt=args.aoa1_dt)
     wall = time.perf_counter() - start
     print(summary_text(sweep, wall))
     if args.json is not None:

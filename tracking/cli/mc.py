@@ -40,7 +40,7 @@ import numpy as np
 
 import scenarios
 from tracking.cli.common import check_method, choice
-from tracking.cli.options import add_qrx_option, add_tracking_options
+from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -105,6 +105,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow)")
     add_qrx_option(p)
+    add_aoa1_dt_option(p)
     add_tracking_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
@@ -171,7 +172,8 @@ def build_config(args):
         _check_json(args.json, args.out)
     config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
-                       seed=args.seed, r_scale=args.r_scale, qrx=args.qrx, dropout=args.dropout,
+                       seed=args.seed, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
+                       dropout=args.dropout,
                        outliers=args.outliers, outlier_sigma=args.outlier_sigma)
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")

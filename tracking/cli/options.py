@@ -12,6 +12,7 @@ import argparse
 import math
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
+from tracking.studies.config import DEFAULT_AOA1_DT
 
 
 def _range_text(lo, hi) -> str:
@@ -67,6 +68,14 @@ def add_qrx_option(p) -> None:
     p.add_argument("--qrx", choices=QRX_DESIGNS, default=DEFAULT_QRX,
                    help=f"QRX design of the AoA methods: planoconvex (the lens QRX of 000 ref. [9], ray-traced) or "
                         f"aperture (saturating at the 80 deg FOV of 000 Table I) (default: {DEFAULT_QRX})")
+
+
+def add_aoa1_dt_option(p) -> None:
+    """``--aoa1-dt``: AoA1's baseline Δt between its two instants (``bounds``, ``run``, ``mc``)."""
+    p.add_argument("--aoa1-dt", type=float, default=DEFAULT_AOA1_DT, metavar="S",
+                   help="AoA1's baseline dt between its two bearing windows (000 eq. 12-13) in seconds, a positive "
+                        f"multiple of the 5 ms step (default: {DEFAULT_AOA1_DT:g} s); the tracker holds dt/step "
+                        "clones of the earlier state")
 
 
 def add_tracking_options(p) -> None:

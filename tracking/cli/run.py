@@ -49,7 +49,7 @@ import numpy as np
 from scenarios.highway import RATE_HZ
 from tracking.cli.clock import process_age
 from tracking.cli.common import check_method, choice
-from tracking.cli.options import add_qrx_option, add_tracking_options, int_range
+from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
@@ -122,6 +122,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="also open the native rerun viewer on the recording (a warning where no display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
     add_qrx_option(p)
+    add_aoa1_dt_option(p)
     add_tracking_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
@@ -256,7 +257,8 @@ def _run_study(args, s):
                          truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
                          # outside the method's assumptions no step may be valid: study the bias from t = 0
                          start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
-                         coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, dropout=args.dropout,
+                         coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
+                         dropout=args.dropout,
                          outliers=args.outliers, outlier_sigma=args.outlier_sigma,
                          allow_invalid=args.allow_invalid, seed=args.seed)
     return run_study(config)

@@ -2,7 +2,8 @@
 
 ``register_filter(name, factory)`` adds a filter (``factory(obs, process, config, x0, P0)`` returns an object with
 filterpy's names, :mod:`tracking.filters.protocol`); ``get_filter(name)`` returns the factory; ``filter_names()``
-lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`). A package can add
+lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`) and the iterated
+EKF on filterpy's EKF (:mod:`tracking.filters.iterated`). A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
 """
@@ -14,6 +15,7 @@ from importlib.metadata import entry_points
 
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.iterated import IteratedEKF
 
 ENTRY_POINT_GROUP = "vlp_track.filters"
 
@@ -64,7 +66,7 @@ class FilterRegistry:
         return tuple(self._factories)
 
 
-FILTERS = FilterRegistry({"ekf": FilterpyEKF, "ukf": FilterpyUKF})
+FILTERS = FilterRegistry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF})
 """The process's filter registry (built-ins first, then registrations in order)."""
 
 

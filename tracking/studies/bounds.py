@@ -26,7 +26,9 @@ from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, get_method
 from tracking.methods.registry import fusion_members as method_names
+from tracking.models.delayed import baseline_steps
 from tracking.studies.compose import link_from_scenario
+from tracking.studies.config import DEFAULT_AOA1_DT
 from tracking.studies.config import procedure_options as qrx_options
 from tracking.studies.snapshot import snapshot_bound
 
@@ -93,7 +95,7 @@ class BoundSweep:
 
 def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, seed: int = 0,
                 path: str = "fast", allow_invalid: bool = False, procedure_options: dict | None = None,
-                qrx: str = DEFAULT_QRX) -> BoundSweep:
+                qrx: str = DEFAULT_QRX, aoa1_dt: float = DEFAULT_AOA1_DT) -> BoundSweep:
     """Sample σ_w² at every step of ``scenario`` and evaluate the snapshot CRLB of ``method``.
 
     Parameters
@@ -116,6 +118,9 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
         Keyword options of the procedure (override ``qrx``).
     qrx : str
         QRX design of an AoA procedure (``"planoconvex"``, 000 ref. [9], default; ``"aperture"``).
+    aoa1_dt : float [s]
+        AoA1's baseline Δt, a positive multiple of the scenario's step: the pair (t − Δt, t) of the procedure and
+        of the true P (:class:`measurement.procedures.aoa1.AoA1Procedure`).
     """
     spec = get_method(method)
     if spec.platform != "vehicle" or "+" in method:
@@ -125,10 +130,13 @@ def bound_sweep(scenario, method: str, noise: str = "low", trials: int = 100, se
         raise TrackingError(f"method {method!r} is not valid in scenario {scenario.name!r}: {reason} "
                             "(pass allow_invalid to study the resulting bias)")
     params = vehicle_preset(noise)
-    procedure = spec.procedure_factory(**{**qrx_options(spec, qrx), **(procedure_options or {})})
+    lag = baseline_steps(aoa1_dt, 1.0 / float(scenario.rate_hz), "aoa1_dt")
+    procedure = spec.procedure_factory(**{**qrx_options(spec, qrx, lag), **(procedure_options or {})})
     link = link_from_scenario(scenario)
     meas = measure(procedure, link, params, np.random.default_rng(seed), trials=trials, path=path)
-    P, ok = spec.parameters_from_tx(scenario.tx, scenario.D)
+    lag = getattr(procedure, "lag", None)
+    P, ok = (spec.parameters_from_tx(scenario.tx, scenario.D) if lag is None
+             else spec.parameters_from_tx(scenario.tx, scenario.D, lag))
     # A quantised measurement (RToF's clock counter) can give K identical draws at high SNR: a sampled variance of
     # 0 (likely for K <= 4), which bounds nothing. Such steps are reported, not turned into an infinite information.
     degenerate = meas.valid & ~np.all(np.isfinite(meas.variances) & (meas.variances > 0), axis=1)

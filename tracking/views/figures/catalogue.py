@@ -18,6 +18,8 @@ name                          reproduces
 ``001-fig4-6``                001 Fig. 4.6: RMSE of the MLE vs the 3-D CRLB for three β (Monte Carlo)
 ``002-fig2`` … ``002-fig6``   002 Figs. 2-6: RSN in the noise variance; ranging √CRLB with / without RSN,
                               vs P_t, their ratio, vs the Lambertian order
+``aoa1-baseline``             not in the seeds: AoA1's snapshot √CRLB (000 eq. 12-13, 15-17, 24) against its
+                              baseline Δt, join and platoon (the argument for the default Δt)
 ``tracking-SCENARIO-METHOD``  not in the seeds: RMSE vs √PCRLB vs √CRLB and NEES with χ² bounds over M
                               matched Monte Carlo runs (EKF, low noise)
 ============================  =========================================================================
@@ -39,6 +41,7 @@ from pathlib import Path
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, atomic_write_json, check_writable_dir
 from tracking.views.figures import amini_002, kokdogan_001
+from tracking.views.figures.aoa1_baseline import aoa1_baseline_figure
 from tracking.views.figures.common import FigureUnavailableError, png_bytes
 from tracking.views.figures.tracking import method_tracking_figure
 from tracking.views.figures.vehicle import scenario_bounds_figure
@@ -85,6 +88,7 @@ FIGURES: dict[str, Callable] = {
     "002-fig4": _amini("amini_fig_4"),
     "002-fig5": _amini("amini_fig_5"),
     "002-fig6": _amini("amini_fig_6"),
+    "aoa1-baseline": lambda quick: [aoa1_baseline_figure(quick=quick)],
     "tracking-platoon-pdoa": _tracking("platoon", "pdoa"),
     "tracking-platoon-rtof": _tracking("platoon", "rtof"),
     "tracking-platoon-aoa2": _tracking("platoon", "aoa2"),
