@@ -12,25 +12,31 @@ State → P maps (x = [x11, y11, vx, vy, ψ, ω], TX2 = TX1 + D (cos ψ, sin ψ)
           (ψ = 0), so ψ and ω do not enter h and are unobserved; only valid in ``platoon``.
 ``rtof``, ``aoa2``  P = [x11, y11, x12, y12] = [x11, y11, x11 + D cos ψ, y11 + D sin ψ] (000 eq. 20b).
 ``aoa1``  P = [x11(t−Δt), y11(t−Δt), x11(t), y11(t), x12(t−Δt), y12(t−Δt)] (000 eq. 24b with the paper's t → t−Δt
-          and t+Δt → t: the tracker's current step is the later instant). The previous instant comes from the
-          deterministic back-step x(t−Δt) ≈ F⁻¹ x(t) (:meth:`tracking.models.vehicle.ProcessModel.backstep`):
-          x11(t−Δt) = x11 − vx Δt, y11(t−Δt) = y11 − vy Δt, ψ(t−Δt) = ψ − ω Δt, and
-          TX2(t−Δt) = TX1(t−Δt) + D (cos ψ(t−Δt), sin ψ(t−Δt)).
-          With this map, α = atan2(vx, vy) and d_tr = |v| Δt: the odometry rows observe the relative velocity.
-          *Approximations* (the 6-state filter cannot hold the previous instant; a delayed-state / cloned filter
-          would):
+          and t+Δt → t: the tracker's current step is the later instant), Δt = d steps (``--aoa1-dt``,
+          :data:`tracking.studies.config.DEFAULT_AOA1_DT`).
 
-          - random part: for a truth drawn from the process model, x(t−Δt) = F⁻¹ x(t) − F⁻¹ w, so the back-stepped
-            TX1 is off by a zero-mean error of covariance Δt³/3 · Σ_a, correlated with the process noise of x(t),
-            which the filter does not model: σ = 4.6e-5 m per axis for q = 0.05 m²/s³ at 200 Hz, 13 % of the
-            0.35 mm σ of d_tr with AoA1's default odometry (+1.7 % in that innovation's variance);
-          - deterministic part: −a Δt²/2 for a relative acceleration a (2.1e-5 m at 2 m/s², 6 % of σ(d_tr)),
-            a bias that accumulates in the velocity estimate (measured: ANEES 8.3 instead of 6 after 2 s of the
-            accelerating ``platoon``). A filter that knows the input u_k of the motion (a matched study) passes the
-            offset F⁻¹ u_k to the kernels (``offset``), which removes it (ANEES 6.8 there); a scenario study
-            cannot, and carries it as model error;
-          - the AoA1 model moves TX2 rigidly with TX1 over Δt (constant heading), so its TX2(t) differs from the
-            state's by D ω Δt: zero in AoA1's valid geometry (ω = 0).
+AoA1 as a delayed-state filter (exact)
+--------------------------------------
+The measurement at step k is a function of two states, h(x_k, x_{k−d}); x_{k−d} given x_k is random (the process
+noise between the instants) and its error is correlated with that of x_k. The tracker therefore runs on the
+shift-register augmentation of :mod:`tracking.models.delayed` (stochastic cloning, Roumeliotis & Burdick 2002):
+x_aug = [x_k; S x_{k−1}; …; S x_{k−d}] with S selecting :data:`AOA1_CLONE` = (x11, y11, ψ), and
+:func:`aoa1_delayed_kernel` evaluates 000 eq. (12)-(13) at P = [TX1(t−Δt), TX1(t), TX2(t−Δt)] with
+TX1(t−Δt) = (x11, y11) of the clone, TX2(t−Δt) = TX1(t−Δt) + D (cos ψ_p, sin ψ_p) and TX1(t) from x_k, with both
+Jacobians (derived there, tested by finite differences). Nothing is approximated: the clone is the earlier state,
+its covariance and cross-covariance come from the propagation. The first d steps have no AoA1 measurement
+(predict-only). The AoA1 model's TX2(t) is TX2(t−Δt) moved with TX1 (constant heading over Δt), which is its own
+assumption: in AoA1's valid geometry (ω = 0) it equals the state's TX2.
+
+The filter's R adds the correlation of α̂ and d̂_tr (polar coordinates of one sensed displacement, 000 eq. 11:
+:meth:`measurement.procedures.aoa1.AoA1Procedure.correlation`), R = diag(σ_w) ρ diag(σ_w); the snapshot CRLB keeps
+000 eq. (17)'s independent observations.
+
+The 6-state map :func:`aoa1_parameters` (TX1(t−Δt) = TX1 − v Δt, ψ(t−Δt) = ψ − ω Δt: the deterministic back-step
+F⁻¹ over Δt) and its kernels :func:`aoa1_kernel` / :func:`aoa1_batch` remain for the position fix of the
+(re)initiator and the loosely coupled filter, where a parameter map of the current state is needed; there the
+back-step's error (covariance ≈ Δt³/3 · Σ_a for the position, and −a Δt²/2 for a relative acceleration a) is
+an approximation.
 
 Fusion: a name such as ``"rtof+aoa2"`` stacks the members' observations (in the order given) with a block-diagonal
 R (independent noise between methods); its snapshot Fisher information is the sum of the members' (000 eq. 17

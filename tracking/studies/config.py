@@ -29,10 +29,11 @@ COUPLINGS = ("tight", "loose")
 MATCHED_VARIANCES = ("nominal", "truth")
 
 DEFAULT_INITIAL_SIGMA = (0.1, 0.1, 0.3, 0.3, 0.02, 0.01)
-
-DEFAULT_AOA1_DT = 0.005
-"""AoA1's baseline Δt [s] (000 does not state it; :mod:`tracking.views.figures.aoa1_baseline` argues the value)."""
 """σ of the initial estimation error per state entry [m, m, m/s, m/s, rad, rad/s]."""
+
+DEFAULT_AOA1_DT = 0.1
+"""AoA1's baseline Δt [s] (000 does not state it; :mod:`tracking.views.figures.aoa1_baseline` argues the value: the
+shortest Δt of its grid at which AoA1's 2-D bound in ``join`` meets 000's ≤ 30 cm in low noise, 20 clones)."""
 
 MATCHED_Q = {"q_long": 0.05, "q_lat": 0.005, "q_yaw": 1e-5}
 """Default process noise of matched studies [m²/s³, m²/s³, rad²/s³] (before the methods' constraints)."""
