@@ -158,7 +158,7 @@ def test_fused_snapshot_bound_is_below_each_member(method, scenario, start):
 def test_snapshot_crlb_is_nan_where_rank_deficient():
     """AoA1 with TX1 straight ahead of RX1 moving along its bearing (platoon, x11 = 0): the 6-parameter FIM is
     singular (y11 unobservable from bearings of RX1 alone), reported as NaN, never as a number."""
-    r = run_study(StudyConfig(method="aoa1", trials=30, start=2.0, **SHORT), 1, cache=VarianceCache())
+    r = run_study(StudyConfig(method="aoa1", trials=30, start=2.0, aoa1_dt=0.005, **SHORT), 1, cache=VarianceCache())
     assert r.valid.any()
     assert np.all(np.isnan(r.sqrt_crlb_y))
     obs = observation_function("aoa1", 1.6, 1.6, 0.005)
