@@ -13,8 +13,8 @@ import pytest
 
 from tracking import StudyConfig
 from tracking.metrics.consistency import anees, anis
-from tracking.studies.config import DEFAULT_AOA1_DT
 from tracking.testing import matched_runs
+from tracking.views.figures.aoa1_baseline import RECOMMENDED_AOA1_DT
 
 RUNS = 30
 
@@ -33,14 +33,15 @@ def check(config, last_step: bool = True):
 
 
 @pytest.mark.slow
-def test_join_aoa1_ekf_one_step():
+def test_join_aoa1_ekf_one_step_default():
     check(StudyConfig(scenario="join", method="aoa1", filter="ekf", truth="matched", aoa1_dt=0.005))
 
 
 @pytest.mark.slow
-def test_join_aoa1_default_baseline_iekf():
-    """At the default Δt (20 clones) the EKF's first AoA1 update after the 20 predict-only steps is a single
-    linearisation over a wide prior (measured: ANEES 7.50, ANIS 6.17, both above); the iterated EKF is the Bayesian
-    update there. Its last-step ANEES (7.39 over [4.83, 7.30]) is reported, not asserted: the time average is."""
-    check(StudyConfig(scenario="join", method="aoa1", filter="iekf", truth="matched", aoa1_dt=DEFAULT_AOA1_DT),
+def test_join_aoa1_recommended_baseline_iekf():
+    """At the recommended Δt = 100 ms (20 clones) the EKF's first AoA1 update after the 20 predict-only steps is a
+    single linearisation over a wide prior (measured: ANEES 7.50, ANIS 6.17, both above); the iterated EKF is the
+    Bayesian update there. Its last-step ANEES (7.39 over [4.83, 7.30]) is reported, not asserted: the time average
+    is."""
+    check(StudyConfig(scenario="join", method="aoa1", filter="iekf", truth="matched", aoa1_dt=RECOMMENDED_AOA1_DT),
           last_step=False)

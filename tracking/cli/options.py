@@ -74,8 +74,9 @@ def add_aoa1_dt_option(p) -> None:
     """``--aoa1-dt``: AoA1's baseline Δt between its two instants (``bounds``, ``run``, ``mc``)."""
     p.add_argument("--aoa1-dt", type=float, default=DEFAULT_AOA1_DT, metavar="S",
                    help="AoA1's baseline dt between its two bearing windows (000 eq. 12-13) in seconds, a positive "
-                        f"multiple of the 5 ms step (default: {DEFAULT_AOA1_DT:g} s); the tracker holds dt/step "
-                        "clones of the earlier state")
+                        f"multiple of the 5 ms step (default: {DEFAULT_AOA1_DT:g} s; 0.1 brings join's bound to "
+                        "000's <= 30 cm, with --filter iekf or ukf); the tracker holds dt/step clones of the "
+                        "earlier state")
 
 
 def add_tracking_options(p) -> None:

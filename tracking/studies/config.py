@@ -31,9 +31,13 @@ MATCHED_VARIANCES = ("nominal", "truth")
 DEFAULT_INITIAL_SIGMA = (0.1, 0.1, 0.3, 0.3, 0.02, 0.01)
 """σ of the initial estimation error per state entry [m, m, m/s, m/s, rad, rad/s]."""
 
-DEFAULT_AOA1_DT = 0.1
-"""AoA1's baseline Δt [s] (000 does not state it; :mod:`tracking.views.figures.aoa1_baseline` argues the value: the
-shortest Δt of its grid at which AoA1's 2-D bound in ``join`` meets 000's ≤ 30 cm in low noise, 20 clones)."""
+DEFAULT_AOA1_DT = 0.005
+"""AoA1's baseline Δt [s] by default: one step. 000 does not state Δt; the bound study
+(:mod:`tracking.views.figures.aoa1_baseline`) recommends ``--aoa1-dt 0.1`` (:data:`~tracking.views.figures.
+aoa1_baseline.RECOMMENDED_AOA1_DT`: ``join``'s 2-D bound meets 000's ≤ 30 cm, 20 clones) with ``--filter iekf`` or
+``ukf``. The default stays one step because the default filter, the EKF, is not consistent at 100 ms (matched M = 30:
+ANEES 7.50 in ``join``, 7.92 in ``platoon``, outside [4.83, 7.30]: its first update after the 20 predict-only
+steps is one linearisation over a wide prior) and a 66-state UKF is beyond the default consistency grid's budget."""
 
 MATCHED_Q = {"q_long": 0.05, "q_lat": 0.005, "q_yaw": 1e-5}
 """Default process noise of matched studies [m²/s³, m²/s³, rad²/s³] (before the methods' constraints)."""

@@ -14,10 +14,12 @@ join --method aoa1 --noise low --aoa1-dt S``): in ``join`` (low noise) the 2-D m
 50 ms, 20 cm at 100 ms, 13 cm at 200 ms and 11 cm at 500 ms (high noise: 13.4 m, 1.3 m, 68 cm, 37 cm, 20 cm);
 in ``platoon`` y11 is never estimable (TX1 moves along its own bearing: the singular FIM) and x11 stays at
 1-2.4 cm (low noise) for Δt ≤ 200 ms; at 500 ms no step of ``platoon`` keeps a constant heading over Δt.
-The default :data:`tracking.studies.config.DEFAULT_AOA1_DT` = 100 ms is the shortest Δt of the grid at which
+The recommended :data:`RECOMMENDED_AOA1_DT` = 100 ms (``--aoa1-dt 0.1``) is the shortest Δt of the grid at which
 ``join``'s 2-D bound meets 000's "≤ 30 cm" (000 Sec. IV-B) in low noise, with x11 at cm level in both scenarios;
 the delayed-state filter then holds 20 clones (66 states, :mod:`tracking.models.delayed`). Doubling Δt to 200 ms
 gains a factor 1.5 for twice the state (126 states) and fewer valid steps; 000's high-noise claim needs ≈ 500 ms.
+The CLI default stays one step (:data:`tracking.studies.config.DEFAULT_AOA1_DT`): at 100 ms the default EKF is
+not consistent (use ``--filter iekf`` or ``ukf``).
 """
 
 from __future__ import annotations
@@ -27,8 +29,11 @@ from matplotlib.figure import Figure
 
 import scenarios
 from tracking.studies.bounds import bound_sweep
-from tracking.studies.config import DEFAULT_AOA1_DT
 from tracking.views.figures.common import FigureResult, attach_caption
+
+RECOMMENDED_AOA1_DT = 0.1
+"""The baseline [s] this study recommends (module docstring); the CLI default stays one step
+(:data:`tracking.studies.config.DEFAULT_AOA1_DT`)."""
 
 BASELINES_S = (0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5)
 """The Δt grid [s] of the study."""
@@ -78,21 +83,22 @@ def aoa1_baseline_figure(quick: bool = False, seed: int = 0) -> FigureResult:
     for ax, title in zip(axes, ("x11", "y11", "2-D (x11, y11)")):
         ax.axhline(30.0, color="grey", lw=0.8, ls=":")
         ax.axhline(10.0, color="grey", lw=0.8, ls="-.")
-        ax.axvline(1e3 * DEFAULT_AOA1_DT, color="k", lw=0.8)
+        ax.axvline(1e3 * RECOMMENDED_AOA1_DT, color="k", lw=0.8)
         ax.set_xlabel("AoA1 baseline dt [ms]")
         ax.set_ylabel(f"median sqrt CRLB {title} [cm]")
         ax.set_title(f"AoA1: {title}")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
     j = data["join_low_r2d"]
-    i = int(np.argmin(np.abs(np.asarray(BASELINES_S) - DEFAULT_AOA1_DT)))
+    i = int(np.argmin(np.abs(np.asarray(BASELINES_S) - RECOMMENDED_AOA1_DT)))
     caption = (f"Not in the seeds. AoA1's snapshot bound (000 eq. 15-17 with the Jacobian of eq. 24 and the model of "
                f"eq. 12-13, sampled sigma_w^2 with K = {trials}) against the baseline dt between its two windows, "
                f"which 000 does not state: median over the bounded steps of sqrt CRLB of x11, y11 and the 2-D "
                f"sqrt(CRLB_x11 + CRLB_y11), join and platoon, low (solid) and high (dashed) noise; dotted 30 cm "
-               f"(000 Sec. IV-B: <= 30 cm in join), dash-dotted 10 cm; the vertical line is the default "
-               f"dt = {1e3 * DEFAULT_AOA1_DT:g} ms. Join, low noise, 2-D: {100 * j[0]:.0f} cm at "
-               f"{ms[0]:g} ms, {100 * j[i]:.0f} cm at the default. Platoon's y11 is not estimable at any dt (its FIM "
-               f"is singular: TX1 moves along its own bearing), so its y11 and 2-D curves are absent.")
+               f"(000 Sec. IV-B: <= 30 cm in join), dash-dotted 10 cm; the vertical line is the recommended "
+               f"dt = {1e3 * RECOMMENDED_AOA1_DT:g} ms (--aoa1-dt 0.1; the CLI default is one 5 ms step). "
+               f"Join, low noise, 2-D: {100 * j[0]:.0f} cm at "
+               f"{ms[0]:g} ms, {100 * j[i]:.0f} cm at the recommended dt. Platoon's y11 is not estimable at any "
+               f"dt (its FIM is singular: TX1 moves along its own bearing), so its y11 and 2-D curves are absent.")
     attach_caption(fig, caption)
     return FigureResult("aoa1-baseline", fig, "none (AoA1 baseline study)", caption, data)
