@@ -12,7 +12,7 @@ from measurement.geometry import AoA1
 from measurement.link import link_geometry
 from measurement.presets import TABLE_I_LOW
 from measurement.procedures.aoa1 import AoA1Procedure, baseline_distances, sensor_covariance
-from tracking import StudyConfig
+from tracking import StudyConfig, cli
 from tracking.errors import TrackingError
 from tracking.filters.iterated import IteratedEKF
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
@@ -253,3 +253,14 @@ def test_baseline_configuration():
         with pytest.raises(TrackingError, match="aoa1_dt must be a positive multiple of the step 0.005 s"):
             StudyConfig(method="aoa1", scenario="join", aoa1_dt=bad)
     assert StudyConfig(method="aoa1", scenario="join", aoa1_dt=0.05).aoa1_lag == 10
+
+
+@pytest.mark.parametrize("command", ["bounds", "run", "mc"])
+def test_cli_refuses_a_baseline_off_the_step(command, capsys, tmp_path):
+    args = {"bounds": ["bounds", "--scenario", "join", "--method", "aoa1", "--noise", "low", "--trials", "5"],
+            "run": ["run", "--no-rrd", "--scenario", "join", "--method", "aoa1"],
+            "mc": ["mc", "--scenario", "join", "--method", "aoa1", "--filter", "ekf", "--runs", "2",
+                   "--out", str(tmp_path / "mc")]}[command]
+    assert cli.main(args + ["--aoa1-dt", "0.007"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "aoa1_dt must be a positive multiple of the step 0.005 s" in err[0] and "0.007" in err[0]
