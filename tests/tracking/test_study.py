@@ -162,7 +162,7 @@ def test_snapshot_crlb_is_nan_where_rank_deficient():
     The aperture QRX: with the lens QRX of 000 ref. [9] (the default) the kept spectrum has a direction at
     ≈ 1.3e-9 λ_max with a small x11 component that dominates (F⁺)_11, and the stacked and single pseudo-inverses
     differ by 0.34 % at the first step, beyond the rounding rule below (measured; not resolved here)."""
-    r = run_study(StudyConfig(method="aoa1", trials=30, start=2.0, qrx="aperture", **SHORT), 1,
+    r = run_study(StudyConfig(method="aoa1", trials=30, start=2.0, qrx="aperture", aoa1_dt=0.005, **SHORT), 1,
                   cache=VarianceCache())
     assert r.valid.any()
     assert np.all(np.isnan(r.sqrt_crlb_y))

@@ -12,25 +12,31 @@ State → P maps (x = [x11, y11, vx, vy, ψ, ω], TX2 = TX1 + D (cos ψ, sin ψ)
           (ψ = 0), so ψ and ω do not enter h and are unobserved; only valid in ``platoon``.
 ``rtof``, ``aoa2``  P = [x11, y11, x12, y12] = [x11, y11, x11 + D cos ψ, y11 + D sin ψ] (000 eq. 20b).
 ``aoa1``  P = [x11(t−Δt), y11(t−Δt), x11(t), y11(t), x12(t−Δt), y12(t−Δt)] (000 eq. 24b with the paper's t → t−Δt
-          and t+Δt → t: the tracker's current step is the later instant). The previous instant comes from the
-          deterministic back-step x(t−Δt) ≈ F⁻¹ x(t) (:meth:`tracking.models.vehicle.ProcessModel.backstep`):
-          x11(t−Δt) = x11 − vx Δt, y11(t−Δt) = y11 − vy Δt, ψ(t−Δt) = ψ − ω Δt, and
-          TX2(t−Δt) = TX1(t−Δt) + D (cos ψ(t−Δt), sin ψ(t−Δt)).
-          With this map, α = atan2(vx, vy) and d_tr = |v| Δt: the odometry rows observe the relative velocity.
-          *Approximations* (the 6-state filter cannot hold the previous instant; a delayed-state / cloned filter
-          would):
+          and t+Δt → t: the tracker's current step is the later instant), Δt = d steps (``--aoa1-dt``,
+          :data:`tracking.studies.config.DEFAULT_AOA1_DT`).
 
-          - random part: for a truth drawn from the process model, x(t−Δt) = F⁻¹ x(t) − F⁻¹ w, so the back-stepped
-            TX1 is off by a zero-mean error of covariance Δt³/3 · Σ_a, correlated with the process noise of x(t),
-            which the filter does not model: σ = 4.6e-5 m per axis for q = 0.05 m²/s³ at 200 Hz, 13 % of the
-            0.35 mm σ of d_tr with AoA1's default odometry (+1.7 % in that innovation's variance);
-          - deterministic part: −a Δt²/2 for a relative acceleration a (2.1e-5 m at 2 m/s², 6 % of σ(d_tr)),
-            a bias that accumulates in the velocity estimate (measured: ANEES 8.3 instead of 6 after 2 s of the
-            accelerating ``platoon``). A filter that knows the input u_k of the motion (a matched study) passes the
-            offset F⁻¹ u_k to the kernels (``offset``), which removes it (ANEES 6.8 there); a scenario study
-            cannot, and carries it as model error;
-          - the AoA1 model moves TX2 rigidly with TX1 over Δt (constant heading), so its TX2(t) differs from the
-            state's by D ω Δt: zero in AoA1's valid geometry (ω = 0).
+AoA1 as a delayed-state filter (exact)
+--------------------------------------
+The measurement at step k is a function of two states, h(x_k, x_{k−d}); x_{k−d} given x_k is random (the process
+noise between the instants) and its error is correlated with that of x_k. The tracker therefore runs on the
+shift-register augmentation of :mod:`tracking.models.delayed` (stochastic cloning, Roumeliotis & Burdick 2002):
+x_aug = [x_k; S x_{k−1}; …; S x_{k−d}] with S selecting :data:`AOA1_CLONE` = (x11, y11, ψ), and
+:func:`aoa1_delayed_kernel` evaluates 000 eq. (12)-(13) at P = [TX1(t−Δt), TX1(t), TX2(t−Δt)] with
+TX1(t−Δt) = (x11, y11) of the clone, TX2(t−Δt) = TX1(t−Δt) + D (cos ψ_p, sin ψ_p) and TX1(t) from x_k, with both
+Jacobians (derived there, tested by finite differences). Nothing is approximated: the clone is the earlier state,
+its covariance and cross-covariance come from the propagation. The first d steps have no AoA1 measurement
+(predict-only). The AoA1 model's TX2(t) is TX2(t−Δt) moved with TX1 (constant heading over Δt), which is its own
+assumption: in AoA1's valid geometry (ω = 0) it equals the state's TX2.
+
+The filter's R adds the correlation of α̂ and d̂_tr (polar coordinates of one sensed displacement, 000 eq. 11:
+:meth:`measurement.procedures.aoa1.AoA1Procedure.correlation`), R = diag(σ_w) ρ diag(σ_w); the snapshot CRLB keeps
+000 eq. (17)'s independent observations.
+
+The 6-state map :func:`aoa1_parameters` (TX1(t−Δt) = TX1 − v Δt, ψ(t−Δt) = ψ − ω Δt: the deterministic back-step
+F⁻¹ over Δt) and its kernels :func:`aoa1_kernel` / :func:`aoa1_batch` remain for the position fix of the
+(re)initiator and the loosely coupled filter, where a parameter map of the current state is needed; there the
+back-step's error (covariance ≈ Δt³/3 · Σ_a for the position, and −a Δt²/2 for a relative acceleration a) is
+an approximation.
 
 Fusion: a name such as ``"rtof+aoa2"`` stacks the members' observations (in the order given) with a block-diagonal
 R (independent noise between methods); its snapshot Fisher information is the sum of the members' (000 eq. 17
@@ -203,6 +209,68 @@ def aoa1_kernel(x, L, D, dt, offset=None):
     return h, H
 
 
+AOA1_CLONE = (IX, IY, IPSI)
+"""The state components AoA1's delayed-state filter clones: TX1 and ψ at t − Δt (:mod:`tracking.models.delayed`)."""
+
+
+def aoa1_delayed_kernel(x, prev, L, D):
+    """AoA1 (000 eq. 12-13, 24) on the pair (x_k, S x_{k−d}) of the delayed-state filter, with its Jacobians.
+
+    ``prev`` = (x11, y11, ψ) at t − Δt (:data:`AOA1_CLONE`). P = [a, b, c] with a = TX1(t − Δt), b = TX1(t) from
+    x_k, c = TX2(t − Δt) = a + D (cos ψ_p, sin ψ_p); the model's TX2(t) is e = c + (b − a) = b + D (cos ψ_p,
+    sin ψ_p) (constant heading over Δt). With the bearing gradient g(p) = (−p_y, p_x)/|p|² (000 eq. 23a,
+    corrected) and the displacement δ = b − a, s = |δ|:
+
+    * θ11(t) = θ(a):            ∂/∂a = g(a);
+    * θ11(t+Δt) = θ(b):         ∂/∂b = g(b);
+    * θ12(t) = θ(c):            ∂/∂a = g(c), ∂/∂ψ_p = D g(c)·(−sin ψ_p, cos ψ_p);
+    * θ12(t+Δt) = θ(e):         ∂/∂b = g(e), ∂/∂ψ_p = D g(e)·(−sin ψ_p, cos ψ_p);
+    * α = atan2(δ_x, δ_y):      ∂/∂b = (δ_y, −δ_x)/s² = −∂/∂a;
+    * d_tr = s:                 ∂/∂b = (δ_x, δ_y)/s = −∂/∂a.
+
+    Returns
+    -------
+    h : (6,) [rad, m]
+    H_now : (6, 6)
+        ∂h/∂x_k (only x11, y11 enter).
+    H_prev : (6, 3)
+        ∂h/∂(x11, y11, ψ) at t − Δt.
+    """
+    xa, ya, psi_p = float(prev[0]), float(prev[1]), float(prev[2])
+    xb, yb = float(x[IX]), float(x[IY])
+    c, s = math.cos(psi_p), math.sin(psi_p)
+    h = np.empty(6)
+    Hn = np.zeros((6, NX))
+    Hp = np.zeros((6, 3))
+    g, gx, gy = _bearing_row(xa, ya, 0.0)
+    h[0], Hp[0, 0], Hp[0, 1] = g, gx, gy
+    g, gx, gy = _bearing_row(xb, yb, 0.0)
+    h[1], Hn[1, IX], Hn[1, IY] = g, gx, gy
+    g, gx, gy = _bearing_row(xa + D * c, ya + D * s, 0.0)
+    h[2], Hp[2, 0], Hp[2, 1], Hp[2, 2] = g, gx, gy, D * (gy * c - gx * s)
+    g, gx, gy = _bearing_row(xb + D * c, yb + D * s, 0.0)
+    h[3], Hn[3, IX], Hn[3, IY], Hp[3, 2] = g, gx, gy, D * (gy * c - gx * s)
+    dx, dy = xb - xa, yb - ya
+    s2 = dx * dx + dy * dy
+    sv = math.sqrt(s2)
+    h[4], h[5] = math.atan2(dx, dy), sv
+    Hn[4, IX], Hn[4, IY] = dy / s2, -dx / s2
+    Hn[5, IX], Hn[5, IY] = dx / sv, dy / sv
+    Hp[4, 0], Hp[4, 1] = -dy / s2, dx / s2
+    Hp[5, 0], Hp[5, 1] = -dx / sv, -dy / sv
+    return h, Hn, Hp
+
+
+def aoa1_delayed_batch(X, prev, L, D):
+    """h of :func:`aoa1_delayed_kernel` on stacks: X (n, 6), prev (n, 3) → (n, 6)."""
+    xa, ya, psi_p = prev[:, 0], prev[:, 1], prev[:, 2]
+    xb, yb = X[:, IX], X[:, IY]
+    c, s = D * np.cos(psi_p), D * np.sin(psi_p)
+    dx, dy = xb - xa, yb - ya
+    return np.stack([np.arctan2(ya, xa), np.arctan2(yb, xb), np.arctan2(ya + s, xa + c), np.arctan2(yb + s, xb + c),
+                     np.arctan2(dx, dy), np.hypot(dx, dy)], axis=1)
+
+
 def rtof_batch(X, L, D, dt):
     """h of :data:`rtof_kernel` on a stack of states (n, 6) → (n, 4)."""
     x1, y1 = X[:, IX], X[:, IY]
@@ -238,14 +306,15 @@ def aoa1_batch(X, L, D, dt, offset=None):
                      np.arctan2(x1 - xa, y1 - ya), np.hypot(x1 - xa, y1 - ya)], axis=1)
 
 
-def aoa1_true_parameters(X: np.ndarray, D: float, dt: float) -> np.ndarray:
-    """AoA1's true P along a true state sequence: the previous instant is the previous true state (the back-step is
-    only used at step 0)."""
+def aoa1_true_parameters(X: np.ndarray, D: float, dt: float, lag: int = 1) -> np.ndarray:
+    """AoA1's true P along a true state sequence: the earlier instant is the true state ``lag`` steps before
+    (Δt = ``dt``; the back-step over Δt is only used at the first ``lag`` steps, which have no measurement)."""
     prev = np.empty_like(X)
-    prev[1:] = X[:-1]
-    prev[0] = X[0]
-    prev[0, [IX, IY]] -= dt * X[0, [IVX, IVY]]
-    prev[0, IPSI] -= dt * X[0, IOMEGA]
+    prev[lag:] = X[:-lag]
+    prev[:lag] = X[:lag]
+    prev[:lag, IX] -= dt * X[:lag, IVX]
+    prev[:lag, IY] -= dt * X[:lag, IVY]
+    prev[:lag, IPSI] -= dt * X[:lag, IOMEGA]
     tp = tx_from_state(prev, D)
     return np.concatenate([tp[:, 0], X[:, [IX, IY]], tp[:, 1]], axis=1)
 
@@ -264,12 +333,12 @@ def two_tx_from_tx(tx: np.ndarray, D: float) -> tuple[np.ndarray, np.ndarray]:
     return tx.reshape(tx.shape[0], 4).copy(), np.ones(tx.shape[0], dtype=bool)
 
 
-def aoa1_from_tx(tx: np.ndarray, D: float) -> tuple[np.ndarray, np.ndarray]:
+def aoa1_from_tx(tx: np.ndarray, D: float, lag: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """AoA1 stacks TX1 at t − Δt, TX1 at t and TX2 at t − Δt (000 eq. 24b with t − Δt, t in the roles of t,
-    t + Δt); step 0 has no previous instant (``ok`` False)."""
-    prev = np.concatenate([tx[:1], tx[:-1]], axis=0)
+    t + Δt), Δt = ``lag`` steps; the first ``lag`` steps have no earlier instant (``ok`` False)."""
+    prev = np.concatenate([np.repeat(tx[:1], lag, axis=0), tx[:-lag]], axis=0)[:tx.shape[0]]
     ok = np.ones(tx.shape[0], dtype=bool)
-    ok[0] = False
+    ok[:lag] = False
     return np.concatenate([prev[:, 0], tx[:, 0], prev[:, 1]], axis=1), ok
 
 
@@ -326,7 +395,9 @@ VEHICLE_METHODS: Mapping[str, MethodSpec] = MappingProxyType({
                        invalid_scenarios={"lane-change": _HEADING_CHANGES},
                        requires_constant_heading=True, requires_no_sideslip=True, previous_instant=True,
                        snapshot_names=TX1_PREV + TX1_NOW + TX2_PREV, kernel=aoa1_kernel, batch_h=aoa1_batch,
-                       batch_kernel=aoa1_batch_kernel),
+                       batch_kernel=aoa1_batch_kernel,
+                       delayed_kernel=aoa1_delayed_kernel, delayed_batch_h=aoa1_delayed_batch,
+                       clone=AOA1_CLONE),
 })
 """The vehicle methods of 000, in the order the CLI lists them."""
 

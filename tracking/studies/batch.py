@@ -13,7 +13,9 @@ without injected dropouts) share one computation, and the PCRLB recursions of th
 The batched filter applies to a filter that has a batched form (:func:`tracking.filters.registry.
 has_batched_filter`: the built-in ``ekf`` and ``ukf``): the vehicle methods with tight coupling, and the robot,
 whose fixed point over R at the predicted state (:mod:`tracking.studies.robot_filter`) runs its passes on the
-runs not yet converged together. Loose coupling and a filter registered by a user run per run through
+runs not yet converged together. Loose coupling, a method observing an earlier instant (AoA1 and its fusions: the
+delayed-state filter of :mod:`tracking.models.delayed` with AoA1's correlated R) and a filter registered by a user
+run per run through
 :func:`tracking.studies.run.run_study` (looked up on its module at call time).
 """
 
@@ -44,8 +46,13 @@ from tracking.studies.vehicle_run import (
 
 def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS) -> bool:
     """True if the runs of ``config`` can be filtered together (module docstring)."""
-    platform = method_specs(config.method, registry)[0].platform
-    return (platform == "robot" or config.coupling != "loose") and has_batched_filter(config.filter)
+    specs = method_specs(config.method, registry)
+    if specs[0].platform == "robot":
+        return has_batched_filter(config.filter)
+    # a method observing an earlier instant runs the delayed-state filter (tracking.models.delayed) with AoA1's
+    # correlated R: per run
+    return (config.coupling != "loose" and not any(spec.previous_instant for spec in specs)
+            and has_batched_filter(config.filter))
 
 
 def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
@@ -133,7 +140,7 @@ def shared_bounds(preps: Sequence) -> dict:
     process = preps[0].process
     posts = pcrlb_batched(process.F, process.Q, np.stack([reps[key].P0 for key in keys]),
                           np.stack([parts[key][1] for key in keys]))
-    return {key: bounds_from(reps[key], parts[key][0], post) for key, post in zip(keys, posts)}
+    return {key: bounds_from(reps[key], parts[key][0], post.bound) for key, post in zip(keys, posts)}
 
 
 def _single(prep):

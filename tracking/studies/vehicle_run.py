@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -74,12 +74,14 @@ from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
+from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, check_scenario, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
-from tracking.metrics.pcrlb import pcrlb
+from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
+from tracking.models.delayed import DelayedStateProcess
 from tracking.models.vehicle import (
     IPSI,
     IX,
@@ -134,10 +136,13 @@ class PreparedVehicleRun:
     inputs: np.ndarray | None
     offsets: np.ndarray | None
     initiator: object
+    correlations: np.ndarray | None = None
+    delayed: DelayedStateProcess | None = None
+    lag: int = 1
 
 
 def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
-                  overrides: tuple = (), qrx: str = DEFAULT_QRX) -> list[tuple[float, float]]:
+                  overrides: tuple = (), qrx: str = DEFAULT_QRX, aoa1_lag: int = 1) -> list[tuple[float, float]]:
     """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
 
     Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
@@ -150,7 +155,7 @@ def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapp
     params = vehicle_preset(noise)
     ok = np.ones(scn.n_steps, dtype=bool)
     for spec in method_specs(method, registry):
-        ok &= spec.procedure_factory(**procedure_options(spec, qrx)).validity(link, params).valid
+        ok &= spec.procedure_factory(**procedure_options(spec, qrx, aoa1_lag)).validity(link, params).valid
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
     return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 
@@ -158,6 +163,20 @@ def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapp
 def link_from_states(X, t, L, D, ego_step, target_step):
     """The link geometry of a state sequence (TX from the rigid body, ψ from the state)."""
     return link_geometry(t, tx_from_state(X, D), X[:, IPSI], L, ego_step, target_step)
+
+
+def observation_correlations(procedures, link, params, slices, shape):
+    """The correlation matrices ρ (n, m, m) of the stacked observations, block-diagonal over the members (independent
+    noise between methods), each member's from its procedure's ``correlation`` (AoA1's α̂, d̂_tr); None when no
+    member has correlated observations (R = diag σ_w²)."""
+    if not any(hasattr(proc, "correlation") for proc in procedures):
+        return None
+    n, m = shape
+    rho = np.broadcast_to(np.eye(m), (n, m, m)).copy()
+    for proc, sl in zip(procedures, slices):
+        if hasattr(proc, "correlation"):
+            rho[:, sl, sl] = proc.correlation(link, params)
+    return rho
 
 
 def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
@@ -216,7 +235,7 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     start = config.start
     if start == "valid":
         windows = valid_windows(config.scenario, config.method, config.noise, registry,
-                                tuple(config.scenario_overrides), config.qrx)
+                                tuple(config.scenario_overrides), config.qrx, config.aoa1_lag)
         if not windows:
             raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
                                 f"{config.scenario!r} ({config.noise} noise)")
@@ -224,7 +243,8 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     win = scenario_window(scn, start, config.duration)
     t = scn.t[win].copy()
     n = t.shape[0]
-    obs = observation_function(config.method, scn.L, scn.D, dt, registry)
+    lag = config.aoa1_lag
+    obs = observation_function(config.method, scn.L, scn.D, lag * dt, registry)     # its dt: AoA1's Δt
     params = vehicle_preset(config.noise)
     procedures = [spec.procedure_factory(**config.procedure_options(spec)) for spec in obs.specs]
 
@@ -300,6 +320,7 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         if power is None:
             power = sv.received_power if on_run_link else proc.received_power(link, params)
     R = np.concatenate(R_parts, axis=1)
+    correlations = observation_correlations(procedures, link, params, obs.slices, R.shape)
     z = np.concatenate(z_parts, axis=1)
     bias = np.concatenate(bias_parts, axis=1)
     valid_obs = np.concatenate(obs_parts, axis=1)
@@ -319,20 +340,27 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     # --- filter inputs
     P0 = np.diag(np.square(config.initial_sigma))
     x_hat0 = X_true[0] + np.linalg.cholesky(P0) @ child_generator(ss, 1).standard_normal(NX)
-    offsets = None
-    if inputs is not None and any(spec.previous_instant for spec in obs.specs):
-        offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
-        offsets[0] = 0.0
+    delayed = None
+    if config.coupling == "tight" and any(spec.previous_instant for spec in obs.specs):
+        clone = next(spec.clone for spec in obs.specs if spec.previous_instant)
+        delayed = DelayedStateProcess(process, lag, clone)     # stochastic cloning (tracking.models.delayed)
     r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
     R_filter = R * r_factor if r_factor != 1.0 else R
-    initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
-                              gate_probability=config.gate_probability, offsets=offsets)
-                 if config.reinitiate and config.coupling != "loose" else None)
+    offsets = None
+    if lag == 1 and inputs is not None and any(spec.previous_instant for spec in obs.specs):
+        # the re-initiator's two-step fix back-steps one step over the known input: F⁻¹ u_k
+        offsets = process.backstep(inputs)
+        offsets[0] = 0.0
+    initiator = None
+    if config.reinitiate and config.coupling != "loose":
+        initiator = FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
+                                 gate_probability=config.gate_probability, offsets=offsets)
     return PreparedVehicleRun(
         config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
         R=R, R_filter=R_filter, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason, power=power,
         member_snr=member_snr, faults=faults, n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0,
-        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator)
+        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, correlations=correlations,
+        delayed=delayed, lag=lag)
 
 
 def filter_prepared(prep: PreparedVehicleRun):
@@ -344,8 +372,17 @@ def filter_prepared(prep: PreparedVehicleRun):
         prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS "
                           "is the fixes' (dof = len(P)); per-observation residuals are not available")
         return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
-    fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
-                    prep.inputs, prep.offsets, initiator=prep.initiator)
+    delayed = prep.delayed
+    if delayed is None:
+        fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
+                        prep.inputs, initiator=prep.initiator, correlations=prep.correlations)
+        return fr, fr.innovation, fr.innovation_var
+    x_aug0, P_aug0 = delayed.prior(prep.x_hat0, prep.P0)
+    fr = run_filter(DelayedObservation(prep.obs, delayed), delayed, config.filter_config(), x_aug0, P_aug0, prep.z,
+                    prep.R_filter, delayed.augment_input(prep.inputs),
+                    initiator=None if prep.initiator is None else DelayedInitiator(prep.initiator, NX),
+                    correlations=prep.correlations)
+    fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])     # NEES, bounds, metrics: the current state
     return fr, fr.innovation, fr.innovation_var
 
 
@@ -361,26 +398,35 @@ def run_bounds(prep: PreparedVehicleRun):
     """(√CRLB (n, 2) of (x11, y11), PCRLB (n, nx, nx) or None, √PCRLB (n, 2)) of a run: the snapshot bound from
     each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5)."""
     crlb_xy, Jz = snapshot_and_information(prep)
-    return bounds_from(prep, crlb_xy, None if Jz is None else pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz))
+    if Jz is None:
+        return bounds_from(prep, crlb_xy, None)
+    delayed = prep.delayed
+    if delayed is None:
+        return bounds_from(prep, crlb_xy, pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz).bound)
+    # the delayed-state model's bound (its P0 is singular: covariance form), the current block
+    pc = pcrlb_covariance(delayed.F, delayed.Q, delayed.prior(prep.X_true[0], prep.P0)[1], Jz)[:, :NX, :NX]
+    return bounds_from(prep, crlb_xy, pc)
 
 
 def snapshot_and_information(prep: PreparedVehicleRun):
     """The run's snapshot √CRLB of (x11, y11) (n, 2) and J_z (n, nx, nx) on the truth (None without PCRLB)."""
     obs, X_true, z, R, valid_obs = prep.obs, prep.X_true, prep.z, prep.R, prep.valid_obs
-    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, prep.lag), R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
     if not prep.config.compute_pcrlb:
         return crlb_xy, None
-    return crlb_xy, true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan),
-                                                 valid_obs.any(axis=1))
+    R_meas = np.where(np.isfinite(z), R, np.nan)
+    if prep.delayed is None:
+        return crlb_xy, true_measurement_information(obs, X_true, R_meas, valid_obs.any(axis=1))
+    return crlb_xy, DelayedObservation(obs, prep.delayed).measurement_information(
+        prep.delayed.true_states(X_true), R_meas, valid_obs.any(axis=1), prep.correlations)
 
 
-def bounds_from(prep: PreparedVehicleRun, crlb_xy, posterior):
-    """:func:`run_bounds`'s triple from the snapshot bound and the run's PCRLB (a PosteriorBound, or None)."""
-    if posterior is None:
+def bounds_from(prep: PreparedVehicleRun, crlb_xy, pc):
+    """:func:`run_bounds`'s triple from the snapshot bound and the run's PCRLB ((n, nx, nx), or None)."""
+    if pc is None:
         return crlb_xy, None, np.full((prep.t.shape[0], 2), np.nan)
-    pc = posterior.bound
     return crlb_xy, pc, np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
 
 
