@@ -15,17 +15,18 @@ from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.robot_run import run_robot_study
+from tracking.studies.shared import StudyShared, prepare_study
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
 from tracking.studies.vehicle_run import run_vehicle_study
 
 PLATFORM_RUNS = {"vehicle": run_vehicle_study, "robot": run_robot_study}
 """Platform → its run function (same signature as :func:`run_study`)."""
 
-__all__ = ["DEFAULT_CACHE", "RunResult", "StudyConfig", "VarianceCache", "run_study"]
+__all__ = ["DEFAULT_CACHE", "RunResult", "StudyConfig", "StudyShared", "VarianceCache", "prepare_study", "run_study"]
 
 
 def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
-              registry: Mapping[str, MethodSpec] = METHODS) -> RunResult:
+              registry: Mapping[str, MethodSpec] = METHODS, shared: StudyShared | None = None) -> RunResult:
     """One tracked run of ``config`` with ``seed`` (``config.seed`` if None).
 
     Parameters
@@ -36,6 +37,14 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
         Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
     registry : mapping
         Method registry (default: :data:`tracking.methods.registry.METHODS`).
+    shared : StudyShared, optional
+        The seed-independent work of ``config`` (:func:`tracking.studies.shared.prepare_study`), done once for all
+        runs of a study; None: the run does it itself. Same numbers either way.
     """
     platform = method_specs(config.method, registry)[0].platform
-    return PLATFORM_RUNS[platform](config, seed, cache, registry)
+    if shared is None or shared.setup is None:
+        if shared is not None:
+            shared.check(config)
+        return PLATFORM_RUNS[platform](config, seed, cache, registry)
+    shared.check(config)
+    return PLATFORM_RUNS[platform](config, seed, cache, registry, shared=shared.setup)

@@ -59,66 +59,36 @@ values are stored in the result (``process``).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 
 import numpy as np
 
-import scenarios
 from measurement.link import link_geometry, wrap_angle
-from measurement.presets import vehicle_preset
 from measurement.procedures.base import residual as procedure_residual
-from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
-from tracking.methods.observation import observation_function
-from tracking.methods.registry import METHODS, check_scenario, method_specs
+from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
-from tracking.metrics.pcrlb import pcrlb
-from tracking.models.vehicle import (
-    IPSI,
-    IX,
-    IY,
-    NX,
-    ProcessModel,
-    sample_trajectory,
-    state_error,
-    state_from_scenario,
-    tx_from_state,
-)
-from tracking.studies.common import child_generator, method_entropy, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import RunResult, StudyConfig, procedure_options, r_correction_factor
+from tracking.models.vehicle import IPSI, IX, IY, NX, sample_trajectory, state_error, tx_from_state
+from tracking.studies.common import child_generator, seed_sequence
+from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
-from tracking.studies.snapshot import snapshot_bound, true_measurement_information
+from tracking.studies.snapshot import snapshot_bound
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
-from tracking.studies.vehicle_process import matched_odometry, matched_process, scenario_process
+from tracking.studies.vehicle_process import matched_odometry
+from tracking.studies.vehicle_setup import VehicleSetup, pcrlb_on_truth, prepare_vehicle, valid_windows
 
 DIVERGENCE_SIGMA_FACTOR = 10.0
 """After a divergence the re-initialisation's prior is widened by this many initial σ
 (:class:`tracking.filters.initiation.FixInitiator`)."""
 
-
-def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
-                  overrides: tuple = (), qrx: str = DEFAULT_QRX) -> list[tuple[float, float]]:
-    """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
-
-    Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
-    window where the method applies (e.g. AoA1 in ``platoon`` needs a relative speed that the scenario reaches
-    only after its start).
-    """
-    scn = scenario_by_name(scenario, tuple(overrides))
-    link = link_geometry(scn.t, scn.tx, scn.relative_heading, scn.L, scn.ego_step_distance,
-                         scn.target_step_distance)
-    params = vehicle_preset(noise)
-    ok = np.ones(scn.n_steps, dtype=bool)
-    for spec in method_specs(method, registry):
-        ok &= spec.procedure_factory(**procedure_options(spec, qrx)).validity(link, params).valid
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
-    return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
+__all__ = ["DIVERGENCE_SIGMA_FACTOR", "link_from_states", "run_vehicle_study", "valid_windows"]
 
 
 def link_from_states(X, t, L, D, ego_step, target_step):
@@ -126,118 +96,33 @@ def link_from_states(X, t, L, D, ego_step, target_step):
     return link_geometry(t, tx_from_state(X, D), X[:, IPSI], L, ego_step, target_step)
 
 
-def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
-                      registry: Mapping[str, MethodSpec] = METHODS) -> RunResult:
-    """One tracked run (module docstring).
+def check_setup(config: StudyConfig, setup: VehicleSetup) -> None:
+    """Refuse a setup prepared for another configuration (any field but ``seed``)."""
+    if not isinstance(setup, VehicleSetup):
+        raise TrackingError(f"shared must hold the set-up of a vehicle study, got {type(setup).__name__}")
+    if dataclasses.replace(config, seed=setup.config.seed) != setup.config:
+        raise TrackingError("shared was prepared for another configuration (tracking.studies.shared.prepare_study "
+                            "of this config gives the right one)")
 
-    Parameters
-    ----------
-    config : StudyConfig
-    seed : int or numpy.random.SeedSequence, optional
-        The run's seed (``config.seed`` if None). Children 0..3 of its SeedSequence draw the matched truth, the
-        initial error, the measurement and (``matched_variances="truth"``) the variances.
-    cache : VarianceCache, optional
-        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
-    registry : mapping
-        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
 
-    Returns
-    -------
-    RunResult
-
-    Raises
-    ------
-    TrackingError
-        Bad configuration, or a method outside its assumptions in the scenario (000 Section IV) unless
-        ``config.allow_invalid``.
-    """
-    t_start = time.perf_counter()
-    ss = seed_sequence(config.seed if seed is None else seed)
-    cache = DEFAULT_CACHE if cache is None else cache
-    notes: list[str] = []
-
-    ok, why = check_scenario(config.method, config.scenario, registry)
-    if not ok:
-        if not config.allow_invalid:
-            raise TrackingError(f"method {config.method!r} is not valid in scenario {config.scenario!r}: {why} "
-                                f"(allow_invalid=True studies the resulting bias)")
-        notes.append(f"allowed outside its assumptions: {why}")
-
-    scn = scenario_by_name(config.scenario, tuple(config.scenario_overrides))
-    if not hasattr(scn, "tx1_relative_velocity"):
-        raise TrackingError(f"scenario {config.scenario!r} is not a vehicle scenario (valid: "
-                            f"{list(scenarios.VEHICLE_SCENARIOS)})")
-    dt = 1.0 / float(scn.rate_hz)
-    start = config.start
-    if start == "valid":
-        windows = valid_windows(config.scenario, config.method, config.noise, registry,
-                                tuple(config.scenario_overrides), config.qrx)
-        if not windows:
-            raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
-                                f"{config.scenario!r} ({config.noise} noise)")
-        start = windows[0][0]
-    win = scenario_window(scn, start, config.duration)
-    t = scn.t[win].copy()
-    n = t.shape[0]
-    obs = observation_function(config.method, scn.L, scn.D, dt, registry)
-    params = vehicle_preset(config.noise)
-    procedures = [spec.procedure_factory(**config.procedure_options(spec)) for spec in obs.specs]
-
-    nominal_link = link_geometry(t, scn.tx[win], scn.relative_heading[win], scn.L, scn.ego_step_distance[win],
-                                 scn.target_step_distance[win])
-    X_nominal = state_from_scenario(scn)[win]
-
-    # --- truth and process model
-    if config.truth == "scenario":
-        X_true = X_nominal
-        link = nominal_link
-        if None in (config.q_long, config.q_lat, config.q_yaw):
-            tuned = scenario_process(scn, dt, win)
-            process = ProcessModel(dt=dt,
-                                   q_long=tuned.q_long if config.q_long is None else config.q_long,
-                                   q_lat=tuned.q_lat if config.q_lat is None else config.q_lat,
-                                   q_yaw=tuned.q_yaw if config.q_yaw is None else config.q_yaw)
-        else:
-            process = ProcessModel(dt=dt, q_long=config.q_long, q_lat=config.q_lat, q_yaw=config.q_yaw)
-        inputs = None
-    else:
-        process, x0, more = matched_process(obs.specs, X_nominal[0], dt, config.q_long, config.q_lat, config.q_yaw)
-        notes += more
-        if config.matched_input:
-            base = X_nominal.copy()
-            base[0] = x0
-            dev = sample_trajectory(np.zeros(NX), n, child_generator(ss, 0), process)
-            X_true = base + dev
-            inputs = np.zeros((n, NX))
-            inputs[1:] = base[1:] - process.predict_state(base[:-1])
-        else:
-            X_true = sample_trajectory(x0, n, child_generator(ss, 0), process)
-            inputs = None
-        d_rr, d_tt = matched_odometry(X_true, scn.ego_step_distance[win])
-        link = link_from_states(X_true, t, scn.L, scn.D, d_rr, d_tt)
-
-    # --- variances (R), validity and the measurement
-    t_meas = time.perf_counter()
+def _matched_measurement(config, setup, ss, link, cache, meas_rng):
+    """Variances, validity and the measurement of a matched truth (per run: its truth has its own geometry)."""
+    obs, params = setup.obs, setup.params
     R_parts, bias_parts, z_parts, truth_parts, obs_parts, reasons = [], [], [], [], [], []
     member_snr, power = [], None
-    meas_rng = child_generator(ss, 2)
-    for i, (spec, proc) in enumerate(zip(obs.specs, procedures)):
-        on_run_link = config.truth == "scenario" or config.matched_variances == "truth"
-        if config.truth == "matched" and config.matched_variances == "truth":
+    for i, (spec, proc) in enumerate(zip(obs.specs, setup.procedures)):
+        on_run_link = config.matched_variances == "truth"
+        if on_run_link:
             entropy = [int(e) for e in np.atleast_1d(ss.entropy)] + list(ss.spawn_key) + [3, i]
             sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None)
         else:
-            sv = cached_variances(proc, nominal_link, params, config.trials, method_entropy(config.variance_seed,
-                                  spec.name), config.path, cache, config.cache_dir)
+            sv = setup.nominal_variances[i]
         m_i = sv.variances.shape[1]
-        if config.truth == "matched":
-            validity = proc.validity(link, params)
-            member_obs = validity.observation_mask(m_i) & sv.valid_obs
-            member_valid = member_obs.all(axis=1)
-            member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
-                                     validity.reason)
-        else:
-            member_obs, member_valid, member_reason = sv.valid_obs, sv.valid, sv.reason
+        validity = proc.validity(link, params)
+        member_obs = validity.observation_mask(m_i) & sv.valid_obs
+        member_valid = member_obs.all(axis=1)
+        member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
+                                 validity.reason)
         draws = proc.sample(link, params, meas_rng, 1, path=config.path)[:, 0, :]
         truth_G = proc.truth(link)
         zi = truth_G + procedure_residual(proc, draws, truth_G)
@@ -262,8 +147,90 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     reason = reasons[0]
     for r in reasons[1:]:
         reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
-    faults = inject_faults(z, np.concatenate(truth_parts, axis=1), np.sqrt(R), obs.angular,
-                           child_generator(ss, FAULT_CHILD), config.dropout, config.outliers, config.outlier_sigma)
+    return R, z, bias, valid_obs, valid, reason, np.concatenate(truth_parts, axis=1), member_snr, power
+
+
+def _scenario_measurement_draw(config, setup, meas_rng):
+    """The measurement of a scenario truth: one draw per member on the shared set-up."""
+    sm = setup.measurement
+    z_parts = []
+    for proc, member_obs, truth_G in zip(setup.procedures, sm.member_obs, sm.truth_G):
+        draws = proc.sample(setup.nominal_link, setup.params, meas_rng, 1, path=config.path)[:, 0, :]
+        zi = truth_G + procedure_residual(proc, draws, truth_G)
+        ang = np.asarray(proc.angular, dtype=bool)
+        if ang.any():
+            zi[:, ang] = wrap_angle(zi[:, ang])
+        z_parts.append(np.where(member_obs, zi, np.nan))
+    return np.concatenate(z_parts, axis=1)
+
+
+def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
+                      registry: Mapping[str, MethodSpec] = METHODS, shared: VehicleSetup | None = None) -> RunResult:
+    """One tracked run (module docstring).
+
+    Parameters
+    ----------
+    config : StudyConfig
+    seed : int or numpy.random.SeedSequence, optional
+        The run's seed (``config.seed`` if None). Children 0..3 of its SeedSequence draw the matched truth, the
+        initial error, the measurement and (``matched_variances="truth"``) the variances.
+    cache : VarianceCache, optional
+        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
+    registry : mapping
+        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
+    shared : VehicleSetup, optional
+        The set-up of ``config`` (:func:`tracking.studies.vehicle_setup.prepare_vehicle`), computed once for every
+        run of a study; None: computed here. The numbers are the same either way.
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    TrackingError
+        Bad configuration, or a method outside its assumptions in the scenario (000 Section IV) unless
+        ``config.allow_invalid``; a ``shared`` set-up of another configuration.
+    """
+    t_start = time.perf_counter()
+    ss = seed_sequence(config.seed if seed is None else seed)
+    cache = DEFAULT_CACHE if cache is None else cache
+    if shared is None:
+        setup = prepare_vehicle(config, cache, registry)
+    else:
+        check_setup(config, shared)
+        setup = shared
+    notes: list[str] = list(setup.notes)
+    scn, win, t, n, obs, process = setup.scenario, setup.window, setup.t.copy(), setup.n, setup.obs, setup.process
+
+    # --- truth
+    inputs = None
+    if config.truth == "scenario":
+        X_true = setup.X_nominal
+    else:
+        if config.matched_input:
+            dev = sample_trajectory(np.zeros(NX), n, child_generator(ss, 0), process)
+            X_true = setup.base + dev
+            inputs = setup.inputs
+        else:
+            X_true = sample_trajectory(setup.x0, n, child_generator(ss, 0), process)
+        d_rr, d_tt = matched_odometry(X_true, scn.ego_step_distance[win])
+        link = link_from_states(X_true, t, scn.L, scn.D, d_rr, d_tt)
+
+    # --- variances (R), validity and the measurement
+    t_meas = time.perf_counter()
+    meas_rng = child_generator(ss, 2)
+    if config.truth == "scenario":
+        sm = setup.measurement
+        z = _scenario_measurement_draw(config, setup, meas_rng)
+        R, bias, valid_obs, valid, reason, truth = sm.R, sm.bias, sm.valid_obs, sm.valid, sm.reason, sm.truth
+        member_snr = [sv.snr for sv in sm.variances]
+        power = sm.variances[0].received_power
+    else:
+        R, z, bias, valid_obs, valid, reason, truth, member_snr, power = _matched_measurement(
+            config, setup, ss, link, cache, meas_rng)
+    faults = inject_faults(z, truth, np.sqrt(R), obs.angular, child_generator(ss, FAULT_CHILD), config.dropout,
+                           config.outliers, config.outlier_sigma)
     z = faults.z
     measurement_wall = time.perf_counter() - t_meas
     n_invalid = int(np.count_nonzero(~valid))
@@ -272,14 +239,10 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
                      f"(left out of the update); first reason: {reason[~valid][0]}")
 
     # --- filter
-    P0 = np.diag(np.square(config.initial_sigma))
-    x_hat0 = X_true[0] + np.linalg.cholesky(P0) @ child_generator(ss, 1).standard_normal(NX)
-    offsets = None
-    if inputs is not None and any(spec.previous_instant for spec in obs.specs):
-        offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
-        offsets[0] = 0.0
-    r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
-    R_filter = R * r_factor if r_factor != 1.0 else R
+    P0 = setup.P0.copy()
+    x_hat0 = X_true[0] + setup.P0_chol @ child_generator(ss, 1).standard_normal(NX)
+    offsets = None if inputs is None else setup.offsets
+    R_filter = R * setup.r_factor if setup.r_factor != 1.0 else R
     if config.coupling == "loose":
         fr = run_loose_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs)
         notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS is the "
@@ -298,16 +261,22 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     # --- consistency and bounds
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
-    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
-               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
-    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
-    if config.compute_pcrlb:
-        Jz = true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs.any(axis=1))
-        pb = pcrlb(process.F, process.Q, P0, Jz)
-        pc = pb.bound
-        sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
+    if config.truth == "scenario":
+        crlb_xy = sm.sqrt_crlb_xy.copy()
     else:
+        members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+                   for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+        crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
+    if not config.compute_pcrlb:
         pc, sp = None, np.full((n, 2), np.nan)
+    elif (config.truth == "scenario" and sm.pcrlb is not None
+          and bool(np.all(np.isfinite(z) | ~np.isfinite(R)))):
+        # measured wherever R is finite: the measurement information is the shared one
+        pc, sp = sm.pcrlb.copy(), sm.sqrt_pcrlb_xy.copy()
+    else:
+        pc, sp = pcrlb_on_truth(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs, process, P0)
+    if config.truth == "scenario":       # the run's own copies of the shared arrays
+        X_true, R, bias, valid_obs, valid, reason = (a.copy() for a in (X_true, R, bias, valid_obs, valid, reason))
     wall = time.perf_counter() - t_start
     return RunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,

@@ -32,18 +32,19 @@ Modules
 ``store`` (the ``out_dir`` store), ``resources`` (memory estimate and limit), ``tasks`` (one run → its record),
 ``cluster`` (Dask clients on loopback), ``runner`` (:func:`run_monte_carlo`).
 
-Sampled variances
------------------
-When the variances σ_w² are shared by all runs (scenario truth, or matched truth with ``matched_variances=
-"nominal"``: :mod:`tracking.studies.run`), they are computed once per study: serially through one
-:class:`~tracking.studies.variances.VarianceCache` (and, with ``out_dir`` on this machine, its disk cache
-``out_dir/variances/``, so a resumed study does not recompute them either); on Dask the first missing run is
-computed alone and the cache it filled is broadcast to every worker (``Client.scatter(..., broadcast=True)``)
-before the other runs are submitted, so no worker recomputes them. The price is that the other workers wait
-for that first run (once per study, about one run's time); ``broadcast_variances=False`` starts every worker at
-once and leaves each to its own per-process memo (one draw per worker: W − 1 redundant draws, no waiting).
-Matched studies with variances sampled at each run's own truth (the default) have nothing to share.
-:attr:`MonteCarloResult.variance_computations` counts the cache misses of the runs computed.
+Shared work and chunks
+----------------------
+What every run of the study computes alike (:mod:`tracking.studies.shared`: for a scenario truth the sampled
+variances σ_w², validity, snapshot CRLB, J_z and PCRLB on the truth; for every truth the scenario window, models
+and procedures) is prepared once per study by :func:`tracking.studies.shared.prepare_study` and passed to every run.
+Serially it goes through one :class:`~tracking.studies.variances.VarianceCache` (and, with ``out_dir`` on this
+machine, its disk cache ``out_dir/variances/``, so a resumed study does not draw the variances again). On Dask it is
+prepared in this process and scattered to every worker once (``Client.scatter(..., broadcast=True)``); the runs are
+submitted in chunks of :func:`~tracking.studies.montecarlo.tasks.chunk_size` runs per task
+(ceil(missing / (4 · workers)), at most 16), and each chunk's runs are saved as soon as the chunk returns.
+``broadcast_variances=False`` prepares the shared work in each chunk instead, through its worker's own memo (one
+variance draw per worker). :attr:`MonteCarloResult.variance_computations` counts the variance cache misses of the
+study. The numbers do not depend on any of this.
 
 Aggregates (:func:`aggregate_runs`, confidence 95 % two-sided by default)
 -----------------------------------------------------------------------

@@ -23,7 +23,9 @@ from tracking.studies.montecarlo.records import RunRecord
 from tracking.studies.montecarlo.resources import check_study_size
 from tracking.studies.montecarlo.result import MonteCarloResult
 from tracking.studies.montecarlo.store import VARIANCE_DIR, StudyStore
-from tracking.studies.montecarlo.tasks import child_seed, compute_run, compute_run_worker_memo, preload
+from tracking.studies.montecarlo.tasks import child_seed, chunk_size, chunks, compute_chunk, preload
+from tracking.studies.shared import prepare_study
+from tracking.studies.variances import VarianceCache
 
 
 def _progress_bar(progress: bool, total: int, initial: int, label: str):
@@ -90,9 +92,12 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     progress : bool
         tqdm progress bar (runs done, rate, ETA) on stderr.
     cache : tracking.studies.variances.VarianceCache, optional
-        Variance memo of a serial study (default: the per-process ``tracking.studies.run.DEFAULT_CACHE``).
+        Variance memo of the study's shared work (default: serial, the per-process
+        ``tracking.studies.run.DEFAULT_CACHE``; on Dask a fresh one).
     broadcast_variances : bool
-        On Dask, compute shared variances once and broadcast them (default); False: each worker's own memo.
+        On Dask, prepare the study's shared work (:mod:`tracking.studies.shared`: variances, set-up, bounds) once
+        here and scatter it to every worker (default); False: each chunk prepares its own through its worker's
+        memo.
     confidence : float
         Two-sided confidence of the χ² intervals.
     timeout : float [s]
@@ -150,13 +155,17 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
 
             if missing and workers is None and scheduler is None:
                 t_first = time.perf_counter()
-                _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache, finish)
+                prepared = _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache,
+                                           finish)
+                variance_computations += prepared
             elif missing:
                 with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
                     # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
                     client.run(preload)
                     t_first = time.perf_counter()
-                    _compute_dask(client, run_config, seed, missing, shared and broadcast_variances, finish)
+                    prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc, cache,
+                                             finish)
+                    variance_computations += prepared
         if store is not None and not store.manifest_written:
             store.write_manifest()      # every run was loaded, the requested count changed
         notes = tuple(store.notes) if store is not None else ()
@@ -173,33 +182,35 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         out_dir=None if store is None else str(store.dir), config_hash=digest, notes=notes)
 
 
-def _compute_serial(run_config, seed: int, missing, memo, finish) -> None:
-    """The missing runs in this process, in index order, through one variance memo."""
+def _compute_serial(run_config, seed: int, missing, memo, finish) -> int:
+    """The missing runs in this process, in index order, through one variance memo and one shared set-up
+    (:func:`tracking.studies.shared.prepare_study`); each run is finished (saved) as soon as it is computed.
+    Returns the variance computations of the set-up."""
+    shared = prepare_study(run_config, memo)
     for i in missing:
-        finish(compute_run(run_config, child_seed(seed, i), i, memo))
+        finish(compute_chunk(run_config, [child_seed(seed, i)], [i], memo, shared)[0])
+    return shared.variance_computations
 
 
-def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, finish) -> None:
-    """The missing runs on ``client``'s workers, finished as they complete. With ``broadcast`` (shared variances)
-    the first run is computed alone and the variance cache it filled is broadcast to every worker first."""
+def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_workers: int, cache, finish) -> int:
+    """The missing runs on ``client``'s workers in chunks of :func:`chunk_size` runs, each chunk's records finished
+    (saved) as soon as it completes. With ``broadcast`` the study's shared work is prepared here once (through
+    ``cache``, default a fresh memo) and scattered to every worker before the chunks are submitted; otherwise each
+    chunk prepares its own through its worker's memo. Returns the variance computations done here."""
     from distributed import as_completed
-    todo = list(missing)
-    cache_future = None
+    shared_future, here = None, 0
     if broadcast:
-        first = todo.pop(0)
-        rec, filled = client.submit(compute_run, run_config, child_seed(seed, first), first, None, True,
-                                    pure=False).result()
-        finish(rec)
-        if todo:
-            cache_future = client.scatter(filled, broadcast=True, hash=False)
-    if cache_future is not None:
-        futures = [client.submit(compute_run, run_config, child_seed(seed, i), i, cache_future, pure=False)
-                   for i in todo]
-    else:
-        futures = [client.submit(compute_run_worker_memo, run_config, child_seed(seed, i), i, pure=False)
-                   for i in todo]
+        shared = prepare_study(run_config, VarianceCache() if cache is None else cache)
+        here = shared.variance_computations
+        shared_future = client.scatter(shared, broadcast=True, hash=False)
+    size = chunk_size(len(missing), n_workers)
+    futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i) for i in part], part, None,
+                             shared_future, pure=False)
+               for part in chunks(missing, size)]
     try:
         for fut in as_completed(futures, loop=client.loop):
-            finish(fut.result())
+            for rec in fut.result():
+                finish(rec)
     finally:
         client.cancel(futures)
+    return here

@@ -1,10 +1,18 @@
-"""The functions a Monte Carlo study runs, in this process or on a Dask worker: one run → its record.
+"""The functions a Monte Carlo study runs, in this process or on a Dask worker: a chunk of runs → their records.
 
 Run i's seed is child i of ``numpy.random.SeedSequence(seed).spawn(runs)``; :func:`child_seed` builds that child
 alone (same entropy, spawn key (i,)), so a study never holds a list of ``runs`` seed sequences.
+
+:func:`compute_chunk` is the one function that computes runs: the serial runner calls it with one run at a time (each
+run saved as it finishes), the Dask runner submits it once per chunk of :func:`chunk_size` runs. An implementation
+that advances several runs together (numpy over the run axis) replaces its loop and nothing else: it gets the same
+arguments and must return the same records, in the same order.
 """
 
 from __future__ import annotations
+
+import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -12,29 +20,86 @@ import scenarios  # noqa: F401  (imported with the pipeline on every worker: see
 from tracking.studies import run as study
 from tracking.studies.montecarlo.records import RunRecord
 
+MAX_CHUNK = 16
+"""Most runs in one Dask task (a killed worker loses at most this many finished-but-unsaved runs)."""
+
+CHUNKS_PER_WORKER = 4
+"""Tasks per worker the chunk size aims at (a few per worker balance the last ones; fewer cost less overhead)."""
+
 
 def child_seed(seed: int, index: int) -> np.random.SeedSequence:
     """Child ``index`` of ``SeedSequence(seed).spawn(n)`` for any n > index (identical state, spawn key (index,))."""
     return np.random.SeedSequence(int(seed), spawn_key=(int(index),))
 
 
-def compute_run(config, seed_sequence, index: int, cache=None, return_cache: bool = False):
-    """Run ``index`` of a study: ``tracking.studies.run.run_study(config, seed_sequence, cache)`` → :class:`RunRecord`.
+def chunk_size(runs: int, workers: int) -> int:
+    """Runs per Dask task: ceil(runs / (CHUNKS_PER_WORKER · workers)), bounded to [1, MAX_CHUNK].
 
-    This is the task a Dask worker executes. ``cache`` None: a fresh :class:`~tracking.studies.variances.VarianceCache`.
-    With ``return_cache`` the (filled) cache is returned too: ``(record, cache)``. ``run_study`` is looked up on
-    its module at call time (tests replace it).
+    About :data:`CHUNKS_PER_WORKER` tasks per worker: one task per run pays the scheduler's per-task cost (task
+    messages, one record sent back per task) for every run, one task per worker leaves the others idle while the
+    slowest finishes and keeps every record unsaved until its worker ends. Bounded by :data:`MAX_CHUNK` so that a
+    killed worker loses at most that many runs' work (they are recomputed on resume).
     """
+    runs, workers = int(runs), max(int(workers), 1)
+    if runs < 1:
+        return 1
+    return max(1, min(MAX_CHUNK, math.ceil(runs / (CHUNKS_PER_WORKER * workers))))
+
+
+def chunks(indices: Sequence[int], size: int) -> list[list[int]]:
+    """``indices`` cut into consecutive pieces of ``size`` (the last may be shorter)."""
+    indices = list(indices)
+    return [indices[i:i + size] for i in range(0, len(indices), size)]
+
+
+def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRecord]:
+    """Runs ``indices`` of a study with their ``seeds`` → their :class:`RunRecord`, in the order given.
+
+    This is the task a Dask worker executes (and the serial runner, one run at a time).
+
+    Parameters
+    ----------
+    config : StudyConfig
+        The study's configuration (the same for every run).
+    seeds : sequence of numpy.random.SeedSequence
+        Each run's seed, ``seeds[j]`` for run ``indices[j]`` (:func:`child_seed`).
+    indices : sequence of int
+        The runs' indices in the study (same length as ``seeds``).
+    cache : VarianceCache, optional
+        Variance memo (default: the process's ``tracking.studies.run.DEFAULT_CACHE``, a worker's own memo).
+    shared : StudyShared, optional
+        The study's seed-independent work (:func:`tracking.studies.shared.prepare_study`); None: prepared here
+        once for the chunk (its variance computations are counted on the chunk's first record).
+
+    Returns
+    -------
+    list of RunRecord
+        ``record.index == indices[j]``; each run is ``run_study(config, seeds[j], cache, shared=shared)``, bit
+        for bit whoever computes it. ``run_study`` is looked up on its module at call time (tests replace it).
+    """
+    seeds, indices = list(seeds), [int(i) for i in indices]
+    if len(seeds) != len(indices):
+        raise ValueError(f"seeds and indices must have the same length, got {len(seeds)} and {len(indices)}")
+    cache = study.DEFAULT_CACHE if cache is None else cache
+    pending = 0
+    if shared is None and indices:
+        misses = cache.misses
+        shared = study.prepare_study(config, cache)
+        pending = cache.misses - misses
+    out = []
+    for ss, index in zip(seeds, indices):
+        misses = cache.misses
+        result = study.run_study(config, ss, cache=cache, shared=shared)
+        out.append(RunRecord.from_result(index, result, variance_computations=cache.misses - misses + pending))
+        pending = 0
+    return out
+
+
+def compute_run(config, seed_sequence, index: int, cache=None, shared=None) -> RunRecord:
+    """Run ``index`` of a study → its :class:`RunRecord` (:func:`compute_chunk` of one run). ``cache`` None: a
+    fresh :class:`~tracking.studies.variances.VarianceCache`."""
     cache = study.VarianceCache() if cache is None else cache
-    misses = cache.misses
-    result = study.run_study(config, seed_sequence, cache=cache)
-    record = RunRecord.from_result(index, result, variance_computations=cache.misses - misses)
-    return (record, cache) if return_cache else record
-
-
-def compute_run_worker_memo(config, seed_sequence, index: int) -> RunRecord:
-    """A Dask task that uses the worker process's own memo (``tracking.studies.run.DEFAULT_CACHE``)."""
-    return compute_run(config, seed_sequence, index, study.DEFAULT_CACHE)
+    return compute_chunk(config, [seed_sequence], [index], cache, shared)[0]
 
 
 def preload() -> None:

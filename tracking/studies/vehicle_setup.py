@@ -1,0 +1,308 @@
+"""What a vehicle run computes before it draws anything: :func:`prepare_vehicle` (config) → :class:`VehicleSetup`.
+
+Everything here is a deterministic function of the configuration (never of the run's seed), so a Monte Carlo study
+computes it once and hands the same immutable object to every run (:mod:`tracking.studies.shared`); a single run
+computes it for itself. Both are the same code (:func:`tracking.studies.vehicle_run.run_vehicle_study` always runs
+from a setup), so a run's numbers do not depend on whether its setup was shared.
+
+For every truth: the scenario, its window and time base, the observation function and procedures, the nominal link
+geometry and state path, the process model (tuned to the scenario, or the matched model of the method's
+assumptions), the known input u_k and the AoA1 back-step offsets F⁻¹ u_k of a matched truth, the prior P₀ and the
+R factor. For ``truth="scenario"`` also the whole measurement set-up on the scenario's truth: the sampled variances
+σ_w² (the filter's R; through the :class:`~tracking.studies.variances.VarianceCache`), validity masks and reasons,
+the true G of each member, the fused snapshot CRLB of (x11, y11) (000 eq. 15-17, :mod:`tracking.studies.snapshot`),
+and the measurement information J_z with the PCRLB on the truth (:mod:`tracking.metrics.pcrlb`) for a run whose
+measurements are present wherever R is (no dropouts); a run that loses some (an injected dropout) recomputes J_z
+and the PCRLB from its own mask.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+import scenarios
+from measurement.link import LinkGeometry, link_geometry
+from measurement.presets import vehicle_preset
+from measurement.procedures.qrx_designs import DEFAULT_QRX
+from tracking.errors import TrackingError
+from tracking.methods.observation import observation_function
+from tracking.methods.registry import METHODS, check_scenario, method_specs
+from tracking.methods.spec import MethodSpec
+from tracking.methods.vehicle import TX1_NOW
+from tracking.metrics.pcrlb import pcrlb
+from tracking.models.vehicle import IX, IY, NX, ProcessModel, state_from_scenario
+from tracking.studies.common import method_entropy, scenario_by_name, scenario_window
+from tracking.studies.config import StudyConfig, procedure_options, r_correction_factor
+from tracking.studies.snapshot import snapshot_bound, true_measurement_information
+from tracking.studies.variances import VarianceCache, cached_variances
+from tracking.studies.vehicle_process import matched_process, scenario_process
+
+
+def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
+                  overrides: tuple = (), qrx: str = DEFAULT_QRX) -> list[tuple[float, float]]:
+    """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
+
+    Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
+    window where the method applies (e.g. AoA1 in ``platoon`` needs a relative speed that the scenario reaches
+    only after its start).
+    """
+    scn = scenario_by_name(scenario, tuple(overrides))
+    link = link_geometry(scn.t, scn.tx, scn.relative_heading, scn.L, scn.ego_step_distance,
+                         scn.target_step_distance)
+    params = vehicle_preset(noise)
+    ok = np.ones(scn.n_steps, dtype=bool)
+    for spec in method_specs(method, registry):
+        ok &= spec.procedure_factory(**procedure_options(spec, qrx)).validity(link, params).valid
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+    return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def read_only(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only in place (a setup is shared by runs: none may write into it); returns it."""
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ScenarioMeasurement:
+    """The measurement set-up on a scenario truth (``truth="scenario"``), identical for every run.
+
+    Attributes
+    ----------
+    variances : tuple of SampledVariances
+        Each member's σ_w² (K draws per step; the cache's own objects).
+    member_obs : tuple of (n, m_i) bool
+        Each member's valid observations.
+    truth_G : tuple of (n, m_i)
+        Each member's true G on the truth.
+    R, bias : (n, m)
+        σ_w² and sample bias of every observation, NaN where not valid.
+    truth : (n, m)
+        The true G of all members side by side.
+    valid_obs : (n, m) bool
+    valid : (n,) bool
+    reason : (n,) str
+        Why a step is not valid ("" where it is).
+    sqrt_crlb_xy : (n, 2) [m]
+        √ of the fused snapshot CRLB of (x11, y11).
+    pcrlb : (n, nx, nx) or None
+        The PCRLB on the truth with J_z over the observations where R is finite (None: not computed, or
+        ``dropout`` > 0, when every run has its own mask).
+    sqrt_pcrlb_xy : (n, 2) [m] or None
+    """
+
+    variances: tuple
+    member_obs: tuple
+    truth_G: tuple
+    R: np.ndarray
+    bias: np.ndarray
+    truth: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    sqrt_crlb_xy: np.ndarray
+    pcrlb: np.ndarray | None
+    sqrt_pcrlb_xy: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class VehicleSetup:
+    """The deterministic part of a vehicle run (module docstring). Arrays are read-only.
+
+    Attributes
+    ----------
+    config : StudyConfig
+        The configuration it was prepared for (its ``seed`` plays no part).
+    notes : tuple of str
+        Notes of the set-up (a method allowed outside its assumptions, the matched model's simplifications).
+    scenario : the scenario object; ``window`` : slice of its steps; ``t`` : (n,) [s]; ``dt`` [s]
+    obs : ObservationFunction
+    params : VehicleVLCParams
+    procedures : tuple of Procedure
+    nominal_link : LinkGeometry
+        Link geometry of the scenario's truth over the window.
+    X_nominal : (n, nx)
+        The scenario's state path over the window.
+    process : ProcessModel
+    x0 : (nx,) or None
+        Matched truth: the start state of the method's matched model.
+    base : (n, nx) or None
+        Matched truth with the known input: x̄ with x̄₀ = x0 (the truth is base + a process draw).
+    inputs : (n, nx) or None
+        Known inputs u_k of the filter's prediction (matched truth with the input).
+    offsets : (n, nx) or None
+        F⁻¹ u_k of the members observing the previous instant (AoA1), 0 at step 0.
+    P0, P0_chol : (nx, nx)
+        Prior covariance diag(initial_sigma²) and its Cholesky factor.
+    r_factor : float
+        R of the filter = r_factor · σ_w².
+    nominal_variances : tuple of SampledVariances or None
+        ``truth="matched"`` with ``matched_variances="nominal"``: each member's σ_w² on the nominal link.
+    measurement : ScenarioMeasurement or None
+        ``truth="scenario"``: the whole measurement set-up on the truth.
+    """
+
+    config: StudyConfig
+    notes: tuple
+    scenario: object
+    window: slice
+    t: np.ndarray
+    dt: float
+    obs: object
+    params: object
+    procedures: tuple
+    nominal_link: LinkGeometry
+    X_nominal: np.ndarray
+    process: ProcessModel
+    x0: np.ndarray | None
+    base: np.ndarray | None
+    inputs: np.ndarray | None
+    offsets: np.ndarray | None
+    P0: np.ndarray
+    P0_chol: np.ndarray
+    r_factor: float
+    nominal_variances: tuple | None
+    measurement: ScenarioMeasurement | None
+
+    @property
+    def n(self) -> int:
+        return int(self.t.shape[0])
+
+
+def _scenario_measurement(config, obs, procedures, link, params, X_true, P0, process, cache) -> ScenarioMeasurement:
+    """The measurement set-up on the scenario's truth (the variance loop of a run without its draws)."""
+    svs, obs_parts, truth_parts, R_parts, bias_parts, reasons = [], [], [], [], [], []
+    for spec, proc in zip(obs.specs, procedures):
+        sv = cached_variances(proc, link, params, config.trials, method_entropy(config.variance_seed, spec.name),
+                              config.path, cache, config.cache_dir)
+        member_obs = sv.valid_obs
+        svs.append(sv)
+        obs_parts.append(member_obs)
+        truth_parts.append(read_only(proc.truth(link)))
+        R_parts.append(np.where(member_obs, sv.variances, np.nan))
+        bias_parts.append(np.where(member_obs, sv.bias, np.nan))
+        prefix = f"{spec.name}: " if len(obs.specs) > 1 else ""
+        reasons.append(np.where(sv.valid, "", np.char.add(prefix, np.asarray(sv.reason, dtype=str))))
+    R = np.concatenate(R_parts, axis=1)
+    bias = np.concatenate(bias_parts, axis=1)
+    valid_obs = np.concatenate(obs_parts, axis=1)
+    valid = valid_obs.all(axis=1)
+    reason = reasons[0]
+    for r in reasons[1:]:
+        reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
+    pc = sp = None
+    if config.compute_pcrlb and config.dropout == 0:
+        pc, sp = pcrlb_on_truth(obs, X_true, R, valid_obs, process, P0)
+    return ScenarioMeasurement(
+        variances=tuple(svs), member_obs=tuple(obs_parts), truth_G=tuple(truth_parts), R=read_only(R),
+        bias=read_only(bias), truth=read_only(np.concatenate(truth_parts, axis=1)), valid_obs=read_only(valid_obs),
+        valid=read_only(valid), reason=read_only(reason), sqrt_crlb_xy=read_only(crlb_xy),
+        pcrlb=None if pc is None else read_only(pc), sqrt_pcrlb_xy=None if sp is None else read_only(sp))
+
+
+def pcrlb_on_truth(obs, X_true, R_measured, valid_obs, process, P0) -> tuple[np.ndarray, np.ndarray]:
+    """PCRLB (n, nx, nx) and √ of its (x, y) diagonal (n, 2) [m], J_z on the truth from the σ_w² of the
+    observations measured (``R_measured``: NaN where an observation is not)."""
+    Jz = true_measurement_information(obs, X_true, R_measured, valid_obs.any(axis=1))
+    pc = pcrlb(process.F, process.Q, P0, Jz).bound
+    sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
+    return pc, sp
+
+
+def prepare_vehicle(config: StudyConfig, cache: VarianceCache,
+                    registry: Mapping[str, MethodSpec] = METHODS) -> VehicleSetup:
+    """The set-up of every run of ``config`` (module docstring).
+
+    Parameters
+    ----------
+    config : StudyConfig
+    cache : VarianceCache
+        Memo of the shared sampled variances (scenario truth, or matched truth with nominal variances).
+    registry : mapping
+        Method registry.
+
+    Raises
+    ------
+    TrackingError
+        Bad configuration, or a method outside its assumptions in the scenario (000 Section IV) unless
+        ``config.allow_invalid``.
+    """
+    notes: list[str] = []
+    ok, why = check_scenario(config.method, config.scenario, registry)
+    if not ok:
+        if not config.allow_invalid:
+            raise TrackingError(f"method {config.method!r} is not valid in scenario {config.scenario!r}: {why} "
+                                f"(allow_invalid=True studies the resulting bias)")
+        notes.append(f"allowed outside its assumptions: {why}")
+
+    scn = scenario_by_name(config.scenario, tuple(config.scenario_overrides))
+    if not hasattr(scn, "tx1_relative_velocity"):
+        raise TrackingError(f"scenario {config.scenario!r} is not a vehicle scenario (valid: "
+                            f"{list(scenarios.VEHICLE_SCENARIOS)})")
+    dt = 1.0 / float(scn.rate_hz)
+    start = config.start
+    if start == "valid":
+        windows = valid_windows(config.scenario, config.method, config.noise, registry,
+                                tuple(config.scenario_overrides), config.qrx)
+        if not windows:
+            raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
+                                f"{config.scenario!r} ({config.noise} noise)")
+        start = windows[0][0]
+    win = scenario_window(scn, start, config.duration)
+    t = scn.t[win].copy()
+    n = t.shape[0]
+    obs = observation_function(config.method, scn.L, scn.D, dt, registry)
+    params = vehicle_preset(config.noise)
+    procedures = tuple(spec.procedure_factory(**config.procedure_options(spec)) for spec in obs.specs)
+    nominal_link = link_geometry(t, scn.tx[win], scn.relative_heading[win], scn.L, scn.ego_step_distance[win],
+                                 scn.target_step_distance[win])
+    X_nominal = state_from_scenario(scn)[win]
+    P0 = np.diag(np.square(config.initial_sigma))
+
+    x0 = base = inputs = None
+    if config.truth == "scenario":
+        if None in (config.q_long, config.q_lat, config.q_yaw):
+            tuned = scenario_process(scn, dt, win)
+            process = ProcessModel(dt=dt,
+                                   q_long=tuned.q_long if config.q_long is None else config.q_long,
+                                   q_lat=tuned.q_lat if config.q_lat is None else config.q_lat,
+                                   q_yaw=tuned.q_yaw if config.q_yaw is None else config.q_yaw)
+        else:
+            process = ProcessModel(dt=dt, q_long=config.q_long, q_lat=config.q_lat, q_yaw=config.q_yaw)
+    else:
+        process, x0, more = matched_process(obs.specs, X_nominal[0], dt, config.q_long, config.q_lat, config.q_yaw)
+        notes += more
+        x0 = read_only(np.array(x0, dtype=float))
+        if config.matched_input:
+            base = X_nominal.copy()
+            base[0] = x0
+            inputs = np.zeros((n, NX))
+            inputs[1:] = base[1:] - process.predict_state(base[:-1])
+    offsets = None
+    if inputs is not None and any(spec.previous_instant for spec in obs.specs):
+        offsets = process.backstep(inputs)           # F⁻¹ u_k: the known part of x_{k−1} − F⁻¹ x_k
+        offsets[0] = 0.0
+
+    measurement = nominal = None
+    if config.truth == "scenario":
+        measurement = _scenario_measurement(config, obs, procedures, nominal_link, params, X_nominal, P0, process,
+                                            cache)
+    elif config.matched_variances == "nominal":
+        nominal = tuple(cached_variances(proc, nominal_link, params, config.trials,
+                                         method_entropy(config.variance_seed, spec.name), config.path, cache,
+                                         config.cache_dir)
+                        for spec, proc in zip(obs.specs, procedures))
+    r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
+    return VehicleSetup(
+        config=config, notes=tuple(notes), scenario=scn, window=win, t=read_only(t), dt=dt, obs=obs, params=params,
+        procedures=procedures, nominal_link=nominal_link, X_nominal=read_only(X_nominal), process=process, x0=x0,
+        base=None if base is None else read_only(base), inputs=None if inputs is None else read_only(inputs),
+        offsets=None if offsets is None else read_only(offsets), P0=read_only(P0),
+        P0_chol=read_only(np.linalg.cholesky(P0)), r_factor=float(r_factor), nominal_variances=nominal,
+        measurement=measurement)
