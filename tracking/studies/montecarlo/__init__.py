@@ -29,7 +29,8 @@ Modules
 -------
 ``records`` (:class:`RunRecord`, the per-run subset on disk), ``aggregate`` (:class:`Aggregates`,
 :func:`aggregate_runs`), ``result`` (:class:`MonteCarloResult`), ``identity`` (configuration identity and hash),
-``store`` (the ``out_dir`` store), ``resources`` (memory estimate and limit), ``tasks`` (one run → its record),
+``store`` (the ``out_dir`` store), ``resources`` (memory estimate and limit), ``tasks`` (a chunk of runs → their
+records, the chunk size),
 ``cluster`` (Dask clients on loopback), ``runner`` (:func:`run_monte_carlo`).
 
 Shared work and chunks
@@ -85,9 +86,9 @@ from tracking.studies.montecarlo.resources import check_study_size, memory_limit
 from tracking.studies.montecarlo.result import MonteCarloResult
 from tracking.studies.montecarlo.runner import run_monte_carlo
 from tracking.studies.montecarlo.store import FORMAT_VERSION, MANIFEST, RUN_FILE, VARIANCE_DIR, check_out_dir
-from tracking.studies.montecarlo.tasks import child_seed, compute_run
+from tracking.studies.montecarlo.tasks import child_seed, chunk_size, compute_chunk, compute_run
 
 __all__ = ["CONFIDENCE", "EFFICIENCY_CONFIDENCE", "FORMAT_VERSION", "HASH_EXCLUDED", "MANIFEST", "RUN_FILE",
            "VARIANCE_DIR", "Aggregates", "MonteCarloResult", "RunRecord", "aggregate_runs", "check_out_dir",
-           "check_study_size", "child_seed", "compute_run", "config_hash", "config_identity", "memory_limit",
-           "run_monte_carlo", "shares_variances"]
+           "check_study_size", "child_seed", "chunk_size", "compute_chunk", "compute_run", "config_hash",
+           "config_identity", "memory_limit", "run_monte_carlo", "shares_variances"]
