@@ -62,6 +62,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -75,11 +76,12 @@ from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
-from tracking.models.vehicle import IPSI, IX, IY, NX, sample_trajectory, state_error, tx_from_state
+from tracking.metrics.pcrlb import pcrlb
+from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
 from tracking.studies.common import child_generator, seed_sequence
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
-from tracking.studies.snapshot import snapshot_bound
+from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry
 from tracking.studies.vehicle_setup import VehicleSetup, pcrlb_on_truth, prepare_vehicle, valid_windows
@@ -88,7 +90,44 @@ DIVERGENCE_SIGMA_FACTOR = 10.0
 """After a divergence the re-initialisation's prior is widened by this many initial σ
 (:class:`tracking.filters.initiation.FixInitiator`)."""
 
-__all__ = ["DIVERGENCE_SIGMA_FACTOR", "link_from_states", "run_vehicle_study", "valid_windows"]
+__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_prepared", "finish_vehicle_run",
+           "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study", "valid_windows"]
+
+
+@dataclass(frozen=True)
+class PreparedVehicleRun:
+    """One run up to its filter (:func:`prepare_vehicle_run`): what :func:`filter_prepared` (or the batched path,
+    :mod:`tracking.studies.batch`) filters and :func:`finish_vehicle_run` turns into a :class:`RunResult`.
+    ``notes`` is the run's list of notes (the loose filter appends one); ``setup`` the seed-independent set-up
+    it was prepared from (:func:`tracking.studies.vehicle_setup.prepare_vehicle`)."""
+
+    config: StudyConfig
+    ss: np.random.SeedSequence
+    t_start: float
+    notes: list
+    t: np.ndarray
+    obs: object
+    process: ProcessModel
+    X_true: np.ndarray
+    z: np.ndarray
+    R: np.ndarray
+    R_filter: np.ndarray
+    bias: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    power: object
+    member_snr: list
+    faults: object
+    n_invalid: int
+    measurement_wall: float
+    P0: np.ndarray
+    x_hat0: np.ndarray
+    inputs: np.ndarray | None
+    offsets: np.ndarray | None
+    initiator: object
+    setup: VehicleSetup
+
 
 
 def link_from_states(X, t, L, D, ego_step, target_step):
@@ -166,7 +205,19 @@ def _scenario_measurement_draw(config, setup, meas_rng):
 
 def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
                       registry: Mapping[str, MethodSpec] = METHODS, shared: VehicleSetup | None = None) -> RunResult:
-    """One tracked run (module docstring).
+    """One tracked run (module docstring): :func:`prepare_vehicle_run`, its filter, :func:`finish_vehicle_run`.
+
+    Parameters and errors as :func:`prepare_vehicle_run`.
+    """
+    prep = prepare_vehicle_run(config, seed, cache, registry, shared)
+    return finish_vehicle_run(prep, *filter_prepared(prep))
+
+
+def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
+                        registry: Mapping[str, MethodSpec] = METHODS,
+                        shared: VehicleSetup | None = None) -> PreparedVehicleRun:
+    """Everything of one tracked run before its filter: truth, variances, measurement, faults, the prior and the
+    initiator (module docstring, steps 1-4), on the run's seed-independent set-up.
 
     Parameters
     ----------
@@ -184,7 +235,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
 
     Returns
     -------
-    RunResult
+    PreparedVehicleRun
 
     Raises
     ------
@@ -226,6 +277,8 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         R, bias, valid_obs, valid, reason, truth = sm.R, sm.bias, sm.valid_obs, sm.valid, sm.reason, sm.truth
         member_snr = [sv.snr for sv in sm.variances]
         power = sm.variances[0].received_power
+        # the run's own copies of the shared arrays
+        X_true, R, bias, valid_obs, valid, reason = (a.copy() for a in (X_true, R, bias, valid_obs, valid, reason))
     else:
         R, z, bias, valid_obs, valid, reason, truth, member_snr, power = _matched_measurement(
             config, setup, ss, link, cache, meas_rng)
@@ -238,59 +291,109 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
         notes.append(f"matched truth: {n_invalid} of {n} steps with observations outside the method's validity "
                      f"(left out of the update); first reason: {reason[~valid][0]}")
 
-    # --- filter
+    # --- filter inputs
     P0 = setup.P0.copy()
     x_hat0 = X_true[0] + setup.P0_chol @ child_generator(ss, 1).standard_normal(NX)
     offsets = None if inputs is None else setup.offsets
     R_filter = R * setup.r_factor if setup.r_factor != 1.0 else R
-    if config.coupling == "loose":
-        fr = run_loose_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs)
-        notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS is the "
-                     "fixes' (dof = len(P)); per-observation residuals are not available")
-        residual = np.full_like(z, np.nan)
-        residual_var = np.full_like(z, np.nan)
-    else:
-        initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma))
-                     if config.reinitiate else None)
-        fr = run_filter(obs, process, config.filter_config(), x_hat0, P0, z, R_filter, inputs, offsets,
-                        initiator=initiator)
-        residual, residual_var = fr.innovation, fr.innovation_var
+    initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
+                              gate_probability=config.gate_probability, offsets=offsets)
+                 if config.reinitiate and config.coupling != "loose" else None)
+    return PreparedVehicleRun(
+        config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
+        R=R, R_filter=R_filter, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason, power=power,
+        member_snr=member_snr, faults=faults, n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0,
+        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, setup=setup)
 
+
+def filter_prepared(prep: PreparedVehicleRun):
+    """The filter of one prepared run: (FilterRun, residual, residual variance) (loose or tight coupling)."""
+    config = prep.config
+    if config.coupling == "loose":
+        fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
+                              prep.R_filter, prep.inputs)
+        prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS "
+                          "is the fixes' (dof = len(P)); per-observation residuals are not available")
+        return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
+    fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
+                    prep.inputs, prep.offsets, initiator=prep.initiator)
+    return fr, fr.innovation, fr.innovation_var
+
+
+def bounds_key(prep: PreparedVehicleRun) -> bytes:
+    """What :func:`run_bounds` depends on: runs with equal keys have equal bounds (a scenario-truth study without
+    injected dropouts: every run)."""
+    return b"|".join(np.ascontiguousarray(a).tobytes() for a in
+                     (prep.X_true, prep.R, np.isfinite(prep.z), prep.valid_obs, prep.P0, prep.process.F,
+                      prep.process.Q)) + repr(prep.config.compute_pcrlb).encode()
+
+
+def run_bounds(prep: PreparedVehicleRun):
+    """(√CRLB (n, 2) of (x11, y11), PCRLB (n, nx, nx) or None, √PCRLB (n, 2)) of a run: the snapshot bound from
+    each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5). A scenario truth
+    takes them from its set-up (the same computation on the same truth and R), the PCRLB only where the run
+    measured wherever R is finite (no injected dropout)."""
+    config, sm, n = prep.config, prep.setup.measurement, prep.t.shape[0]
+    if config.truth != "scenario":
+        crlb_xy, Jz = snapshot_and_information(prep)
+        return bounds_from(prep, crlb_xy, None if Jz is None else pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz))
+    crlb_xy = sm.sqrt_crlb_xy.copy()
+    if not config.compute_pcrlb:
+        return crlb_xy, None, np.full((n, 2), np.nan)
+    if sm.pcrlb is not None and bool(np.all(np.isfinite(prep.z) | ~np.isfinite(prep.R))):
+        return crlb_xy, sm.pcrlb.copy(), sm.sqrt_pcrlb_xy.copy()
+    pc, sp = pcrlb_on_truth(prep.obs, prep.X_true, np.where(np.isfinite(prep.z), prep.R, np.nan), prep.valid_obs,
+                            prep.process, prep.P0)
+    return crlb_xy, pc, sp
+
+
+def snapshot_and_information(prep: PreparedVehicleRun):
+    """The run's snapshot √CRLB of (x11, y11) (n, 2) and J_z (n, nx, nx) on the truth (None without PCRLB)."""
+    obs, X_true, z, R, valid_obs = prep.obs, prep.X_true, prep.z, prep.R, prep.valid_obs
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
+               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
+    if not prep.config.compute_pcrlb:
+        return crlb_xy, None
+    return crlb_xy, true_measurement_information(obs, X_true, np.where(np.isfinite(z), R, np.nan),
+                                                 valid_obs.any(axis=1))
+
+
+def bounds_from(prep: PreparedVehicleRun, crlb_xy, posterior):
+    """:func:`run_bounds`'s triple from the snapshot bound and the run's PCRLB (a PosteriorBound, or None)."""
+    if posterior is None:
+        return crlb_xy, None, np.full((prep.t.shape[0], 2), np.nan)
+    pc = posterior.bound
+    return crlb_xy, pc, np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
+
+
+def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bounds=None) -> RunResult:
+    """Consistency and bounds of a filtered run → :class:`RunResult` (``bounds``: :func:`run_bounds` of this run,
+    when already computed for a run with the same :func:`bounds_key`)."""
+    config, obs, process, X_true, z, R, P0 = (prep.config, prep.obs, prep.process, prep.X_true, prep.z, prep.R,
+                                              prep.P0)
+    valid_obs, n, faults, notes, ss = prep.valid_obs, prep.t.shape[0], prep.faults, prep.notes, prep.ss
+    member_snr = prep.member_snr
     reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
 
     # --- consistency and bounds
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
-    if config.truth == "scenario":
-        crlb_xy = sm.sqrt_crlb_xy.copy()
-    else:
-        members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt), R[:, sl])
-                   for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
-        crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
-    if not config.compute_pcrlb:
-        pc, sp = None, np.full((n, 2), np.nan)
-    elif (config.truth == "scenario" and sm.pcrlb is not None
-          and bool(np.all(np.isfinite(z) | ~np.isfinite(R)))):
-        # measured wherever R is finite: the measurement information is the shared one
-        pc, sp = sm.pcrlb.copy(), sm.sqrt_pcrlb_xy.copy()
-    else:
-        pc, sp = pcrlb_on_truth(obs, X_true, np.where(np.isfinite(z), R, np.nan), valid_obs, process, P0)
-    if config.truth == "scenario":       # the run's own copies of the shared arrays
-        X_true, R, bias, valid_obs, valid, reason = (a.copy() for a in (X_true, R, bias, valid_obs, valid, reason))
-    wall = time.perf_counter() - t_start
+    crlb_xy, pc, sp = run_bounds(prep) if bounds is None else bounds
+    wall = time.perf_counter() - prep.t_start
     return RunResult(
-        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,
+        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
         x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis,
         nis_dof=fr.nis_dof, error_x=err[:, IX], error_y=err[:, IY],
         sigma_x=np.sqrt(fr.P[:, IX, IX]), sigma_y=np.sqrt(fr.P[:, IY, IY]),
         sqrt_crlb_x=crlb_xy[:, 0], sqrt_crlb_y=crlb_xy[:, 1], sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1],
-        pcrlb=pc, z=z, R=R, bias=bias, residual=residual, residual_var=residual_var,
-        observation_names=obs.observation_names, angular=obs.angular.copy(), valid=valid, reason=reason,
-        received_power=power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
-        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
+        pcrlb=pc, z=z, R=R, bias=prep.bias, residual=residual, residual_var=residual_var,
+        observation_names=obs.observation_names, angular=obs.angular.copy(), valid=prep.valid, reason=prep.reason,
+        received_power=prep.power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
+        n_invalid=prep.n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
         n_gated=fr.n_gated,
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, valid_obs=valid_obs, used=fr.used,
+        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, valid_obs=valid_obs, used=fr.used,
         reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)

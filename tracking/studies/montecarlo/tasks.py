@@ -3,10 +3,11 @@
 Run i's seed is child i of ``numpy.random.SeedSequence(seed).spawn(runs)``; :func:`child_seed` builds that child
 alone (same entropy, spawn key (i,)), so a study never holds a list of ``runs`` seed sequences.
 
-:func:`compute_chunk` is the one function that computes runs: the serial runner calls it with one run at a time (each
-run saved as it finishes), the Dask runner submits it once per chunk of :func:`chunk_size` runs. An implementation
-that advances several runs together (numpy over the run axis) replaces its loop and nothing else: it gets the same
-arguments and must return the same records, in the same order.
+:func:`compute_chunk` is the one function that computes runs: the serial runner calls it once per chunk of
+``chunk_runs`` runs on the batched path (one run at a time on ``"filterpy"``; each run saved as it finishes), the
+Dask runner submits it once per chunk of :func:`chunk_size` runs with the study's shared work scattered once. On the
+batched path the runs of a chunk are filtered together (numpy over the run axis, :mod:`tracking.studies.batch`), on
+``"filterpy"`` one by one; both return the same records, in the same order.
 """
 
 from __future__ import annotations
@@ -17,7 +18,10 @@ from collections.abc import Sequence
 import numpy as np
 
 import scenarios  # noqa: F401  (imported with the pipeline on every worker: see preload)
+from tracking.errors import TrackingError
+from tracking.filters.registry import FILTER_PATHS
 from tracking.studies import run as study
+from tracking.studies.batch import run_studies_counted
 from tracking.studies.montecarlo.records import RunRecord
 
 MAX_CHUNK = 16
@@ -25,6 +29,9 @@ MAX_CHUNK = 16
 
 CHUNKS_PER_WORKER = 4
 """Tasks per worker the chunk size aims at (a few per worker balance the last ones; fewer cost less overhead)."""
+
+CHUNK_RUNS = 16
+"""Runs per chunk of a serial study on the batched path (:func:`compute_chunk`); it changes no number."""
 
 
 def child_seed(seed: int, index: int) -> np.random.SeedSequence:
@@ -52,10 +59,10 @@ def chunks(indices: Sequence[int], size: int) -> list[list[int]]:
     return [indices[i:i + size] for i in range(0, len(indices), size)]
 
 
-def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRecord]:
+def compute_chunk(config, seeds, indices, cache=None, shared=None, path: str = "batched") -> list[RunRecord]:
     """Runs ``indices`` of a study with their ``seeds`` → their :class:`RunRecord`, in the order given.
 
-    This is the task a Dask worker executes (and the serial runner, one run at a time).
+    This is the task a Dask worker executes (and the serial runner, one chunk at a time).
 
     Parameters
     ----------
@@ -70,22 +77,35 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRe
     shared : StudyShared, optional
         The study's seed-independent work (:func:`tracking.studies.shared.prepare_study`); None: prepared here
         once for the chunk (its variance computations are counted on the chunk's first record).
+    path : {"batched", "filterpy"}
+        ``"batched"``: the runs are filtered together (:func:`tracking.studies.batch.run_studies_counted`; a study
+        without a batched form — a user's filter, loose coupling — runs per run there); ``"filterpy"``:
+        ``run_study`` per run.
 
     Returns
     -------
     list of RunRecord
-        ``record.index == indices[j]``; each run is ``run_study(config, seeds[j], cache, shared=shared)``, bit
-        for bit whoever computes it. ``run_study`` is looked up on its module at call time (tests replace it).
+        ``record.index == indices[j]``; a run's record does not depend on the chunk it is computed in, nor on
+        whether ``shared`` was given (each run is prepared from its own seed; on the batched path its filter
+        algebra is per run on the stack). ``run_study`` is looked up on its module at call time (tests replace
+        it).
     """
+    if path not in FILTER_PATHS:
+        raise TrackingError(f"filter path must be one of {', '.join(FILTER_PATHS)}, got {path!r}")
     seeds, indices = list(seeds), [int(i) for i in indices]
     if len(seeds) != len(indices):
-        raise ValueError(f"seeds and indices must have the same length, got {len(seeds)} and {len(indices)}")
+        raise TrackingError(f"seeds and indices must have the same length, got {len(seeds)} and {len(indices)}")
     cache = study.DEFAULT_CACHE if cache is None else cache
     pending = 0
     if shared is None and indices:
         misses = cache.misses
         shared = study.prepare_study(config, cache)
         pending = cache.misses - misses
+    if path == "batched":
+        counted = run_studies_counted(config, seeds, cache, shared=shared)
+        counted = [(r, m + (pending if j == 0 else 0)) for j, (r, m) in enumerate(counted)]
+        return [RunRecord.from_result(i, result, variance_computations=misses)
+                for i, (result, misses) in zip(indices, counted)]
     out = []
     for ss, index in zip(seeds, indices):
         misses = cache.misses
@@ -95,11 +115,16 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRe
     return out
 
 
-def compute_run(config, seed_sequence, index: int, cache=None, shared=None) -> RunRecord:
-    """Run ``index`` of a study → its :class:`RunRecord` (:func:`compute_chunk` of one run). ``cache`` None: a
-    fresh :class:`~tracking.studies.variances.VarianceCache`."""
+def compute_run(config, seed_sequence, index: int, cache=None, shared=None, path: str = "filterpy") -> RunRecord:
+    """Run ``index`` of a study → its :class:`RunRecord` (:func:`compute_chunk` of one run, by default on the
+    per-run ``"filterpy"`` path). ``cache`` None: a fresh :class:`~tracking.studies.variances.VarianceCache`."""
     cache = study.VarianceCache() if cache is None else cache
-    return compute_chunk(config, [seed_sequence], [index], cache, shared)[0]
+    return compute_chunk(config, [seed_sequence], [index], cache, shared, path)[0]
+
+
+def compute_run_worker_memo(config, seed_sequence, index: int, shared=None) -> RunRecord:
+    """A Dask task that uses the worker process's own memo (``tracking.studies.run.DEFAULT_CACHE``)."""
+    return compute_run(config, seed_sequence, index, study.DEFAULT_CACHE, shared)
 
 
 def preload() -> None:
