@@ -2,7 +2,9 @@
 seed, each equal to ``run_study(config, seed)`` (to rounding, 1e-9 relative; ``tests/tracking/test_batched.py``).
 
 Each run is prepared on its own (truth, variances, measurement, faults, prior: :func:`tracking.studies.
-vehicle_run.prepare_vehicle_run`, everything random from its own seed), the filters of all runs advance together
+vehicle_run.prepare_vehicle_run`, everything random from its own seed) on the study's seed-independent set-up
+(:func:`tracking.studies.vehicle_setup.prepare_vehicle`, prepared once per call or passed in as ``shared``), the
+filters of all runs advance together
 (:func:`tracking.filters.batched_run.run_filter_batched`), and each run's consistency and bounds are computed on
 its own (:func:`~tracking.studies.vehicle_run.finish_vehicle_run`). So a run's numbers do not depend on which
 other runs share its batch. The bounds (snapshot CRLB, J_z, PCRLB) depend only on the truth, R and the masks
@@ -34,7 +36,8 @@ from tracking.studies import run as study_run
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.robot_filter import filter_with_predicted_noise_batched
 from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
-from tracking.studies.variances import VarianceCache
+from tracking.studies.shared import StudyShared
+from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
 from tracking.studies.vehicle_run import (
     bounds_from,
     bounds_key,
@@ -42,6 +45,7 @@ from tracking.studies.vehicle_run import (
     prepare_vehicle_run,
     snapshot_and_information,
 )
+from tracking.studies.vehicle_setup import prepare_vehicle
 
 
 def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS) -> bool:
@@ -56,7 +60,8 @@ def batchable(config: StudyConfig, registry: Mapping[str, MethodSpec] = METHODS)
 
 
 def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
-                        registry: Mapping[str, MethodSpec] = METHODS) -> list[RunResult]:
+                        registry: Mapping[str, MethodSpec] = METHODS,
+                        shared: StudyShared | None = None) -> list[RunResult]:
     """The runs of ``config`` for ``seed_sequences`` (ints or ``numpy.random.SeedSequence``), filtered together.
 
     Returns
@@ -64,31 +69,42 @@ def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: Va
     list of RunResult
         In the order of ``seed_sequences``; each equals ``run_study(config, seed, cache)`` except for the wall
         times (a run's ``filter_wall_time`` is the batch's filter time over the number of runs).
+
+    ``shared``: the study's seed-independent work (:func:`tracking.studies.shared.prepare_study`); None: the
+    vehicle set-up is prepared here once for all ``seed_sequences``. The numbers are the same either way.
     """
-    return [result for result, _ in run_studies_counted(config, seed_sequences, cache, registry)]
+    return [result for result, _ in run_studies_counted(config, seed_sequences, cache, registry, shared)]
 
 
 def run_studies_counted(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
-                        registry: Mapping[str, MethodSpec] = METHODS) -> list[tuple[RunResult, int]]:
-    """:func:`run_studies_batched` with, per run, the variance computations (cache misses) of its preparation."""
+                        registry: Mapping[str, MethodSpec] = METHODS,
+                        shared: StudyShared | None = None) -> list[tuple[RunResult, int]]:
+    """:func:`run_studies_batched` with, per run, the variance computations (cache misses) of its preparation
+    (those of a set-up prepared here count on the first run)."""
     seeds = list(seed_sequences)
     if not seeds:
         return []
-    counted = cache is not None
+    if shared is not None:
+        shared.check(config)
+    cache = DEFAULT_CACHE if cache is None else cache
     if not batchable(config, registry):
         out = []
         for s in seeds:
-            before = cache.misses if counted else 0
-            result = study_run.run_study(config, s, cache, registry)
-            out.append((result, (cache.misses - before) if counted else 0))
+            before = cache.misses
+            result = study_run.run_study(config, s, cache, registry, shared=shared)
+            out.append((result, cache.misses - before))
         return out
     if method_specs(config.method, registry)[0].platform == "robot":
         return [(r, 0) for r in robot_together([prepare_robot_run(config, s, cache, registry) for s in seeds])]
+    before = cache.misses
+    setup = prepare_vehicle(config, cache, registry) if shared is None else shared.setup
+    pending = cache.misses - before
     preps, misses = [], []
     for s in seeds:
-        before = cache.misses if counted else 0
-        preps.append(prepare_vehicle_run(config, s, cache, registry))
-        misses.append((cache.misses - before) if counted else 0)
+        before = cache.misses
+        preps.append(prepare_vehicle_run(config, s, cache, registry, setup))
+        misses.append(cache.misses - before + pending)
+        pending = 0
     return list(zip(filter_together(preps), misses))
 
 

@@ -59,57 +59,54 @@ values are stored in the result (``process``).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-import scenarios
 from measurement.link import link_geometry, wrap_angle
-from measurement.presets import vehicle_preset
 from measurement.procedures.base import residual as procedure_residual
-from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
-from tracking.methods.observation import observation_function
-from tracking.methods.registry import METHODS, check_scenario, method_specs
+from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
-from tracking.models.delayed import DelayedStateProcess
-from tracking.models.vehicle import (
-    IPSI,
-    IX,
-    IY,
-    NX,
-    ProcessModel,
-    sample_trajectory,
-    state_error,
-    state_from_scenario,
-    tx_from_state,
-)
-from tracking.studies.common import child_generator, method_entropy, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import RunResult, StudyConfig, procedure_options, r_correction_factor
+from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
+from tracking.studies.common import child_generator, seed_sequence
+from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
-from tracking.studies.vehicle_process import matched_odometry, matched_process, scenario_process
+from tracking.studies.vehicle_process import matched_odometry
+from tracking.studies.vehicle_setup import (
+    VehicleSetup,
+    observation_correlations,
+    pcrlb_on_truth,
+    prepare_vehicle,
+    valid_windows,
+)
 
 DIVERGENCE_SIGMA_FACTOR = 10.0
 """After a divergence the re-initialisation's prior is widened by this many initial σ
 (:class:`tracking.filters.initiation.FixInitiator`)."""
+
+__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_prepared", "finish_vehicle_run",
+           "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study", "valid_windows"]
 
 
 @dataclass(frozen=True)
 class PreparedVehicleRun:
     """One run up to its filter (:func:`prepare_vehicle_run`): what :func:`filter_prepared` (or the batched path,
     :mod:`tracking.studies.batch`) filters and :func:`finish_vehicle_run` turns into a :class:`RunResult`.
-    ``notes`` is the run's list of notes (the loose filter appends one)."""
+    ``notes`` is the run's list of notes (the loose filter appends one); ``setup`` the seed-independent set-up
+    it was prepared from (:func:`tracking.studies.vehicle_setup.prepare_vehicle`)."""
 
     config: StudyConfig
     ss: np.random.SeedSequence
@@ -136,28 +133,9 @@ class PreparedVehicleRun:
     inputs: np.ndarray | None
     offsets: np.ndarray | None
     initiator: object
+    setup: VehicleSetup
     correlations: np.ndarray | None = None
-    delayed: DelayedStateProcess | None = None
-    lag: int = 1
 
-
-def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
-                  overrides: tuple = (), qrx: str = DEFAULT_QRX, aoa1_lag: int = 1) -> list[tuple[float, float]]:
-    """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
-
-    Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
-    window where the method applies (e.g. AoA1 in ``platoon`` needs a relative speed that the scenario reaches
-    only after its start).
-    """
-    scn = scenario_by_name(scenario, tuple(overrides))
-    link = link_geometry(scn.t, scn.tx, scn.relative_heading, scn.L, scn.ego_step_distance,
-                         scn.target_step_distance)
-    params = vehicle_preset(noise)
-    ok = np.ones(scn.n_steps, dtype=bool)
-    for spec in method_specs(method, registry):
-        ok &= spec.procedure_factory(**procedure_options(spec, qrx, aoa1_lag)).validity(link, params).valid
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
-    return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 
 
 def link_from_states(X, t, L, D, ego_step, target_step):
@@ -165,144 +143,33 @@ def link_from_states(X, t, L, D, ego_step, target_step):
     return link_geometry(t, tx_from_state(X, D), X[:, IPSI], L, ego_step, target_step)
 
 
-def observation_correlations(procedures, link, params, slices, shape):
-    """The correlation matrices ρ (n, m, m) of the stacked observations, block-diagonal over the members (independent
-    noise between methods), each member's from its procedure's ``correlation`` (AoA1's α̂, d̂_tr); None when no
-    member has correlated observations (R = diag σ_w²)."""
-    if not any(hasattr(proc, "correlation") for proc in procedures):
-        return None
-    n, m = shape
-    rho = np.broadcast_to(np.eye(m), (n, m, m)).copy()
-    for proc, sl in zip(procedures, slices):
-        if hasattr(proc, "correlation"):
-            rho[:, sl, sl] = proc.correlation(link, params)
-    return rho
+def check_setup(config: StudyConfig, setup: VehicleSetup) -> None:
+    """Refuse a setup prepared for another configuration (any field but ``seed``)."""
+    if not isinstance(setup, VehicleSetup):
+        raise TrackingError(f"shared must hold the set-up of a vehicle study, got {type(setup).__name__}")
+    if dataclasses.replace(config, seed=setup.config.seed) != setup.config:
+        raise TrackingError("shared was prepared for another configuration (tracking.studies.shared.prepare_study "
+                            "of this config gives the right one)")
 
 
-def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
-                      registry: Mapping[str, MethodSpec] = METHODS) -> RunResult:
-    """One tracked run (module docstring): :func:`prepare_vehicle_run`, its filter, :func:`finish_vehicle_run`.
-
-    Parameters and errors as :func:`prepare_vehicle_run`.
-    """
-    prep = prepare_vehicle_run(config, seed, cache, registry)
-    return finish_vehicle_run(prep, *filter_prepared(prep))
-
-
-def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
-                        registry: Mapping[str, MethodSpec] = METHODS) -> PreparedVehicleRun:
-    """Everything of one tracked run before its filter: truth, process model, variances, measurement, faults, the
-    prior and the initiator (module docstring, steps 1-4).
-
-    Parameters
-    ----------
-    config : StudyConfig
-    seed : int or numpy.random.SeedSequence, optional
-        The run's seed (``config.seed`` if None). Children 0..3 of its SeedSequence draw the matched truth, the
-        initial error, the measurement and (``matched_variances="truth"``) the variances.
-    cache : VarianceCache, optional
-        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
-    registry : mapping
-        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
-
-    Returns
-    -------
-    PreparedVehicleRun
-
-    Raises
-    ------
-    TrackingError
-        Bad configuration, or a method outside its assumptions in the scenario (000 Section IV) unless
-        ``config.allow_invalid``.
-    """
-    t_start = time.perf_counter()
-    ss = seed_sequence(config.seed if seed is None else seed)
-    cache = DEFAULT_CACHE if cache is None else cache
-    notes: list[str] = []
-
-    ok, why = check_scenario(config.method, config.scenario, registry)
-    if not ok:
-        if not config.allow_invalid:
-            raise TrackingError(f"method {config.method!r} is not valid in scenario {config.scenario!r}: {why} "
-                                f"(allow_invalid=True studies the resulting bias)")
-        notes.append(f"allowed outside its assumptions: {why}")
-
-    scn = scenario_by_name(config.scenario, tuple(config.scenario_overrides))
-    if not hasattr(scn, "tx1_relative_velocity"):
-        raise TrackingError(f"scenario {config.scenario!r} is not a vehicle scenario (valid: "
-                            f"{list(scenarios.VEHICLE_SCENARIOS)})")
-    dt = 1.0 / float(scn.rate_hz)
-    start = config.start
-    if start == "valid":
-        windows = valid_windows(config.scenario, config.method, config.noise, registry,
-                                tuple(config.scenario_overrides), config.qrx, config.aoa1_lag)
-        if not windows:
-            raise TrackingError(f"start='valid': method {config.method!r} is valid at no step of scenario "
-                                f"{config.scenario!r} ({config.noise} noise)")
-        start = windows[0][0]
-    win = scenario_window(scn, start, config.duration)
-    t = scn.t[win].copy()
-    n = t.shape[0]
-    lag = config.aoa1_lag
-    obs = observation_function(config.method, scn.L, scn.D, lag * dt, registry)     # its dt: AoA1's Δt
-    params = vehicle_preset(config.noise)
-    procedures = [spec.procedure_factory(**config.procedure_options(spec)) for spec in obs.specs]
-
-    nominal_link = link_geometry(t, scn.tx[win], scn.relative_heading[win], scn.L, scn.ego_step_distance[win],
-                                 scn.target_step_distance[win])
-    X_nominal = state_from_scenario(scn)[win]
-
-    # --- truth and process model
-    if config.truth == "scenario":
-        X_true = X_nominal
-        link = nominal_link
-        if None in (config.q_long, config.q_lat, config.q_yaw):
-            tuned = scenario_process(scn, dt, win)
-            process = ProcessModel(dt=dt,
-                                   q_long=tuned.q_long if config.q_long is None else config.q_long,
-                                   q_lat=tuned.q_lat if config.q_lat is None else config.q_lat,
-                                   q_yaw=tuned.q_yaw if config.q_yaw is None else config.q_yaw)
-        else:
-            process = ProcessModel(dt=dt, q_long=config.q_long, q_lat=config.q_lat, q_yaw=config.q_yaw)
-        inputs = None
-    else:
-        process, x0, more = matched_process(obs.specs, X_nominal[0], dt, config.q_long, config.q_lat, config.q_yaw)
-        notes += more
-        if config.matched_input:
-            base = X_nominal.copy()
-            base[0] = x0
-            dev = sample_trajectory(np.zeros(NX), n, child_generator(ss, 0), process)
-            X_true = base + dev
-            inputs = np.zeros((n, NX))
-            inputs[1:] = base[1:] - process.predict_state(base[:-1])
-        else:
-            X_true = sample_trajectory(x0, n, child_generator(ss, 0), process)
-            inputs = None
-        d_rr, d_tt = matched_odometry(X_true, scn.ego_step_distance[win])
-        link = link_from_states(X_true, t, scn.L, scn.D, d_rr, d_tt)
-
-    # --- variances (R), validity and the measurement
-    t_meas = time.perf_counter()
+def _matched_measurement(config, setup, ss, link, cache, meas_rng):
+    """Variances, validity and the measurement of a matched truth (per run: its truth has its own geometry)."""
+    obs, params = setup.obs, setup.params
     R_parts, bias_parts, z_parts, truth_parts, obs_parts, reasons = [], [], [], [], [], []
     member_snr, power = [], None
-    meas_rng = child_generator(ss, 2)
-    for i, (spec, proc) in enumerate(zip(obs.specs, procedures)):
-        on_run_link = config.truth == "scenario" or config.matched_variances == "truth"
-        if config.truth == "matched" and config.matched_variances == "truth":
+    for i, (spec, proc) in enumerate(zip(obs.specs, setup.procedures)):
+        on_run_link = config.matched_variances == "truth"
+        if on_run_link:
             entropy = [int(e) for e in np.atleast_1d(ss.entropy)] + list(ss.spawn_key) + [3, i]
             sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None)
         else:
-            sv = cached_variances(proc, nominal_link, params, config.trials, method_entropy(config.variance_seed,
-                                  spec.name), config.path, cache, config.cache_dir)
+            sv = setup.nominal_variances[i]
         m_i = sv.variances.shape[1]
-        if config.truth == "matched":
-            validity = proc.validity(link, params)
-            member_obs = validity.observation_mask(m_i) & sv.valid_obs
-            member_valid = member_obs.all(axis=1)
-            member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
-                                     validity.reason)
-        else:
-            member_obs, member_valid, member_reason = sv.valid_obs, sv.valid, sv.reason
+        validity = proc.validity(link, params)
+        member_obs = validity.observation_mask(m_i) & sv.valid_obs
+        member_valid = member_obs.all(axis=1)
+        member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
+                                 validity.reason)
         draws = proc.sample(link, params, meas_rng, 1, path=config.path)[:, 0, :]
         truth_G = proc.truth(link)
         zi = truth_G + procedure_residual(proc, draws, truth_G)
@@ -320,7 +187,6 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         if power is None:
             power = sv.received_power if on_run_link else proc.received_power(link, params)
     R = np.concatenate(R_parts, axis=1)
-    correlations = observation_correlations(procedures, link, params, obs.slices, R.shape)
     z = np.concatenate(z_parts, axis=1)
     bias = np.concatenate(bias_parts, axis=1)
     valid_obs = np.concatenate(obs_parts, axis=1)
@@ -328,8 +194,107 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     reason = reasons[0]
     for r in reasons[1:]:
         reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
-    faults = inject_faults(z, np.concatenate(truth_parts, axis=1), np.sqrt(R), obs.angular,
-                           child_generator(ss, FAULT_CHILD), config.dropout, config.outliers, config.outlier_sigma)
+    correlations = observation_correlations(setup.procedures, link, params, obs.slices, R.shape)
+    return (R, z, bias, valid_obs, valid, reason, np.concatenate(truth_parts, axis=1), member_snr, power,
+            correlations)
+
+
+def _scenario_measurement_draw(config, setup, meas_rng):
+    """The measurement of a scenario truth: one draw per member on the shared set-up."""
+    sm = setup.measurement
+    z_parts = []
+    for proc, member_obs, truth_G in zip(setup.procedures, sm.member_obs, sm.truth_G):
+        draws = proc.sample(setup.nominal_link, setup.params, meas_rng, 1, path=config.path)[:, 0, :]
+        zi = truth_G + procedure_residual(proc, draws, truth_G)
+        ang = np.asarray(proc.angular, dtype=bool)
+        if ang.any():
+            zi[:, ang] = wrap_angle(zi[:, ang])
+        z_parts.append(np.where(member_obs, zi, np.nan))
+    return np.concatenate(z_parts, axis=1)
+
+
+def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
+                      registry: Mapping[str, MethodSpec] = METHODS, shared: VehicleSetup | None = None) -> RunResult:
+    """One tracked run (module docstring): :func:`prepare_vehicle_run`, its filter, :func:`finish_vehicle_run`.
+
+    Parameters and errors as :func:`prepare_vehicle_run`.
+    """
+    prep = prepare_vehicle_run(config, seed, cache, registry, shared)
+    return finish_vehicle_run(prep, *filter_prepared(prep))
+
+
+def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
+                        registry: Mapping[str, MethodSpec] = METHODS,
+                        shared: VehicleSetup | None = None) -> PreparedVehicleRun:
+    """Everything of one tracked run before its filter: truth, variances, measurement, faults, the prior and the
+    initiator (module docstring, steps 1-4), on the run's seed-independent set-up.
+
+    Parameters
+    ----------
+    config : StudyConfig
+    seed : int or numpy.random.SeedSequence, optional
+        The run's seed (``config.seed`` if None). Children 0..3 of its SeedSequence draw the matched truth, the
+        initial error, the measurement and (``matched_variances="truth"``) the variances.
+    cache : VarianceCache, optional
+        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
+    registry : mapping
+        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
+    shared : VehicleSetup, optional
+        The set-up of ``config`` (:func:`tracking.studies.vehicle_setup.prepare_vehicle`), computed once for every
+        run of a study; None: computed here. The numbers are the same either way.
+
+    Returns
+    -------
+    PreparedVehicleRun
+
+    Raises
+    ------
+    TrackingError
+        Bad configuration, or a method outside its assumptions in the scenario (000 Section IV) unless
+        ``config.allow_invalid``; a ``shared`` set-up of another configuration.
+    """
+    t_start = time.perf_counter()
+    ss = seed_sequence(config.seed if seed is None else seed)
+    cache = DEFAULT_CACHE if cache is None else cache
+    if shared is None:
+        setup = prepare_vehicle(config, cache, registry)
+    else:
+        check_setup(config, shared)
+        setup = shared
+    notes: list[str] = list(setup.notes)
+    scn, win, t, n, obs, process = setup.scenario, setup.window, setup.t.copy(), setup.n, setup.obs, setup.process
+
+    # --- truth
+    inputs = None
+    if config.truth == "scenario":
+        X_true = setup.X_nominal
+    else:
+        if config.matched_input:
+            dev = sample_trajectory(np.zeros(NX), n, child_generator(ss, 0), process)
+            X_true = setup.base + dev
+            inputs = setup.inputs
+        else:
+            X_true = sample_trajectory(setup.x0, n, child_generator(ss, 0), process)
+        d_rr, d_tt = matched_odometry(X_true, scn.ego_step_distance[win])
+        link = link_from_states(X_true, t, scn.L, scn.D, d_rr, d_tt)
+
+    # --- variances (R), validity and the measurement
+    t_meas = time.perf_counter()
+    meas_rng = child_generator(ss, 2)
+    if config.truth == "scenario":
+        sm = setup.measurement
+        z = _scenario_measurement_draw(config, setup, meas_rng)
+        R, bias, valid_obs, valid, reason, truth = sm.R, sm.bias, sm.valid_obs, sm.valid, sm.reason, sm.truth
+        member_snr = [sv.snr for sv in sm.variances]
+        correlations = sm.correlations
+        power = sm.variances[0].received_power
+        # the run's own copies of the shared arrays
+        X_true, R, bias, valid_obs, valid, reason = (a.copy() for a in (X_true, R, bias, valid_obs, valid, reason))
+    else:
+        R, z, bias, valid_obs, valid, reason, truth, member_snr, power, correlations = _matched_measurement(
+            config, setup, ss, link, cache, meas_rng)
+    faults = inject_faults(z, truth, np.sqrt(R), obs.angular, child_generator(ss, FAULT_CHILD), config.dropout,
+                           config.outliers, config.outlier_sigma)
     z = faults.z
     measurement_wall = time.perf_counter() - t_meas
     n_invalid = int(np.count_nonzero(~valid))
@@ -338,29 +303,18 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
                      f"(left out of the update); first reason: {reason[~valid][0]}")
 
     # --- filter inputs
-    P0 = np.diag(np.square(config.initial_sigma))
-    x_hat0 = X_true[0] + np.linalg.cholesky(P0) @ child_generator(ss, 1).standard_normal(NX)
-    delayed = None
-    if config.coupling == "tight" and any(spec.previous_instant for spec in obs.specs):
-        clone = next(spec.clone for spec in obs.specs if spec.previous_instant)
-        delayed = DelayedStateProcess(process, lag, clone)     # stochastic cloning (tracking.models.delayed)
-    r_factor = config.r_scale * (r_correction_factor(config.trials) if config.r_correction else 1.0)
-    R_filter = R * r_factor if r_factor != 1.0 else R
-    offsets = None
-    if lag == 1 and inputs is not None and any(spec.previous_instant for spec in obs.specs):
-        # the re-initiator's two-step fix back-steps one step over the known input: F⁻¹ u_k
-        offsets = process.backstep(inputs)
-        offsets[0] = 0.0
-    initiator = None
-    if config.reinitiate and config.coupling != "loose":
-        initiator = FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
-                                 gate_probability=config.gate_probability, offsets=offsets)
+    P0 = setup.P0.copy()
+    x_hat0 = X_true[0] + setup.P0_chol @ child_generator(ss, 1).standard_normal(NX)
+    offsets = None if inputs is None else setup.offsets
+    R_filter = R * setup.r_factor if setup.r_factor != 1.0 else R
+    initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
+                              gate_probability=config.gate_probability, offsets=offsets)
+                 if config.reinitiate and config.coupling != "loose" else None)
     return PreparedVehicleRun(
         config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
         R=R, R_filter=R_filter, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason, power=power,
         member_snr=member_snr, faults=faults, n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0,
-        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, correlations=correlations,
-        delayed=delayed, lag=lag)
+        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, setup=setup, correlations=correlations)
 
 
 def filter_prepared(prep: PreparedVehicleRun):
@@ -372,17 +326,18 @@ def filter_prepared(prep: PreparedVehicleRun):
         prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS "
                           "is the fixes' (dof = len(P)); per-observation residuals are not available")
         return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
-    delayed = prep.delayed
+    delayed = prep.setup.delayed
     if delayed is None:
         fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
                         prep.inputs, initiator=prep.initiator, correlations=prep.correlations)
         return fr, fr.innovation, fr.innovation_var
+    # AoA1: the delayed-state (stochastic cloning) filter; NEES, bounds and metrics on the current state
     x_aug0, P_aug0 = delayed.prior(prep.x_hat0, prep.P0)
     fr = run_filter(DelayedObservation(prep.obs, delayed), delayed, config.filter_config(), x_aug0, P_aug0, prep.z,
                     prep.R_filter, delayed.augment_input(prep.inputs),
                     initiator=None if prep.initiator is None else DelayedInitiator(prep.initiator, NX),
                     correlations=prep.correlations)
-    fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])     # NEES, bounds, metrics: the current state
+    fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])
     return fr, fr.innovation, fr.innovation_var
 
 
@@ -396,31 +351,47 @@ def bounds_key(prep: PreparedVehicleRun) -> bytes:
 
 def run_bounds(prep: PreparedVehicleRun):
     """(√CRLB (n, 2) of (x11, y11), PCRLB (n, nx, nx) or None, √PCRLB (n, 2)) of a run: the snapshot bound from
-    each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5)."""
-    crlb_xy, Jz = snapshot_and_information(prep)
-    if Jz is None:
-        return bounds_from(prep, crlb_xy, None)
-    delayed = prep.delayed
-    if delayed is None:
-        return bounds_from(prep, crlb_xy, pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz).bound)
-    # the delayed-state model's bound (its P0 is singular: covariance form), the current block
-    pc = pcrlb_covariance(delayed.F, delayed.Q, delayed.prior(prep.X_true[0], prep.P0)[1], Jz)[:, :NX, :NX]
-    return bounds_from(prep, crlb_xy, pc)
+    each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5). A scenario truth
+    takes them from its set-up (the same computation on the same truth and R), the PCRLB only where the run
+    measured wherever R is finite (no injected dropout)."""
+    config, sm, n = prep.config, prep.setup.measurement, prep.t.shape[0]
+    if config.truth != "scenario":
+        crlb_xy, Jz = snapshot_and_information(prep)
+        return bounds_from(prep, crlb_xy, None if Jz is None else posterior_bound(prep, Jz))
+    crlb_xy = sm.sqrt_crlb_xy.copy()
+    if not config.compute_pcrlb:
+        return crlb_xy, None, np.full((n, 2), np.nan)
+    if sm.pcrlb is not None and bool(np.all(np.isfinite(prep.z) | ~np.isfinite(prep.R))):
+        return crlb_xy, sm.pcrlb.copy(), sm.sqrt_pcrlb_xy.copy()
+    pc, sp = pcrlb_on_truth(prep.obs, prep.X_true, np.where(np.isfinite(prep.z), prep.R, np.nan), prep.valid_obs,
+                            prep.process, prep.P0, prep.setup.delayed, prep.correlations)
+    return crlb_xy, pc, sp
 
 
 def snapshot_and_information(prep: PreparedVehicleRun):
     """The run's snapshot √CRLB of (x11, y11) (n, 2) and J_z (n, nx, nx) on the truth (None without PCRLB)."""
     obs, X_true, z, R, valid_obs = prep.obs, prep.X_true, prep.z, prep.R, prep.valid_obs
-    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, prep.lag), R[:, sl])
+    delayed = prep.setup.delayed
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, prep.setup.lag), R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
     if not prep.config.compute_pcrlb:
         return crlb_xy, None
     R_meas = np.where(np.isfinite(z), R, np.nan)
-    if prep.delayed is None:
+    if delayed is None:
         return crlb_xy, true_measurement_information(obs, X_true, R_meas, valid_obs.any(axis=1))
-    return crlb_xy, DelayedObservation(obs, prep.delayed).measurement_information(
-        prep.delayed.true_states(X_true), R_meas, valid_obs.any(axis=1), prep.correlations)
+    return crlb_xy, DelayedObservation(obs, delayed).measurement_information(
+        delayed.true_states(X_true), R_meas, valid_obs.any(axis=1), prep.correlations)
+
+
+def posterior_bound(prep: PreparedVehicleRun, Jz) -> np.ndarray:
+    """The run's PCRLB (n, nx, nx) from J_z of :func:`snapshot_and_information` (the delayed-state model's in
+    covariance form, current block, for AoA1)."""
+    delayed = prep.setup.delayed
+    if delayed is None:
+        return pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz).bound
+    return pcrlb_covariance(delayed.F, delayed.Q, delayed.prior(prep.X_true[0], prep.P0)[1], Jz)[:, :prep.P0.shape[0],
+                                                                                                 :prep.P0.shape[0]]
 
 
 def bounds_from(prep: PreparedVehicleRun, crlb_xy, pc):
