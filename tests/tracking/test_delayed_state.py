@@ -22,7 +22,7 @@ from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.vehicle import AOA1_CLONE, aoa1_delayed_batch, aoa1_delayed_kernel
 from tracking.models.delayed import DelayedStateProcess, baseline_steps
-from tracking.models.vehicle import ProcessModel, sample_trajectory
+from tracking.models.vehicle import IX, ProcessModel, sample_trajectory
 
 L, D = 1.6, 1.6
 
@@ -264,3 +264,13 @@ def test_cli_refuses_a_baseline_off_the_step(command, capsys, tmp_path):
     assert cli.main(args + ["--aoa1-dt", "0.007"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "aoa1_dt must be a positive multiple of the step 0.005 s" in err[0] and "0.007" in err[0]
+
+
+def test_delayed_kernel_without_displacement_is_finite():
+    """A clone equal to the current state (a track's first steps, no relative motion yet): h is defined, the
+    odometry rows have no gradient (0), the bearing rows keep theirs (a fusion evaluates every member's h)."""
+    x = np.array([0.3, 6.0, 0.0, 0.0, 0.0, 0.0])
+    h, Hn, Hp = aoa1_delayed_kernel(x, np.array([0.3, 6.0, 0.0]), 1.6, 1.6)
+    assert np.all(np.isfinite(h)) and np.all(np.isfinite(Hn)) and np.all(np.isfinite(Hp))
+    assert h[5] == 0.0 and not Hn[4:].any() and not Hp[4:].any()
+    assert Hn[1, IX] != 0.0 and Hp[0, 0] != 0.0

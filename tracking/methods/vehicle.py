@@ -254,6 +254,11 @@ def aoa1_delayed_kernel(x, prev, L, D):
     s2 = dx * dx + dy * dy
     sv = math.sqrt(s2)
     h[4], h[5] = math.atan2(dx, dy), sv
+    if s2 == 0.0:
+        # no displacement over Δt (the clones of a track's first steps equal its state): α has no gradient and
+        # d_tr = |δ| none at 0; the rows stay 0 — the odometry is invalid there (000 eq. 13 needs d_tr > 0), so a
+        # fusion that evaluates every member's h never uses them
+        return h, Hn, Hp
     Hn[4, IX], Hn[4, IY] = dy / s2, -dx / s2
     Hn[5, IX], Hn[5, IY] = dx / sv, dy / sv
     Hp[4, 0], Hp[4, 1] = -dy / s2, dx / s2
