@@ -37,7 +37,7 @@ def test_join_aoa1_ekf_one_step_default():
     check(StudyConfig(scenario="join", method="aoa1", filter="ekf", truth="matched", aoa1_dt=0.005))
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_join_aoa1_recommended_baseline_iekf():
     """At the recommended Δt = 100 ms (20 clones) the EKF's first AoA1 update after the 20 predict-only steps is a
     single linearisation over a wide prior (measured: ANEES 7.50, ANIS 6.17, both above); the iterated EKF is the
