@@ -305,3 +305,11 @@ def test_killed_study_resumes_to_the_same_numbers(tmp_path):
 @pytest.mark.slow
 def test_killed_many_times_resumes_to_the_same_numbers(tmp_path):
     _killed_and_resumed(tmp_path, runs=400, kills=8, seed=22, rng=random.Random(2))
+
+
+def test_a_study_starting_where_the_method_is_valid_runs():
+    """``StudyConfig(start="valid")``: the memory estimate bounds its window by a start at 0 (it raised a TypeError)
+    and the study runs from the first valid step."""
+    cfg = StudyConfig(scenario="platoon", method="aoa1", start="valid", duration=0.2, trials=10)
+    result = run_monte_carlo(cfg, runs=2, seed=0, progress=False, cache=VarianceCache())
+    assert result.runs == 2 and result.aggregates.t[0] > 0.0

@@ -63,11 +63,13 @@ def memory_limit() -> int:
 
 
 def window_steps(config) -> int:
-    """Upper bound of the steps of one run of ``config`` (its scenario window at the scenario's rate)."""
+    """Upper bound of the steps of one run of ``config`` (its scenario window at the scenario's rate;
+    ``start="valid"`` is bounded by a start at 0)."""
     t = np.asarray(scenarios.get(config.scenario, **dict(config.scenario_overrides)).t)
-    inside = t >= config.start - 1e-9
+    start = 0.0 if config.start == "valid" else float(config.start)
+    inside = t >= start - 1e-9
     if config.duration is not None:
-        inside &= t < config.start + config.duration - 1e-9
+        inside &= t < start + config.duration - 1e-9
     return max(int(np.count_nonzero(inside)), 1)
 
 
