@@ -35,11 +35,13 @@ KNOWN_INCONSISTENT = {
     ("aoa1", "platoon", "ukf"): "ANEES 9.23 (UKF)",
 }
 """Measured (M = 30, this seed) against the 95 % interval [4.82, 7.30]: AoA1 alone in the centred platoon with the
-lens QRX of 000 ref. [9]. TX1 moves along its own bearing, so each step's FIM is singular in range (y11); the
-filter's range comes from the dynamics alone, and a linearisation over a wrong range with 65 µrad bearings adds
-information that is not there. With the aperture QRX (2.4 mrad bearings) the same study is inside its interval;
-the fusions with RToF or AoA2, which observe the range, are too. Reported, not hidden: these cells are strict
-expected failures (an unexpected pass fails the run) and are left out of the grid's family."""
+lens QRX of 000 ref. [9]. TX1 moves along its own bearing, so each step's FIM is singular in range (y11) and the
+filter's range rests on the dynamics alone. Measured with the same seed: the aperture QRX gives ANEES 6.05
+(inside), ``start="valid"`` 15.0 (so not the bearings-only start), the iterated EKF 28.5 (worse, so not the
+linearisation of the update). What remains is a bias of the QRX bearing estimate (its ratio estimator; ~0.02 σ
+per step with the lens) that the unobserved range direction integrates; the fusions with RToF or AoA2, which
+observe the range, are inside. Reported, not hidden: these cells are strict expected failures (an unexpected pass
+fails the run) and are left out of the grid's family."""
 GRID = [(m, s, k) for m in METHODS for s in SCENARIOS if check_scenario(m, s)[0] for k in KINDS
         if (m, s, k) not in KNOWN_INCONSISTENT]
 N_CHECKS = 2 * len(GRID)
