@@ -185,23 +185,44 @@ def trace_columns(lens: PlanoConvexLens, incidence, n_grid: int = 1200) -> tuple
     return minus.reshape(psi.shape), plus.reshape(psi.shape)
 
 
-def _trace_one(lens: PlanoConvexLens, psi: float, n_grid: int) -> tuple[float, float]:
+@dataclass(frozen=True)
+class RayTrace:
+    """Rays traced through the lens by :func:`trace_rays` (arrays of the rays' shape, points in mm).
+
+    Attributes
+    ----------
+    front_point : (..., 3)
+        P₁, the intersection with the front sphere (NaN where the ray misses it).
+    front_radius, stop_radius : (...)
+        Distance from the axis of P₁ and of P₂, the point on the flat back surface (the stop plane).
+    discriminant : (...)
+        Of the ray-sphere quadratic (≤ 0: the ray misses the sphere).
+    landing : (..., 2)
+        (x, y) where the ray meets the detector plane z = −t_c − d_det (NaN at total internal reflection).
+    transmission : (...)
+        Fresnel power transmission T₁ T₂ of the two surfaces (unpolarised, module docstring).
+    """
+
+    front_point: np.ndarray
+    front_radius: np.ndarray
+    stop_radius: np.ndarray
+    discriminant: np.ndarray
+    landing: np.ndarray
+    transmission: np.ndarray
+
+
+def trace_rays(lens: PlanoConvexLens, psi: float, origins) -> RayTrace:
+    """Trace rays of direction d = (−sin ψ, 0, −cos ψ) from ``origins`` (..., 3) [mm] (steps 1-4 of the module
+    docstring, no aperture test: the caller applies the clear aperture and the stop from the returned radii).
+
+    The origins must lie in front of the lens (z above its vertex). This is the trace of :func:`trace_columns`.
+    """
     n = lens.index
     R = lens.radius_mm
-    half_d = 0.5 * lens.diameter_mm
-    r_stop = 0.5 * lens.stop_diameter_mm
     tc = lens.center_thickness_mm
     z_det = -tc - lens.detector_distance_mm
     d = np.array([-math.sin(psi), 0.0, -math.cos(psi)])
-    e1 = np.array([math.cos(psi), 0.0, -math.sin(psi)])          # u axis: in the x-z plane, normal to d
-    # u spans the projection of the lens (rim at z = −sag) with a margin; v ≥ 0 by symmetry
-    span = half_d + 1.0
-    h_u = 2.0 * span / n_grid
-    u = np.linspace(-span, span, n_grid + 1)                        # cell edges along u (samples)
-    h_v = span / n_grid
-    v = (np.arange(n_grid) + 0.5) * h_v                             # cell centres along v
-    U, V = np.meshgrid(u, v, indexing="xy")                         # (n_v, n_u + 1)
-    p0 = U[..., None] * e1 + V[..., None] * np.array([0.0, 1.0, 0.0]) + 10.0 * span * (-d)
+    p0 = np.asarray(origins, dtype=float)
     C = np.array([0.0, 0.0, -R])
     oc = p0 - C
     b = np.einsum("...k,k->...", oc, d)
@@ -224,6 +245,27 @@ def _trace_one(lens: PlanoConvexLens, psi: float, n_grid: int) -> tuple[float, f
     with np.errstate(invalid="ignore", divide="ignore"):
         s3 = (z_det - P2[..., 2]) / d2[..., 2]
     x_det = P2[..., 0] + s3 * d2[..., 0]
+    y_det = P2[..., 1] + s3 * d2[..., 1]
+    return RayTrace(front_point=P1, front_radius=r1, stop_radius=r2, discriminant=disc,
+                    landing=np.stack([x_det, y_det], axis=-1), transmission=T1 * T2)
+
+
+
+def _trace_one(lens: PlanoConvexLens, psi: float, n_grid: int) -> tuple[float, float]:
+    half_d = 0.5 * lens.diameter_mm
+    r_stop = 0.5 * lens.stop_diameter_mm
+    d = np.array([-math.sin(psi), 0.0, -math.cos(psi)])
+    e1 = np.array([math.cos(psi), 0.0, -math.sin(psi)])          # u axis: in the x-z plane, normal to d
+    # u spans the projection of the lens (rim at z = −sag) with a margin; v ≥ 0 by symmetry
+    span = half_d + 1.0
+    h_u = 2.0 * span / n_grid
+    u = np.linspace(-span, span, n_grid + 1)                        # cell edges along u (samples)
+    h_v = span / n_grid
+    v = (np.arange(n_grid) + 0.5) * h_v                             # cell centres along v
+    U, V = np.meshgrid(u, v, indexing="xy")                         # (n_v, n_u + 1)
+    p0 = U[..., None] * e1 + V[..., None] * np.array([0.0, 1.0, 0.0]) + 10.0 * span * (-d)
+    ray = trace_rays(lens, psi, p0)
+    r1, r2, disc, x_det = ray.front_radius, ray.stop_radius, ray.discriminant, ray.landing[..., 0]
     # boundary functions (> 0 inside), linear interpolation between neighbouring samples along u
     g_hit = np.where(np.isfinite(disc) & (disc > 0), half_d - r1, -1.0)
     g_stop = np.where(np.isfinite(r2), r_stop - r2, -1.0)
@@ -234,7 +276,7 @@ def _trace_one(lens: PlanoConvexLens, psi: float, n_grid: int) -> tuple[float, f
     a_m, b_m = _inside_fraction(-g_plus)
     w_plus = np.clip(np.minimum(b_s, b_p) - np.maximum(a_s, a_p), 0.0, None)
     w_minus = np.clip(np.minimum(b_s, b_m) - np.maximum(a_s, a_m), 0.0, None)
-    T = T1 * T2
+    T = ray.transmission
     T_mid = np.nan_to_num(0.5 * (T[..., :-1] + T[..., 1:]))
     cell = h_u * h_v
     # both halves in v (symmetry) → factor 2
