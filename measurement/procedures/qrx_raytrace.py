@@ -33,6 +33,10 @@ Paraxial checks (tests): a paraxial ray focuses at the back focal distance f −
 length f = R/(n − 1) of a plano-convex lens; the stop is on the flat back surface and d_det ≪ f, so for small ψ the
 spot centroid on the detector moves by ≈ −d_det tan ψ (the chief ray through the stop centre leaves the flat
 surface at ψ, refracted twice through a nearly parallel plate).
+
+Cross-check (optional extra ``optics``, tests/measurement/procedures/test_qrx_rayoptics.py): the same lens in a
+rayoptics sequential model, with N-BK7 from its SCHOTT catalogue, gives the landing points of :func:`trace_rays`,
+the centroid of :func:`trace_centroid_x` (ψ = 0°-50°) and the paraxial focal lengths to ≤ 2e-14 mm.
 """
 
 from __future__ import annotations
