@@ -36,7 +36,7 @@ surface at ψ, refracted twice through a nearly parallel plate).
 
 Cross-check (optional extra ``optics``, tests/measurement/procedures/test_qrx_rayoptics.py): the same lens in a
 rayoptics sequential model, with N-BK7 from its SCHOTT catalogue, gives the landing points of :func:`trace_rays`,
-the centroid of :func:`trace_centroid_x` (ψ = 0°-50°) and the paraxial focal lengths to ≤ 2e-14 mm.
+the centroid of :func:`trace_centroid_x` (ψ = 0°-50°) and the paraxial focal lengths to ≤ 6e-14 mm.
 """
 
 from __future__ import annotations

@@ -28,6 +28,10 @@ Compared (:func:`.qrx_raytrace.trace_rays` is the trace that makes the shipped t
    modelling discrepancy (measured with rayoptics at 30°): the front curvature's sign flipped (a concave front
    surface) moves the landings by 0.50 mm; an index error Δn moves them by ≈ 0.7 Δn mm (7e-7 mm at Δn = 1e-6), so
    1e-9 mm resolves Δn ≳ 2e-9; a stop displaced along the axis by δ changes which rays pass it by ≈ δ tan θ.
+   Not tested beyond the FOV: at 60° the rays still agree to 1e-14 mm, but at 70°-80° some rays through the
+   stop reach the flat surface near total internal reflection and leave it almost grazing (landing ≈ 100 mm
+   away), where the same rounding grows to 4e-10 mm (2e-12 relative); rays in TIR raise TraceTIRError in
+   rayoptics and are NaN with zero transmission in ours (the same rays).
 3. unweighted spot centroid x on the detector: the mean landing x of the rays inside the clear aperture and the
    stop, from rayoptics' own intersection points, against :func:`.trace_centroid_x` on the same grid (our
    centroid is unweighted: the geometric part only; the Fresnel weights of :func:`.trace_columns` are not compared,
