@@ -37,10 +37,12 @@ KNOWN_INCONSISTENT = {
 """Measured (M = 30, this seed) against the 95 % interval [4.82, 7.30]: AoA1 alone in the centred platoon with the
 lens QRX of 000 ref. [9]. TX1 moves along its own bearing, so each step's FIM is singular in range (y11) and the
 filter's range rests on the dynamics alone. Measured with the same seed: the aperture QRX gives ANEES 6.05
-(inside), ``start="valid"`` 15.0 (so not the bearings-only start), the iterated EKF 28.5 (worse, so not the
-linearisation of the update). What remains is a bias of the QRX bearing estimate (its ratio estimator; ~0.02 σ
-per step with the lens) that the unobserved range direction integrates; the fusions with RToF or AoA2, which
-observe the range, are inside. Reported, not hidden: these cells are strict expected failures (an unexpected pass
+(inside), ``start="valid"`` 15.0 (so not the start before the relative motion), the iterated EKF 28.5 (so not
+the linearisation of one update); the bearing estimates' mean error is ≤ 0.004 σ for both QRXs (K = 2000, 1 s of
+platoon), so not an estimator bias. What is left is the classic weakness of Cartesian EKF/UKF bearings-only
+tracking with a range unobserved at each step (Aidala & Hammel 1983): a Jacobian at a wrong range, with bearings
+9× finer than the aperture's, adds information along the range that is not there. The fusions with RToF or AoA2,
+which observe the range, are inside. Reported, not hidden: these cells are strict expected failures (an unexpected pass
 fails the run) and are left out of the grid's family."""
 GRID = [(m, s, k) for m in METHODS for s in SCENARIOS if check_scenario(m, s)[0] for k in KINDS
         if (m, s, k) not in KNOWN_INCONSISTENT]
