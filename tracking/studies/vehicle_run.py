@@ -90,6 +90,7 @@ from tracking.studies.vehicle_setup import (
     observation_correlations,
     pcrlb_on_truth,
     prepare_vehicle,
+    stack_members,
     valid_windows,
 )
 
@@ -186,14 +187,8 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng):
         member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
         if power is None:
             power = sv.received_power if on_run_link else proc.received_power(link, params)
-    R = np.concatenate(R_parts, axis=1)
+    R, bias, valid_obs, valid, reason = stack_members(R_parts, bias_parts, obs_parts, reasons)
     z = np.concatenate(z_parts, axis=1)
-    bias = np.concatenate(bias_parts, axis=1)
-    valid_obs = np.concatenate(obs_parts, axis=1)
-    valid = valid_obs.all(axis=1)
-    reason = reasons[0]
-    for r in reasons[1:]:
-        reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
     correlations = observation_correlations(setup.procedures, link, params, obs.slices, R.shape)
     return (R, z, bias, valid_obs, valid, reason, np.concatenate(truth_parts, axis=1), member_snr, power,
             correlations)

@@ -182,6 +182,18 @@ class VehicleSetup:
         return int(self.t.shape[0])
 
 
+def stack_members(R_parts, bias_parts, obs_parts, reasons):
+    """The members' σ_w², biases and validity masks stacked in the method's observation order, with the step's
+    validity (every observation valid) and its reasons joined by "; " → (R, bias, valid_obs, valid, reason)."""
+    R = np.concatenate(R_parts, axis=1)
+    bias = np.concatenate(bias_parts, axis=1)
+    valid_obs = np.concatenate(obs_parts, axis=1)
+    reason = reasons[0]
+    for r in reasons[1:]:
+        reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
+    return R, bias, valid_obs, valid_obs.all(axis=1), reason
+
+
 def observation_correlations(procedures, link, params, slices, shape):
     """The correlation matrices ρ (n, m, m) of the stacked observations, block-diagonal over the members (independent
     noise between methods), each member's from its procedure's ``correlation`` (AoA1's α̂, d̂_tr); None when no
@@ -211,13 +223,7 @@ def _scenario_measurement(config, obs, procedures, link, params, X_true, P0, pro
         bias_parts.append(np.where(member_obs, sv.bias, np.nan))
         prefix = f"{spec.name}: " if len(obs.specs) > 1 else ""
         reasons.append(np.where(sv.valid, "", np.char.add(prefix, np.asarray(sv.reason, dtype=str))))
-    R = np.concatenate(R_parts, axis=1)
-    bias = np.concatenate(bias_parts, axis=1)
-    valid_obs = np.concatenate(obs_parts, axis=1)
-    valid = valid_obs.all(axis=1)
-    reason = reasons[0]
-    for r in reasons[1:]:
-        reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
+    R, bias, valid_obs, valid, reason = stack_members(R_parts, bias_parts, obs_parts, reasons)
     correlations = observation_correlations(procedures, link, params, obs.slices, R.shape)
     members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, lag), R[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
