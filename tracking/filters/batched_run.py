@@ -25,7 +25,7 @@ from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
 from tracking.filters.numerics import gate_thresholds, repair_covariance
-from tracking.filters.protocol import FilterConfig, FilterRun
+from tracking.filters.protocol import FilterConfig, FilterRun, finished_run
 from tracking.filters.registry import get_batched_filter
 from tracking.metrics.chi2 import chi2_isf
 
@@ -268,9 +268,9 @@ def run_filter_batched(obs, process, config: FilterConfig, x0, P0, z, variances,
         xs[live, k] = filt.x[live]
         Ps[live, k] = filt.P[live]
     wall = (time.perf_counter() - t0) / max(B, 1)
-    return [finish_run(b, xs[b], Ps[b], innov[b], innov_var[b], nis[b], dof[b], updated[b], gated[b], not_pd[b],
-                       reinit[b], usable[b], int(stopped[b]), int(div_step[b]), reasons[b],
-                       int(filt.cholesky_fallbacks[b]), int(filt.eigen_clips[b]), wall) for b in range(B)]
+    return [finished_run(xs[b], Ps[b], innov[b], innov_var[b], nis[b], dof[b], updated[b], gated[b], not_pd[b],
+                         reinit[b], usable[b], int(stopped[b]), int(div_step[b]), reasons[b],
+                         int(filt.cholesky_fallbacks[b]), int(filt.eigen_clips[b]), wall) for b in range(B)]
 
 
 def update_group(filt, rows, cols, k, z, variances, offsets, gate, m, config, monitor, stop, diverge, out,
@@ -341,24 +341,3 @@ def not_positive_definite(P: np.ndarray) -> np.ndarray:
     for i in range(P.shape[0]):
         bad[i] = dpotrf(P[i], lower=1, clean=0)[1] != 0
     return bad
-
-
-def finish_run(b, xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped, div_step,
-               reason, fallbacks, clips, wall) -> FilterRun:
-    """Run b's :class:`FilterRun`, with the end-of-loop checks of :func:`tracking.filters.run.run_filter`."""
-    finite = np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))
-    if stopped < 0 and not finite.all():
-        stopped = int(np.argmin(finite))
-        reason = f"non-finite state or covariance from step {stopped}"
-    if stopped >= 0:
-        xs[stopped:], Ps[stopped:] = np.nan, np.nan
-        div_step = stopped if div_step < 0 else min(div_step, stopped)
-    if clips and div_step < 0:
-        div_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
-    if reinit.any():
-        dof = np.where(reinit, 0, dof)
-    return FilterRun(
-        x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
-        gated=gated, not_pd=not_pd, cholesky_fallbacks=fallbacks, eigen_clips=clips,
-        diverged=div_step >= 0, divergence_step=div_step, divergence_reason=reason, wall_time=wall,
-        reinitialised=reinit, used=updated[:, None] & usable)

@@ -170,3 +170,27 @@ class FilterRun:
     def n_updates(self) -> int:
         return int(np.count_nonzero(self.updated))
 
+
+def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped, div_step,
+                 reason, fallbacks, clips, wall) -> FilterRun:
+    """A filtered sequence's :class:`FilterRun` after the end-of-loop checks shared by every filter loop
+    (:func:`tracking.filters.run.run_filter`, :func:`tracking.filters.batched_run.run_filter_batched`): a
+    non-finite state stops the run there, a stopped run is NaN from that step and diverged, eigenvalue clipping of
+    the UKF's square root declares divergence, and a re-initialised step has no NIS dof. ``xs`` and ``Ps`` are
+    modified in place."""
+    finite = np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))
+    if stopped < 0 and not finite.all():
+        stopped = int(np.argmin(finite))
+        reason = f"non-finite state or covariance from step {stopped}"
+    if stopped >= 0:
+        xs[stopped:], Ps[stopped:] = np.nan, np.nan
+        div_step = stopped if div_step < 0 else min(div_step, stopped)
+    if clips and div_step < 0:
+        div_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
+    if reinit.any():
+        dof = np.where(reinit, 0, dof)
+    return FilterRun(
+        x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
+        gated=gated, not_pd=not_pd, cholesky_fallbacks=fallbacks, eigen_clips=clips,
+        diverged=div_step >= 0, divergence_step=div_step, divergence_reason=reason, wall_time=wall,
+        reinitialised=reinit, used=updated[:, None] & usable)

@@ -23,7 +23,7 @@ from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
 from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, psd_to_rounding, repair_covariance
-from tracking.filters.protocol import FilterConfig, FilterRun
+from tracking.filters.protocol import FilterConfig, FilterRun, finished_run
 from tracking.filters.registry import get_filter
 
 
@@ -193,21 +193,6 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
         xs[k] = filt.x
         Ps[k] = filt.P
     wall = time.perf_counter() - t0
-    finite = np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))
-    if stopped < 0 and not finite.all():
-        stopped = int(np.argmin(finite))
-        reason = f"non-finite state or covariance from step {stopped}"
-    if stopped >= 0:
-        xs[stopped:], Ps[stopped:] = np.nan, np.nan
-        divergence_step = stopped if divergence_step < 0 else min(divergence_step, stopped)
-    clips = int(getattr(filt, "eigen_clips", 0))
-    if clips and divergence_step < 0:
-        divergence_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
-    if reinit.any():
-        dof = np.where(reinit, 0, dof)
-    return FilterRun(
-        x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
-        gated=gated, not_pd=not_pd,
-        cholesky_fallbacks=int(getattr(filt, "cholesky_fallbacks", 0)), eigen_clips=clips,
-        diverged=divergence_step >= 0, divergence_step=divergence_step, divergence_reason=reason, wall_time=wall,
-        reinitialised=reinit, used=updated[:, None] & usable)
+    return finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped,
+                        divergence_step, reason, int(getattr(filt, "cholesky_fallbacks", 0)),
+                        int(getattr(filt, "eigen_clips", 0)), wall)
