@@ -40,8 +40,17 @@ def test_join_aoa1_ekf_one_step_default():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured: time-averaged ANEES 7.89 over [4.82, 7.30] with the lens QRX of "
-                                       "000 ref. [9] (the default), 9x finer bearings than the aperture's")
+                                       "000 ref. [9] (the default) at this seed; seeds 1-4 give 6.61, 6.24, 6.70, "
+                                       "6.20 (inside)")
 def test_join_aoa1_ekf_one_step_lens():
+    """With the lens's 9× finer bearings the one-step EKF is mildly over-confident in ``join``: time-averaged ANEES
+    over M = 30 runs for seeds 0-4 of 7.89, 6.61, 6.24, 6.70, 6.20 (EKF) and 7.45, 6.42, 5.94, 6.37, 6.00 (UKF),
+    against 6.25 pooled with the aperture QRX. This seed is the high one, and it is ``vlp-track mc``'s default seed,
+    so the failure is kept visible. The filter's P equals the PCRLB on the truth to 1 % in every run (median ratio
+    1.00-1.01 per component, second half of the runs), while the late-run errors are ~12 % larger in σ than both:
+    the filter is not efficient there. ψ and ω have no process noise (AoA1's constant heading, 000 eq. 11), so the
+    linearisation errors of the early, weakly observed steps (one 5 ms baseline) are never forgotten. It is not the
+    single linearisation: the iterated EKF gives 8.78 at this seed."""
     check(StudyConfig(scenario="join", method="aoa1", filter="ekf", truth="matched", aoa1_dt=0.005))
 
 

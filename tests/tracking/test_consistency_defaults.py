@@ -35,15 +35,19 @@ KNOWN_INCONSISTENT = {
     ("aoa1", "platoon", "ukf"): "ANEES 9.23 (UKF)",
 }
 """Measured (M = 30, this seed) against the 95 % interval [4.82, 7.30]: AoA1 alone in the centred platoon with the
-lens QRX of 000 ref. [9]. TX1 moves along its own bearing, so each step's FIM is singular in range (y11) and the
-filter's range rests on the dynamics alone. Measured with the same seed: the aperture QRX gives ANEES 6.05
-(inside), ``start="valid"`` 15.0 (so not the start before the relative motion), the iterated EKF 28.5 (so not
-the linearisation of one update); the bearing estimates' mean error is ≤ 0.004 σ for both QRXs (K = 2000, 1 s of
-platoon), so not an estimator bias. What is left is the classic weakness of Cartesian EKF/UKF bearings-only
-tracking with a range unobserved at each step (Aidala & Hammel 1983): a Jacobian at a wrong range, with bearings
-9× finer than the aperture's, adds information along the range that is not there. The fusions with RToF or AoA2,
-which observe the range, are inside. Reported, not hidden: these cells are strict expected failures (an unexpected pass
-fails the run) and are left out of the grid's family."""
+lens QRX of 000 ref. [9]. TX1 is straight ahead and moves along its own bearing, so the linearised system has an
+exact unobservable direction at every step: δy11 = −D δψ (the far lamp TX2 = TX1 + D (cos ψ, sin ψ) keeps its
+bearing when the range shrinks by D δψ; ``tests/tracking/test_delayed_state.py::
+test_centred_platoon_has_an_unobservable_range_heading_direction``). The Jacobians at an estimate off that geometry
+see δ, so the filter gains information the data do not carry: per component, e²/P is 2.3 for y11 and 2.2 for ψ and
+≈ 1 elsewhere (M = 30, seed 0 of ``matched_runs``). Measured with the same runs: the aperture QRX (9× coarser
+bearings) gives 6.05, inside; ``start="valid"`` 15.0; the iterated EKF 28.5 (more iterations, more of the spurious
+information); a Gaussian second-order EKF (Hessian terms in the innovation covariance, prototyped, not shipped) 9.1;
+the bearing estimates' mean error is ≤ 0.004 σ. This is the mechanism of EKF-SLAM's inconsistency along its
+unobservable directions (Huang, Mourikis & Roumeliotis 2010), and of Cartesian bearings-only EKF/UKF tracking (Aidala
+& Hammel 1983); its remedies (an observability-constrained EKF, modified polar coordinates) are not built. The fusions
+with RToF or AoA2, which observe the range, are inside. Reported, not hidden: these cells are strict expected
+failures (an unexpected pass fails the run) and are left out of the grid's family."""
 GRID = [(m, s, k) for m in METHODS for s in SCENARIOS if check_scenario(m, s)[0] for k in KINDS
         if (m, s, k) not in KNOWN_INCONSISTENT]
 N_CHECKS = 2 * len(GRID)

@@ -274,3 +274,33 @@ def test_delayed_kernel_without_displacement_is_finite():
     assert np.all(np.isfinite(h)) and np.all(np.isfinite(Hn)) and np.all(np.isfinite(Hp))
     assert h[5] == 0.0 and not Hn[4:].any() and not Hp[4:].any()
     assert Hn[1, IX] != 0.0 and Hp[0, 0] != 0.0
+
+
+def test_centred_platoon_has_an_unobservable_range_heading_direction():
+    """In the centred platoon (TX1 straight ahead, x11 = 0, ψ = 0, moving along its own bearing) the delayed-state
+    AoA1 observation has the exact first-order null direction δ = (δy11 = −D cos ψ, δψ = 1) on the current state and
+    on its clone: the far lamp TX2 = TX1 + D (cos ψ, sin ψ) keeps its bearing when the range shrinks by D δψ, TX1
+    keeps its bearing 0, and the displacement (α, d_tr) does not change. The constant-velocity / constant-turn-rate
+    dynamics carry δ unchanged (F δ = δ), so the linearised system is unobservable along δ at every step. A
+    Jacobian taken at an estimate off this geometry (ψ̂ ≠ 0 or x̂11 ≠ 0) does see δ: the spurious information that
+    makes the Cartesian EKF and UKF of AoA1 alone in ``platoon`` overconfident in y11 and ψ."""
+    r, vy = 9.0, -0.4
+    now = np.array([0.0, r, 0.0, vy, 0.0, 0.0])
+    prev = np.array([0.0, r - 0.005 * vy, 0.0])
+    delta_now = np.array([0.0, -D, 0.0, 0.0, 1.0, 0.0])
+    delta_prev = np.array([0.0, -D, 1.0])
+    h, Hn, Hp = aoa1_delayed_kernel(now, prev, L, D)
+    scale = np.abs(Hn).max() + np.abs(Hp).max()
+    assert np.abs(Hn @ delta_now + Hp @ delta_prev).max() <= 1e-12 * scale
+    psi_gain = abs(Hp[2, 2])            # |∂θ12/∂ψ| = D²/r² here: the size of a first-order heading signal
+    process = ProcessModel(dt=0.005)
+    np.testing.assert_allclose(process.F @ delta_now, delta_now, atol=0.0)
+    # first order only: along δ the bearings of TX2 change at second order, the curvature the EKF linearises away
+    eps = 1e-3
+    dh = aoa1_delayed_kernel(now + eps * delta_now, prev + eps * delta_prev, L, D)[0] - h
+    assert 0.0 < np.abs(dh).max() < 10 * eps**2
+    # off the degenerate geometry the Jacobian has a component along δ: information the data do not carry
+    for off_now, off_prev in ((np.array([0, 0, 0, 0, 0.05, 0]), np.array([0, 0, 0.05])),
+                              (np.array([0.3, 0, 0, 0, 0, 0]), np.array([0.3, 0, 0]))):
+        _, Hn2, Hp2 = aoa1_delayed_kernel(now + off_now, prev + off_prev, L, D)
+        assert np.abs(Hn2 @ delta_now + Hp2 @ delta_prev).max() > 0.1 * psi_gain
