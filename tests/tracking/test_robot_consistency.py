@@ -24,17 +24,19 @@ import pytest
 from scipy.stats import chi2
 
 from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
+from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig
-from tracking.studies.robot_run import run_robot_study
 
 CONFIDENCE = 0.95
 FAMILY_ALPHA = 1e-3
 
 
 def monte_carlo(rng, M, **kw):
-    """M runs with seeds spawned from the fixture's SeedSequence (as the Monte Carlo runner spawns them)."""
+    """M runs with seeds spawned from the fixture's SeedSequence (as the Monte Carlo runner spawns them), on the
+    batched filter path that ``vlp-track mc`` uses by default (equal to ``run_robot_study`` per run to rounding:
+    ``tests/tracking/test_batched.py``)."""
     cfg = StudyConfig(method="rss", **kw)
-    return [run_robot_study(cfg, seed=s) for s in rng.bit_generator.seed_seq.spawn(M)]
+    return run_studies_batched(cfg, rng.bit_generator.seed_seq.spawn(M))
 
 
 def raw_noise_z(runs) -> float:
