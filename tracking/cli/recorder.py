@@ -11,6 +11,12 @@ the default 6 s run, a millisecond), the child builds and writes the .rrd exactl
 one line and exit 2; a failed write: exit 1, no partial file). The child leaves with ``os._exit``: no at-exit
 handler, no stdio buffer of the parent is run or flushed twice.
 
+Measured on this 2-core machine, idle, ``vlp-track run`` on its defaults, 5 interleaved runs (with
+``PYTHONDONTWRITEBYTECODE=1``, as here): 1.21-1.52 s from process start to exit with the fork, 1.66-2.09 s with the
+recording written in-process. Forking at process start instead, before the study's modules are imported, was slower
+(1.32-1.80 s): the child then has to import them itself (:mod:`tracking.views.rerun` pulls in most of the package
+and scipy, 0.36 s alone), on the core the parent is importing on.
+
 Used only by the console script (``tracking.cli.main.entry``) on Linux (``os.fork``), when rerun is not yet
 imported and a CPU is idle (:func:`can_fork`); elsewhere, and when the fork fails, the recording is written
 in-process. ``import_time`` of the returned
