@@ -46,11 +46,15 @@ def test_join_aoa1_ekf_one_step_lens():
     """With the lens's 9× finer bearings the one-step EKF is mildly over-confident in ``join``: time-averaged ANEES
     over M = 30 runs for seeds 0-4 of 7.89, 6.61, 6.24, 6.70, 6.20 (EKF) and 7.45, 6.42, 5.94, 6.37, 6.00 (UKF),
     against 6.25 pooled with the aperture QRX. This seed is the high one, and it is ``vlp-track mc``'s default seed,
-    so the failure is kept visible. The filter's P equals the PCRLB on the truth to 1 % in every run (median ratio
-    1.00-1.01 per component, second half of the runs), while the late-run errors are ~12 % larger in σ than both:
-    the filter is not efficient there. ψ and ω have no process noise (AoA1's constant heading, 000 eq. 11), so the
-    linearisation errors of the early, weakly observed steps (one 5 ms baseline) are never forgotten. It is not the
-    single linearisation: the iterated EKF gives 8.78 at this seed."""
+    so the failure is kept visible. Measured at this seed: the measurements are what R says (E[e²/R] = 1.002 over
+    100 runs once R's (K − 1)/(K − 3) is counted, kurtosis 3.0-3.1, mean error ≤ 0.007 σ); the filter's P equals
+    the PCRLB on the truth to 1 % in every run; the errors are larger, ~12 % in σ on average late in the run and
+    2-3 σ for a hundred steps in the worst runs, along one direction that mixes x11, y11, ψ and ω, states without
+    process noise (AoA1's constant heading). So the posterior is not Gaussian along that weakly observed direction
+    — the bearings-only target-motion-analysis case (Aidala 1979) — and no Gaussian filter that reports the
+    PCRLB can be consistent there: the iterated EKF gives 8.78, a recursive-update EKF (Zanetti 2012) 8.70, the
+    EKF with first-estimate Jacobians 10.15, a Gaussian second-order EKF 7.51 (the last three prototyped, not
+    shipped); a prior 10× tighter gives 6.89."""
     check(StudyConfig(scenario="join", method="aoa1", filter="ekf", truth="matched", aoa1_dt=0.005))
 
 
