@@ -25,6 +25,7 @@ from tracking.studies.montecarlo import MANIFEST, check_study_size, memory_limit
 from tracking.studies.montecarlo.cluster import dask_client
 from tracking.studies.montecarlo.resources import machine_memory
 from tracking.studies.montecarlo.store import is_store_temporary
+from tracking.studies.montecarlo.tasks import CHUNK_RUNS
 from tracking.studies.run import StudyConfig, VarianceCache
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
@@ -299,12 +300,13 @@ def _killed_and_resumed(tmp_path, runs: int, kills: int, seed: int, rng: random.
 
 
 def test_killed_study_resumes_to_the_same_numbers(tmp_path):
-    _killed_and_resumed(tmp_path, runs=40, kills=2, seed=21, rng=random.Random(1))
+    # more chunks than kills: a serial study saves its records a chunk (CHUNK_RUNS runs) at a time
+    _killed_and_resumed(tmp_path, runs=3 * CHUNK_RUNS + 8, kills=2, seed=21, rng=random.Random(1))
 
 
 @pytest.mark.slow
 def test_killed_many_times_resumes_to_the_same_numbers(tmp_path):
-    _killed_and_resumed(tmp_path, runs=400, kills=8, seed=22, rng=random.Random(2))
+    _killed_and_resumed(tmp_path, runs=10 * CHUNK_RUNS, kills=8, seed=22, rng=random.Random(2))
 
 
 def test_a_study_starting_where_the_method_is_valid_runs():

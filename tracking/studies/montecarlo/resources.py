@@ -5,6 +5,9 @@ float arrays) in memory until it aggregates them, and the aggregation stacks a f
 So the need grows as runs × steps:
 
     need = runs × (steps × (RECORD_ARRAYS × 8 + 1) + steps × AGGREGATE_COPIES × 8 + PER_RUN_OVERHEAD [+ DASK_PER_RUN])
+           + min(runs, CHUNK_RUNS) × steps × CHUNK_BYTES_PER_STEP
+
+(the last term: the runs of the chunk being filtered, whole results until their records are made)
 
 with steps the upper bound of the scenario window at its rate. The rule for the limit: **half of this machine's
 memory** (:data:`MEMORY_FRACTION`), where the machine's memory is the physical memory, or the container's cgroup
@@ -22,6 +25,7 @@ import numpy as np
 import scenarios
 from tracking.errors import TrackingError
 from tracking.studies.montecarlo.records import ARRAYS, OPTIONAL_ARRAYS
+from tracking.studies.montecarlo.tasks import CHUNK_RUNS, MAX_CHUNK
 
 MEMORY_FRACTION = 0.5
 """Fraction of the machine's memory (:func:`machine_memory`) a study may plan to use."""
@@ -34,6 +38,11 @@ AGGREGATE_COPIES = 8
 
 PER_RUN_OVERHEAD = 4096
 """Bytes of Python objects per record (dataclass, array headers, notes, dict entry)."""
+
+CHUNK_BYTES_PER_STEP = 2048
+"""Peak bytes per run and step of a chunk on the batched path (measured with tracemalloc on chunks of 16 and 64
+runs: 1.1 kB for ``platoon``, 1.9 kB for ``robot-loop``), counted for one chunk: :data:`CHUNK_RUNS` runs serial,
+:data:`MAX_CHUNK` on Dask."""
 
 DASK_PER_RUN = 16384
 """Extra bytes per run on Dask (a future and its task state in this process)."""
@@ -75,8 +84,18 @@ def window_steps(config) -> int:
 
 def study_bytes(steps: int, runs: int, dask: bool = False) -> int:
     """Estimated peak memory [bytes] of a study of ``runs`` runs of ``steps`` steps (module docstring)."""
-    per_run = steps * (RECORD_ARRAYS * 8 + 1) + steps * AGGREGATE_COPIES * 8 + PER_RUN_OVERHEAD
-    return int(runs) * (per_run + (DASK_PER_RUN if dask else 0))
+    return int(runs) * record_bytes(steps, dask) + chunk_bytes(steps, runs, dask)
+
+
+def record_bytes(steps: int, dask: bool = False) -> int:
+    """Bytes one more run adds to a study of ``steps`` steps: its record and its share of the aggregation."""
+    return steps * (RECORD_ARRAYS * 8 + 1) + steps * AGGREGATE_COPIES * 8 + PER_RUN_OVERHEAD + \
+        (DASK_PER_RUN if dask else 0)
+
+
+def chunk_bytes(steps: int, runs: int, dask: bool = False) -> int:
+    """Bytes of the chunk being filtered: min(runs, chunk) runs of ``steps`` steps at :data:`CHUNK_BYTES_PER_STEP`."""
+    return min(int(runs), MAX_CHUNK if dask else CHUNK_RUNS) * steps * CHUNK_BYTES_PER_STEP
 
 
 def _gib(n: float) -> str:
@@ -95,8 +114,8 @@ def check_study_size(config, runs: int, dask: bool = False, limit: int | None = 
     steps = window_steps(config)
     need = study_bytes(steps, runs, dask)
     if need > limit:
-        per_run = study_bytes(steps, 1, dask)
-        fits = max(limit // per_run, 0)
+        per_run = record_bytes(steps, dask)
+        fits = max((limit - chunk_bytes(steps, runs, dask)) // per_run, 0)
         rule = "" if limit != memory_limit() else \
             f" (half of this machine's {_gib(machine_memory())} memory)"
         raise TrackingError(f"{option} {runs}: the study needs about {_gib(need)} of memory ({per_run} bytes per "

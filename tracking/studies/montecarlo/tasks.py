@@ -24,14 +24,21 @@ from tracking.studies import run as study
 from tracking.studies.batch import run_studies_counted
 from tracking.studies.montecarlo.records import RunRecord
 
-MAX_CHUNK = 16
-"""Most runs in one Dask task (a killed worker loses at most this many finished-but-unsaved runs)."""
+MAX_CHUNK = 64
+"""Most runs in one Dask task (a killed worker loses at most this many finished-but-unsaved runs; the batched path's
+per-step cost is shared by a chunk's runs, :data:`CHUNK_RUNS`)."""
 
 CHUNKS_PER_WORKER = 4
 """Tasks per worker the chunk size aims at (a few per worker balance the last ones; fewer cost less overhead)."""
 
-CHUNK_RUNS = 16
-"""Runs per chunk of a serial study on the batched path (:func:`compute_chunk`); it changes no number."""
+CHUNK_RUNS = 64
+"""Runs per chunk of a serial study on the batched path (:func:`compute_chunk`); it changes no number. The batched
+filter's per-step cost (~0.3 ms of numpy calls per step, whatever the number of runs) is shared by a chunk's runs:
+256 runs of the default study took 11.6-12.1 s serial in chunks of 16, 7.5-8.0 s in chunks of 32, 5.8-6.6 s in
+chunks of 64 and 4.7-5.0 s in chunks of 128 (this 2-core machine, idle, identical numbers). 64 keeps a chunk's working
+set near 80 MB for the vehicle scenarios and 490 MB for the 20 s robot loop (peak 1.1 and 1.9 kB per run and step,
+measured with tracemalloc; :data:`tracking.studies.montecarlo.resources.CHUNK_BYTES_PER_STEP`) and a kill loses at
+most one chunk's runs, a few seconds of work."""
 
 
 def child_seed(seed: int, index: int) -> np.random.SeedSequence:
