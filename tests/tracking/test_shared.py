@@ -118,7 +118,7 @@ def test_shared_counts_its_variance_draws_and_refuses_another_config():
 
 
 @pytest.mark.parametrize(("runs", "workers", "expected"), [
-    (1, 2, 1), (8, 2, 1), (9, 2, 2), (20, 2, 3), (100, 2, 13), (128, 2, 16), (400, 2, MAX_CHUNK),
+    (1, 2, 1), (8, 2, 1), (9, 2, 2), (20, 2, 3), (100, 2, 13), (128, 2, 16), (400, 2, 50), (1000, 2, MAX_CHUNK),
     (400, 8, 13), (5, 1, 2), (0, 2, 1), (3, 0, 1)])
 def test_chunk_size_rule(runs, workers, expected):
     assert chunk_size(runs, workers) == expected
