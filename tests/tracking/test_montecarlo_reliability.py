@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +24,11 @@ from tracking.cli.main import main
 from tracking.errors import TrackingError
 from tracking.studies.montecarlo import MANIFEST, check_study_size, memory_limit, run_monte_carlo
 from tracking.studies.montecarlo.cluster import dask_client
-from tracking.studies.montecarlo.resources import machine_memory
+from tracking.studies.montecarlo.resources import CHUNK_BYTES_PER_STEP, machine_memory, record_bytes, study_bytes
 from tracking.studies.montecarlo.store import is_store_temporary
-from tracking.studies.montecarlo.tasks import CHUNK_RUNS
+from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, compute_chunk
 from tracking.studies.run import StudyConfig, VarianceCache
+from tracking.studies.shared import prepare_study
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
 MATCHED = CFG.with_(truth="matched")
@@ -315,3 +317,23 @@ def test_a_study_starting_where_the_method_is_valid_runs():
     cfg = StudyConfig(scenario="platoon", method="aoa1", start="valid", duration=0.2, trials=10)
     result = run_monte_carlo(cfg, runs=2, seed=0, progress=False, cache=VarianceCache())
     assert result.runs == 2 and result.aggregates.t[0] > 0.0
+
+
+def test_memory_estimate_covers_the_chunk_being_filtered():
+    """The estimate counts one chunk's working set at CHUNK_BYTES_PER_STEP per run and step, and a chunk's measured
+    peak (tracemalloc: numpy's allocations included) stays below it."""
+    steps = 1201
+    for runs in (1, 10, CHUNK_RUNS, 3 * CHUNK_RUNS):
+        chunk = min(runs, CHUNK_RUNS) * steps * CHUNK_BYTES_PER_STEP
+        assert study_bytes(steps, runs) == runs * record_bytes(steps) + chunk
+    cfg = StudyConfig(scenario="platoon", method="rtof", filter="ekf", duration=0.5, trials=20)
+    cache = VarianceCache()
+    shared = prepare_study(cfg, cache)
+    compute_chunk(cfg, [child_seed(1, 0)], [0], cache, shared)               # memo entries, imports
+    tracemalloc.start()
+    try:
+        records = compute_chunk(cfg, [child_seed(1, i) for i in range(16)], list(range(16)), cache, shared)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= 16 * records[0].t.size * CHUNK_BYTES_PER_STEP
