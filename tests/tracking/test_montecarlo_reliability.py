@@ -326,6 +326,8 @@ def test_memory_estimate_covers_the_chunk_being_filtered():
     for runs in (1, 10, CHUNK_RUNS, 3 * CHUNK_RUNS):
         chunk = min(runs, CHUNK_RUNS) * steps * CHUNK_BYTES_PER_STEP
         assert study_bytes(steps, runs) == runs * record_bytes(steps) + chunk
+        assert study_bytes(steps, runs, chunk_runs=200) == runs * record_bytes(steps) + \
+            min(runs, 200) * steps * CHUNK_BYTES_PER_STEP
     cfg = StudyConfig(scenario="platoon", method="rtof", filter="ekf", duration=0.5, trials=20)
     cache = VarianceCache()
     shared = prepare_study(cfg, cache)

@@ -5,9 +5,10 @@ float arrays) in memory until it aggregates them, and the aggregation stacks a f
 So the need grows as runs × steps:
 
     need = runs × (steps × (RECORD_ARRAYS × 8 + 1) + steps × AGGREGATE_COPIES × 8 + PER_RUN_OVERHEAD [+ DASK_PER_RUN])
-           + min(runs, CHUNK_RUNS) × steps × CHUNK_BYTES_PER_STEP
+           + min(runs, chunk) × steps × CHUNK_BYTES_PER_STEP
 
-(the last term: the runs of the chunk being filtered, whole results until their records are made)
+(the last term: the runs of the chunk being filtered, whole results until their records are made; chunk = the
+serial study's ``chunk_runs``, :data:`CHUNK_RUNS` by default, or :data:`MAX_CHUNK` on Dask)
 
 with steps the upper bound of the scenario window at its rate. The rule for the limit: **half of this machine's
 memory** (:data:`MEMORY_FRACTION`), where the machine's memory is the physical memory, or the container's cgroup
@@ -41,8 +42,8 @@ PER_RUN_OVERHEAD = 4096
 
 CHUNK_BYTES_PER_STEP = 2048
 """Peak bytes per run and step of a chunk on the batched path (measured with tracemalloc on chunks of 16 and 64
-runs: 1.1 kB for ``platoon``, 1.9 kB for ``robot-loop``), counted for one chunk: :data:`CHUNK_RUNS` runs serial,
-:data:`MAX_CHUNK` on Dask."""
+runs: 1.1 kB for ``platoon``, 1.9 kB for ``robot-loop``), counted for one chunk: the serial ``chunk_runs``
+(:data:`CHUNK_RUNS` by default), :data:`MAX_CHUNK` on Dask."""
 
 DASK_PER_RUN = 16384
 """Extra bytes per run on Dask (a future and its task state in this process)."""
@@ -82,9 +83,10 @@ def window_steps(config) -> int:
     return max(int(np.count_nonzero(inside)), 1)
 
 
-def study_bytes(steps: int, runs: int, dask: bool = False) -> int:
-    """Estimated peak memory [bytes] of a study of ``runs`` runs of ``steps`` steps (module docstring)."""
-    return int(runs) * record_bytes(steps, dask) + chunk_bytes(steps, runs, dask)
+def study_bytes(steps: int, runs: int, dask: bool = False, chunk_runs: int = CHUNK_RUNS) -> int:
+    """Estimated peak memory [bytes] of a study of ``runs`` runs of ``steps`` steps (module docstring); a serial study
+    filters ``chunk_runs`` runs at a time."""
+    return int(runs) * record_bytes(steps, dask) + chunk_bytes(steps, runs, dask, chunk_runs)
 
 
 def record_bytes(steps: int, dask: bool = False) -> int:
@@ -93,16 +95,18 @@ def record_bytes(steps: int, dask: bool = False) -> int:
         (DASK_PER_RUN if dask else 0)
 
 
-def chunk_bytes(steps: int, runs: int, dask: bool = False) -> int:
-    """Bytes of the chunk being filtered: min(runs, chunk) runs of ``steps`` steps at :data:`CHUNK_BYTES_PER_STEP`."""
-    return min(int(runs), MAX_CHUNK if dask else CHUNK_RUNS) * steps * CHUNK_BYTES_PER_STEP
+def chunk_bytes(steps: int, runs: int, dask: bool = False, chunk_runs: int = CHUNK_RUNS) -> int:
+    """Bytes of the chunk being filtered: min(runs, chunk) runs of ``steps`` steps at :data:`CHUNK_BYTES_PER_STEP`,
+    the chunk being ``chunk_runs`` serial and :data:`MAX_CHUNK` on Dask."""
+    return min(int(runs), MAX_CHUNK if dask else int(chunk_runs)) * steps * CHUNK_BYTES_PER_STEP
 
 
 def _gib(n: float) -> str:
     return f"{n / 2**30:.3g} GiB"
 
 
-def check_study_size(config, runs: int, dask: bool = False, limit: int | None = None, option: str = "runs") -> int:
+def check_study_size(config, runs: int, dask: bool = False, limit: int | None = None, option: str = "runs",
+                     chunk_runs: int = CHUNK_RUNS) -> int:
     """Refuse a study whose estimated memory exceeds ``limit`` (default :func:`memory_limit`); returns the estimate.
 
     Raises
@@ -112,10 +116,10 @@ def check_study_size(config, runs: int, dask: bool = False, limit: int | None = 
     """
     limit = memory_limit() if limit is None else int(limit)
     steps = window_steps(config)
-    need = study_bytes(steps, runs, dask)
+    need = study_bytes(steps, runs, dask, chunk_runs)
     if need > limit:
         per_run = record_bytes(steps, dask)
-        fits = max((limit - chunk_bytes(steps, runs, dask)) // per_run, 0)
+        fits = max((limit - chunk_bytes(steps, runs, dask, chunk_runs)) // per_run, 0)
         rule = "" if limit != memory_limit() else \
             f" (half of this machine's {_gib(machine_memory())} memory)"
         raise TrackingError(f"{option} {runs}: the study needs about {_gib(need)} of memory ({per_run} bytes per "

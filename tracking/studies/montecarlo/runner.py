@@ -139,7 +139,8 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         raise TrackingError(f"chunk_runs must be an integer >= 1, got {chunk_runs!r}")
     _precheck(config)
     runs, seed = int(runs), int(seed)
-    check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit)
+    check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit,
+                     chunk_runs=int(chunk_runs))
     digest = config_hash(config, seed)
     store = None if out_dir is None else StudyStore(out_dir, config, seed, runs, digest).open()
     try:
