@@ -11,8 +11,9 @@ What is vectorised and what is not
 * a step's runs are grouped by their mask of usable observations: the runs with every observation form one group,
   each distinct partial mask another, and each group updates with its own restricted H, R and y — exactly the
   partial update of the per-run path (no zero-gain rows, no infinite variances);
-* the initiator hook is called per run, at the steps where that run asks for it (a track start, a gap, after a
-  divergence): rare, and the initiator (:class:`tracking.filters.initiation.FixInitiator`) is itself per run;
+* the initiator hook is called per run, at the steps where that run asks for it (a track start, a gap, a start
+  that took an outlier, after a divergence): rare, and the initiator (:class:`tracking.filters.initiation.FixInitiator`)
+  is itself per run;
 * the covariance repair and the UKF's square-root fallbacks run per run, only for the runs that need them.
 """
 
@@ -207,6 +208,8 @@ def run_filter_batched(obs, process, config: FilterConfig, x0, P0, z, variances,
     has_init = np.array([h is not None for h in initiators])
     ask = has_init.copy()
     forced = np.zeros(B, dtype=bool)
+    started = np.zeros(B, dtype=bool)
+    tentative = np.zeros(B, dtype=bool)                  # run_filter's tentative track start
     monitor = BatchedDivergenceMonitor(B, config.divergence_window, config.divergence_probability,
                                        config.divergence_gated_run)
     why_nis = (f"NIS persistently excessive: its sum over the last {config.divergence_window} accepted "
@@ -246,6 +249,7 @@ def run_filter_batched(obs, process, config: FilterConfig, x0, P0, z, variances,
                 reinit[b, k] = updated[b, k] = done[b] = True
                 monitor.reset([b])
                 ask[b] = forced[b] = False
+                started[b] = tentative[b] = True
             else:
                 ask[b] = forced[b]
         upd = att & ~done & alive
@@ -260,7 +264,8 @@ def run_filter_batched(obs, process, config: FilterConfig, x0, P0, z, variances,
                 groups.append((rows_part[inverse.ravel() == g], np.flatnonzero(pattern)))
         for rows, cols in groups:
             update_group(filt, rows, cols, k, z, variances, offsets, gate, m, config, monitor, stop, diverge,
-                         (innov, innov_var, nis, updated, gated, not_pd, div_step, reasons, ask, has_init),
+                         (innov, innov_var, nis, updated, gated, not_pd, div_step, reasons, ask, has_init,
+                          forced, started, tentative),
                          why_nis, why_gated)
         if has_init.any():
             ask[~att & alive & has_init] = True           # a step without measurement: a gap
@@ -277,7 +282,7 @@ def update_group(filt, rows, cols, k, z, variances, offsets, gate, m, config, mo
                  why_nis, why_gated) -> None:
     """One measurement update of the runs ``rows`` on the observations ``cols`` (None: all), with the gate, the
     PD check and the divergence rules (the body of :func:`tracking.filters.run.run_filter`'s update)."""
-    innov, innov_var, nis, updated, gated, not_pd, div_step, reasons, ask, has_init = out
+    innov, innov_var, nis, updated, gated, not_pd, div_step, reasons, ask, has_init, forced, started, tentative = out
     zz, vv = z[rows, k], variances[rows, k]
     if cols is not None:
         zz, vv = zz[:, cols], vv[:, cols]
@@ -302,6 +307,8 @@ def update_group(filt, rows, cols, k, z, variances, offsets, gate, m, config, mo
     acc = value <= gate[q]                              # also rejects a NaN NIS
     ra = rows[acc]
     updated[ra, k] = True
+    tentative[ra] = ~started[ra]
+    started[ra] = True
     bad = not_positive_definite(filt.P[ra])
     keep = np.ones(ra.size, dtype=bool)
     for i in np.flatnonzero(bad).tolist():
@@ -324,6 +331,7 @@ def update_group(filt, rows, cols, k, z, variances, offsets, gate, m, config, mo
         gated[rg, k] = True
         fired = monitor.gated(rg)
         ask[rg] = has_init[rg]                          # no accepted update: a gap
+        forced[rg] |= tentative[rg] & has_init[rg]      # the start took an outlier: re-initiate at once
         if fired.any():
             diverge(rg[fired], k, why_gated)
 

@@ -12,6 +12,15 @@ test fired. A returned ``(x, P)`` is assigned through the protocol's names (``fi
 registered filter gets it; that step's measurement is consumed by the initiator (no second update with it), the
 step counts as updated and re-initialised, and the divergence test starts afresh. The vehicle's initiator, from
 the two-step position fix, is :class:`tracking.filters.initiation.FixInitiator`.
+
+A track is *tentative* from the step that starts it (its first accepted update, or a (re)initiation) until an
+update at a later step is accepted. A gated update of a tentative track means that its start took an outlier: one
+step carries no redundancy against it (four RToF ranges for the four coordinates of two lamps; a wide prior, or
+the ungated re-initiation after a divergence, lets the measurement decide), so the outlier was absorbed and the
+next, correct measurement is rejected. The loop then asks the initiator with ``forced=True`` at the next measured
+step, as after a divergence, instead of waiting for ``divergence_gated_run`` rejected updates; the step is counted
+as re-initialised, not as a divergence. For a consistent filter it fires with the gate's own false-alarm
+probability, once per track start.
 """
 
 from __future__ import annotations
@@ -112,6 +121,8 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
     full_l = full.tolist()
     diag = slice(None, None, m + 1)
     stopped = -1
+    started = False
+    tentative = False                                   # the track's start is not yet confirmed by a later update
     has_si = None
     t0 = time.perf_counter()
     for k in range(n):
@@ -125,6 +136,7 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                     reinit[k] = updated[k] = True
                     monitor.reset()
                     ask = forced = False
+                    started = tentative = True
                     xs[k], Ps[k] = filt.x, filt.P
                     continue
                 ask = forced
@@ -164,6 +176,8 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                 nis[k] = value
                 if value <= gate[zdim]:                 # also rejects a NaN NIS
                     updated[k] = True
+                    tentative = not started
+                    started = True
                     P = filt.P
                     if dpotrf(P, lower=1, clean=0)[1] != 0 and not psd_to_rounding(P):
                         not_pd[k] = True
@@ -178,6 +192,7 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                     gated[k] = True
                     fired = monitor.gated()
                     ask = initiator is not None         # no accepted update: a gap
+                    forced = forced or (tentative and ask)   # the start took an outlier: re-initiate at once
                     why = f"{config.divergence_gated_run} consecutive updates rejected by the chi2 gate"
                 if fired:
                     if divergence_step < 0:
