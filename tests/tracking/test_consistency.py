@@ -6,10 +6,20 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import quad
 from scipy.stats import binom, chi2
 
 from tracking.errors import TrackingError
-from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency, nees, nis, time_averaged
+from tracking.metrics.consistency import (
+    accepted_anis,
+    anees,
+    anis,
+    chi2_interval,
+    efficiency,
+    nees,
+    nis,
+    time_averaged,
+)
 from tracking.models.vehicle import IPSI
 
 
@@ -129,3 +139,57 @@ def test_efficiency_flags_an_inefficient_estimator(rng):
     assert eff.ratio > eff.upper
     e_small = 0.3 * rng.standard_normal((M, n)) * 1e-2
     assert efficiency(e_small, C).ratio < eff.lower
+
+
+def _gated_nis(rng, shape, p):
+    """NIS of a consistent filter with dof 2 or 4 per update, and the χ² gate at probability ``p``."""
+    dof = rng.choice([2, 4], size=shape)
+    v = rng.chisquare(dof)
+    return v, dof, v > chi2.ppf(p, dof)
+
+
+def test_accepted_anis_truncated_moments_match_a_large_sample(rng):
+    """E[X | X <= q] = m F_{m+2}(q)/p: at p = 0.99 the accepted mean is visibly below the dof, and the interval of
+    one large sample centres on it (the sample mean within 4 standard errors of the formula)."""
+    v, dof, g = _gated_nis(rng, (1, 400_000), 0.99)
+    mean, iv = accepted_anis(v, dof, g, 0.99)
+    centre = 0.5 * (iv.lower + iv.upper)
+    keep = ~g
+    se = np.std(v[keep]) / math.sqrt(keep.sum())
+    assert abs(mean - centre) < 4 * se
+    assert centre < np.mean(dof[keep]) - 20 * se      # the truncation is resolved, not hidden in the width
+    for m in (2, 4):                                  # the closed form against quadrature of x f_m(x) on [0, q]
+        q = chi2.ppf(0.99, m)
+        direct = quad(lambda x, m=m: x * chi2.pdf(x, m), 0.0, q, epsabs=0, epsrel=1e-12)[0] / 0.99
+        assert m * chi2.cdf(q, m + 2) / 0.99 == pytest.approx(direct, rel=1e-7)
+
+
+def test_accepted_anis_covers_at_the_stated_rate(rng):
+    """400 studies of 2000 gated updates: the 95 % interval holds the accepted mean at the stated rate."""
+    inside = 0
+    for _ in range(400):
+        v, dof, g = _gated_nis(rng, (4, 500), 0.99)
+        mean, iv = accepted_anis(v, dof, g, 0.99, confidence=0.95)
+        inside += iv.contains(mean)
+    assert binom.ppf(0.0005, 400, 0.95) <= inside <= binom.ppf(0.9995, 400, 0.95), inside
+
+
+def test_accepted_anis_leaves_the_gated_outliers_out(rng):
+    v, dof, g = _gated_nis(rng, (3, 2000), 0.9999)
+    out = rng.random(v.shape) < 0.05
+    v = np.where(out, 400.0 + v, v)                   # 20-σ outliers: all beyond the gate
+    g = g | out
+    mean, iv = accepted_anis(v, dof, g, 0.9999)
+    assert iv.contains(mean)
+    assert not anis(v, dof).time_average_interval.contains(anis(v, dof).time_average)
+
+
+def test_accepted_anis_without_a_gate_is_the_exact_chi2_interval(rng):
+    v, dof, _ = _gated_nis(rng, (2, 300), 0.5)
+    mean, iv = accepted_anis(v, dof, np.zeros(v.shape, dtype=bool), None)
+    exact = chi2_interval(dof.sum(), dof.size)
+    assert mean == pytest.approx(v.mean()) and (iv.lower, iv.upper) == (exact.lower, exact.upper)
+    with pytest.raises(TrackingError, match="one shape"):
+        accepted_anis(v, dof, np.zeros((2, 3), dtype=bool), 0.99)
+    m2, iv2 = accepted_anis(v, dof, np.ones(v.shape, dtype=bool), 0.99)
+    assert math.isnan(m2) and iv2.count == 0

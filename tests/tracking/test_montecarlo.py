@@ -20,6 +20,7 @@ from tracking.errors import TrackingError
 from tracking.studies import run as study
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import (
+    FORMAT_VERSION,
     MANIFEST,
     Aggregates,
     RunRecord,
@@ -205,7 +206,7 @@ def test_manifest_and_run_files(tmp_path):
     assert names == ["run-000000.npz", "run-000001.npz", "run-000002.npz", MANIFEST, "variances"]
     assert len(os.listdir(d / "variances")) == 1                   # the shared variances, once, on disk
     rec, meta = RunRecord.from_npz(d / "run-000001.npz")
-    assert meta == {"config_hash": res.config_hash, "seed": 6, "index": 1, "format": 1}
+    assert meta == {"config_hash": res.config_hash, "seed": 6, "index": 1, "format": FORMAT_VERSION}
     assert rec.arrays_equal(res.records[1])
     # matched variances are per run: nothing to share, no variance files
     m = tmp_path / "matched"
@@ -286,7 +287,7 @@ def test_aggregates_match_a_direct_computation():
     assert s["runs"] == M and len(s["nees"]) == a.t.size
 
 
-def _record(index, n, rng, nees=None, nis=None, dof=None, err=None, diverged=False):
+def _record(index, n, rng, nees=None, nis=None, dof=None, err=None, diverged=False, gated=None):
     def arr(v, default):
         return np.asarray(default if v is None else v, dtype=float)
     z = np.zeros(n)
@@ -295,8 +296,9 @@ def _record(index, n, rng, nees=None, nis=None, dof=None, err=None, diverged=Fal
         nis_dof=np.asarray(np.full(n, 2) if dof is None else dof, dtype=np.int64),
         error_x=arr(err, rng.normal(0, 0.01, n)), error_y=rng.normal(0, 0.02, n), sigma_x=z + 0.01,
         sigma_y=z + 0.02, sqrt_crlb_x=z + 0.01, sqrt_crlb_y=z + 0.02, sqrt_pcrlb_x=z + 0.01, sqrt_pcrlb_y=z + 0.02,
-        valid=np.ones(n, dtype=bool), nx=6, diverged=diverged, divergence_step=-1, divergence_reason="",
-        n_invalid=0, n_predict_only=0, n_gated=0, wall_time=0.0)
+        valid=np.ones(n, dtype=bool), gated=np.zeros(n, dtype=bool) if gated is None else np.asarray(gated, bool),
+        nx=6, diverged=diverged, divergence_step=-1, divergence_reason="", n_invalid=0, n_predict_only=0,
+        n_gated=0 if gated is None else int(np.sum(gated)), wall_time=0.0)
 
 
 def test_invalid_steps_and_diverged_runs(rng):
@@ -327,6 +329,20 @@ def test_invalid_steps_and_diverged_runs(rng):
     np.testing.assert_allclose(b.rmse_x, np.sqrt(np.mean(e**2)), rtol=1e-14)
     with pytest.raises(TrackingError, match="at least one run"):
         aggregate_runs([])
+
+
+def test_accepted_anis_leaves_gated_updates_out(rng):
+    """``anis`` counts every attempted update, ``anis_accepted`` only those the gate let through, against the χ²
+    truncated at the gate (no gate: the exact χ² interval)."""
+    n = 5
+    r0 = _record(0, n, rng, nis=[1.0, 400.0, 3.0, 2.0, 1.5], gated=[False, True, False, False, False])
+    r1 = _record(1, n, rng, nis=[2.0, 2.0, 4.0, 1.0, 2.5])
+    a = aggregate_runs([r0, r1])
+    np.testing.assert_allclose(a.anis, (1 + 400 + 3 + 2 + 1.5 + 2 + 2 + 4 + 1 + 2.5) / 10, rtol=1e-14)
+    np.testing.assert_allclose(a.anis_accepted, (1 + 3 + 2 + 1.5 + 2 + 2 + 4 + 1 + 2.5) / 9, rtol=1e-14)
+    assert a.anis_accepted_interval.count == 9 and a.anis_accepted_interval.upper < a.anis_interval.upper
+    b = aggregate_runs([r0, r1], gate_probability=None)
+    np.testing.assert_allclose(b.anis_accepted_interval.as_list(), chi2.ppf([0.025, 0.975], 18) / 9, rtol=1e-13)
 
 
 # ---------------------------------------------------------------------------------------------------------------

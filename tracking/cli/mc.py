@@ -256,8 +256,16 @@ def summary_text(result, wall: float) -> str:
                  f"{_verdict(a.anees_final, fi):<24}")
     lines.append(f"{f'ANIS (dof {a.anis_dof:.3g})':<16}{a.anis:9.3f}   {f'[{bi.lower:.3f}, {bi.upper:.3f}]':<22}"
                  f"{_verdict(a.anis, bi):<24}{100 * a.anis_fraction_inside:.1f} %")
+    gated_any = any(r.n_gated for r in result.records)
+    if gated_any and np.isfinite(a.anis_accepted):
+        ci = a.anis_accepted_interval
+        lines.append(f"{'  accepted only':<16}{a.anis_accepted:9.3f}   {f'[{ci.lower:.3f}, {ci.upper:.3f}] +':<22}"
+                     f"{_verdict(a.anis_accepted, ci):<24}")
     lines.append(f"* M-run interval of one step (M = {a.anees_runs_used}), conservative for the time average; "
                  "the ANIS interval is exact (white innovations)")
+    if gated_any:
+        lines.append("+ NIS of the updates the chi2 gate accepted, against the chi2 truncated at the gate; the ANIS "
+                     "above also counts the rejected ones")
     lines.append("")
     axes = [("x", a.rmse_x, a.sqrt_pcrlb_x, a.efficiency_x), ("y", a.rmse_y, a.sqrt_pcrlb_y, a.efficiency_y)]
     if a.rmse_z is not None:

@@ -30,10 +30,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import erfinv
 
 from measurement.angles import wrap_angle as wrap
 from tracking.errors import TrackingError
-from tracking.metrics.chi2 import chi2_ppf
+from tracking.metrics.chi2 import chi2_ppf, chi2_sf
 from tracking.models.vehicle import ANGULAR_STATE
 
 
@@ -267,6 +268,65 @@ def anis(nis_runs, dof_runs, confidence: float = 0.95) -> AverageConsistency:
     if v.shape != d.shape:
         raise TrackingError(f"nis_runs and dof_runs must have the same shape, got {v.shape} and {d.shape}")
     return _average(v, d, confidence)
+
+
+def accepted_anis(nis_runs, dof_runs, gated_runs, gate_probability: float | None,
+                  confidence: float = 0.95) -> tuple[float, ChiSquareInterval]:
+    """Mean NIS over the *accepted* updates of M runs, with its interval under the χ² gate.
+
+    A gate that rejects NIS > q_m = chi2.ppf(p, m) keeps, for a consistent filter, NIS ~ χ²(m) truncated to
+    [0, q_m]. With F_m the χ²(m) distribution function and F_m(q_m) = p, the truncated moments are
+    (E Xʳ = F_{m+2r}(q) Γ(m/2 + r) 2ʳ / (Γ(m/2) F_m(q)))::
+
+        E[X | X ≤ q_m] = m F_{m+2}(q_m) / p,      E[X² | X ≤ q_m] = m (m + 2) F_{m+4}(q_m) / p.
+
+    The sum over the N accepted updates has the summed means and variances (white innovations), and, N being
+    large, the two-sided interval of the mean is (Σ μ ± z √Σ σ²) / N, z = Φ⁻¹(1 − α/2). Without a gate
+    (``gate_probability`` None) nothing is rejected and the interval is the exact χ²(Σ m)/N one of :func:`anis`.
+    Outliers that the gate rejects are left out, so this is the statistic to read when faults are injected; the
+    mean over every attempted update (:func:`anis`) also counts the rejected NIS.
+
+    Parameters
+    ----------
+    nis_runs, dof_runs : (M, n)
+        As for :func:`anis`.
+    gated_runs : (M, n) bool
+        The update was rejected by the gate.
+    gate_probability : float or None
+        The gate's χ² probability p.
+    confidence : float
+
+    Returns
+    -------
+    (mean, interval)
+        NaN and an interval of NaN when no update was accepted.
+    """
+    confidence = _check_confidence(confidence)
+    v = np.atleast_2d(np.asarray(nis_runs, dtype=float))
+    d = np.atleast_2d(np.asarray(dof_runs))
+    g = np.atleast_2d(np.asarray(gated_runs, dtype=bool))
+    if not v.shape == d.shape == g.shape:
+        raise TrackingError(f"nis_runs, dof_runs and gated_runs must have one shape, got {v.shape}, {d.shape} and "
+                            f"{g.shape}")
+    keep = np.isfinite(v) & (d > 0) & ~g
+    count = int(np.count_nonzero(keep))
+    if count == 0:
+        nan = float("nan")
+        return nan, ChiSquareInterval(nan, nan, nan, 0, confidence)
+    m = d[keep].astype(float)
+    mean = float(np.sum(v[keep]) / count)
+    if gate_probability is None:
+        return mean, chi2_interval(float(np.sum(m)), count, confidence)
+    p = float(gate_probability)
+    dofs, per = np.unique(m, return_counts=True)
+    q = chi2_ppf(p, dofs)
+    mu = dofs * (1.0 - chi2_sf(q, dofs + 2)) / p
+    second = dofs * (dofs + 2) * (1.0 - chi2_sf(q, dofs + 4)) / p
+    total, var = float(np.sum(per * mu)), float(np.sum(per * (second - mu**2)))
+    z = float(np.sqrt(2.0) * erfinv(confidence))
+    half = z * np.sqrt(var)
+    return mean, ChiSquareInterval((total - half) / count, (total + half) / count, float(np.sum(m)), count,
+                                   confidence)
 
 
 @dataclass(frozen=True)

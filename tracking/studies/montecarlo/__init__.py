@@ -63,7 +63,9 @@ With M runs, run m, step k:
 NIS_mk ~
   χ²(Σ_{m,k} n_z,mk) exactly: ``anis`` = that sum over the number of (run, step) pairs with an attempted update
   (gated updates included), ``anis_interval`` = chi2.ppf([α/2, 1 − α/2], Σ n_z) / count; read it against the
-  mean dof ``anis_dof``.
+  mean dof ``anis_dof``. ``anis_accepted`` is the mean over the accepted updates only, against the χ² truncated at
+  the gate (``anis_accepted_interval``, :func:`tracking.metrics.consistency.accepted_anis`): with injected outliers
+  the gate rejects them and their NIS, hundreds each, would otherwise dominate ``anis``.
 * **RMSE** per step over the runs with a finite error, RMSE_k = √(mean_m e_mk²); time-averaged RMSE =
   √(mean_k RMSE_k²) over the steps where it is defined. **√PCRLB** per step = √(mean_m PCRLB_mk) (the bound is
   evaluated on each run's truth), time-averaged the same way, √(mean_k PCRLB_k), so that (RMSE / √PCRLB)² is the

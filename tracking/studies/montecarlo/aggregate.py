@@ -8,10 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.metrics.consistency import ChiSquareInterval, anees, anis, chi2_interval, efficiency
+from tracking.filters.protocol import FilterConfig
+from tracking.metrics.consistency import ChiSquareInterval, accepted_anis, anees, anis, chi2_interval, efficiency
 
 CONFIDENCE = 0.95
 """Default two-sided confidence of the χ² intervals."""
+
+DEFAULT_GATE_PROBABILITY = FilterConfig().gate_probability
+"""The filters' default χ² gate (:class:`tracking.filters.protocol.FilterConfig`)."""
 
 EFFICIENCY_CONFIDENCE = 0.999
 """Two-sided confidence of the RMSE / √PCRLB sampling range (as in the consistency checks)."""
@@ -48,6 +52,10 @@ class Aggregates:
         Exact interval χ²(Σ n_z)/count.
     anis_dof : float
         Mean dof of the NIS.
+    anis_accepted : float
+        Mean NIS over the accepted updates only (gated ones left out: the statistic to read with injected
+        outliers); ``anis_accepted_interval`` its interval under the gate
+        (:func:`tracking.metrics.consistency.accepted_anis`).
     rmse_x_t, rmse_y_t : (n,) [m]
     sqrt_pcrlb_x_t, sqrt_pcrlb_y_t : (n,) [m]
     rmse_x, rmse_y, sqrt_pcrlb_x, sqrt_pcrlb_y : float [m]
@@ -80,6 +88,8 @@ class Aggregates:
     anis_interval: object
     anis_dof: float
     anis_fraction_inside: float
+    anis_accepted: float
+    anis_accepted_interval: object
     rmse_x_t: np.ndarray
     rmse_y_t: np.ndarray
     sqrt_pcrlb_x_t: np.ndarray
@@ -118,7 +128,8 @@ def _nan_interval(confidence: float) -> ChiSquareInterval:
     return ChiSquareInterval(float("nan"), float("nan"), float("nan"), 0, confidence)
 
 
-def aggregate_runs(records, confidence: float = CONFIDENCE) -> Aggregates:
+def aggregate_runs(records, confidence: float = CONFIDENCE,
+                   gate_probability: float | None = DEFAULT_GATE_PROBABILITY) -> Aggregates:
     """ANEES / ANIS with χ² intervals, RMSE vs √PCRLB and the divergence count over runs (module docstring).
 
     Parameters
@@ -127,6 +138,8 @@ def aggregate_runs(records, confidence: float = CONFIDENCE) -> Aggregates:
         The runs, aggregated in the given order (the runner passes them in index order).
     confidence : float
         Two-sided confidence of the ANEES / ANIS intervals, in (0, 1).
+    gate_probability : float or None
+        The χ² gate of the runs' filter (``FilterConfig.gate_probability``), for the accepted-update ANIS.
 
     Returns
     -------
@@ -165,6 +178,7 @@ def aggregate_runs(records, confidence: float = CONFIDENCE) -> Aggregates:
     except TrackingError:       # no update in any run (every step predict-only)
         nan = np.full(t.shape, np.nan)
         b_vals = (nan, nan, nan, float("nan"), _nan_interval(confidence), float("nan"), float("nan"))
+    acc_mean, acc_iv = accepted_anis(stack("nis"), stack("nis_dof"), stack("gated"), gate_probability, confidence)
 
     axes = {}
     for ax in ("x", "y", "z"):
@@ -187,6 +201,7 @@ def aggregate_runs(records, confidence: float = CONFIDENCE) -> Aggregates:
         anees=a_vals[3], anees_interval=a_vals[4], anees_runs_used=a_vals[5], anees_final=a_vals[6],
         anees_final_interval=a_vals[7], anees_fraction_inside=a_vals[8],
         anis=b_vals[3], anis_interval=b_vals[4], anis_dof=b_vals[5], anis_fraction_inside=b_vals[6],
+        anis_accepted=acc_mean, anis_accepted_interval=acc_iv,
         rmse_x_t=axes["x"][0], rmse_y_t=axes["y"][0], sqrt_pcrlb_x_t=axes["x"][1], sqrt_pcrlb_y_t=axes["y"][1],
         rmse_x=axes["x"][2], rmse_y=axes["y"][2], sqrt_pcrlb_x=axes["x"][3], sqrt_pcrlb_y=axes["y"][3],
         efficiency_x=axes["x"][4], efficiency_y=axes["y"][4], diverged=len(div), diverged_runs=div,

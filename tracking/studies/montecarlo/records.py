@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ARRAYS = ("t", "nees", "nis", "nis_dof", "error_x", "error_y", "sigma_x", "sigma_y", "sqrt_crlb_x", "sqrt_crlb_y",
-          "sqrt_pcrlb_x", "sqrt_pcrlb_y", "valid")
+          "sqrt_pcrlb_x", "sqrt_pcrlb_y", "valid", "gated")
 """Per-step arrays every record holds, (n,) each."""
 
 OPTIONAL_ARRAYS = ("error_z", "sigma_z", "sqrt_crlb_z", "sqrt_pcrlb_z")
@@ -54,6 +54,8 @@ class RunRecord:
         √PCRLB on the run's truth (NaN if not computed).
     valid : (n,) bool
         The method's measurement was valid at the step.
+    gated : (n,) bool
+        The update was attempted and rejected by the χ² gate (its NIS is in ``nis``).
     nx : int
         State dimension n_x (6 for vehicles, 4 or 6 for the robot).
     diverged : bool
@@ -85,6 +87,7 @@ class RunRecord:
     sqrt_pcrlb_x: np.ndarray
     sqrt_pcrlb_y: np.ndarray
     valid: np.ndarray
+    gated: np.ndarray
     nx: int
     diverged: bool
     divergence_step: int
@@ -107,8 +110,9 @@ class RunRecord:
         arrays = {name: np.array(getattr(result, name), copy=True) for name in ARRAYS}
         arrays["nis_dof"] = arrays["nis_dof"].astype(np.int64)
         arrays["valid"] = arrays["valid"].astype(bool)
+        arrays["gated"] = arrays["gated"].astype(bool)
         for name in ARRAYS:
-            if name not in ("nis_dof", "valid"):
+            if name not in ("nis_dof", "valid", "gated"):
                 arrays[name] = arrays[name].astype(float)
         optional = {}
         for name in OPTIONAL_ARRAYS:
@@ -183,10 +187,10 @@ class RunRecord:
 
 def _check_arrays(arrays: dict, optional: dict) -> None:
     """Raise InvalidRunFileError unless the arrays are what :meth:`RunRecord.to_npz_bytes` writes: 1-D, one length,
-    float64 (``nis_dof`` int64, ``valid`` bool)."""
+    float64 (``nis_dof`` int64, ``valid`` and ``gated`` bool)."""
     n = arrays["t"].shape
     for name, a in list(arrays.items()) + [(k, v) for k, v in optional.items() if v is not None]:
-        kind = {"nis_dof": np.int64, "valid": np.bool_}.get(name, np.float64)
+        kind = {"nis_dof": np.int64, "valid": np.bool_, "gated": np.bool_}.get(name, np.float64)
         if a.ndim != 1 or a.shape != n or a.dtype != kind:
             raise InvalidRunFileError(f"array {name} has shape {a.shape} and dtype {a.dtype}, expected {n} "
                                       f"{np.dtype(kind)}")

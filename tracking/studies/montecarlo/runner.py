@@ -189,7 +189,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         if store is not None:
             store.close()
     ordered = tuple(records[i] for i in range(runs))
-    agg = aggregate_runs(ordered, confidence)
+    agg = aggregate_runs(ordered, confidence, config.filter_config().gate_probability)
     compute_wall = (t_last - t_first) if (computed and t_first is not None) else 0.0
     return MonteCarloResult(
         config=config, seed=seed, runs=runs, aggregates=agg, records=ordered, computed=tuple(sorted(computed)),

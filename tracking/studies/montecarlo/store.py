@@ -42,8 +42,9 @@ RUN_FILE = "run-{index:06d}.npz"
 VARIANCE_DIR = "variances"
 """Subdirectory of ``out_dir`` holding the disk variance cache (shared variances only)."""
 
-FORMAT_VERSION = 1
-"""Version of the on-disk layout (manifest and run files)."""
+FORMAT_VERSION = 2
+"""Version of the on-disk layout (manifest and run files). 2: run files hold the per-step ``gated`` flags (the
+accepted-update ANIS); a directory of format 1 is refused, naming both formats."""
 
 _TEMPORARY = re.compile(r"\.(study\.json|run-\d{6,}\.npz)\.[A-Za-z0-9_]+\.part")
 _VARIANCE_TEMPORARY = re.compile(r"\.variances-[0-9A-Za-z_-]+\.npz\.[A-Za-z0-9_]+\.part")
