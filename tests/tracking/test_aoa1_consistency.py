@@ -50,11 +50,13 @@ def test_join_aoa1_ekf_one_step_lens():
     100 runs once R's (K − 1)/(K − 3) is counted, kurtosis 3.0-3.1, mean error ≤ 0.007 σ); the filter's P equals
     the PCRLB on the truth to 1 % in every run; the errors are larger, ~12 % in σ on average late in the run and
     2-3 σ for a hundred steps in the worst runs, along one direction that mixes x11, y11, ψ and ω, states without
-    process noise (AoA1's constant heading). So the posterior is not Gaussian along that weakly observed direction
-    — the bearings-only target-motion-analysis case (Aidala 1979) — and no Gaussian filter that reports the
-    PCRLB can be consistent there: the iterated EKF gives 8.78, a recursive-update EKF (Zanetti 2012) 8.70, the
-    EKF with first-estimate Jacobians 10.15, a Gaussian second-order EKF 7.51 (the last three prototyped, not
-    shipped); a prior 10× tighter gives 6.89."""
+    process noise (AoA1's constant heading). The iterated EKF gives 8.78, a recursive-update EKF (Zanetti 2012)
+    8.70, the EKF with first-estimate Jacobians 10.15, a Gaussian second-order EKF 7.51, the iterated posterior
+    linearisation filter (García-Fernández et al. 2015, unscented) 7.96 (the last four prototyped, not shipped); a
+    prior 10× tighter gives 6.89. The Kalman filter linearised about the truth gives 6.82 on these runs, inside
+    (``test_aoa1_oracle.py``): the models are right, and the excess is the linearisation at the estimate, whose
+    early errors persist along states without process noise (the bearings-only target-motion-analysis case, Aidala
+    1979)."""
     check(StudyConfig(scenario="join", method="aoa1", filter="ekf", truth="matched", aoa1_dt=0.005))
 
 

@@ -40,7 +40,9 @@ exact unobservable direction at every step: δy11 = −D δψ (the far lamp TX2 
 bearing when the range shrinks by D δψ; ``tests/tracking/test_delayed_state.py::
 test_centred_platoon_has_an_unobservable_range_heading_direction``). The Jacobians at an estimate off that geometry
 see δ, so the filter gains information the data do not carry: per component, e²/P is 2.3 for y11 and 2.2 for ψ and
-≈ 1 elsewhere (M = 30, seed 0 of ``matched_runs``). Measured with the same runs: the aperture QRX (9× coarser
+≈ 1 elsewhere (M = 30, seed 0 of ``matched_runs``). At this seed the Kalman filter linearised about the truth (an
+oracle, ``test_aoa1_oracle.py``) gives 6.12, inside (7.59 at seed 0 of ``matched_runs``, against the EKF's 11.0): the
+models are right, the linearisation point is not. Measured with the same runs: the aperture QRX (9× coarser
 bearings) gives 6.05, inside; ``start="valid"`` 15.0; the iterated EKF 28.5 (more iterations, more of the spurious
 information); a Gaussian second-order EKF (Hessian terms in the innovation covariance, prototyped, not shipped) 9.1;
 the bearing estimates' mean error is ≤ 0.004 σ. This is the mechanism of EKF-SLAM's inconsistency along its
