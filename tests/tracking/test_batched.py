@@ -32,13 +32,13 @@ CACHE = VarianceCache()
 RTOL = 1e-9
 
 
-def assert_close(a, b, scale, what):
-    """|a − b| <= 1e-9 (|a| + scale): relative to the entry, or to its natural scale (σ) where it is near 0."""
+def assert_close(a, b, scale, what, rtol=RTOL):
+    """|a − b| <= rtol (|a| + scale): relative to the entry, or to its natural scale (σ) where it is near 0."""
     assert np.array_equal(np.isnan(a), np.isnan(b)), f"{what}: NaN pattern differs"
     m = np.isfinite(a)
-    bound = RTOL * (np.abs(a) + np.broadcast_to(scale, a.shape))
+    bound = rtol * (np.abs(a) + np.broadcast_to(scale, a.shape))
     bad = np.abs(a - b)[m] > bound[m]
-    assert not bad.any(), f"{what}: {bad.sum()} entries differ by more than 1e-9 relative"
+    assert not bad.any(), f"{what}: {bad.sum()} entries differ by more than {rtol:g} relative"
 
 
 def assert_same_filter_run(a, b):
@@ -54,13 +54,13 @@ def assert_same_filter_run(a, b):
         assert getattr(a, f) == getattr(b, f), f
 
 
-def assert_same_result(a, b):
+def assert_same_result(a, b, rtol=RTOL):
     sd = np.sqrt(np.abs(np.diagonal(a.P_est, axis1=1, axis2=2)))
-    assert_close(a.x_est, b.x_est, sd, "x")
-    assert_close(a.P_est, b.P_est, sd[:, :, None] * sd[:, None, :], "P")
-    assert_close(a.nees, b.nees, 0.0, "NEES")
-    assert_close(a.nis, b.nis, 0.0, "NIS")
-    assert_close(a.residual, b.residual, np.sqrt(np.abs(a.residual_var)), "innovation")
+    assert_close(a.x_est, b.x_est, sd, "x", rtol)
+    assert_close(a.P_est, b.P_est, sd[:, :, None] * sd[:, None, :], "P", rtol)
+    assert_close(a.nees, b.nees, 0.0, "NEES", rtol)
+    assert_close(a.nis, b.nis, 0.0, "NIS", rtol)
+    assert_close(a.residual, b.residual, np.sqrt(np.abs(a.residual_var)), "innovation", rtol)
     for f in ("updated", "gated", "reinitialised", "used", "nis_dof", "dropped", "outlier", "valid_obs"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), f
     for f in ("n_gated", "n_not_pd", "n_predict_only", "cholesky_fallbacks", "eigen_clips", "diverged",
@@ -69,9 +69,9 @@ def assert_same_result(a, b):
     for f in ("sqrt_crlb_x", "sqrt_crlb_y", "z"):          # computed from the truth and the measurement alone
         assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
     for f in ("sqrt_pcrlb_x", "sqrt_pcrlb_y"):              # the PCRLB recursions of a batch run together
-        assert_close(getattr(a, f), getattr(b, f), 0.0, f)
-    assert_close(a.error_x, b.error_x, sd[:, 0], "error_x")
-    assert_close(a.R, b.R, 0.0, "R")                       # the robot's R at the filter's predicted state
+        assert_close(getattr(a, f), getattr(b, f), 0.0, f, rtol)
+    assert_close(a.error_x, b.error_x, sd[:, 0], "error_x", rtol)
+    assert_close(a.R, b.R, 0.0, "R", rtol)                 # the robot's R at the filter's predicted state
 
 
 # --- the vectorised kernels
@@ -253,7 +253,17 @@ def test_batched_grid_equals_per_run(method, scenario, kind, truth):
                          dropout=0.05, outliers=0.02)
     seeds = [np.random.SeedSequence(21, spawn_key=(i,)) for i in range(2)]
     for s, b in zip(seeds, run_studies_batched(config, seeds, cache=CACHE)):
-        assert_same_result(run_study(config, s, cache=CACHE), b)
+        a = run_study(config, s, cache=CACHE)
+        assert np.array_equal(a.reinitialised, b.reinitialised)
+        assert_same_result(a, b, UKF_AFTER_FORCED_RTOL if kind == "ukf" and a.reinitialised[1:].any() else RTOL)
+
+
+UKF_AFTER_FORCED_RTOL = 1e-8
+"""Agreement of the two UKF paths after a forced re-initiation. Its prior, inflated by ten initial σ in every
+direction, leaves P with a condition number of ~1e8 (2.2e8 measured in ``aoa2``/``platoon``, matched, seed 21 run 0,
+where a start on an outlier is re-initiated at step 2), and the two paths' sigma-point square roots (LAPACK
+``dpotrf`` through scipy and numpy) round differently by ε · cond(P): 1.2e-9 of |x| + σ measured there, against
+≤ 1e-11 elsewhere in that run."""
 
 
 def test_pcrlb_batched_equals_the_per_run_recursion(rng):

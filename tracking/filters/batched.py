@@ -5,9 +5,10 @@ the state of every run in stacks, x (B, nx) and P (B, nx, nx), and advances a su
 array) per call. Each class reproduces, run by run, the algebra of the per-run adapter of
 :mod:`tracking.filters.filterpy_adapter` — the same equations in the same order, on stacks (``np.matmul``,
 ``np.linalg.inv`` / ``cholesky`` on (r, n, n) stacks); only the rounding of the BLAS kernels differs (≈ 1e-16
-relative), which ``tests/tracking/test_batched.py`` bounds at 1e-9 over whole studies. Every product is one
-per run (stacked ``matmul``, never one BLAS call across runs), so a run's numbers do not depend on the other runs
-of its batch, bit for bit:
+relative, amplified by the condition number of P), which ``tests/tracking/test_batched.py`` bounds at 1e-9 over
+whole studies (1e-8 for a UKF after a forced re-initiation, whose inflated prior leaves cond(P) ≈ 1e8). Every
+product is one per run (stacked ``matmul``, never one BLAS call across runs), so a run's numbers do not depend on
+the other runs of its batch, bit for bit:
 
 * **EKF** (filterpy ``ExtendedKalmanFilter``): x⁻ = F x (+ u), P⁻ = F P Fᵀ + Q; S = H P Hᵀ + R,
   K = P Hᵀ S⁻¹, x⁺ = x + K y, P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form), y = z − h(x) with angles
