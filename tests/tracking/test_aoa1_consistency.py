@@ -54,9 +54,9 @@ def test_join_aoa1_ekf_one_step_lens():
     8.70, the EKF with first-estimate Jacobians 10.15, a Gaussian second-order EKF 7.51, the iterated posterior
     linearisation filter (García-Fernández et al. 2015, unscented) 7.96 (the last four prototyped, not shipped); a
     prior 10× tighter gives 6.89. The Kalman filter linearised about the truth gives 6.82 on these runs, inside
-    (``test_aoa1_oracle.py``): the models are right, and the excess is the linearisation at the estimate, whose
-    early errors persist along states without process noise (the bearings-only target-motion-analysis case, Aidala
-    1979)."""
+    (``test_aoa1_oracle.py``): the models are right, and the excess is the linearisation at the estimate, through
+    the middle of the run (the oracle from step 100 on gives 6.82 as well), which persists along states without
+    process noise (the bearings-only target-motion-analysis case, Aidala 1979)."""
     check(StudyConfig(scenario="join", method="aoa1", filter="ekf", truth="matched", aoa1_dt=0.005))
 
 
