@@ -72,3 +72,26 @@ def test_run_reports_the_factor_from_process_start(tmp_path):
     assert doc["real_time_factor"] == pytest.approx(duration / doc["total_wall_s"], rel=1e-9)
     assert doc["real_time_factor"] < duration / doc["wall_time_s"]
     assert "from process start" in proc.stdout
+
+
+def test_run_reads_the_process_start_once(tmp_path, monkeypatch):
+    """Each reading of /proc/uptime has 10 ms steps, so a start read twice can differ by 10 ms and make the total
+    shorter than its own parts. ``run`` reads it once: a start that moves 10 ms later at every reading (the worst
+    case) changes nothing, and total ≥ the sum of the parts."""
+    import tracking.cli.run as run_cmd
+    from tracking.cli.main import main
+
+    base = time.time() - 1.0
+    calls = []
+
+    def moving_start():
+        calls.append(1)
+        return base + 0.01 * len(calls)
+
+    monkeypatch.setattr(run_cmd, "process_start_time", moving_start)
+    out = tmp_path / "o.json"
+    assert main(["run", "--no-rrd", "--duration", "0.5", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    parts = sum(doc[f"{p}_wall_s"] for p in ("startup", "measurement", "filter", "other", "recording"))
+    assert len(calls) == 1
+    assert doc["total_wall_s"] >= parts - 1e-6

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from scenarios.highway import RATE_HZ
-from tracking.cli.clock import process_age
+from tracking.cli.clock import process_start_time
 from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
 from tracking.cli.recorder import ForkedRecorder, can_fork
@@ -179,7 +179,10 @@ def validate(args) -> dict:
 
 
 def run(args) -> int:
-    startup = process_age()          # interpreter, imports, argument parsing: what the user waited for first
+    # the process's start is read once: each reading of /proc/uptime has 10 ms steps, so two readings could make the
+    # total shorter than its own parts
+    started = process_start_time()
+    startup = max(time.time() - started, 0.0)   # interpreter, imports, argument parsing: what the user waited for first
     s = validate(args)
     recorder = start_recorder(args, s)
     t0 = time.perf_counter()
@@ -196,7 +199,8 @@ def run(args) -> int:
     elif s["rrd"] is not None:
         rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
-    clock = wall_split(startup, process_age(), run_wall, result, rec_info, overlapped=recorder is not None)
+    clock = wall_split(startup, max(time.time() - started, startup), run_wall, result, rec_info,
+                       overlapped=recorder is not None)
     print(summary_table(result, cons, run_wall, rec_info, clock))
     for opt in s["ignored"]:
         print(f"note: {opt} does not apply to the robot (its noise models are analytic): ignored")
@@ -229,13 +233,13 @@ def wall_split(startup: float, total: float, run_wall: float, result, rec_info=N
                ) -> dict:
     """Where the wall time from process start went [s], and the real-time factor over all of it.
 
-    ``startup``: process start (:func:`tracking.cli.clock.process_age`) to the start of the command (interpreter,
-    imports, parsing); ``measurement`` and ``filter``: the run's own timers; ``other``: the rest of the run
-    (truth, variances' cache look-up, bounds, PCRLB); ``recording``: writing the .rrd, its rerun import included;
-    ``total``: process start to the end of the work. ``real_time_factor`` = simulated duration / ``total``.
-    ``overlapped``: rerun was imported by the recording process during the run (:mod:`tracking.cli.recorder`), so
-    ``recording`` is only the wait for it after the run; ``rerun_import`` is that import, ``recording_forked`` the
-    flag.
+    ``startup``: process start (:func:`tracking.cli.clock.process_start_time`, read once) to the start of the
+    command (interpreter, imports, parsing); ``measurement`` and ``filter``: the run's own timers; ``other``: the
+    rest of the run (truth, variances' cache look-up, bounds, PCRLB); ``recording``: writing the .rrd, its rerun
+    import included; ``total``: process start to the end of the work. ``real_time_factor`` = simulated duration /
+    ``total``. ``overlapped``: rerun was imported by the recording process during the run
+    (:mod:`tracking.cli.recorder`), so ``recording`` is only the wait for it after the run; ``rerun_import`` is that
+    import, ``recording_forked`` the flag.
     """
     if rec_info is None:
         recording = 0.0
