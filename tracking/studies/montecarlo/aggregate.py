@@ -14,8 +14,9 @@ from tracking.metrics.consistency import ChiSquareInterval, accepted_anis, anees
 CONFIDENCE = 0.95
 """Default two-sided confidence of the χ² intervals."""
 
-DEFAULT_GATE_PROBABILITY = FilterConfig().gate_probability
-"""The filters' default χ² gate (:class:`tracking.filters.protocol.FilterConfig`)."""
+DEFAULT_GATE_PROBABILITY = FilterConfig.gate_probability
+"""The filters' default χ² gate (the field's default in :class:`tracking.filters.protocol.FilterConfig`, read from
+the class: an instance would load the filter registry's entry points when this module is imported)."""
 
 EFFICIENCY_CONFIDENCE = 0.999
 """Two-sided confidence of the RMSE / √PCRLB sampling range (as in the consistency checks)."""
