@@ -14,7 +14,7 @@ PACKAGES = ("measurement", "scenarios", "tracking")
 MAX_LINES = 500
 
 LAZY_ALLOWED = ("rerun", "matplotlib", "dask", "distributed", "tqdm", "psutil", "fcntl", "optiland", "rayoptics",
-                "shlex", "inspect", "subprocess", "shutil", "resource", "signal")
+                "xarray", "shlex", "inspect", "subprocess", "shutil", "resource", "signal")
 """Top-level names a function may import locally: heavy or optional libraries (and a few stdlib modules used only
 on one rare path)."""
 
@@ -151,3 +151,66 @@ def test_module_size(name):
 
 def test_the_circle_check_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
+
+
+ROLES = ("models", "methods", "filters", "metrics", "studies", "views", "cli", "testing")
+"""The roles inside ``tracking``, lowest first (``docs/ARCHITECTURE.md``): a module imports only from its own role or
+the roles below it."""
+
+BASE = ("errors", "io")
+"""Modules of ``tracking`` below every role (the exception type, atomic file writing); they import no role."""
+
+
+def _role(module: str) -> str | None:
+    """The role of a ``tracking`` module (``"base"`` for :data:`BASE`, ``"root"`` for the package itself)."""
+    parts = module.split(".")
+    if parts[0] != "tracking":
+        return None
+    if len(parts) == 1:
+        return "root"
+    return "base" if parts[1] in BASE else parts[1]
+
+
+def _rank(role: str) -> int:
+    return -1 if role == "base" else ROLES.index(role)
+
+
+def test_every_tracking_module_has_a_role():
+    unknown = sorted(m for m in MODULES if _role(m) not in (None, "root", "base") + ROLES)
+    assert not unknown, f"modules of tracking outside the roles {ROLES} and {BASE}: {unknown}"
+
+
+def _role_violations(modules) -> list[str]:
+    bad = []
+    for name, path in modules.items():
+        role = _role(name)
+        if role in (None, "root"):
+            continue
+        where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+        for target, names, _, line in _imports(name, path):
+            if target == "tracking":
+                # the package root holds the lazy public API: only its version, or the plugin on top, read it
+                if set(names) <= {"__version__"} and names or role == "testing":
+                    continue
+                bad.append(f"{where}:{line} ({role}) imports the package root tracking")
+                continue
+            for t in [target] + [f"{target}.{n}" for n in names]:
+                mod = _resolve(t)
+                other = _role(mod) if mod else None
+                if other in (None, "root"):
+                    continue
+                if _rank(other) > _rank(role):
+                    bad.append(f"{where}:{line} ({role}) imports {mod} ({other})")
+    return sorted(set(bad))
+
+
+def test_roles_import_downwards_only():
+    bad = _role_violations(MODULES)
+    assert not bad, "imports against the role order " + " ← ".join(ROLES) + ":\n" + "\n".join(bad)
+
+
+def test_the_role_check_finds_an_upward_import(tmp_path):
+    path = tmp_path / "gate.py"
+    path.write_text("from tracking.metrics.consistency import nees\nfrom tracking.models.vehicle import NX\n")
+    bad = _role_violations({"tracking.filters.gate": path})
+    assert len(bad) == 1 and "(filters) imports tracking.metrics.consistency (metrics)" in bad[0]

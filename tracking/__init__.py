@@ -19,8 +19,10 @@ __version__ = "0.2.0"
 
 PUBLIC_API = {
     "StudyConfig": "tracking.studies.config",
-    "RunResult": "tracking.studies.config",
+    "RunResult": "tracking.studies.results",
     "run_study": "tracking.studies.run",
+    "MonteCarloResult": "tracking.studies.results",
+    "run_monte_carlo": "tracking.studies.montecarlo.runner",
     "MethodSpec": "tracking.methods.spec",
     "register_method": "tracking.methods.registry",
     "unregister_method": "tracking.methods.registry",

@@ -23,7 +23,7 @@ from tracking.methods.observation import observation_function
 from tracking.metrics.pcrlb import pcrlb, pcrlb_batched
 from tracking.models.vehicle import ProcessModel
 from tracking.studies.batch import run_studies_batched
-from tracking.studies.config import StudyConfig, r_correction_factor
+from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
 from tracking.studies.run import run_study
 from tracking.studies.variances import VarianceCache
@@ -130,7 +130,7 @@ def test_reinitiation_and_divergence_paths_equal_per_run(kind):
     declare divergence, forced re-initiation) and a clean run, filtered together, equal run_filter run by run."""
     base = run_study(StudyConfig(method="rtof", filter=kind, duration=3.0), 3, cache=CACHE)
     obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
-    R = base.R * r_correction_factor(100)
+    R = base.R                                  # the filter's R, c_K σ_w²
     z = np.repeat(base.z[None], 3, axis=0)
     z[0, 100:400] = np.nan
     z[1, 200:] += 3.0

@@ -1,4 +1,4 @@
-"""tracking.metrics.chi2 equals scipy.stats.chi2 bit for bit on every value this package uses."""
+"""tracking.filters.chi2 equals scipy.stats.chi2 bit for bit on every value this package uses."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from scipy.special import chdtri
 from scipy.stats import chi2
 
-from tracking.metrics.chi2 import chi2_isf, chi2_ppf, chi2_sf
+from tracking.filters.chi2 import chi2_isf, chi2_ppf, chi2_sf
 
 # the probabilities used: the gate (FilterConfig.gate_probability), 95 % intervals' tails, the robot's 0.9999
 USED_P = [0.95, 0.99, 0.999, 0.9999, 0.99999, 0.025, 0.975, 0.005, 0.995, 0.05, 0.5, 1e-6, 1 - 1e-6]

@@ -104,7 +104,7 @@ def test_registered_method_is_listed_and_runs(registered):
     # the snapshot bound of two independent ranges is the inverse of their Fisher information (000 eq. 15-17)
     P = r.x_true[:, :2]
     J = TwoRanges(1.6).jacobian(P)
-    C = np.linalg.inv(np.einsum("nmi,nm,nmj->nij", J, 1.0 / r.R, J))
+    C = np.linalg.inv(np.einsum("nmi,nm,nmj->nij", J, 1.0 / r.sigma_w2, J))
     np.testing.assert_allclose(r.sqrt_crlb_x, np.sqrt(C[:, 0, 0]), rtol=1e-10)
     # the fused bound with RToF is never above either member's
     f = run_study(StudyConfig(method="tworange+rtof", truth="matched", duration=1.0, trials=50), seed=2)

@@ -294,8 +294,9 @@ def _record(index, n, rng, nees=None, nis=None, dof=None, err=None, diverged=Fal
     return RunRecord(
         index=index, t=np.arange(n) * 0.005, nees=arr(nees, rng.chisquare(6, n)), nis=arr(nis, rng.chisquare(2, n)),
         nis_dof=np.asarray(np.full(n, 2) if dof is None else dof, dtype=np.int64),
-        error_x=arr(err, rng.normal(0, 0.01, n)), error_y=rng.normal(0, 0.02, n), sigma_x=z + 0.01,
-        sigma_y=z + 0.02, sqrt_crlb_x=z + 0.01, sqrt_crlb_y=z + 0.02, sqrt_pcrlb_x=z + 0.01, sqrt_pcrlb_y=z + 0.02,
+        axis_names=("x", "y"), error=np.stack([arr(err, rng.normal(0, 0.01, n)), rng.normal(0, 0.02, n)], axis=1),
+        sigma=np.stack([z + 0.01, z + 0.02], axis=1), sqrt_crlb=np.stack([z + 0.01, z + 0.02], axis=1),
+        sqrt_pcrlb=np.stack([z + 0.01, z + 0.02], axis=1),
         valid=np.ones(n, dtype=bool), gated=np.zeros(n, dtype=bool) if gated is None else np.asarray(gated, bool),
         nx=6, diverged=diverged, divergence_step=-1, divergence_reason="", n_invalid=0, n_predict_only=0,
         n_gated=0 if gated is None else int(np.sum(gated)), wall_time=0.0)

@@ -7,7 +7,8 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from tracking.errors import TrackingError
-from tracking.metrics.pcrlb import measurement_information, pcrlb, pcrlb_information_form
+from tracking.methods.information import measurement_information
+from tracking.metrics.pcrlb import pcrlb, pcrlb_information_form
 from tracking.models.vehicle import NX, ProcessModel
 
 P0 = np.diag([0.2, 0.2, 0.5, 0.5, 0.05, 0.02]) ** 2

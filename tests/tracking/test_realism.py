@@ -86,7 +86,7 @@ def test_a_long_gap_reinitiates_the_track(kind):
     z = base.z.copy()
     z[100:400] = np.nan
     obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
-    R = base.R * r_correction_factor(100)
+    R = base.R                                  # the filter's R, c_K σ_w²
     x0 = base.x_est[0]
     fc = FilterConfig(kind=kind)
     init = FixInitiator(obs, divergence_sigma=10 * np.asarray(base.config.initial_sigma))
@@ -111,11 +111,11 @@ def test_a_persistent_bias_is_detected_and_reinitialised():
     z[200:] += 3.0
     obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
     init = FixInitiator(obs, divergence_sigma=10 * np.asarray(base.config.initial_sigma))
-    fr = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, z, base.R * 99 / 97, initiator=init)
+    fr = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, z, base.R, initiator=init)
     assert fr.diverged and 200 <= fr.divergence_step <= 240 and "gate" in fr.divergence_reason
     k = int(np.flatnonzero(fr.reinitialised[200:])[0]) + 200
     assert k == fr.divergence_step + 1 and np.all(np.isfinite(fr.x))
-    clean = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, base.z, base.R * 99 / 97,
+    clean = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, base.z, base.R,
                        initiator=init)
     assert not clean.diverged and not clean.reinitialised[1:].any()
 

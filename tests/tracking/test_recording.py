@@ -253,7 +253,7 @@ def test_residuals_against_sigma_w(recorded):
         np.testing.assert_array_equal(tt, t[ok])
         np.testing.assert_array_equal(v[:, 0], result.residual[ok, j])
         tt, s = scalars(rd, f"/series/residual/{recording.entity_name(name)}/sigma_w")
-        sw = np.sqrt(result.R[:, j])
+        sw = np.sqrt(result.sigma_w2[:, j])
         ok = np.isfinite(sw)
         np.testing.assert_array_equal(tt, t[ok])
         np.testing.assert_array_equal(s, np.stack([sw[ok], -sw[ok]], 1))

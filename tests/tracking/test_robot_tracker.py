@@ -34,7 +34,8 @@ from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import RobotProcessModel
 from tracking.models.white_noise import cwna_block
 from tracking.studies.common import scenario_by_name as _scenario
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import StudyConfig
+from tracking.studies.results import RunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_run import RobotRunResult, run_robot_study
 from tracking.studies.robot_truth import noise_survey

@@ -81,9 +81,9 @@ def test_shared_arrays_are_read_only_and_runs_get_their_own():
         with pytest.raises(ValueError):
             a.flat[0] = a.flat[0]
     r = run_study(BASE, 0, shared=shared)
-    for a in (r.R, r.bias, r.valid, r.reason, r.x_true, r.pcrlb, r.P0, r.t):
+    for a in (r.sigma_w2, r.bias, r.valid, r.reason, r.x_true, r.pcrlb, r.P0, r.t):
         assert a.flags.writeable
-    assert not np.shares_memory(r.R, m.R) and not np.shares_memory(r.pcrlb, m.pcrlb)
+    assert not np.shares_memory(r.sigma_w2, m.R) and not np.shares_memory(r.pcrlb, m.pcrlb)
 
 
 def test_shared_of_a_scenario_study_holds_its_bounds():

@@ -19,7 +19,8 @@ from tracking.methods.registry import check_scenario
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, state_from_scenario
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import StudyConfig
+from tracking.studies.results import RunResult
 from tracking.studies.run import run_study
 from tracking.studies.snapshot import snapshot_bound
 from tracking.studies.variances import VarianceCache, cached_variances, sampled_variances
@@ -125,7 +126,7 @@ def test_snapshot_crlb_equals_the_measurement_bound():
     r = run_study(StudyConfig(method="aoa2", trials=30, **SHORT), 1, cache=VarianceCache())
     obs = observation_function("aoa2", 1.6, 1.6, 0.005)
     P = obs.parameters(r.x_true)[0]
-    ref = position_crlb_std(obs.models[0], P, r.R)
+    ref = position_crlb_std(obs.models[0], P, r.sigma_w2)
     np.testing.assert_allclose(r.sqrt_crlb_x, ref[:, 0], rtol=1e-9)
     np.testing.assert_allclose(r.sqrt_crlb_y, ref[:, 1], rtol=1e-9)
 
@@ -167,7 +168,7 @@ def test_snapshot_crlb_is_nan_where_rank_deficient():
     assert r.valid.any()
     assert np.all(np.isnan(r.sqrt_crlb_y))
     obs = observation_function("aoa1", 1.6, 1.6, 0.005)
-    members = [(spec.snapshot_names, model, spec.truth(r.x_true, obs.D, obs.dt), r.R[:, sl])
+    members = [(spec.snapshot_names, model, spec.truth(r.x_true, obs.D, obs.dt), r.sigma_w2[:, sl])
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     assert np.all(np.isnan(snapshot_bound(members, np.zeros(r.n_steps, bool)).sqrt_diag(TX1_NOW)))
     # x11 is orthogonal to the null direction (pure y): the run reports its pseudo-inverse bound, the same number

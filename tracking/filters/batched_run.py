@@ -25,10 +25,10 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
+from tracking.filters.chi2 import chi2_isf
 from tracking.filters.numerics import gate_thresholds, repair_covariance
 from tracking.filters.protocol import FilterConfig, FilterRun, finished_run
 from tracking.filters.registry import get_batched_filter
-from tracking.metrics.chi2 import chi2_isf
 
 FILTER_ERRORS = (ValueError, np.linalg.LinAlgError)
 """What stops a run (as in :func:`tracking.filters.run.run_filter`)."""

@@ -9,7 +9,7 @@ from collections import deque
 import numpy as np
 from scipy.linalg.lapack import dpotrf
 
-from tracking.metrics.chi2 import chi2_isf, chi2_ppf, chi2_sf
+from tracking.filters.chi2 import chi2_isf, chi2_ppf, chi2_sf
 
 
 def repair_covariance(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.metrics.pcrlb import measurement_information
+from tracking.methods.information import measurement_information
 
 
 class DelayedObservation:

@@ -14,8 +14,8 @@ import numpy as np
 
 from measurement.rss import simo_fim, simo_mle
 from tracking.errors import TrackingError
+from tracking.methods.information import measurement_information
 from tracking.methods.rss import SimoObservation
-from tracking.metrics.pcrlb import measurement_information
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from scipy.special import erfinv
 
 from measurement.angles import wrap_angle as wrap
 from tracking.errors import TrackingError
-from tracking.metrics.chi2 import chi2_ppf, chi2_sf
+from tracking.filters.chi2 import chi2_ppf, chi2_sf
 from tracking.models.vehicle import ANGULAR_STATE
 
 

@@ -14,12 +14,11 @@ the matrix-inversion lemma turns this into the covariance form used here, which 
     J_{k+1} = (Q + F J_k⁻¹ Fᵀ)⁻¹ + J_z,k+1,    J_z,k = E[H̃_kᵀ R_k⁻¹ H̃_k].
 
 J_z,k is the per-step measurement information, evaluated on the truth with the time-varying R_k = diag(σ_w²) of
-that step (:func:`measurement_information`); a step without a valid measurement (predict-only) adds none. The
-expectation over the truth is approximated by the truth of the run (a conditional bound) or by the average over
-the Monte Carlo truths (pass the mean J_z). The recursion starts from the prior J_0⁻ = P_0⁻¹ and applies J_z,0
-at step 0 without a prediction, exactly as :func:`tracking.filters.adapter.run_filter` does, so that on a
-linear-Gaussian
-model the bound equals the Kalman filter's covariance.
+that step (:func:`tracking.methods.information.measurement_information`); a step without a valid measurement
+(predict-only) adds none. The expectation over the truth is approximated by the truth of the run (a conditional
+bound) or by the average over the Monte Carlo truths (pass the mean J_z). The recursion starts from the prior
+J_0⁻ = P_0⁻¹ and applies J_z,0 at step 0 without a prediction, exactly as :func:`tracking.filters.run.run_filter`
+does, so that on a linear-Gaussian model the bound equals the Kalman filter's covariance.
 """
 
 from __future__ import annotations
@@ -30,31 +29,6 @@ import numpy as np
 from scipy.linalg.lapack import dgesv, dpotrf, dpotri
 
 from tracking.errors import TrackingError
-
-
-def measurement_information(H, variances) -> np.ndarray:
-    """J_z = Hᵀ diag(1/σ²) H per step; steps or observations with non-finite or non-positive σ² add nothing.
-
-    Parameters
-    ----------
-    H : (n, m, nx)
-        Jacobian of the measurement function at the true state [obs unit / state unit].
-    variances : (n, m) [obs unit²]
-        σ_w² (NaN where a step or an observation is invalid).
-
-    Returns
-    -------
-    ndarray, (n, nx, nx)
-    """
-    H = np.asarray(H, dtype=float)
-    var = np.asarray(variances, dtype=float)
-    if H.ndim != 3 or var.shape != H.shape[:2]:
-        raise TrackingError(f"H must have shape (n, m, nx) and variances (n, m), got {H.shape} and {var.shape}")
-    ok = np.isfinite(var) & (var > 0) & np.all(np.isfinite(H), axis=2)
-    w = np.where(ok, 1.0 / np.where(ok, var, 1.0), 0.0)
-    Hs = np.where(ok[..., None], H, 0.0)
-    J = np.einsum("nmi,nm,nmj->nij", Hs, w, Hs)
-    return 0.5 * (J + np.swapaxes(J, 1, 2))
 
 
 @dataclass(frozen=True)
@@ -109,7 +83,7 @@ def pcrlb(F, Q, P0, Jz) -> PosteriorBound:
     P0 : (nx, nx)
         Prior covariance at step 0 (positive definite).
     Jz : (n, nx, nx)
-        Measurement information per step (:func:`measurement_information`).
+        Measurement information per step (:func:`tracking.methods.information.measurement_information`).
 
     Returns
     -------

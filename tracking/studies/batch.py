@@ -33,7 +33,8 @@ from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.metrics.pcrlb import pcrlb_batched
 from tracking.studies import run as study_run
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import StudyConfig
+from tracking.studies.results import RunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise_batched
 from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
 from tracking.studies.shared import StudyShared

@@ -1,14 +1,15 @@
-"""What defines a tracked run (:class:`StudyConfig`) and what it returns (:class:`RunResult`).
+"""What defines a tracked run (:class:`StudyConfig`), and the factor c_K of the filter's R.
 
-:func:`tracking.studies.run.run_study` maps (config, seed) to a result; the pipeline is described in
-:mod:`tracking.studies.vehicle_run` (vehicles) and :mod:`tracking.studies.robot_run` (the robot).
+:func:`tracking.studies.run.run_study` maps (config, seed) to a :class:`tracking.studies.results.RunResult`; the
+pipeline is described in :mod:`tracking.studies.vehicle_run` (vehicles) and :mod:`tracking.studies.robot_run` (the
+robot).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from tracking.filters.registry import filter_names
 from tracking.methods.registry import method_specs
 from tracking.methods.rss import ROBOT_NOISE_MODELS
 from tracking.models.delayed import baseline_steps
-from tracking.models.vehicle import DEFAULT_DT, NX, ProcessModel
+from tracking.models.vehicle import DEFAULT_DT, NX
 
 TRUTH_KINDS = ("scenario", "matched")
 COUPLINGS = ("tight", "loose")
@@ -277,190 +278,6 @@ class StudyConfig:
     def with_(self, **changes) -> StudyConfig:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """A tracked run, time-major (n steps, m observations, state of :data:`tracking.models.vehicle.STATE_NAMES`).
-
-    Errors are estimate − truth. The tracked point is TX1 (x11, y11).
-
-    Attributes
-    ----------
-    config : StudyConfig
-    seed_entropy : int or sequence of int
-        Entropy of the run's SeedSequence (with ``seed_spawn_key``, reproduces the run).
-    seed_spawn_key : tuple
-    t : (n,) [s]
-    x_true, x_est : (n, 6)
-    P_est : (n, 6, 6)
-    nees : (n,)
-        NEES of the full state (NaN where the filter stopped).
-    nis : (n,)
-        NIS at attempted updates (gated included), NaN at predict-only steps.
-    nis_dof : (n,) int
-    error_x, error_y : (n,) [m]
-        x̂11 − x11, ŷ11 − y11.
-    sigma_x, sigma_y : (n,) [m]
-        Filter σ of x11, y11.
-    sqrt_crlb_x, sqrt_crlb_y : (n,) [m]
-        Snapshot √CRLB of x11, y11 from the step's σ_w² (NaN where invalid or singular).
-    sqrt_pcrlb_x, sqrt_pcrlb_y : (n,) [m]
-        √PCRLB of x11, y11 (NaN if not computed).
-    pcrlb : (n, 6, 6) or None
-        The PCRLB matrix.
-    z, R : (n, m)
-        Measurements and the variances used as R = diag(R[k]) (NaN where invalid).
-    bias : (n, m)
-        Sample mean error of the K variance trials.
-    residual, residual_var : (n, m)
-        Innovations and their variances diag(S) (NaN where no update was attempted).
-    observation_names : tuple[str, ...]
-    angular : (m,) bool
-    valid : (n,) bool
-        Every member's procedure is valid at the (truth) geometry and has a usable σ_w².
-    reason : (n,) str
-        Why not ('' where valid).
-    received_power, snr : (n, 2, 2)
-        Of the first member's procedure [W], linear.
-    member_snr : tuple of (n, 2, 2)
-        SNR of every member's procedure.
-    updated, gated : (n,) bool
-    n_invalid, n_predict_only, n_gated, n_not_pd, cholesky_fallbacks, eigen_clips : int
-    diverged : bool
-    divergence_step : int
-    divergence_reason : str
-    process : ProcessModel
-    P0 : (6, 6)
-    notes : tuple[str, ...]
-        Human-readable remarks (validity violations of a matched truth, refused or allowed assumptions).
-    wall_time, filter_wall_time, measurement_wall_time : float [s]
-    valid_obs : (n, m) bool or None
-        Per-observation validity (every member's procedure, its σ_w²); ``valid`` = all of a step's.
-    used : (n, m) bool or None
-        Observations that entered an accepted update (or a re-initialisation).
-    reinitialised : (n,) bool or None
-        The track was (re)initiated from the position fix (:mod:`tracking.filters.initiation`).
-    dropped, outlier : (n, m) bool or None
-        Injected dropouts and outliers (:mod:`tracking.studies.faults`).
-    """
-
-    config: StudyConfig
-    seed_entropy: object
-    seed_spawn_key: tuple
-    t: np.ndarray
-    x_true: np.ndarray
-    x_est: np.ndarray
-    P_est: np.ndarray
-    nees: np.ndarray
-    nis: np.ndarray
-    nis_dof: np.ndarray
-    error_x: np.ndarray
-    error_y: np.ndarray
-    sigma_x: np.ndarray
-    sigma_y: np.ndarray
-    sqrt_crlb_x: np.ndarray
-    sqrt_crlb_y: np.ndarray
-    sqrt_pcrlb_x: np.ndarray
-    sqrt_pcrlb_y: np.ndarray
-    pcrlb: np.ndarray | None
-    z: np.ndarray
-    R: np.ndarray
-    bias: np.ndarray
-    residual: np.ndarray
-    residual_var: np.ndarray
-    observation_names: tuple
-    angular: np.ndarray
-    valid: np.ndarray
-    reason: np.ndarray
-    received_power: np.ndarray
-    snr: np.ndarray
-    member_snr: tuple
-    updated: np.ndarray
-    gated: np.ndarray
-    n_invalid: int
-    n_predict_only: int
-    n_gated: int
-    n_not_pd: int
-    cholesky_fallbacks: int
-    eigen_clips: int
-    diverged: bool
-    divergence_step: int
-    divergence_reason: str
-    process: ProcessModel
-    P0: np.ndarray
-    notes: tuple
-    wall_time: float
-    filter_wall_time: float
-    measurement_wall_time: float
-    # keyword-only with defaults: subclasses (the robot's result) add required fields after these
-    valid_obs: np.ndarray | None = field(default=None, kw_only=True)
-    used: np.ndarray | None = field(default=None, kw_only=True)
-    reinitialised: np.ndarray | None = field(default=None, kw_only=True)
-    dropped: np.ndarray | None = field(default=None, kw_only=True)
-    outlier: np.ndarray | None = field(default=None, kw_only=True)
-
-    @property
-    def n_updated(self) -> int:
-        """Steps where at least one observation was used (an accepted update or a re-initialisation)."""
-        if self.used is not None:
-            return int(np.count_nonzero(self.used.any(axis=1)))
-        return int(np.count_nonzero(self.updated))
-
-    @property
-    def n_partial(self) -> int:
-        """Updated steps that used a strict subset of the observations."""
-        if self.used is None:
-            return 0
-        some = self.used.any(axis=1)
-        return int(np.count_nonzero(some & ~self.used.all(axis=1)))
-
-    @staticmethod
-    def _count(mask) -> int:
-        return 0 if mask is None else int(np.count_nonzero(mask))
-
-    @property
-    def n_steps(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def duration(self) -> float:
-        """Simulated time covered, n · dt [s]."""
-        return self.n_steps * self.process.dt
-
-    @property
-    def real_time_factor(self) -> float:
-        """Simulated time / wall time of the run."""
-        return self.duration / self.wall_time if self.wall_time > 0 else math.inf
-
-    def summary(self) -> dict:
-        """Per-axis RMSE, mean σ, mean √CRLB, mean √PCRLB, NEES / NIS means, counts and timing (JSON-ready)."""
-        def nanmean(a):
-            a = np.asarray(a, dtype=float)
-            return float(np.nanmean(a)) if np.any(np.isfinite(a)) else float("nan")
-
-        def rms(a):
-            a = np.asarray(a, dtype=float)
-            return float(np.sqrt(np.nanmean(a**2))) if np.any(np.isfinite(a)) else float("nan")
-        c = self.config
-        return {
-            "scenario": c.scenario, "method": c.method, "noise": c.noise, "filter": c.filter, "truth": c.truth,
-            "seed": c.seed, "n_steps": self.n_steps, "rate_hz": 1.0 / self.process.dt,
-            "rmse_x": rms(self.error_x), "rmse_y": rms(self.error_y),
-            "mean_sigma_x": nanmean(self.sigma_x), "mean_sigma_y": nanmean(self.sigma_y),
-            "mean_sqrt_crlb_x": nanmean(self.sqrt_crlb_x), "mean_sqrt_crlb_y": nanmean(self.sqrt_crlb_y),
-            "mean_sqrt_pcrlb_x": nanmean(self.sqrt_pcrlb_x), "mean_sqrt_pcrlb_y": nanmean(self.sqrt_pcrlb_y),
-            "nees_mean": nanmean(self.nees), "nis_mean": nanmean(self.nis),
-            "nis_dof_mean": float(np.mean(self.nis_dof[self.nis_dof > 0])) if np.any(self.nis_dof > 0) else 0.0,
-            "invalid_steps": self.n_invalid, "predict_only_steps": self.n_predict_only, "gated_steps": self.n_gated,
-            "valid_steps": self.n_steps - self.n_invalid, "updated_steps": self.n_updated,
-            "partial_steps": self.n_partial, "reinitialised": self._count(self.reinitialised),
-            "injected_dropouts": self._count(self.dropped), "injected_outliers": self._count(self.outlier),
-            "gated": self.n_gated, "not_pd_steps": self.n_not_pd, "cholesky_fallbacks": self.cholesky_fallbacks,
-            "eigen_clips": self.eigen_clips, "diverged": self.diverged, "divergence_step": self.divergence_step,
-            "divergence_reason": self.divergence_reason, "wall_time_s": self.wall_time,
-            "real_time_factor": self.real_time_factor,
-        }
 
 
 def procedure_options(spec, qrx: str = DEFAULT_QRX, lag: int = 1) -> dict:

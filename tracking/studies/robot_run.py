@@ -91,15 +91,15 @@ import numpy as np
 
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
-from tracking.methods.rss import ROBOT_METHOD, ConstantNoise, RobotNoise, SimoObservation, robot_noise, robot_receiver
+from tracking.filters.chi2 import chi2_ppf
+from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_noise, robot_receiver
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
-from tracking.metrics.chi2 import chi2_ppf
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
 from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import RunResult
 from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.results import RobotRunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_truth import (
     WALL_SIGMAS,
@@ -120,62 +120,6 @@ somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's an
 
 # ---------------------------------------------------------------------------------------------------------------
 # noise
-
-
-@dataclass(frozen=True)
-class RobotRunResult(RunResult):
-    """A tracked robot run: :class:`tracking.studies.run.RunResult` (tracked point = the receiver, l_R) plus the
-    robot's extras. State arrays (``x_true``, ``x_est``, ``P_est``, ``pcrlb``) are on the physical state
-    [x, y, vx, vy] or [x, y, z, vx, vy, vz]; ``z``, ``R``, ``residual`` are per photodiode [W, W²] (``z``
-    NaN: outside the FOV at the truth; ``R`` NaN: not used by the filter, i.e. that or outside the FOV at its prior);
-    ``received_power`` and ``snr`` are (n, N) (true f_n [W]; f_n² / σ_n², linear); ``bias`` is 0 (the noise
-    is zero-mean by construction) or NaN where not observed; ``valid`` is True where every photodiode sees the
-    LED at the truth.
-
-    Extra attributes
-    ----------------
-    tracked_point : str
-        ``"receiver"``.
-    state_names : tuple[str, ...]
-    known_height : bool
-    error_z, sigma_z, sqrt_crlb_z, sqrt_pcrlb_z : (n,) or None [m]
-        The height (3-D runs only).
-    R_true : (n, N) [W²]
-        σ_n² at the true power (the draws' variance); ``R`` is the filter's, at its predicted power.
-    sqrt_crlb_variance_only, sqrt_pcrlb_variance_only : (n, k) [m]
-        √ of the bounds without the ½ tr(C⁻¹∂C C⁻¹∂C) term (k = 2 or 3 position axes).
-    variance_term_ratio : (n,)
-        max over photodiodes of ½ slope² / σ_n²: the relative weight the variance term adds.
-    r_passes : int
-        Passes of the predicted-state R fixed point; ``r_mismatch`` its final relative mismatch.
-    matched_scale : float
-        Scale s of the matched mean path towards the room centre (1 for scenario truth).
-    pd_offsets, pd_normals : (N, 3)
-    led, room : (3,) [m]
-    noise_model : RobotNoise or ConstantNoise
-        The model ``config.noise`` selected: ``"signal-dependent"`` (002 eq. 5, default) or ``"constant"``
-        (001 Chapter 4's σ²).
-    """
-
-    tracked_point: str
-    state_names: tuple
-    known_height: bool
-    error_z: np.ndarray | None
-    sigma_z: np.ndarray | None
-    sqrt_crlb_z: np.ndarray | None
-    sqrt_pcrlb_z: np.ndarray | None
-    R_true: np.ndarray
-    sqrt_crlb_variance_only: np.ndarray
-    sqrt_pcrlb_variance_only: np.ndarray
-    variance_term_ratio: np.ndarray
-    r_passes: int
-    r_mismatch: float
-    matched_scale: float
-    pd_offsets: np.ndarray
-    pd_normals: np.ndarray
-    led: np.ndarray
-    room: np.ndarray
-    noise_model: RobotNoise | ConstantNoise
 
 
 @dataclass(frozen=True)
@@ -449,13 +393,13 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
     sigma = np.sqrt(np.diagonal(P_est, axis1=1, axis2=2)[:, :dim])
     with np.errstate(divide="ignore", invalid="ignore"):
         snr = np.where(visible, f_true**2 / R_true, 0.0)
-    three = dim == 3
     wall = time.perf_counter() - t_start
+    axes = ("x", "y", "z")[:dim]
     return RobotRunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,
-        x_est=x_est, P_est=P_est, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, error_x=err[:, 0], error_y=err[:, 1],
-        sigma_x=sigma[:, 0], sigma_y=sigma[:, 1], sqrt_crlb_x=crlb_axes[:, 0], sqrt_crlb_y=crlb_axes[:, 1],
-        sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1], pcrlb=pc, z=z, R=pr.R,
+        x_est=x_est, P_est=P_est, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=axes, error=err[:, :dim],
+        sigma=sigma, sqrt_crlb=crlb_axes, sqrt_pcrlb=sp, pcrlb=pc, z=z,
+        R=pr.R * config.r_scale if config.r_scale != 1.0 else pr.R, sigma_w2=R_true_obs,
         bias=np.where(visible, 0.0, np.nan), residual=fr.innovation, residual_var=fr.innovation_var,
         observation_names=obs.observation_names, angular=obs.angular, valid=valid, reason=reason,
         received_power=f_true, snr=snr, member_snr=(snr,), updated=fr.updated, gated=fr.gated,
@@ -463,11 +407,9 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall,
-        tracked_point="receiver", state_names=process.state_names, known_height=known,
-        error_z=err[:, 2] if three else None, sigma_z=sigma[:, 2] if three else None,
-        sqrt_crlb_z=crlb_axes[:, 2] if three else None, sqrt_pcrlb_z=sp[:, 2] if three else None,
-        R_true=R_true_obs, sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
+        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, x0=prep.x_hat0.copy(),
+        state_names=process.state_names, tracked_point="receiver", known_height=known,
+        sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
         variance_term_ratio=ratio, r_passes=pr.passes, r_mismatch=pr.mismatch, matched_scale=scale,
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
         room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),

@@ -13,7 +13,8 @@ from collections.abc import Mapping
 
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import StudyConfig
+from tracking.studies.results import RunResult
 from tracking.studies.robot_run import run_robot_study
 from tracking.studies.shared import StudyShared, prepare_study
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache

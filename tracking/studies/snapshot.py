@@ -25,8 +25,8 @@ import numpy as np
 
 from measurement.bounds import estimable_crlb, fisher_information
 from measurement.errors import MeasurementError
+from tracking.methods.information import measurement_information
 from tracking.methods.vehicle import SNAPSHOT_ORDER
-from tracking.metrics.pcrlb import measurement_information
 from tracking.models.vehicle import NX
 
 

@@ -79,9 +79,11 @@ from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
 from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
+from tracking.studies.axes import VEHICLE_AXES
 from tracking.studies.common import child_generator, seed_sequence
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.results import RunResult
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry
@@ -412,11 +414,9 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
     wall = time.perf_counter() - prep.t_start
     return RunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
-        x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis,
-        nis_dof=fr.nis_dof, error_x=err[:, IX], error_y=err[:, IY],
-        sigma_x=np.sqrt(fr.P[:, IX, IX]), sigma_y=np.sqrt(fr.P[:, IY, IY]),
-        sqrt_crlb_x=crlb_xy[:, 0], sqrt_crlb_y=crlb_xy[:, 1], sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1],
-        pcrlb=pc, z=z, R=R, bias=prep.bias, residual=residual, residual_var=residual_var,
+        x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=VEHICLE_AXES,
+        error=err[:, [IX, IY]], sigma=np.sqrt(fr.P[:, [IX, IY], [IX, IY]]), sqrt_crlb=crlb_xy, sqrt_pcrlb=sp,
+        pcrlb=pc, z=z, R=prep.R_filter, sigma_w2=R, bias=prep.bias, residual=residual, residual_var=residual_var,
         observation_names=obs.observation_names, angular=obs.angular.copy(), valid=prep.valid, reason=prep.reason,
         received_power=prep.power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
         n_invalid=prep.n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
@@ -424,5 +424,5 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, valid_obs=valid_obs, used=fr.used,
-        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)
+        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, x0=prep.x_hat0.copy(),
+        valid_obs=valid_obs, used=fr.used, reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)

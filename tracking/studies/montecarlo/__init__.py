@@ -85,10 +85,10 @@ from tracking.studies.montecarlo.aggregate import CONFIDENCE, EFFICIENCY_CONFIDE
 from tracking.studies.montecarlo.identity import HASH_EXCLUDED, config_hash, config_identity, shares_variances
 from tracking.studies.montecarlo.records import RunRecord
 from tracking.studies.montecarlo.resources import check_study_size, memory_limit
-from tracking.studies.montecarlo.result import MonteCarloResult
 from tracking.studies.montecarlo.runner import run_monte_carlo
 from tracking.studies.montecarlo.store import FORMAT_VERSION, MANIFEST, RUN_FILE, VARIANCE_DIR, check_out_dir
 from tracking.studies.montecarlo.tasks import child_seed, chunk_size, compute_chunk, compute_run
+from tracking.studies.results import MonteCarloResult
 
 __all__ = ["CONFIDENCE", "EFFICIENCY_CONFIDENCE", "FORMAT_VERSION", "HASH_EXCLUDED", "MANIFEST", "RUN_FILE",
            "VARIANCE_DIR", "Aggregates", "MonteCarloResult", "RunRecord", "aggregate_runs", "check_out_dir",

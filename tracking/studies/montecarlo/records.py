@@ -13,15 +13,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ARRAYS = ("t", "nees", "nis", "nis_dof", "error_x", "error_y", "sigma_x", "sigma_y", "sqrt_crlb_x", "sqrt_crlb_y",
-          "sqrt_pcrlb_x", "sqrt_pcrlb_y", "valid", "gated")
+from tracking.studies.axes import AXIS_ARRAYS, POSITION_AXES, AxisViews
+
+STEP_ARRAYS = ("t", "nees", "nis", "nis_dof", "valid", "gated")
 """Per-step arrays every record holds, (n,) each."""
 
-OPTIONAL_ARRAYS = ("error_z", "sigma_z", "sqrt_crlb_z", "sqrt_pcrlb_z")
-"""Per-step arrays of the height axis (3-D robot runs only)."""
+ARRAYS = STEP_ARRAYS + AXIS_ARRAYS
+"""Every array of a record: the per-step ones and the per-axis ones, (n, k) over ``axis_names``."""
 
-SCALARS = ("index", "nx", "diverged", "divergence_step", "divergence_reason", "n_invalid", "n_predict_only",
-           "n_gated", "wall_time", "variance_computations", "notes", "worker")
+RECORD_COLUMNS = len(STEP_ARRAYS) + len(AXIS_ARRAYS) * len(POSITION_AXES)
+"""Per-step numbers a record holds at the most (a 3-D robot run)."""
+
+SCALARS = ("index", "nx", "axis_names", "diverged", "divergence_step", "divergence_reason", "n_invalid",
+           "n_predict_only", "n_gated", "wall_time", "variance_computations", "notes", "worker")
 """Scalar fields of a record, stored as one JSON string in the run file."""
 
 
@@ -30,7 +34,7 @@ class InvalidRunFileError(ValueError):
 
 
 @dataclass(frozen=True)
-class RunRecord:
+class RunRecord(AxisViews):
     """What a study keeps of one run: the per-step arrays of its aggregates, time-major (n steps).
 
     Attributes
@@ -44,13 +48,15 @@ class RunRecord:
         NIS at attempted updates, NaN at predict-only steps.
     nis_dof : (n,) int
         Observations of the update (0 at predict-only steps).
-    error_x, error_y : (n,) [m]
+    axis_names : tuple[str, ...]
+        Position axes of the tracked point (``("x", "y")``; ``("x", "y", "z")`` for a 3-D robot run).
+    error : (n, k) [m]
         Estimate − truth of the tracked point (TX1 for vehicles, the receiver for the robot).
-    sigma_x, sigma_y : (n,) [m]
+    sigma : (n, k) [m]
         Filter σ of the tracked point.
-    sqrt_crlb_x, sqrt_crlb_y : (n,) [m]
+    sqrt_crlb : (n, k) [m]
         Snapshot √CRLB (NaN where invalid).
-    sqrt_pcrlb_x, sqrt_pcrlb_y : (n,) [m]
+    sqrt_pcrlb : (n, k) [m]
         √PCRLB on the run's truth (NaN if not computed).
     valid : (n,) bool
         The method's measurement was valid at the step.
@@ -69,8 +75,8 @@ class RunRecord:
     notes : tuple[str, ...]
     worker : str
         ``host:pid`` of the process that computed the run.
-    error_z, sigma_z, sqrt_crlb_z, sqrt_pcrlb_z : (n,) or None
-        Height axis of a 3-D robot run.
+
+    The per-axis names ``error_x``, ..., ``sqrt_pcrlb_z`` are views of the axis arrays (:class:`AxisViews`).
     """
 
     index: int
@@ -78,14 +84,11 @@ class RunRecord:
     nees: np.ndarray
     nis: np.ndarray
     nis_dof: np.ndarray
-    error_x: np.ndarray
-    error_y: np.ndarray
-    sigma_x: np.ndarray
-    sigma_y: np.ndarray
-    sqrt_crlb_x: np.ndarray
-    sqrt_crlb_y: np.ndarray
-    sqrt_pcrlb_x: np.ndarray
-    sqrt_pcrlb_y: np.ndarray
+    axis_names: tuple
+    error: np.ndarray
+    sigma: np.ndarray
+    sqrt_crlb: np.ndarray
+    sqrt_pcrlb: np.ndarray
     valid: np.ndarray
     gated: np.ndarray
     nx: int
@@ -99,10 +102,6 @@ class RunRecord:
     variance_computations: int = 0
     notes: tuple = ()
     worker: str = ""
-    error_z: np.ndarray | None = None
-    sigma_z: np.ndarray | None = None
-    sqrt_crlb_z: np.ndarray | None = None
-    sqrt_pcrlb_z: np.ndarray | None = None
 
     @classmethod
     def from_result(cls, index: int, result, variance_computations: int = 0) -> RunRecord:
@@ -114,26 +113,22 @@ class RunRecord:
         for name in ARRAYS:
             if name not in ("nis_dof", "valid", "gated"):
                 arrays[name] = arrays[name].astype(float)
-        optional = {}
-        for name in OPTIONAL_ARRAYS:
-            v = getattr(result, name, None)
-            optional[name] = None if v is None else np.array(v, dtype=float, copy=True)
-        return cls(index=int(index), **arrays, nx=int(np.shape(result.x_est)[1]), diverged=bool(result.diverged),
+        return cls(index=int(index), **arrays, axis_names=tuple(result.axis_names),
+                   nx=int(np.shape(result.x_est)[1]), diverged=bool(result.diverged),
                    divergence_step=int(result.divergence_step), divergence_reason=str(result.divergence_reason),
                    n_invalid=int(result.n_invalid), n_predict_only=int(result.n_predict_only),
                    n_gated=int(result.n_gated), wall_time=float(result.wall_time),
                    variance_computations=int(variance_computations), notes=tuple(str(s) for s in result.notes),
-                   worker=f"{socket.gethostname()}:{os.getpid()}", **optional)
+                   worker=f"{socket.gethostname()}:{os.getpid()}")
 
     def to_npz_bytes(self, meta: dict) -> bytes:
         """The ``.npz`` file of this record, with ``meta`` (the study's hash, seed, index) as a JSON string."""
-        scalars = {"index": self.index, "nx": self.nx, "diverged": self.diverged,
+        scalars = {"index": self.index, "nx": self.nx, "axis_names": list(self.axis_names), "diverged": self.diverged,
                    "divergence_step": self.divergence_step, "divergence_reason": self.divergence_reason,
                    "n_invalid": self.n_invalid, "n_predict_only": self.n_predict_only, "n_gated": self.n_gated,
                    "wall_time": self.wall_time, "variance_computations": self.variance_computations,
                    "notes": list(self.notes), "worker": self.worker}
         arrays = {name: getattr(self, name) for name in ARRAYS}
-        arrays.update({name: getattr(self, name) for name in OPTIONAL_ARRAYS if getattr(self, name) is not None})
         buf = io.BytesIO()
         np.savez(buf, meta=np.array(json.dumps(meta)), scalars=np.array(json.dumps(scalars)), **arrays)
         return buf.getvalue()
@@ -155,7 +150,6 @@ class RunRecord:
                 meta = json.loads(str(f["meta"]))
                 s = json.loads(str(f["scalars"]))
                 arrays = {name: f[name] for name in ARRAYS}
-                optional = {name: (f[name] if name in f.files else None) for name in OPTIONAL_ARRAYS}
         except (zipfile.BadZipFile, EOFError, zlib.error, KeyError, ValueError, TypeError) as exc:
             raise InvalidRunFileError(f"{type(exc).__name__}: {exc}") from None
         if not isinstance(meta, dict) or not isinstance(s, dict) or set(s) != set(SCALARS):
@@ -163,34 +157,36 @@ class RunRecord:
         if not isinstance(s["notes"], list) or not all(isinstance(n, str) for n in s["notes"]):
             raise InvalidRunFileError("scalars: notes is not a list of strings")
         s["notes"] = tuple(s["notes"])
-        _check_arrays(arrays, optional)
+        axes = s["axis_names"]
+        if not isinstance(axes, list) or not axes or not all(a in POSITION_AXES for a in axes):
+            raise InvalidRunFileError(f"scalars: axis_names {axes!r} is not a list of {POSITION_AXES}")
+        s["axis_names"] = tuple(axes)
+        _check_arrays(arrays, len(axes))
         try:
-            return cls(**s, **arrays, **optional), meta
+            return cls(**s, **arrays), meta
         except TypeError as exc:
             raise InvalidRunFileError(f"{type(exc).__name__}: {exc}") from None
 
     def arrays_equal(self, other: RunRecord) -> bool:
         """Bitwise equality of every per-step array and of the run's outcome (wall time excluded)."""
-        if (self.index, self.nx, self.diverged, self.divergence_step, self.n_invalid, self.n_gated) != \
-                (other.index, other.nx, other.diverged, other.divergence_step, other.n_invalid, other.n_gated):
+        outcome = ("index", "nx", "axis_names", "diverged", "divergence_step", "n_invalid", "n_gated")
+        if any(getattr(self, k) != getattr(other, k) for k in outcome):
             return False
-        for name in ARRAYS + OPTIONAL_ARRAYS:
+        for name in ARRAYS:
             a, b = getattr(self, name), getattr(other, name)
-            if (a is None) != (b is None):
-                return False
-            if a is not None and not (a.shape == b.shape and a.dtype == b.dtype
-                                      and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
-                                      and a.tobytes() == b.tobytes()):
+            if not (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+                    and a.tobytes() == b.tobytes()):
                 return False
         return True
 
 
-def _check_arrays(arrays: dict, optional: dict) -> None:
-    """Raise InvalidRunFileError unless the arrays are what :meth:`RunRecord.to_npz_bytes` writes: 1-D, one length,
-    float64 (``nis_dof`` int64, ``valid`` and ``gated`` bool)."""
-    n = arrays["t"].shape
-    for name, a in list(arrays.items()) + [(k, v) for k, v in optional.items() if v is not None]:
+def _check_arrays(arrays: dict, k: int) -> None:
+    """Raise InvalidRunFileError unless the arrays are what :meth:`RunRecord.to_npz_bytes` writes: one length n,
+    (n,) per step and (n, k) per axis, float64 (``nis_dof`` int64, ``valid`` and ``gated`` bool)."""
+    n = arrays["t"].shape[:1]
+    for name, a in arrays.items():
         kind = {"nis_dof": np.int64, "valid": np.bool_, "gated": np.bool_}.get(name, np.float64)
-        if a.ndim != 1 or a.shape != n or a.dtype != kind:
-            raise InvalidRunFileError(f"array {name} has shape {a.shape} and dtype {a.dtype}, expected {n} "
+        shape = n + (k,) if name in AXIS_ARRAYS else n
+        if a.shape != shape or a.dtype != kind:
+            raise InvalidRunFileError(f"array {name} has shape {a.shape} and dtype {a.dtype}, expected {shape} "
                                       f"{np.dtype(kind)}")

@@ -25,13 +25,13 @@ import numpy as np
 
 import scenarios
 from tracking.errors import TrackingError
-from tracking.studies.montecarlo.records import ARRAYS, OPTIONAL_ARRAYS
+from tracking.studies.montecarlo.records import RECORD_COLUMNS
 from tracking.studies.montecarlo.tasks import CHUNK_RUNS, MAX_CHUNK
 
 MEMORY_FRACTION = 0.5
 """Fraction of the machine's memory (:func:`machine_memory`) a study may plan to use."""
 
-RECORD_ARRAYS = len(ARRAYS) + len(OPTIONAL_ARRAYS)
+RECORD_ARRAYS = RECORD_COLUMNS
 """Per-step arrays of a record, counted as float64 (an upper bound: ``valid`` is bool, optional ones may be absent)."""
 
 AGGREGATE_COPIES = 8

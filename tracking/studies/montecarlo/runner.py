@@ -22,9 +22,9 @@ from tracking.studies.montecarlo.cluster import check_dashboard, dask_client
 from tracking.studies.montecarlo.identity import config_hash, shares_variances
 from tracking.studies.montecarlo.records import RunRecord
 from tracking.studies.montecarlo.resources import check_study_size
-from tracking.studies.montecarlo.result import MonteCarloResult
 from tracking.studies.montecarlo.store import VARIANCE_DIR, StudyStore
 from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, chunk_size, chunks, compute_chunk, preload
+from tracking.studies.results import MonteCarloResult
 from tracking.studies.shared import prepare_study
 from tracking.studies.variances import VarianceCache
 

@@ -102,7 +102,7 @@ ENTITY_TABLE: tuple[EntityDoc, ...] = (
     EntityDoc("/series/nis/bounds", "Scalars (2)", "per-step two-sided χ²(n_z,k) interval (one run)"),
     EntityDoc("/series/nis/gated", "Scalars (SeriesPoints)", "NIS of updates rejected by the χ² gate"),
     EntityDoc("/series/residual/{obs}/value", "Scalars", "innovation z − h(x̂⁻) of observation {obs} [m or rad]"),
-    EntityDoc("/series/residual/{obs}/sigma_w", "Scalars (2)", "±σ_w = ±√R_jj of the same observation"),
+    EntityDoc("/series/residual/{obs}/sigma_w", "Scalars (2)", "±σ_w of the same observation (its sampled σ_w²)"),
     EntityDoc("/series/power/rx{i}/tx{j}", "Scalars", "received power at RX i from TX j [W]"),
     EntityDoc("/series/snr/rx{i}/tx{j}", "Scalars", "SNR at RX i from TX j [dB]"),
     EntityDoc("/series/{power,snr}/pd{i}", "Scalars", "robot: received power [W] / SNR [dB] of photodiode i"),

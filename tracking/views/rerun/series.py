@@ -67,7 +67,7 @@ def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None
 
     for j, name in enumerate(result.observation_names):
         base = f"series/residual/{entity_name(name)}"
-        sw = np.sqrt(np.asarray(result.R, dtype=float)[:, j])
+        sw = np.sqrt(np.asarray(result.sigma_w2, dtype=float)[:, j])
         style_lines(rec, f"{base}/value", [f"residual {name}"], [COLORS["residual"]], [1.5])
         style_lines(rec, f"{base}/sigma_w", ["+σ_w", "−σ_w"], [COLORS["sigma_w"]] * 2)
         send_scalars(rec, f"{base}/value", t, np.asarray(result.residual, dtype=float)[:, j])
