@@ -25,8 +25,8 @@ from tracking import (
 from tracking.cli import main
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF
-from tracking.filters.registry import FilterRegistry, unregister_filter
-from tracking.methods.registry import MethodRegistry, unregister_method
+from tracking.filters.registry import filter_registry, unregister_filter
+from tracking.methods.registry import method_registry, unregister_method
 from tracking.methods.vehicle import TX1_NOW, pdoa_parameters
 
 SIGMA = 0.02
@@ -169,12 +169,12 @@ def test_entry_points_add_methods_and_filters(monkeypatch):
     lookup."""
     groups = {"vlp_track.methods": [_EntryPoint("tworange", SPEC)],
               "vlp_track.filters": [_EntryPoint("mine", ("mine", CountingEKF))]}
-    monkeypatch.setattr("tracking.methods.registry.entry_points", lambda group: groups.get(group, []))
-    monkeypatch.setattr("tracking.filters.registry.entry_points", lambda group: groups.get(group, []))
-    methods = MethodRegistry({})
+    monkeypatch.setattr("tracking.registry.entry_points", lambda group: groups.get(group, []))
+    methods = method_registry({})
     assert list(methods) == ["tworange"] and methods["tworange"] is SPEC
-    filters = FilterRegistry({})
-    assert filters.names() == ("mine",) and filters.get("mine") is CountingEKF
+    filters = filter_registry({})
+    assert filters.names() == ("mine",) and filters.lookup("mine") is CountingEKF
+    assert type(methods) is type(filters)                  # one registry type for both
 
 
 def test_a_spec_is_checked_when_built():

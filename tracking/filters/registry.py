@@ -18,13 +18,13 @@ filter registered (or re-registered with ``replace=True``) by a user always runs
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from importlib.metadata import entry_points
+from collections.abc import Callable, Mapping
 
 from tracking.errors import TrackingError
 from tracking.filters.batched import BatchedEKF, BatchedUKF
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
 from tracking.filters.iterated import IteratedEKF
+from tracking.registry import Registry
 
 ENTRY_POINT_GROUP = "vlp_track.filters"
 
@@ -32,50 +32,33 @@ FilterFactory = Callable[..., object]
 """``factory(obs, process, config, x0, P0)`` → an object with filterpy's names (:class:`~.protocol.Filter`)."""
 
 
-class FilterRegistry:
-    """Name → filter factory, with the entry points of :data:`ENTRY_POINT_GROUP` loaded once, on first use."""
-
-    def __init__(self, builtins: dict[str, FilterFactory]) -> None:
-        self._factories = dict(builtins)
-        self._entry_points_loaded = False
-
-    def _load_entry_points(self) -> None:
-        if self._entry_points_loaded:
-            return
-        self._entry_points_loaded = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            obj = ep.load()
-            if isinstance(obj, tuple) and len(obj) == 2:
-                self.register(*obj)
-            else:
-                obj(self.register)
-
-    def register(self, name: str, factory: FilterFactory, *, replace: bool = False) -> None:
-        if not isinstance(name, str) or not name.strip() or name != name.strip().lower() or "+" in name:
-            raise TrackingError(f"filter name must be a non-empty lower-case string without '+', got {name!r}")
-        if not callable(factory):
-            raise TrackingError(f"factory of filter {name!r} must be callable, got {type(factory).__name__}")
-        if name in self._factories and not replace and self._factories[name] is not factory:
-            raise TrackingError(f"a filter named {name!r} is already registered (pass replace=True to replace it)")
-        self._factories[name] = factory
-
-    def unregister(self, name: str) -> None:
-        self._factories.pop(name, None)
-
-    def get(self, name: str) -> FilterFactory:
-        self._load_entry_points()
-        key = name.strip().lower() if isinstance(name, str) else name
-        try:
-            return self._factories[key]
-        except (KeyError, TypeError):
-            raise TrackingError(f"filter must be one of {', '.join(self.names())}, got {name!r}") from None
-
-    def names(self) -> tuple[str, ...]:
-        self._load_entry_points()
-        return tuple(self._factories)
+def check_filter(name: str, factory: FilterFactory) -> None:
+    """Refuse a filter name that is not lower case, empty or a fusion-like ``a+b``, and a factory that is not
+    callable."""
+    if not isinstance(name, str) or not name.strip() or name != name.strip().lower() or "+" in name:
+        raise TrackingError(f"filter name must be a non-empty lower-case string without '+', got {name!r}")
+    if not callable(factory):
+        raise TrackingError(f"factory of filter {name!r} must be callable, got {type(factory).__name__}")
 
 
-FILTERS = FilterRegistry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF})
+def adopt_filter(registry: Registry, name: str, obj) -> None:
+    """Register what an entry point of :data:`ENTRY_POINT_GROUP` loaded: a ``(name, factory)`` pair or a callable
+    ``register(register_filter)``."""
+    if isinstance(obj, tuple) and len(obj) == 2:
+        registry.register(*obj)
+    elif callable(obj):
+        obj(registry.register)
+    else:
+        raise TrackingError(f"entry point {name!r} of {ENTRY_POINT_GROUP} must give a (name, factory) pair or a "
+                            f"callable, got {type(obj).__name__}")
+
+
+def filter_registry(builtins: Mapping[str, FilterFactory]) -> Registry:
+    """A filter registry holding ``builtins`` and, from the first lookup, the filters of the entry points."""
+    return Registry("filter", ENTRY_POINT_GROUP, builtins, check_filter, adopt_filter)
+
+
+FILTERS = filter_registry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF})
 """The process's filter registry (built-ins first, then registrations in order)."""
 
 
@@ -92,7 +75,7 @@ def unregister_filter(name: str) -> None:
 
 def get_filter(name: str) -> FilterFactory:
     """The factory of a registered filter; unknown names list the valid ones."""
-    return FILTERS.get(name)
+    return FILTERS.lookup(name)
 
 
 def filter_names() -> tuple[str, ...]:

@@ -13,76 +13,57 @@ A *fusion* is a name of registered methods joined by ``+`` (``"rtof+aoa2"``): th
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
-from importlib.metadata import entry_points
+from collections.abc import Mapping
 
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.methods.rss import RSS_METHOD
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import VEHICLE_METHODS
+from tracking.registry import Registry
 
 ENTRY_POINT_GROUP = "vlp_track.methods"
 
 
-class MethodRegistry(Mapping):
-    """Name → :class:`MethodSpec` (a read-only mapping to its users), with the entry points of
-    :data:`ENTRY_POINT_GROUP` loaded once, on first use."""
-
-    def __init__(self, builtins: Mapping[str, MethodSpec]) -> None:
-        self._specs: dict[str, MethodSpec] = dict(builtins)
-        self._entry_points_loaded = False
-
-    def _load_entry_points(self) -> None:
-        if self._entry_points_loaded:
-            return
-        self._entry_points_loaded = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            obj = ep.load()
-            if isinstance(obj, MethodSpec):
-                self.register(obj)
-            elif isinstance(obj, (list, tuple)):
-                for spec in obj:
-                    self.register(spec)
-            elif callable(obj):
-                obj(self.register)
-            else:
-                raise TrackingError(f"entry point {ep.name!r} of {ENTRY_POINT_GROUP} must give a MethodSpec, a "
-                                    f"sequence of them or a callable, got {type(obj).__name__}")
-
-    def register(self, spec: MethodSpec, *, replace: bool = False) -> MethodSpec:
-        if not isinstance(spec, MethodSpec):
-            raise TrackingError(f"register_method takes a MethodSpec, got {type(spec).__name__}")
-        old = self._specs.get(spec.name)
-        if old is not None and old is not spec and not replace:
-            raise TrackingError(f"a method named {spec.name!r} is already registered (pass replace=True to "
-                                "replace it)")
-        self._specs[spec.name] = spec
-        return spec
-
-    def unregister(self, name: str) -> None:
-        self._specs.pop(name, None)
-
-    def __getitem__(self, name: str) -> MethodSpec:
-        self._load_entry_points()
-        return self._specs[name]
-
-    def __iter__(self) -> Iterator[str]:
-        self._load_entry_points()
-        return iter(list(self._specs))
-
-    def __len__(self) -> int:
-        self._load_entry_points()
-        return len(self._specs)
+def check_method(name: str, spec: MethodSpec) -> None:
+    """Refuse an entry that is not a :class:`MethodSpec` registered under its own name."""
+    if not isinstance(spec, MethodSpec):
+        raise TrackingError(f"register_method takes a MethodSpec, got {type(spec).__name__}")
+    if name != spec.name:
+        raise TrackingError(f"method {spec.name!r} must be registered under its own name, got {name!r}")
 
 
-METHODS = MethodRegistry({**VEHICLE_METHODS, RSS_METHOD.name: RSS_METHOD})
+def adopt_method(registry: Registry, name: str, obj) -> None:
+    """Register what an entry point of :data:`ENTRY_POINT_GROUP` loaded: a :class:`MethodSpec`, a sequence of them
+    or a callable ``register(register_method)``."""
+    def register(spec, *, replace=False):
+        return registry.register(getattr(spec, "name", None), spec, replace=replace)
+    if isinstance(obj, MethodSpec):
+        register(obj)
+    elif isinstance(obj, (list, tuple)):
+        for spec in obj:
+            register(spec)
+    elif callable(obj):
+        obj(register)
+    else:
+        raise TrackingError(f"entry point {name!r} of {ENTRY_POINT_GROUP} must give a MethodSpec, a sequence of "
+                            f"them or a callable, got {type(obj).__name__}")
+
+
+def method_registry(builtins: Mapping[str, MethodSpec]) -> Registry:
+    """A method registry holding ``builtins`` and, from the first lookup, the methods of the entry points."""
+    return Registry("method", ENTRY_POINT_GROUP, builtins, check_method, adopt_method)
+
+
+METHODS = method_registry({**VEHICLE_METHODS, RSS_METHOD.name: RSS_METHOD})
 """The process's method registry (built-ins first, then registrations in order)."""
 
 
 def register_method(spec: MethodSpec, *, replace: bool = False) -> MethodSpec:
     """Add a method to :data:`METHODS` (and so to the CLI, studies, bounds and Monte Carlo); returns ``spec``."""
-    return METHODS.register(spec, replace=replace)
+    if not isinstance(spec, MethodSpec):
+        raise TrackingError(f"register_method takes a MethodSpec, got {type(spec).__name__}")
+    return METHODS.register(spec.name, spec, replace=replace)
 
 
 def unregister_method(name: str) -> None:
