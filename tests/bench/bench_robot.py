@@ -30,9 +30,9 @@ from tracking.filters.protocol import FilterConfig
 from tracking.filters.run import run_filter
 from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver
 from tracking.models.robot import RobotProcessModel
-from tracking.studies.common import scenario_by_name as _scenario
 from tracking.studies.config import StudyConfig
 from tracking.studies.robot_run import run_robot_study
+from tracking.studies.scenario_input import scenario_by_name as _scenario
 
 N = 1000
 REPEATS = 5

@@ -1,11 +1,11 @@
-"""Per-run cost of a Monte Carlo run with and without the study's shared work (tracking.studies.shared).
+"""Per-run cost of a Monte Carlo run with and without the study's shared work (tracking.studies.study_setup).
 
 Run: ``pytest tests/bench/bench_shared.py --benchmark-only -p no:randomly -s``.
 
 A run = one full ``platoon`` run (6 s at 200 Hz, RToF, EKF, fast path, PCRLB included) computed by
 :func:`tracking.studies.montecarlo.tasks.compute_chunk` with the variances already in the memo, as every run of a
 study after the first. "Without" = ``shared=None``: the run prepares the seed-independent work itself (today's
-per-run path before the shared object existed); "with" = the study's :class:`~tracking.studies.shared.StudyShared`.
+per-run path before the shared object existed); "with" = the study's :class:`~tracking.studies.study_setup.StudyShared`.
 CPU time per run (``time.process_time``: one core, less disturbed by other processes on a shared machine), the two
 interleaved, best of ``REPEATS`` each; the preparation alone (warm memo) is the saving per run and is timed too.
 Printed: ms per run with and without, the ratio, the preparation. No timing assertion.
@@ -19,7 +19,7 @@ import pytest
 
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo.tasks import child_seed, compute_chunk
-from tracking.studies.shared import prepare_study
+from tracking.studies.study_setup import prepare_study
 from tracking.studies.variances import VarianceCache
 
 REPEATS = 7

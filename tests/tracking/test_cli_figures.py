@@ -18,7 +18,7 @@ from matplotlib.image import imread
 
 from tracking.views.figures import catalogue as figures
 from tracking.views.figures.catalogue import FIGURES, make_all
-from tracking.views.figures.common import FigureUnavailableError
+from tracking.views.figures.rendering import FigureUnavailableError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

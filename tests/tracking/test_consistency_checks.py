@@ -41,7 +41,9 @@ import pytest
 from scipy.stats import binom, norm
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX
-from tracking.methods.registry import check_scenario
+from tracking.filters.registry import filter_names
+from tracking.methods.observation import observation_function
+from tracking.methods.registry import check_scenario, method_names
 from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
@@ -52,9 +54,10 @@ ENTROPY = 20261214                     # the suite's seed (tests/conftest.py), f
 CONFIDENCE = 0.95
 EFFICIENCY_CONFIDENCE = 0.999
 SCENARIOS = ("platoon", "join", "lane-change")
-SINGLE = ("pdoa", "rtof", "aoa2", "aoa1")
+SINGLE = method_names("vehicle")
 FUSIONS = ("rtof+aoa2", "rtof+aoa1", "aoa2+aoa1", "pdoa+rtof")
-N_OBS = {"pdoa": 2, "rtof": 4, "aoa2": 4, "aoa1": 6}
+N_OBS = {m: observation_function(m, 1.6, 1.6, 0.005).n_obs for m in SINGLE}
+"""Observations per step of each method (any baseline: the count does not depend on L, D, Δt)."""
 
 
 def trials_for(runs: int, steps: int, n_obs: int, confidence: float = CONFIDENCE) -> int:
@@ -147,7 +150,7 @@ def check(method, scenario, noise, kind, runs, duration, n_checks):
             f"[{e.lower:.3f}, {e.upper:.3f}]")
 
 
-KINDS = ("ekf", "ukf")
+KINDS = filter_names()
 DEFAULT_GRID = combos(SINGLE)
 FULL_GRID = combos(SINGLE + FUSIONS, ("low", "high"))
 DEFAULT = dict(runs=20, duration=1.0, n_checks=2 * len(KINDS) * len(DEFAULT_GRID))

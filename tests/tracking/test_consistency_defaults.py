@@ -19,7 +19,8 @@ import functools
 import pytest
 from scipy.stats import binom
 
-from tracking.methods.registry import check_scenario
+from tracking.filters.registry import filter_names
+from tracking.methods.registry import check_scenario, method_names
 from tracking.metrics.consistency import chi2_interval
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
@@ -28,11 +29,12 @@ RUNS = 30
 SEED = 20261217                         # fixed before any result of this grid was seen
 CONFIDENCE = 0.95
 SCENARIOS = ("platoon", "join", "lane-change")
-METHODS = ("pdoa", "rtof", "aoa2", "aoa1", "rtof+aoa2", "rtof+aoa1", "aoa2+aoa1", "pdoa+rtof")
-KINDS = ("ekf", "ukf")
+METHODS = method_names("vehicle") + ("rtof+aoa2", "rtof+aoa1", "aoa2+aoa1", "pdoa+rtof")
+KINDS = filter_names()
 KNOWN_INCONSISTENT = {
     ("aoa1", "platoon", "ekf"): "ANEES 14.34 (EKF)",
     ("aoa1", "platoon", "ukf"): "ANEES 9.23 (UKF)",
+    ("aoa1", "platoon", "iekf"): "ANEES 28.5 (iterated EKF)",
 }
 """Measured (M = 30, this seed) against the 95 % interval [4.82, 7.30]: AoA1 alone in the centred platoon with the
 lens QRX of 000 ref. [9]. TX1 is straight ahead and moves along its own bearing, so the linearised system has an

@@ -14,9 +14,9 @@ from scipy.optimize import minimize_scalar
 
 from measurement import layouts, rss
 from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM
-from tracking.views.figures import amini_002 as fa
-from tracking.views.figures import kokdogan_001 as fi
-from tracking.views.figures.common import png_bytes
+from tracking.views.figures import rss_ranging as fa
+from tracking.views.figures import simo_rss as fi
+from tracking.views.figures.rendering import png_bytes
 
 ROOM = KOKDOGAN_ROOM
 L_T = np.array(ROOM.led_position)

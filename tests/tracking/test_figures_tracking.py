@@ -13,7 +13,7 @@ from scipy.stats import chi2
 
 from tracking.errors import TrackingError
 from tracking.metrics.consistency import chi2_interval
-from tracking.views.figures.common import png_bytes
+from tracking.views.figures.rendering import png_bytes
 from tracking.views.figures.tracking import (
     matched_runs,
     method_tracking_figure,

@@ -7,7 +7,7 @@ import pytest
 
 from tracking import MonteCarloResult, RunResult, StudyConfig, run_monte_carlo, run_study
 from tracking.studies.config import r_correction_factor
-from tracking.studies.shared import prepare_study
+from tracking.studies.study_setup import prepare_study
 from tracking.studies.variances import VarianceCache
 
 CACHE = VarianceCache()

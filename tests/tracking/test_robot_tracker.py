@@ -33,12 +33,12 @@ from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bo
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import RobotProcessModel
 from tracking.models.white_noise import cwna_block
-from tracking.studies.common import scenario_by_name as _scenario
 from tracking.studies.config import StudyConfig
 from tracking.studies.results import RunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_run import RobotRunResult, run_robot_study
 from tracking.studies.robot_truth import noise_survey
+from tracking.studies.scenario_input import scenario_by_name as _scenario
 
 BETA_STAR = math.radians(26.68)
 

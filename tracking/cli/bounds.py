@@ -14,7 +14,7 @@ from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
 from tracking.studies.bounds import applicability, bound_sweep
-from tracking.views.figures.common import save_figure
+from tracking.views.figures.rendering import save_figure
 from tracking.views.figures.vehicle import bounds_figure
 
 SCENARIOS = ("platoon", "join", "lane-change")

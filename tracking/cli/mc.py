@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import scenarios
-from tracking.cli.common import check_method, choice
+from tracking.cli.choices import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError

@@ -47,8 +47,8 @@ from pathlib import Path
 import numpy as np
 
 from scenarios.highway import RATE_HZ
+from tracking.cli.choices import check_method, choice
 from tracking.cli.clock import process_start_time
-from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
 from tracking.cli.recorder import ForkedRecorder, can_fork
 from tracking.errors import TrackingError

@@ -37,7 +37,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.results import RunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise_batched
 from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
-from tracking.studies.shared import StudyShared
+from tracking.studies.study_setup import StudyShared
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
 from tracking.studies.vehicle_run import (
     bounds_from,
@@ -71,7 +71,7 @@ def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: Va
         In the order of ``seed_sequences``; each equals ``run_study(config, seed, cache)`` except for the wall
         times (a run's ``filter_wall_time`` is the batch's filter time over the number of runs).
 
-    ``shared``: the study's seed-independent work (:func:`tracking.studies.shared.prepare_study`); None: the
+    ``shared``: the study's seed-independent work (:func:`tracking.studies.study_setup.prepare_study`); None: the
     vehicle set-up is prepared here once for all ``seed_sequences``. The numbers are the same either way.
     """
     return [result for result, _ in run_studies_counted(config, seed_sequences, cache, registry, shared)]

@@ -97,7 +97,6 @@ from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bo
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
-from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.results import RobotRunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
@@ -108,6 +107,8 @@ from tracking.studies.robot_truth import (
     scenario_process_robot,
     scenario_state,
 )
+from tracking.studies.scenario_input import scenario_by_name, scenario_window
+from tracking.studies.seeds import child_generator, seed_sequence
 
 INITIALISATIONS = ("mle", "prior")
 

@@ -16,7 +16,7 @@ from tracking.methods.spec import MethodSpec
 from tracking.studies.config import StudyConfig
 from tracking.studies.results import RunResult
 from tracking.studies.robot_run import run_robot_study
-from tracking.studies.shared import StudyShared, prepare_study
+from tracking.studies.study_setup import StudyShared, prepare_study
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
 from tracking.studies.vehicle_run import run_vehicle_study
 
@@ -39,7 +39,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     registry : mapping
         Method registry (default: :data:`tracking.methods.registry.METHODS`).
     shared : StudyShared, optional
-        The seed-independent work of ``config`` (:func:`tracking.studies.shared.prepare_study`), done once for all
+        The seed-independent work of ``config`` (:func:`tracking.studies.study_setup.prepare_study`), done once for all
         runs of a study; None: the run does it itself. Same numbers either way.
     """
     platform = method_specs(config.method, registry)[0].platform

@@ -80,10 +80,10 @@ from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
 from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
 from tracking.studies.axes import VEHICLE_AXES
-from tracking.studies.common import child_generator, seed_sequence
 from tracking.studies.config import StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.results import RunResult
+from tracking.studies.seeds import child_generator, seed_sequence
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry
@@ -151,7 +151,7 @@ def check_setup(config: StudyConfig, setup: VehicleSetup) -> None:
     if not isinstance(setup, VehicleSetup):
         raise TrackingError(f"shared must hold the set-up of a vehicle study, got {type(setup).__name__}")
     if dataclasses.replace(config, seed=setup.config.seed) != setup.config:
-        raise TrackingError("shared was prepared for another configuration (tracking.studies.shared.prepare_study "
+        raise TrackingError("shared was prepared for another configuration (tracking.studies.study_setup.prepare_study "
                             "of this config gives the right one)")
 
 

@@ -1,7 +1,7 @@
 """What a vehicle run computes before it draws anything: :func:`prepare_vehicle` (config) → :class:`VehicleSetup`.
 
 Everything here is a deterministic function of the configuration (never of the run's seed), so a Monte Carlo study
-computes it once and hands the same immutable object to every run (:mod:`tracking.studies.shared`); a single run
+computes it once and hands the same immutable object to every run (:mod:`tracking.studies.study_setup`); a single run
 computes it for itself. Both are the same code (:func:`tracking.studies.vehicle_run.run_vehicle_study` always runs
 from a setup), so a run's numbers do not depend on whether its setup was shared.
 
@@ -36,8 +36,9 @@ from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
 from tracking.models.delayed import DelayedStateProcess
 from tracking.models.vehicle import IX, IY, NX, ProcessModel, state_from_scenario
-from tracking.studies.common import method_entropy, scenario_by_name, scenario_window
 from tracking.studies.config import StudyConfig, procedure_options, r_correction_factor
+from tracking.studies.scenario_input import scenario_by_name, scenario_window
+from tracking.studies.seeds import method_entropy
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_process, scenario_process

@@ -35,10 +35,10 @@ records, the chunk size),
 
 Shared work and chunks
 ----------------------
-What every run of the study computes alike (:mod:`tracking.studies.shared`: for a scenario truth the sampled
+What every run of the study computes alike (:mod:`tracking.studies.study_setup`: for a scenario truth the sampled
 variances σ_w², validity, snapshot CRLB, J_z and PCRLB on the truth; for every truth the scenario window, models
-and procedures) is prepared once per study by :func:`tracking.studies.shared.prepare_study` and passed to every run.
-Serially it goes through one :class:`~tracking.studies.variances.VarianceCache` (and, with ``out_dir`` on this
+and procedures) is prepared once per study by :func:`tracking.studies.study_setup.prepare_study` and passed to every
+run. Serially it goes through one :class:`~tracking.studies.variances.VarianceCache` (and, with ``out_dir`` on this
 machine, its disk cache ``out_dir/variances/``, so a resumed study does not draw the variances again). On Dask it is
 prepared in this process and scattered to every worker once (``Client.scatter(..., broadcast=True)``); the runs are
 submitted in chunks of :func:`~tracking.studies.montecarlo.tasks.chunk_size` runs per task

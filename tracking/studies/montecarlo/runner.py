@@ -25,7 +25,7 @@ from tracking.studies.montecarlo.resources import check_study_size
 from tracking.studies.montecarlo.store import VARIANCE_DIR, StudyStore
 from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, chunk_size, chunks, compute_chunk, preload
 from tracking.studies.results import MonteCarloResult
-from tracking.studies.shared import prepare_study
+from tracking.studies.study_setup import prepare_study
 from tracking.studies.variances import VarianceCache
 
 
@@ -97,7 +97,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         Variance memo of the study's shared work (default: serial, the per-process
         ``tracking.studies.run.DEFAULT_CACHE``; on Dask a fresh one).
     broadcast_variances : bool
-        On Dask, prepare the study's shared work (:mod:`tracking.studies.shared`: variances, set-up, bounds) once
+        On Dask, prepare the study's shared work (:mod:`tracking.studies.study_setup`: variances, set-up, bounds) once
         here and scatter it to every worker (default); False: each chunk prepares its own through its worker's
         memo.
     confidence : float
@@ -201,7 +201,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
 def _compute_serial(run_config, seed: int, missing, memo, finish, path: str = "batched",
                     chunk_runs: int = CHUNK_RUNS) -> int:
     """The missing runs in this process, in index order, through one variance memo and one shared set-up
-    (:func:`tracking.studies.shared.prepare_study`): one run at a time on the filterpy path, ``chunk_runs`` at a
+    (:func:`tracking.studies.study_setup.prepare_study`): one run at a time on the filterpy path, ``chunk_runs`` at a
     time on the batched path, each run finished (saved) as soon as its chunk is computed. Returns the variance
     computations of the set-up."""
     shared = prepare_study(run_config, memo)

@@ -82,7 +82,7 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None, path: str = "
     cache : VarianceCache, optional
         Variance memo (default: the process's ``tracking.studies.run.DEFAULT_CACHE``, a worker's own memo).
     shared : StudyShared, optional
-        The study's seed-independent work (:func:`tracking.studies.shared.prepare_study`); None: prepared here
+        The study's seed-independent work (:func:`tracking.studies.study_setup.prepare_study`); None: prepared here
         once for the chunk (its variance computations are counted on the chunk's first record).
     path : {"batched", "filterpy"}
         ``"batched"``: the runs are filtered together (:func:`tracking.studies.batch.run_studies_counted`; a study

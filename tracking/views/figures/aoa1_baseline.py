@@ -29,7 +29,7 @@ from matplotlib.figure import Figure
 
 import scenarios
 from tracking.studies.bounds import bound_sweep
-from tracking.views.figures.common import FigureResult, attach_caption
+from tracking.views.figures.rendering import FigureResult, attach_caption
 
 RECOMMENDED_AOA1_DT = 0.1
 """The baseline [s] this study recommends (module docstring); the CLI default stays one step

@@ -29,7 +29,7 @@ captions state the sizes used.
 
 The builders import their figure module when called (every figure module imports matplotlib, which this
 module does not need for :func:`figure_names` / :func:`check_names`); the shared pieces (:class:`FigureResult`,
-captions, PNG rendering) live in :mod:`tracking.views.figures.common`, below every figure module.
+captions, PNG rendering) live in :mod:`tracking.views.figures.rendering`, below every figure module.
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ from pathlib import Path
 
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, atomic_write_json, check_writable_dir
-from tracking.views.figures import amini_002, kokdogan_001
+from tracking.views.figures import rss_ranging, simo_rss
 from tracking.views.figures.aoa1_baseline import aoa1_baseline_figure
-from tracking.views.figures.common import FigureUnavailableError, png_bytes
+from tracking.views.figures.rendering import FigureUnavailableError, png_bytes
 from tracking.views.figures.tracking import method_tracking_figure
 from tracking.views.figures.vehicle import scenario_bounds_figure
 
@@ -57,13 +57,13 @@ def _vehicle(name):
 
 def _kokdogan(func_name):
     def build(quick: bool):
-        return [getattr(kokdogan_001, func_name)(quick=quick)]
+        return [getattr(simo_rss, func_name)(quick=quick)]
     return build
 
 
 def _amini(func_name):
     def build(quick: bool):
-        return [getattr(amini_002, func_name)(quick=quick)]
+        return [getattr(rss_ranging, func_name)(quick=quick)]
     return build
 
 

@@ -31,7 +31,7 @@ from tracking.methods.registry import method_specs
 from tracking.metrics.consistency import efficiency, per_step_interval
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
-from tracking.views.figures.common import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
+from tracking.views.figures.rendering import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
 
 
 def _as_runs(errors) -> np.ndarray:
@@ -315,7 +315,7 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
 
     Raises
     ------
-    tracking.views.figures.common.FigureUnavailableError
+    tracking.views.figures.rendering.FigureUnavailableError
         If the tracking study or the method's procedure cannot be imported here.
     """
     try:

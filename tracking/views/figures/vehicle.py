@@ -22,7 +22,7 @@ from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_LABELS
 from scenarios.plotting import plot_relative_trajectory
 from tracking.methods.registry import get_method, method_names
 from tracking.studies.bounds import applicability, bound_sweep, observation_model
-from tracking.views.figures.common import FigureResult, attach_caption
+from tracking.views.figures.rendering import FigureResult, attach_caption
 
 SEED_FIGURE = {"platoon": "000 Fig. 4", "join": "000 Fig. 5", "lane-change": "000 Fig. 6"}
 
@@ -278,7 +278,7 @@ def scenario_bounds_figure(scenario_name: str, trials: int = 100, seed: int = 0)
 
     Returns
     -------
-    tracking.views.figures.common.FigureResult
+    tracking.views.figures.rendering.FigureResult
     """
     scenario = scenarios.get(scenario_name)
     methods = [m for m in method_names("vehicle") if not applicability(m, scenario_name)]

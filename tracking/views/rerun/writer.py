@@ -13,7 +13,7 @@ from pathlib import Path
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, check_writable
 from tracking.methods.registry import scenario_platform
-from tracking.studies.common import scenario_by_name
+from tracking.studies.scenario_input import scenario_by_name
 from tracking.views.rerun.blueprint import run_blueprint
 from tracking.views.rerun.entities import APP_ID, DEFAULT_CONFIDENCE, DEFAULT_N_SIGMA, trail_paths
 from tracking.views.rerun.geometry import check_n_sigma

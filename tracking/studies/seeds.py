@@ -1,21 +1,13 @@
-"""What every run shares, whatever its platform: scenarios memoised by name, seeds and their children, the
-scenario window of a run, the entropy of a method's variance draw."""
+"""Seeds of a run and of its parts: a run's SeedSequence, its children by index (so a run's numbers do not
+depend on scheduling), the entropy of a method's variance draw."""
 
 from __future__ import annotations
 
-import functools
 import zlib
 
 import numpy as np
 
-import scenarios
 from tracking.errors import TrackingError
-
-
-@functools.lru_cache(maxsize=16)
-def scenario_by_name(name: str, overrides: tuple):
-    """``scenarios.get`` memoised per process (a deterministic function of its arguments; results are read-only)."""
-    return scenarios.get(name, **dict(overrides))
 
 
 def seed_sequence(seed) -> np.random.SeedSequence:
@@ -35,13 +27,3 @@ def child_generator(ss: np.random.SeedSequence, i: int) -> np.random.Generator:
 def method_entropy(base: int, method: str, extra=()) -> list[int]:
     """Entropy of one method's variance draw: the same for the method alone and inside a fusion."""
     return [int(base), zlib.crc32(method.encode())] + [int(e) for e in extra]
-
-
-def scenario_window(scenario, start: float, duration: float | None) -> slice:
-    t = scenario.t
-    k0 = int(np.searchsorted(t, start - 1e-9))
-    if k0 >= t.shape[0]:
-        raise TrackingError(f"start must lie in [0, {float(t[-1])}] s for scenario {scenario.name!r}, got {start!r}")
-    k1 = t.shape[0] if duration is None else int(np.searchsorted(t, start + duration - 1e-9))
-    k1 = max(k1, k0 + 1)
-    return slice(k0, min(k1, t.shape[0]))

@@ -1,5 +1,5 @@
-"""The seed-independent work of a study done once (tracking.studies.shared): a run with the shared object is bit for
-bit the run without it, the shared object is immutable and refuses another configuration, and the Monte Carlo
+"""The seed-independent work of a study done once (tracking.studies.study_setup): a run with the shared object is
+bit for bit the run without it, the shared object is immutable and refuses another configuration, and the Monte Carlo
 chunks (tracking.studies.montecarlo.tasks) cut the runs without changing a number."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from tracking.studies.montecarlo.tasks import (
     compute_run,
 )
 from tracking.studies.run import run_study
-from tracking.studies.shared import prepare_study
+from tracking.studies.study_setup import prepare_study
 from tracking.studies.variances import VarianceCache
 
 BASE = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.5, trials=20)

@@ -17,7 +17,7 @@ The robot's runs (method ``rss``) share nothing yet: their :class:`StudyShared` 
 computes its own.
 
 A run with ``shared`` gives bit-for-bit the numbers of a run without it: a run without computes the same set-up
-itself, with the same code (``tests/tracking/test_shared.py``).
+itself, with the same code (``tests/tracking/test_study_setup.py``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 r"""001 (Kökdoğan, SIMO RSS) Figs. 4.1, 4.3-4.6, recomputed.
 
 Every curve comes from :mod:`measurement.rss` (closed forms, generic FIM, MLE); no seed data is digitised. Each
-function returns a :class:`tracking.views.figures.common.FigureResult` whose caption states the seed figure, the
+function returns a :class:`tracking.views.figures.rendering.FigureResult` whose caption states the seed figure, the
 set-up and where our numbers differ from the seed's text, with the numbers computed here (so a change in the
 physics changes the caption, never silently the figure alone).
 
@@ -21,8 +21,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from measurement import layouts, rss
-from tracking.views.figures.common import CM, FigureResult, attach_caption, fmt, plain_log_ticks
-from tracking.views.figures.kokdogan_room import (
+from tracking.views.figures.rendering import CM, FigureResult, attach_caption, fmt, plain_log_ticks
+from tracking.views.figures.simo_room import (
     HALF_WIDTH,
     L_T,
     ROOM,

@@ -1,7 +1,7 @@
 r"""002 (Amini et al., RSS ranging with received-signal shot noise) Figs. 2-6, recomputed.
 
 Every curve comes from :mod:`measurement.rss` and :mod:`measurement.noise`; no seed data is digitised. Each
-function returns a :class:`tracking.views.figures.common.FigureResult` whose caption states the seed figure, the
+function returns a :class:`tracking.views.figures.rendering.FigureResult` whose caption states the seed figure, the
 set-up and where our numbers differ from the seed's text, with the numbers computed here.
 
 The 002 figures use :data:`measurement.presets.AMINI_TABLE_1` (m = 1, P_t = 1 W unless stated), the receiver
@@ -21,7 +21,7 @@ from scipy.optimize import minimize_scalar
 from measurement import rss
 from measurement.noise import amini_noise_components
 from measurement.presets import AMINI_TABLE_1
-from tracking.views.figures.common import CM, FigureResult, attach_caption, fmt, plain_log_ticks
+from tracking.views.figures.rendering import CM, FigureResult, attach_caption, fmt, plain_log_ticks
 
 
 def _setup_002(m: str = "= 1", P_t: str = "= 1 W") -> str:
