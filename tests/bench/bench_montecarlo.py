@@ -1,4 +1,5 @@
-"""Monte Carlo throughput (tracking.montecarlo.run_monte_carlo): serial, 1 and 2 local Dask workers (pytest-benchmark).
+"""Monte Carlo throughput (tracking.studies.montecarlo.run_monte_carlo): serial, 1 and 2 local Dask workers
+(pytest-benchmark).
 
 Run: ``pytest tests/bench/bench_montecarlo.py --benchmark-only -s``.
 

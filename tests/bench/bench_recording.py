@@ -2,8 +2,8 @@
 
 Run: ``pytest tests/bench/bench_recording.py --benchmark-only -s``.
 
-For each case the run (tracking.study.run_study, variances cached as in a Monte Carlo study, and also uncached as
-in a fresh ``vlp-track run``) and the in-memory recording of it (tracking.recording.recording_bytes: logging,
+For each case the run (tracking.studies.run.run_study, variances cached as in a Monte Carlo study, and also uncached as
+in a fresh ``vlp-track run``) and the in-memory recording of it (tracking.views.rerun.writer.recording_bytes: logging,
 blueprint, encoding; rerun already imported) are timed by CPU time (``time.process_time``, best of ``REPEATS``).
 Target (issue 6: "logging must not dominate run time"): the recording costs less than the uncached run it
 records, and at most ``MAX_RATIO_CACHED`` times the cached one.

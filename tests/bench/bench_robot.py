@@ -1,10 +1,10 @@
-"""Robot SIMO RSS tracker (tracking.robot): per-step filter cost and the real-time factor of a full run.
+"""Robot SIMO RSS tracker (tracking.studies.robot_run): per-step filter cost and the real-time factor of a full run.
 
 Run: ``pytest tests/bench/bench_robot.py --benchmark-only -s``.
 
 * ``test_kernel_cost``: one h + H evaluation (12 photodiodes) by the filters' kernel against the validated
   ``measurement.rss.simo_rss`` + ``simo_rss_jacobian`` pair.
-* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.adapter.run_filter`, the 2-D state padded
+* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.run.run_filter`, the 2-D state padded
 to 6)
   over 1000 steps of the ``robot`` diagonal against bare filterpy on the 4-state model with the same kernel
   (EKF; UKF with κ = 2, the padded filter's exact equivalent). The padding costs the adapter two inert states.

@@ -1,4 +1,4 @@
-"""Real-time factor of a whole tracked run (tracking.study.run_study) on one core (pytest-benchmark).
+"""Real-time factor of a whole tracked run (tracking.studies.run.run_study) on one core (pytest-benchmark).
 
 Run: ``pytest tests/bench/bench_study.py --benchmark-only -s``.
 

@@ -1,4 +1,4 @@
-"""NEES / NIS, their χ² intervals, and the RMSE-vs-bound sampling range (tracking.consistency)."""
+"""NEES / NIS, their χ² intervals, and the RMSE-vs-bound sampling range (tracking.metrics.consistency)."""
 
 from __future__ import annotations
 

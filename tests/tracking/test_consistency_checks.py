@@ -8,8 +8,9 @@ Design of the checks (all tolerances derived from the number of runs, none tuned
   manoeuvre as a known input), measurements from the signal-level procedures (fast path) at the truth geometry, R
   from K-trial variances sampled at that geometry;
 * window: the first interval where the method's procedures are valid on the scenario geometry
-  (:func:`tracking.studies.run.valid_windows`), so the filter starts with its prior there (a long predict-only phase
-  followed by a very informative nonlinear update is a different, known EKF weakness: reported, not tested here);
+  (:func:`tracking.studies.vehicle_setup.valid_windows`), so the filter starts with its prior there (a long
+  predict-only phase followed by a very informative nonlinear update is a different, known EKF weakness: reported,
+  not tested here);
 * ANEES: the exact single-step test at the last step, M · ANEES ~ χ²(M n_x);
 * ANIS: the time average over all steps and runs, Σ NIS ~ χ²(Σ dof) (innovations of a consistent filter are
   white); a filter with R = σ̂² would be biased by E[σ²/σ̂²] − 1 = 2/(K − 3); the studies' R = (K − 1)/(K − 3) σ̂²

@@ -281,7 +281,7 @@ def test_bad_configuration():
 
 
 def test_heading_state_is_not_wrapped_by_the_filter(rng):
-    """ψ is carried unwrapped; only its error is wrapped (tracking.motion.state_error)."""
+    """ψ is carried unwrapped; only its error is wrapped (tracking.models.vehicle.state_error)."""
     process = ProcessModel()
     obs = observation_function("rtof", L, D, process.dt)
     x0 = X0.copy()

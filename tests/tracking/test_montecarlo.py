@@ -1,4 +1,4 @@
-"""Monte Carlo runner (tracking.montecarlo): same numbers serial or on Dask, resume, refusal, aggregates.
+"""Monte Carlo runner (tracking.studies.montecarlo): same numbers serial or on Dask, resume, refusal, aggregates.
 
 Short windows (0.25 s = 50 steps at 200 Hz) and K = 20 variance trials keep a run at ~10-20 ms; the Dask tests share
 one module-scoped local cluster of 2 single-threaded worker processes (started once, ~4 s).
@@ -388,7 +388,7 @@ def test_progress_bar_on_stderr(capsys):
 
 
 def test_robot_runs_through_the_study_function():
-    # the filterpy path calls tracking.study.run_study, which hands the robot's method to its tracker: a 4- and a
+    # the filterpy path calls tracking.studies.run.run_study, which hands the robot's method to its tracker: a 4- and a
     # 6-entry robot state are aggregated like a vehicle's
     from tracking.studies.robot_run import run_robot_study
     for scenario, nx in (("robot", 4), ("robot-3d", 6)):

@@ -1,4 +1,4 @@
-"""The vehicle state and its process model (tracking.motion)."""
+"""The vehicle state and its process model (tracking.models.vehicle)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The rerun recording of a run (tracking.recording): geometry helpers, read-back of the logged numbers, the stored
+"""The rerun recording of a run (tracking.views.rerun): geometry helpers, read-back of the logged numbers, the stored
 blueprint, ``rerun rrd verify``, atomic writing, the robot's 3-D room view (synthetic data) and the entity table.
 
 Read-back: ``rerun.chunk.RrdReader`` + pyarrow. Scalars are stored as float64 and must come back exactly; positions
@@ -508,7 +508,7 @@ def test_room_3d_rejects_bad_shapes(rng):
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# a recorded robot run (tracking.robot)
+# a recorded robot run (tracking.studies.robot_run)
 
 
 @pytest.mark.parametrize("scenario", ["robot", "robot-3d"])

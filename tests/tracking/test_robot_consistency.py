@@ -1,7 +1,7 @@
 """pytest consistency checks of the robot's SIMO RSS tracker (issue 5): NEES / NIS against χ² bounds, RMSE against
 √PCRLB, matched and scenario studies, EKF and UKF, known height (2-D) and unknown height (3-D).
 
-Intervals (tracking.consistency, M runs, two-sided 95 %):
+Intervals (tracking.metrics.consistency, M runs, two-sided 95 %):
 
 * ANEES averaged over steps and runs: the single-step interval χ²(M n_x)/M, conservative for the time average
   (errors are correlated in time: the time average is less dispersed than one step); the last step: exact.

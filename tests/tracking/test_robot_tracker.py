@@ -1,5 +1,5 @@
-"""The SIMO RSS robot tracker (tracking/robot.py): noise model, observation function and Jacobian, process model,
-the unpadded state, the predicted-state R, FOV handling, bounds and the RunResult contract."""
+"""The SIMO RSS robot tracker (tracking/studies/robot_run.py): noise model, observation function and Jacobian, process
+model, the unpadded state, the predicted-state R, FOV handling, bounds and the RunResult contract."""
 
 from __future__ import annotations
 

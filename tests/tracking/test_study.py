@@ -1,4 +1,4 @@
-"""One tracked run (tracking.study): configuration, determinism, caching, bounds, refusals."""
+"""One tracked run (tracking.studies.run): configuration, determinism, caching, bounds, refusals."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ Importing rerun (with pyarrow and its generated archetypes) is the largest singl
 0.3-0.75 s of CPU here, and it does not depend on the run. A thread cannot overlap it with the study (both hold the
 GIL), a fork can: :class:`ForkedRecorder` forks right after the arguments are checked — the child inherits every
 module imported so far, copy-on-write, and imports only rerun — and while the parent computes the study the child
-waits on a pipe. The parent then sends the pickled :class:`~tracking.studies.config.RunResult` (about 1 MB for
+waits on a pipe. The parent then sends the pickled :class:`~tracking.studies.results.RunResult` (about 1 MB for
 the default 6 s run, a millisecond), the child builds and writes the .rrd exactly as in-process
 (:func:`tracking.views.rerun.write_recording`: in memory, written atomically) and answers with its
 :class:`~tracking.views.rerun.RecordingInfo` or the exception it raised, which the parent raises again (bad input:

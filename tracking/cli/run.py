@@ -17,7 +17,7 @@ subset), ``reinitialised`` (track (re)initiations from the position fix), ``inje
 (updates rejected by the χ² gate).
 
 Robot scenarios (``robot``, ``robot-loop``; ``robot-3d`` with an unknown receiver height and a 3-D state) run the
-SIMO RSS tracker of :mod:`tracking.studies.robot` (``--method rss``, the default there); its ``--noise`` is
+SIMO RSS tracker of :mod:`tracking.studies.robot_run` (``--method rss``, the default there); its ``--noise`` is
 ``signal-dependent`` (002 eq. 5, the default) or ``constant`` (001 Chapter 4's σ²), and ``low`` / ``high`` are
 refused (as ``signal-dependent`` / ``constant`` are for vehicles); ``--trials`` and ``--path`` do not apply to it
 (its noise models are analytic) and are ignored with a note. A 3-D run adds
@@ -265,7 +265,7 @@ BYTES_PER_DRAW = 16
 
 
 def check_trials_memory(trials: int, method: str, option: str = "--trials") -> None:
-    """Refuse a K whose one block of draws (one step x K x observations, tracking.studies.run.sampled_variances)
+    """Refuse a K whose one block of draws (one step x K x observations, tracking.studies.variances.sampled_variances)
     would not fit in memory."""
     per_trial = 6 * (method.count("+") + 1) * BYTES_PER_DRAW   # at most 6 observations per method
     check_memory(per_trial * trials, option, trials, largest=max(2, memory_limit() // per_trial))

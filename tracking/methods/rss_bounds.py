@@ -85,7 +85,7 @@ def rss_measurement_information(obs: SimoObservation, X_true, observed, exact: b
 
     J_z = Hᵀ diag(w) H with H = ∂f/∂x (position columns), w_n = 1/σ_n² (+ ½ slope²/σ_n⁴ if ``exact``), σ_n² at
     the true power; photodiodes not observed at a step (``observed`` False) add nothing
-    (:func:`tracking.metrics.pcrlb.measurement_information`).
+    (:func:`tracking.methods.information.measurement_information`).
 
     Parameters
     ----------

@@ -18,13 +18,8 @@ Nearly-constant velocity, continuous white-noise acceleration (Bar-Shalom et al.
 with Σ = diag(q_h, q_h[, q_z]) [m²/s³] (isotropic horizontally: the robot turns; the blocks are
 :func:`tracking.models.vehicle.cwna_block`). :class:`RobotProcessModel`.
 
-The shared filter adapter (:mod:`tracking.filters.adapter`) is written for a 6-entry state
-(``tracking.models.vehicle.NX``). The
-3-D state has 6 entries; the 2-D state is *padded* to 6 with two inert entries (F = 1, Q = 0, prior variance 1, not
-observed): the EKF on the padded state is exactly the 4-state EKF (the inert block never couples), and the UKF on
-the padded state is exactly the 4-state UKF with κ_eff = κ + 2 (with α = 1: the four inert sigma points map to
-h(x̄), which is what the central point of a 4-state set with λ = 2 carries; W₀ᶜ = 2 + 1/3 in both). Checked against
-bare filterpy in ``tests/tracking/test_robot_tracker.py``. Results are reported on the physical state.
+The filters take the state as it is (4 or 6 entries; :mod:`tracking.models.robot`). Results are reported on the
+physical state.
 
 Measurement and noise
 ---------------------
@@ -35,7 +30,7 @@ How the filter and the bound treat the state-dependent variance
 ---------------------------------------------------------------
 * **Measurements** are drawn with σ_n² at the *true* power f_n(l_R).
 * **The filter** plugs in the *predicted* power: R_k = diag σ_n²(f_n(x̂_k⁻)) at its own prior x̂_k⁻ = F x̂_{k−1}
-  (+ u_k). :func:`tracking.filters.adapter.run_filter` takes R for the whole sequence up front, so this is computed as a
+  (+ u_k). :func:`tracking.filters.run.run_filter` takes R for the whole sequence up front, so this is computed as a
   fixed point (:func:`filter_with_predicted_noise`): pass 1 uses the signal-independent σ_T² part only (no state
   needed, nothing from the truth), every further pass uses the priors of the previous one, until the R used equals
   σ²(f(x̂⁻)) of the run's own priors to ``rtol`` = 1e-9 (relative). Pass 2 changes R by <= 9.1e-4 (the RSN share),
@@ -57,9 +52,10 @@ largest s ≤ 1 for which x̄ ± 4 σ_δ(t) (σ_δ(t)² = q_h t³/3, the deviati
 e.g. the loop, or short windows). Nothing is rejected or reflected (that would break the match); a drawn truth that
 still reaches a wall is counted in the notes. Default q_h = q_z = 1e-5 m²/s³ (velocity wander 3 mm/s per √s:
 4 σ_δ = 0.10 m after 12 s, 0.21 m after 20 s).
-``truth="scenario"``: the scenario's analytic path, with the rule of :func:`tracking.studies.run.scenario_process`:
-q_h = max(a_h,peak² τ, 0.01), q_z = max(a_z,peak² τ, 0.01) [m²/s³], τ = 1 s, a_peak the largest horizontal /
-vertical acceleration (finite differences of the analytic velocity). ``robot``: a_peak = 0.785 m/s²
+``truth="scenario"``: the scenario's analytic path, with the rule of
+:func:`tracking.studies.vehicle_process.scenario_process`: q_h = max(a_h,peak² τ, 0.01), q_z = max(a_z,peak² τ, 0.01)
+[m²/s³], τ = 1 s, a_peak the largest horizontal / vertical acceleration (finite differences of the analytic
+velocity). ``robot``: a_peak = 0.785 m/s²
 (raised-cosine ramps), q_h = 0.617; ``robot-loop``: q_h = 0.025; ``robot-3d``: q_h = 0.025, q_z = 0.01.
 
 Configuration mapping (:class:`tracking.studies.run.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
@@ -179,7 +175,7 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
 
     Parameters
     ----------
-    config : tracking.study.StudyConfig
+    config : tracking.studies.config.StudyConfig
         ``scenario`` in ``scenarios.ROBOT_SCENARIOS``, ``method == "rss"``; the field mapping of the module
         docstring.
     seed : int or numpy.random.SeedSequence, optional

@@ -32,7 +32,7 @@ def initial_sigma(config, dim: int) -> np.ndarray:
 
 def scenario_process_robot(scenario, dt: float, window=slice(None), dim: int = 2) -> RobotProcessModel:
     """q_h, q_z from the scenario's peak accelerations (module docstring; the rule of
-    :func:`tracking.studies.run.scenario_process`)."""
+    :func:`tracking.studies.vehicle_process.scenario_process`)."""
     v = np.asarray(scenario.velocity, dtype=float)[window]
     if v.shape[0] >= 2:
         a = np.gradient(v, dt, axis=0)
@@ -111,7 +111,7 @@ def noise_survey(obs: SimoObservation, half_width: float | None = None, n_grid: 
 
 
 def recording_geometry(result) -> dict:
-    """Keyword arguments of :func:`tracking.views.recording.log_room_3d` from a robot run: led, room, pd_offsets,
+    """Keyword arguments of :func:`tracking.views.rerun.robot_room.log_room_3d` from a robot run: led, room, pd_offsets,
     pd_normals."""
     return {"led": np.asarray(result.led), "room": np.asarray(result.room), "pd_offsets": np.asarray(result.pd_offsets),
             "pd_normals": np.asarray(result.pd_normals)}

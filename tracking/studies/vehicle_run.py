@@ -34,7 +34,7 @@ Pipeline of a run
    so that this stays below their resolution (``tests/tracking/test_consistency_checks.py``).
 3. **Measurement**: one draw ``procedure.sample(link, params, rng, n_draws=1)`` at the truth geometry with the
    run's own generator; NaN at invalid steps.
-4. **Filter** (:func:`tracking.filters.adapter.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
+4. **Filter** (:func:`tracking.filters.run.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
    P₀ = diag(``initial_sigma``²).
 5. **Bounds and consistency**: NEES against the truth; the snapshot CRLB of (x11, y11) at each step from the same
    step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.metrics.pcrlb`) with J_z on
@@ -235,7 +235,7 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     cache : VarianceCache, optional
         Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
     registry : mapping
-        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
+        Method registry (default :data:`tracking.methods.registry.METHODS`).
     shared : VehicleSetup, optional
         The set-up of ``config`` (:func:`tracking.studies.vehicle_setup.prepare_vehicle`), computed once for every
         run of a study; None: computed here. The numbers are the same either way.

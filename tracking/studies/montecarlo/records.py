@@ -105,7 +105,7 @@ class RunRecord(AxisViews):
 
     @classmethod
     def from_result(cls, index: int, result, variance_computations: int = 0) -> RunRecord:
-        """The record of a :class:`tracking.studies.config.RunResult` (or the robot's subclass)."""
+        """The record of a :class:`tracking.studies.results.RunResult` (or the robot's subclass)."""
         arrays = {name: np.array(getattr(result, name), copy=True) for name in ARRAYS}
         arrays["nis_dof"] = arrays["nis_dof"].astype(np.int64)
         arrays["valid"] = arrays["valid"].astype(bool)

@@ -121,10 +121,10 @@ def log_room_3d(rec, t, receiver_true, receiver_est, cov, led, room, pd_offsets,
 
 
 def log_robot_run(rec, result, scn, n_sigma, robot_geometry) -> list[str]:
-    """The room view (:func:`log_room_3d`) and the error plane of a robot run (:mod:`tracking.studies.robot`).
+    """The room view (:func:`log_room_3d`) and the error plane of a robot run (:mod:`tracking.studies.robot_run`).
 
     ``robot_geometry``: keyword arguments of :func:`log_room_3d` (``led``, ``room``, ``pd_offsets``,
-    ``pd_normals``), or None to take them from the run (:func:`tracking.studies.robot_run.recording_geometry`).
+    ``pd_normals``), or None to take them from the run (:func:`tracking.studies.robot_truth.recording_geometry`).
     The robot's noise model (``signal-dependent`` or ``constant``) is logged once, static, at ``/log/noise``.
     Returns the trail entity paths.
     """
