@@ -215,3 +215,41 @@ def test_the_role_check_finds_an_upward_import(tmp_path):
     path.write_text("from tracking.metrics.consistency import nees\nfrom tracking.models.vehicle import NX\n")
     bad = _role_violations({"tracking.filters.gate": path})
     assert len(bad) == 1 and "(filters) imports tracking.metrics.consistency (metrics)" in bad[0]
+
+
+MAX_TUPLE = 4
+"""A function returns at most this many values as a bare tuple; more is a NamedTuple or a dataclass that names them."""
+
+WIDE_TUPLES_PENDING = {("measurement/geometry/aoa1.py", "_terms"), ("measurement/geometry/pdoa.py", "_terms"),
+                       ("measurement/geometry/pdoa.py", "_terms_free")}
+"""The observation models' private kernels, being rewritten with the one filter loop; each entry must still be an
+offender (so the list shrinks as they are refactored)."""
+
+
+def _wide_returns(modules) -> set[tuple[str, str, int, int]]:
+    out = set()
+    for path in modules:
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for fn in ast.walk(tree):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.Return) and isinstance(node.value, ast.Tuple) and \
+                            len(node.value.elts) > MAX_TUPLE:
+                        where = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
+                        out.add((where, fn.name, node.lineno, len(node.value.elts)))
+    return out
+
+
+def test_no_function_returns_a_tuple_of_more_than_four():
+    wide = _wide_returns(MODULES.values())
+    bad = sorted(w for w in wide if w[:2] not in WIDE_TUPLES_PENDING)
+    assert not bad, "\n".join(f"{p}:{line} {fn} returns a tuple of {n}: name them (NamedTuple)"
+                              for p, fn, line, n in bad)
+    stale = WIDE_TUPLES_PENDING - {w[:2] for w in wide}
+    assert not stale, f"no longer returning a wide tuple, remove from WIDE_TUPLES_PENDING: {sorted(stale)}"
+
+
+def test_the_tuple_check_counts_the_values(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text("def f():\n    return 1, 2, 3, 4\n\n\ndef g():\n    return (1, 2, 3, 4, 5)\n")
+    assert {(fn, n) for _, fn, _, n in _wide_returns([path])} == {("g", 5)}

@@ -8,6 +8,7 @@ The typesetting problems of 001 that these functions correct are listed in the p
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -76,7 +77,28 @@ def crlb_known_height_vertical(l_R, l_T, offsets, m, P_T, areas, sigma2) -> floa
     return float((beta1 + beta2) / (alpha * det))
 
 
-def _circular_args(H, N, R, beta, m, P_T, S, sigma2, n_min=3):
+class CircularArgs(NamedTuple):
+    """The checked arguments of a uniform circular layout and its ã of 001 eq. (3.29)."""
+
+    H: float
+    N: int
+    R: float
+    beta: float
+    m: float
+    a_tilde: float
+
+
+class ConcentricTerms(NamedTuple):
+    """The terms of Proposition 1, 001 eq. (3.68)-(3.78): radii R_k, counts N_k, ĉ, G = N D², F = ½ Σ R_k² N_k."""
+
+    radii: np.ndarray
+    counts: np.ndarray
+    c_hat: float
+    G: float
+    F: float
+
+
+def _circular_args(H, N, R, beta, m, P_T, S, sigma2, n_min=3) -> CircularArgs:
     H = require_real("H", H)
     if not (math.isfinite(H) and H > 0):
         raise MeasurementError(f"H (LED height above the receiver) must be finite and > 0 m, got {H!r}")
@@ -92,7 +114,7 @@ def _circular_args(H, N, R, beta, m, P_T, S, sigma2, n_min=3):
     for name, value in (("P_T", P_T), ("S", S), ("sigma2", sigma2)):
         require_positive(name, value)
     a_tilde = (m + 1.0) ** 2 * float(P_T) ** 2 * float(S) ** 2 * H ** (2.0 * m) / (4.0 * math.pi**2 * float(sigma2))
-    return H, int(N), R, beta, m, a_tilde                                       # ã of (3.29)
+    return CircularArgs(H, int(N), R, beta, m, a_tilde)                         # ã of (3.29)
 
 
 def fim_uniform_circular(d_x, d_y, H, N, R, beta, m, P_T, S, sigma2, shift=0.0) -> np.ndarray:
@@ -241,14 +263,15 @@ def crlb_vertical_circular_far_from_axis(D, H, N, R, m, P_T, S, sigma2) -> float
                  / (S**2 * (m + 1.0) ** 2 * (m + 3.0) ** 2 * P_T**2 * H ** (2.0 * m + 2.0) * N * R * R))
 
 
-def _concentric_terms(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2):
+def _concentric_terms(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2) -> ConcentricTerms:
     radii = require_finite("radii", radii).ravel()
     counts = np.broadcast_to(as_real_array("per_circle", per_circle), radii.shape)
     if np.any(counts < 3) or np.any(counts != np.round(counts)):
         raise MeasurementError(f"per_circle must be integers >= 3 (Table 3.1), got {np.asarray(per_circle)!r}")
     if np.any(radii < 0):
         raise MeasurementError(f"radii must be >= 0 m, got {radii.tolist()!r}")
-    H, _, _, _, m, _ = _circular_args(H, 3, 0.0, 0.0, m, P_T, S, sigma2)
+    args = _circular_args(H, 3, 0.0, 0.0, m, P_T, S, sigma2)
+    H, m = args.H, args.m
     dx = finite_scalar("d_x", d_x)
     dy = finite_scalar("d_y", d_y)
     N = float(np.sum(counts))
@@ -256,7 +279,7 @@ def _concentric_terms(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2):
     c_hat = alpha * S**2 / sigma2 / (H * H + dx * dx + dy * dy) ** (m + 5.0)                       # (3.68), (3.73)
     G = N * (dx * dx + dy * dy)                                                                       # (3.77)
     F = 0.5 * float(np.sum(radii**2 * counts))                            # (3.78), corrected: N_k, not N_k²
-    return radii, counts, c_hat, G, F
+    return ConcentricTerms(radii, counts, c_hat, G, F)
 
 
 def crlb_vertical_concentric_far_from_axis(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2) -> float:
@@ -280,7 +303,7 @@ def crlb_vertical_concentric_far_from_axis(d_x, d_y, H, radii, per_circle, m, P_
     m, P_T, S, sigma2
         As in :func:`fim_uniform_circular`.
     """
-    _, _, c_hat, G, F = _concentric_terms(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2)
+    c_hat, G, F = _concentric_terms(d_x, d_y, H, radii, per_circle, m, P_T, S, sigma2)[2:]
     if not F > 0:
         raise SingularGeometryError("Proposition 1: all radii are 0, the FIM is singular")
     return float((G + 2.0 * F) / (c_hat * (G * F + F * F)))

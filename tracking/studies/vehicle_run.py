@@ -63,6 +63,7 @@ import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -155,7 +156,25 @@ def check_setup(config: StudyConfig, setup: VehicleSetup) -> None:
                             "of this config gives the right one)")
 
 
-def _matched_measurement(config, setup, ss, link, cache, meas_rng):
+class RunMeasurement(NamedTuple):
+    """What a matched truth's measurement gives a run (:func:`_matched_measurement`), observations in the method's
+    order: σ_w² (n, m), z (n, m), the bias of the K draws, per-observation and per-step validity and the reasons,
+    the true G (n, m), every member's SNR, the first member's received power, and the observations' correlations
+    (n, m, m) or None."""
+
+    R: np.ndarray
+    z: np.ndarray
+    bias: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    truth: np.ndarray
+    member_snr: list
+    power: np.ndarray
+    correlations: np.ndarray | None
+
+
+def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasurement:
     """Variances, validity and the measurement of a matched truth (per run: its truth has its own geometry)."""
     obs, params = setup.obs, setup.params
     R_parts, bias_parts, z_parts, truth_parts, obs_parts, reasons = [], [], [], [], [], []
@@ -189,11 +208,11 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng):
         member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
         if power is None:
             power = sv.received_power if on_run_link else proc.received_power(link, params)
-    R, bias, valid_obs, valid, reason = stack_members(R_parts, bias_parts, obs_parts, reasons)
-    z = np.concatenate(z_parts, axis=1)
-    correlations = observation_correlations(setup.procedures, link, params, obs.slices, R.shape)
-    return (R, z, bias, valid_obs, valid, reason, np.concatenate(truth_parts, axis=1), member_snr, power,
-            correlations)
+    st = stack_members(R_parts, bias_parts, obs_parts, reasons)
+    correlations = observation_correlations(setup.procedures, link, params, obs.slices, st.R.shape)
+    return RunMeasurement(R=st.R, z=np.concatenate(z_parts, axis=1), bias=st.bias, valid_obs=st.valid_obs,
+                          valid=st.valid, reason=st.reason, truth=np.concatenate(truth_parts, axis=1),
+                          member_snr=member_snr, power=power, correlations=correlations)
 
 
 def _scenario_measurement_draw(config, setup, meas_rng):

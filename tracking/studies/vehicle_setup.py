@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -183,16 +184,26 @@ class VehicleSetup:
         return int(self.t.shape[0])
 
 
-def stack_members(R_parts, bias_parts, obs_parts, reasons):
+class StackedMembers(NamedTuple):
+    """The members' σ_w², biases and validity stacked in the method's observation order (:func:`stack_members`)."""
+
+    R: np.ndarray
+    bias: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+
+
+def stack_members(R_parts, bias_parts, obs_parts, reasons) -> StackedMembers:
     """The members' σ_w², biases and validity masks stacked in the method's observation order, with the step's
-    validity (every observation valid) and its reasons joined by "; " → (R, bias, valid_obs, valid, reason)."""
+    validity (every observation valid) and its reasons joined by "; "."""
     R = np.concatenate(R_parts, axis=1)
     bias = np.concatenate(bias_parts, axis=1)
     valid_obs = np.concatenate(obs_parts, axis=1)
     reason = reasons[0]
     for r in reasons[1:]:
         reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
-    return R, bias, valid_obs, valid_obs.all(axis=1), reason
+    return StackedMembers(R, bias, valid_obs, valid_obs.all(axis=1), reason)
 
 
 def observation_correlations(procedures, link, params, slices, shape):
