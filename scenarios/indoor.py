@@ -39,7 +39,7 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import ScenarioError, require_positive, require_range
-from .kinematics import time_base
+from .kinematics import OnTimeBase, time_base
 from .vehicles import freeze_arrays
 
 ROOM_SIZE = (4.0, 4.0, 3.0)
@@ -191,7 +191,7 @@ Layout = UniformCircular | Concentric | CustomLayout
 
 
 @dataclass(frozen=True)
-class RobotScenario:
+class RobotScenario(OnTimeBase):
     """Ground truth of a robot carrying a SIMO receiver in the room (time-major, read-only arrays).
 
     Attributes
@@ -199,7 +199,7 @@ class RobotScenario:
     name : str
     rate_hz : float [Hz]
     t : (n,) [s]
-        t_k = k / rate_hz.
+        The time base, t_k = k / rate_hz.
     receiver : (n, 3) [m]
         Reference point l_R of the receiver in the room frame.
     velocity : (n, 3) [m/s]
@@ -231,14 +231,6 @@ class RobotScenario:
     known_height: bool
     layout: Layout
     parameters: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
-
-    @property
-    def n_steps(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1] - self.t[0])
 
     @property
     def speed(self) -> np.ndarray:

@@ -65,6 +65,19 @@ MAX_STEPS = 10_000_000
 allocation (``rate_hz=1e12`` would otherwise ask numpy for terabytes and die with a MemoryError)."""
 
 
+class OnTimeBase:
+    """Mixin of a scenario sampled on its time base ``t`` (n,) [s]: the number of steps and the time covered."""
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """t[-1] − t[0] [s]."""
+        return float(self.t[-1] - self.t[0])
+
+
 def time_base(rate_hz: float, duration: float) -> np.ndarray:
     """Sample times t_k = k / rate for k = 0 … n−1, n = ⌊duration · rate⌋ + 1 (no accumulated dt).
 

@@ -64,20 +64,11 @@ class Constant(_Integrable):
         return float(self.value) * _t(t)
 
 
-@dataclass(frozen=True)
-class RaisedCosineStep(_Integrable):
-    """A C¹ transition from ``start`` (t ≤ t0) to ``end`` (t ≥ t1).
-
-    u(t) = start + (end − start) · (1 − cos(π (t − t0) / (t1 − t0))) / 2   on [t0, t1].
-    """
-
-    start: float
-    end: float
-    t0: float
-    t1: float
+class _OnWindow(_Integrable):
+    """Mixin of a profile shaped on the window [t0, t1]: its checks, breakpoints and normalised time τ ∈ [0, 1]."""
 
     def __post_init__(self) -> None:
-        for name in ("start", "end", "t0", "t1"):
+        for name in self.__dataclass_fields__:
             require_finite(name, getattr(self, name))
         require_positive("t1 - t0", self.t1 - self.t0)
 
@@ -87,6 +78,19 @@ class RaisedCosineStep(_Integrable):
 
     def _tau(self, t):
         return np.clip((_t(t) - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class RaisedCosineStep(_OnWindow):
+    """A C¹ transition from ``start`` (t ≤ t0) to ``end`` (t ≥ t1).
+
+    u(t) = start + (end − start) · (1 − cos(π (t − t0) / (t1 − t0))) / 2   on [t0, t1].
+    """
+
+    start: float
+    end: float
+    t0: float
+    t1: float
 
     def __call__(self, t) -> np.ndarray:
         return self.start + (self.end - self.start) * 0.5 * (1.0 - np.cos(np.pi * self._tau(t)))
@@ -103,7 +107,7 @@ class RaisedCosineStep(_Integrable):
 
 
 @dataclass(frozen=True)
-class RaisedCosineBump(_Integrable):
+class RaisedCosineBump(_OnWindow):
     """A C¹ bump from ``base`` up to ``peak`` and back on [t0, t1]; ``base`` elsewhere.
 
     u(t) = base + (peak − base) · (1 − cos(2π (t − t0) / (t1 − t0))) / 2   on [t0, t1].
@@ -114,18 +118,6 @@ class RaisedCosineBump(_Integrable):
     peak: float
     t0: float
     t1: float
-
-    def __post_init__(self) -> None:
-        for name in ("base", "peak", "t0", "t1"):
-            require_finite(name, getattr(self, name))
-        require_positive("t1 - t0", self.t1 - self.t0)
-
-    @property
-    def breakpoints(self) -> tuple[float, ...]:
-        return (float(self.t0), float(self.t1))
-
-    def _tau(self, t):
-        return np.clip((_t(t) - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
 
     def __call__(self, t) -> np.ndarray:
         return self.base + (self.peak - self.base) * 0.5 * (1.0 - np.cos(2.0 * np.pi * self._tau(t)))
@@ -139,7 +131,7 @@ class RaisedCosineBump(_Integrable):
 
 
 @dataclass(frozen=True)
-class SinePulse(_Integrable):
+class SinePulse(_OnWindow):
     """``amplitude`` · sin(π (t − t0) / (t1 − t0)) on [t0, t1] (a half sine, one-signed), 0 elsewhere.
 
     A single-signed steering pulse: the yaw rate of a bicycle driven by it (at constant speed, small angles)
@@ -149,18 +141,6 @@ class SinePulse(_Integrable):
     amplitude: float
     t0: float
     t1: float
-
-    def __post_init__(self) -> None:
-        for name in ("amplitude", "t0", "t1"):
-            require_finite(name, getattr(self, name))
-        require_positive("t1 - t0", self.t1 - self.t0)
-
-    @property
-    def breakpoints(self) -> tuple[float, ...]:
-        return (float(self.t0), float(self.t1))
-
-    def _tau(self, t):
-        return np.clip((_t(t) - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
 
     def __call__(self, t) -> np.ndarray:
         return self.amplitude * np.sin(np.pi * self._tau(t))

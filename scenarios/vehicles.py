@@ -36,7 +36,7 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import ScenarioError, require_positive, require_range
-from .kinematics import BicycleModel, BicycleTrajectory
+from .kinematics import BicycleModel, BicycleTrajectory, OnTimeBase
 
 PARALLEL_TOL = 1e-3
 """|ψ| below which two vehicles count as longitudinally parallel [rad] (0.057°). With D = 1.6 m the PDoA model's
@@ -120,7 +120,7 @@ class VehicleBody:
 
 
 @dataclass(frozen=True)
-class VehicleScenario:
+class VehicleScenario(OnTimeBase):
     """Ground truth of a two-vehicle (ego + target ahead) scenario and the link geometry at every step.
 
     All arrays are time-major and read-only. Index ``[k, i, j]`` = step k, RX i+1, TX j+1 (the paper's d_ij,
@@ -211,15 +211,6 @@ class VehicleScenario:
     min_distance: float = MIN_DISTANCE
     fov: float = math.radians(FOV_DEG)
     parameters: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
-
-    @property
-    def n_steps(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def duration(self) -> float:
-        """t[-1] − t[0] [s]."""
-        return float(self.t[-1] - self.t[0])
 
     def summary(self) -> dict:
         """Duration, steps, gap / distance / relative-heading ranges and validity counts (for the CLI)."""

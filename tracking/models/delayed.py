@@ -51,10 +51,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracking.errors import TrackingError
+from tracking.models.linear import LinearGaussianProcess
 
 
 @dataclass(frozen=True)
-class DelayedStateProcess:
+class DelayedStateProcess(LinearGaussianProcess):
     """The shift-register augmentation of a linear process model (module docstring).
 
     Parameters
@@ -110,16 +111,6 @@ class DelayedStateProcess:
     @property
     def dt(self) -> float:
         return float(self.base.dt)
-
-    @property
-    def F(self) -> np.ndarray:
-        """F_aug (module docstring), (nx, nx) (a copy)."""
-        return self._F.copy()
-
-    @property
-    def Q(self) -> np.ndarray:
-        """Q_aug = blockdiag(Q, 0), (nx, nx) (a copy)."""
-        return self._Q.copy()
 
     @property
     def selection(self) -> np.ndarray:

@@ -56,6 +56,7 @@ import numpy as np
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError, require_nonnegative
+from tracking.models.linear import LinearGaussianProcess
 from tracking.models.white_noise import cwna_block, cwna_block_cholesky
 
 STATE_NAMES = ("x11", "y11", "vx", "vy", "psi", "omega")
@@ -76,7 +77,7 @@ DEFAULT_DT = 1.0 / 200.0
 
 
 @dataclass(frozen=True)
-class ProcessModel:
+class ProcessModel(LinearGaussianProcess):
     """Nearly-constant velocity / turn-rate model of the relative target motion (module docstring).
 
     Parameters
@@ -116,16 +117,6 @@ class ProcessModel:
     @property
     def nx(self) -> int:
         return NX
-
-    @property
-    def F(self) -> np.ndarray:
-        """State transition matrix, (6, 6) (a copy)."""
-        return self._F.copy()
-
-    @property
-    def Q(self) -> np.ndarray:
-        """Process noise covariance, (6, 6) [SI units of the state squared] (a copy)."""
-        return self._Q.copy()
 
     @property
     def accel_psd(self) -> np.ndarray:

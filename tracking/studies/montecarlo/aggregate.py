@@ -99,11 +99,11 @@ class Aggregates:
     rmse_y: float
     sqrt_pcrlb_x: float
     sqrt_pcrlb_y: float
-    efficiency_x: object
-    efficiency_y: object
     diverged: int
     diverged_runs: tuple
     confidence: float
+    efficiency_x: object
+    efficiency_y: object
     rmse_z_t: np.ndarray | None = None
     sqrt_pcrlb_z_t: np.ndarray | None = None
     rmse_z: float | None = None

@@ -80,15 +80,15 @@ class RunRecord(AxisViews):
     """
 
     index: int
-    t: np.ndarray
-    nees: np.ndarray
-    nis: np.ndarray
-    nis_dof: np.ndarray
     axis_names: tuple
     error: np.ndarray
     sigma: np.ndarray
     sqrt_crlb: np.ndarray
     sqrt_pcrlb: np.ndarray
+    t: np.ndarray
+    nees: np.ndarray
+    nis: np.ndarray
+    nis_dof: np.ndarray
     valid: np.ndarray
     gated: np.ndarray
     nx: int

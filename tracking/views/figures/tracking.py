@@ -269,16 +269,9 @@ class MonteCarloTracks:
 
 
 def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
-    """Run :func:`tracking.studies.run.run_study` ``runs`` times serially and stack the results.
-
-    Parameters
-    ----------
-    config : tracking.studies.run.StudyConfig
-    runs : int
-        M >= 2.
-    seed : int
-        Root seed (>= 0).
-    """
+    """Run :func:`tracking.studies.run.run_study` ``runs`` (M >= 2) times serially from the root ``seed`` (>= 0,
+    child i of its SeedSequence for run i) and stack the results of ``config`` (a
+    :class:`~tracking.studies.config.StudyConfig`)."""
     if isinstance(runs, bool) or int(runs) != runs or int(runs) < 2:
         raise TrackingError(f"runs must be an integer >= 2, got {runs!r}")
     if isinstance(seed, bool) or int(seed) != seed or int(seed) < 0:
