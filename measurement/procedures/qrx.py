@@ -91,8 +91,24 @@ def _overlap(lo_a, hi_a, lo_b, hi_b):
     return np.clip(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b), 0.0, None)
 
 
+class ColumnSplit:
+    """Mixin of a QRX whose light falls on two columns of cells (``column_fractions(incidence)`` → (minus, plus)),
+    split equally between the upper and lower cell of each column: the vertical incidence is zero in the road
+    plane (000 A4)."""
+
+    def cell_fractions(self, incidence) -> np.ndarray:
+        """f_c, fraction of the light on each cell, shape ``incidence.shape + (4,)``, order :data:`CELL_NAMES`."""
+        minus, plus = self.column_fractions(incidence)
+        return 0.5 * np.stack([minus, plus, minus, plus], axis=-1)
+
+    def collected_fraction(self, incidence) -> np.ndarray:
+        """Σ_c f_c, the fraction of the light that lands on the detector."""
+        minus, plus = self.column_fractions(incidence)
+        return minus + plus
+
+
 @dataclass(frozen=True)
-class QRXOptics:
+class QRXOptics(ColumnSplit):
     """Aperture quadrant receiver: square aperture of side w at height h above a ℓ × ℓ quadrant photodiode.
 
     Attributes
@@ -194,20 +210,6 @@ class QRXOptics:
         minus = _overlap(-half_l, 0.0, s - 0.5 * w, s + 0.5 * w) / w
         plus = _overlap(0.0, half_l, s - 0.5 * w, s + 0.5 * w) / w
         return minus, plus
-
-    def cell_fractions(self, incidence) -> np.ndarray:
-        """f_c, fraction of the aperture's light on each cell, shape ``incidence.shape + (4,)``, order CELL_NAMES.
-
-        The vertical incidence is zero in the road plane (A4), so each column splits equally between its upper
-        and lower cell.
-        """
-        minus, plus = self.column_fractions(incidence)
-        return 0.5 * np.stack([minus, plus, minus, plus], axis=-1)
-
-    def collected_fraction(self, incidence) -> np.ndarray:
-        """Σ_c f_c = fraction of the aperture's light that lands on the detector (1 − |s|/w for ℓ = w)."""
-        minus, plus = self.column_fractions(incidence)
-        return minus + plus
 
     def ratio(self, incidence) -> np.ndarray:
         """Noise-free column ratio ρ = (P − M)/(P + M) at ``incidence`` [rad] (g_QRX⁻¹ composed with the optics).

@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import MeasurementError
 from ..presets import VehicleVLCParams
 from ..spline import CubicSpline
-from .qrx import QRXOptics
+from .qrx import ColumnSplit, QRXOptics
 from .qrx_raytrace import PlanoConvexLens, trace_columns
 
 TABLE_RESOURCE = ("measurement", "data/qrx_planoconvex.csv")
@@ -102,7 +102,7 @@ def load_table() -> tuple[tuple, tuple, tuple]:
 
 
 @dataclass(frozen=True)
-class PlanoConvexQRX:
+class PlanoConvexQRX(ColumnSplit):
     """Quadrant receiver behind the plano-convex lens of 000 ref. [9], from its ray-traced response table.
 
     Same interface as :class:`.qrx.QRXOptics` (per-cell fractions, ratio ↔ angle maps, slope and curvature).
@@ -209,16 +209,6 @@ class PlanoConvexQRX:
                                                                              self.fov_incidence)),
                        np.interp(x, psi, rho_table))
         return 0.5 * total * (1.0 - rho), 0.5 * total * (1.0 + rho)
-
-    def cell_fractions(self, incidence) -> np.ndarray:
-        """f_c of each cell, shape ``incidence.shape + (4,)`` in :data:`.qrx.CELL_NAMES` order."""
-        minus, plus = self.column_fractions(incidence)
-        return 0.5 * np.stack([minus, plus, minus, plus], axis=-1)
-
-    def collected_fraction(self, incidence) -> np.ndarray:
-        """Σ_c f_c (1 at normal incidence)."""
-        minus, plus = self.column_fractions(incidence)
-        return minus + plus
 
     def ratio(self, incidence) -> np.ndarray:
         """Noise-free ρ(ψ) (the spline within the FOV, the table beyond); NaN beyond the traced range."""
