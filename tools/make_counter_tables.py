@@ -3,12 +3,14 @@ measurement/procedures/counter_fast.py eq. (2) for the default designs of the pr
 000 Table I), so that no process pays the ~0.1-0.2 s of computing it.
 
 Usage: ``python tools/make_counter_tables.py [--check]`` (``--check``: compare with the shipped files, exit 1 if
-one differs or is missing).
+one differs or is missing; numbers are compared to the cross-machine tolerance of ``tools/reproduce.py``, the text
+exactly, since another processor's kernels move G by a few ulp).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from measurement.presets import vehicle_preset
@@ -19,7 +21,12 @@ from measurement.procedures.counter_fast import (
     quantisation_values,
 )
 
-DATA = Path(__file__).resolve().parents[1] / "measurement" / "data"
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))                      # for tools.reproduce when run as a script
+
+from tools.reproduce import text_differences  # noqa: E402
+
+DATA = ROOT / "measurement" / "data"
 PRESETS = ("low", "high")
 
 
@@ -41,9 +48,10 @@ def main(argv=None) -> int:
     for name, text in tables().items():
         path = DATA / name
         if args.check:
-            same = path.exists() and path.read_text() == text
-            print(f"{name}: {'up to date' if same else 'differs from a fresh computation'}")
-            bad += not same
+            problems = text_differences(path.read_text(), text) if path.exists() else ["missing"]
+            print(f"{name}: {'up to date' if not problems else 'differs from a fresh computation: '}"
+                  + "; ".join(problems[:4]))
+            bad += bool(problems)
             continue
         tmp = path.with_suffix(".tmp")
         tmp.write_text(text)

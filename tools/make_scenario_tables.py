@@ -1,22 +1,29 @@
-"""Regenerate scenarios/data/trajectory_*.npy, the DOP853 integrations of the kinematic bicycle for every vehicle of
-the built-in driving scenarios at their defaults (scenarios/trajectory_tables.py), so that building them needs no
+"""Regenerate scenarios/data/trajectory_*.npy, the DOP853 integrations of the kinematic bicycle for every vehicle of the
+built-in driving scenarios at their defaults (scenarios/trajectory_tables.py), so that building them needs no
 ``scipy.integrate`` import.
 
-Usage: ``python tools/make_scenario_tables.py [--check]`` (``--check``: compare with the shipped files bit for bit,
-exit 1 if one differs or is missing). Stale tables (of inputs no built-in scenario uses any more) are removed.
-"""
+Usage: ``python tools/make_scenario_tables.py [--check]`` (``--check``: compare with the shipped files to the
+cross-machine tolerance of ``tools/reproduce.py``, exit 1 if one differs or is missing; another processor's
+floating-point kernels move the integration by a few ulp). Stale tables (of inputs no built-in scenario uses any
+more) are removed."""
 
 from __future__ import annotations
 
 import argparse
 import io
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from scenarios import kinematics, registry, trajectory_tables
 
-DATA = Path(__file__).resolve().parents[1] / "scenarios" / "data"
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))                      # for tools.reproduce when run as a script
+
+from tools.reproduce import differences  # noqa: E402
+
+DATA = ROOT / "scenarios" / "data"
 
 
 def tables() -> dict[str, np.ndarray]:
@@ -55,15 +62,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="compare with the shipped tables instead of writing")
     args = parser.parse_args(argv)
-    fresh = {name: npy_bytes(s) for name, s in tables().items()}
+    fresh = tables()
     bad = 0
-    for name, data in fresh.items():
+    for name, states in fresh.items():
         path = DATA / name
         if args.check:
-            same = path.exists() and path.read_bytes() == data
-            print(f"{name}: {'up to date' if same else 'differs from a fresh integration'}")
-            bad += not same
+            problems = differences(np.load(path, allow_pickle=False), states) if path.exists() else ["missing"]
+            print(f"{name}: {'up to date' if not problems else 'differs from a fresh integration: '}"
+                  + "; ".join(problems[:4]))
+            bad += bool(problems)
             continue
+        data = npy_bytes(states)
         DATA.mkdir(exist_ok=True)
         tmp = path.with_suffix(".tmp")
         tmp.write_bytes(data)

@@ -3,7 +3,8 @@
 Run from the repository root: ``python tests/golden/make_golden.py``. It writes ``tests/golden/data/NAME.json.gz``
 for every case of :data:`CASES`; ``tests/golden/test_golden.py`` reruns each case and compares the JSON exactly
 (floats included), leaving out only the keys of :data:`VOLATILE` (wall-clock times, output paths).
-Regenerate only when a change of numbers is intended, and say so in the commit message.
+Regenerate only when a change of numbers is intended, and say so in the commit message. :func:`compare` is the
+comparison: bit for bit on the recording machine, the cross-machine rule of ``tools/reproduce.py`` elsewhere.
 """
 
 from __future__ import annotations
@@ -15,6 +16,10 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[1]))                # for tools.reproduce when run as a script
+
+from tools.reproduce import CROSS_MACHINE_RTOL, differences  # noqa: E402
+
 DATA = HERE / "data"
 
 CASES: dict[str, list[str]] = {
@@ -45,9 +50,37 @@ CASES: dict[str, list[str]] = {
 }
 """Case name → ``vlp-track`` arguments (``--json`` is added)."""
 
+LOOSER: dict[str, tuple[float, tuple[str, ...] | None]] = {
+    # 000's AoA1 at its one-step baseline: the snapshot FIM has condition numbers up to 6e10 (median 8e8), and its
+    # inverse inherits ε · cond(F): a 4e-16 relative perturbation of F (measurement.bounds.crlb wrapped) moves the
+    # mean √CRLB of this case by 1.3e-7 to 4.4e-7; 7.2e-8 measured between an AVX2 and an AVX-512 processor.
+    "run_join_aoa1_ekf": (1e-5, ("mean_sqrt_crlb_x", "mean_sqrt_crlb_y")),
+    # the robot's matched-truth study: every float of it differs by up to 1.3e-7 between an AVX2 and an AVX-512
+    # processor (1e-8 at the first steps, ~1e-11 after 100 steps); perturbing np.cos, np.linalg.solve / inv /
+    # cholesky / eigh by an ulp and the MLE's tolerance each move it by at most 1e-11, so the amplifying operation
+    # is elsewhere and not yet identified.
+    "mc_robot_matched": (1e-6, None),
+}
+"""Cases (and keys, None: all) compared across processors at a looser relative tolerance than
+``tools.reproduce.CROSS_MACHINE_RTOL``, each with its measured reason."""
+
 VOLATILE = ("wall_time_s", "run_wall_time_s", "recording_wall_time_s", "compute_wall_time_s", "real_time_factor",
             "throughput_runs_per_s", "rrd", "out", "config_hash")
 """Keys whose values depend on the machine or the output path, not on the numbers."""
+
+
+def compare(name: str, expected: dict, actual: dict) -> list[str]:
+    """Differences of case ``name``'s JSON beyond its tolerance: :data:`LOOSER`'s for its named keys,
+    ``CROSS_MACHINE_RTOL`` for the rest; [] if none."""
+    rtol, keys = LOOSER.get(name, (CROSS_MACHINE_RTOL, None))
+    if keys is None:
+        return differences(expected, actual, rtol)
+
+    def part(doc: dict, named: bool) -> dict:
+        return {k: v for k, v in doc.items() if (k in keys) == named}
+
+    return differences(part(expected, False), part(actual, False)) + differences(part(expected, True),
+                                                                                  part(actual, True), rtol)
 
 
 def run_case(args: list[str]) -> dict:

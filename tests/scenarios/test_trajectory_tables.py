@@ -1,6 +1,7 @@
-"""scenarios.trajectory_tables: the shipped integrations are the DOP853 integrator's output bit for bit
-(tools/make_scenario_tables.py regenerates them equal), they are used only for their own inputs, and building the
-built-in driving scenarios at their defaults does not import scipy.integrate."""
+"""scenarios.trajectory_tables: the shipped integrations are the DOP853 integrator's output
+(tools/make_scenario_tables.py regenerates them equal to the cross-machine rule of tools/reproduce.py; bit for bit on
+the machine that made them), they are used only for their own inputs, and building the built-in driving scenarios at
+their defaults does not import scipy.integrate."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from scenarios import get
 from scenarios.kinematics import ATOL, METHOD, RTOL, BicycleModel, time_base
 from scenarios.profiles import Constant
 from scenarios.trajectory_tables import read_states, table_name
+from tools.reproduce import differences
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,7 +36,8 @@ def test_shipped_tables_equal_a_fresh_integration():
     for name, states in fresh.items():
         shipped = read_states(name, states.shape[0])
         assert shipped is not None, f"{name} is not shipped: run python tools/make_scenario_tables.py"
-        np.testing.assert_array_equal(shipped, states)
+        problems = differences(shipped, states)
+        assert not problems, f"{name}: {problems}"
     shipped_names = {p.name for p in (ROOT / "scenarios" / "data").glob("trajectory_*.npy")}
     assert shipped_names == set(fresh), "stale tables: run python tools/make_scenario_tables.py"
 

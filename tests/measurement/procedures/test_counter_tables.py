@@ -1,5 +1,6 @@
 """The shipped quantisation tables of the phase counter (measurement/data/counter_quantisation_*.csv) equal a
-fresh computation bit for bit, and are used only for their own design."""
+fresh computation (to the cross-machine rule of tools/reproduce.py; bit for bit on the machine that made them), and
+are used only for their own design."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import numpy as np
 from measurement.presets import vehicle_preset
 from measurement.procedures import counter_fast as cf
 from measurement.procedures.counter_design import PhaseCounterDesign
+from tools.reproduce import differences
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -25,13 +27,13 @@ def test_table_regenerates_equal():
     assert out.returncode == 0, out.stdout + out.stderr
 
 
-def test_shipped_values_are_the_computed_ones_bit_for_bit():
+def test_shipped_values_are_the_computed_ones():
     for noise in ("low", "high"):
         design = PhaseCounterDesign.for_params(vehicle_preset(noise))
         shipped = cf.read_quantisation_table(design)
         assert shipped is not None, f"no shipped table for the {noise}-noise design"
         _, G, S0 = cf.quantisation_values(design)
-        assert np.array_equal(shipped[0], G) and shipped[1] == S0
+        assert not differences(G, shipped[0]) and not differences(float(S0), shipped[1])
         # and the count variance the procedure uses is the same through the table or the direct sum
         sigma = np.geomspace(1e-4, 30.0, 50)
         delta = np.linspace(0, 1, 50)
