@@ -1,0 +1,175 @@
+"""Whiteness of the innovations: a consistency test that needs no ground truth (Bar-Shalom, Li & Kirubarajan
+2001, §5.4.2 and the single-run form of §5.4.3).
+
+For a consistent filter the innovations ν_k = z_k − ẑ_k⁻ are zero-mean, white and have covariance S_k. Whitened
+with the Cholesky factor of S_k, e_k = L_k⁻¹ ν_k (S_k = L_k L_kᵀ), they are independent N(0, I). The normalised
+sample autocorrelation at lag l ≥ 1,
+
+    ρ̄(l) = Σ e_kᵀ e_{k+l} / √(Σ |e_k|² · Σ |e_{k+l}|²),
+
+summed over every pair of steps (k, k + l) whose updates both used the same observations (and over the runs), is
+for a large number n_l of component products approximately N(0, 1/n_l): each product e_kj e_{k+l,j} has variance 1
+and the products are uncorrelated, while the denominator tends to n_l. Bar-Shalom's ρ̄ is written for raw ν; with a
+vector measurement and S_k varying over the steps the raw form has no simple distribution, whitening gives it one.
+
+The test at confidence 1 − α is |ρ̄(l)| ≤ z_{1−α/2} / √n_l for each lag; for several lags tested together the
+family-wise form uses α / (number of lags) (Bonferroni). A filter whose Q is too small or whose R is mistuned leaves
+correlated innovations (positive ρ̄(1) when the estimate lags the truth): this detects it from the measurements
+alone, where NEES needs the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import erfinv
+
+from tracking.errors import TrackingError
+
+DEFAULT_LAGS = (1, 2, 5, 10)
+"""Lags [steps] tested by default: the step after, and a few further (200 Hz: 5 ms to 50 ms)."""
+
+
+@dataclass(frozen=True)
+class Whiteness:
+    """The whiteness test of one run or a stack of runs (module docstring).
+
+    Attributes
+    ----------
+    lags : tuple of int
+        Lags l [steps].
+    rho : (n_lags,) ndarray
+        ρ̄(l); NaN where no pair of steps qualified.
+    pairs : (n_lags,) ndarray of int
+        n_l, the number of component products summed at each lag.
+    half_width : (n_lags,) ndarray
+        z_{1−α/2} / √n_l at the per-lag confidence.
+    family_half_width : (n_lags,) ndarray
+        The same at confidence 1 − α / n_lags (Bonferroni over the lags).
+    confidence : float
+        1 − α.
+    """
+
+    lags: tuple[int, ...]
+    rho: np.ndarray
+    pairs: np.ndarray
+    half_width: np.ndarray
+    family_half_width: np.ndarray
+    confidence: float
+
+    @property
+    def inside(self) -> np.ndarray:
+        """Per lag: |ρ̄(l)| inside its per-lag interval (False where no pair qualified)."""
+        return np.abs(self.rho) <= self.half_width
+
+    @property
+    def white(self) -> bool:
+        """Every lag tested is inside its family-wise interval (and at least one lag could be tested)."""
+        ok = np.isfinite(self.rho)
+        return bool(ok.any() and np.all(np.abs(self.rho[ok]) <= self.family_half_width[ok]))
+
+    def as_dict(self) -> dict:
+        """JSON form: lags, rho, pairs, per-lag and family-wise half widths, confidence and the verdict."""
+        def floats(a):
+            return [None if not np.isfinite(v) else float(v) for v in a]
+        return {"lags": list(self.lags), "rho": floats(self.rho), "pairs": [int(v) for v in self.pairs],
+                "half_width": floats(self.half_width), "family_half_width": floats(self.family_half_width),
+                "confidence": self.confidence, "white": self.white}
+
+
+def _normal_quantile(p: float) -> float:
+    return float(np.sqrt(2.0) * erfinv(2.0 * p - 1.0))
+
+
+def whitened_innovations(innovation, S, used) -> np.ndarray:
+    """e_k = L_k⁻¹ ν_k over the used observations of each step (NaN elsewhere).
+
+    Parameters
+    ----------
+    innovation : (..., n, m) ndarray
+        ν_k, NaN where an observation was not used.
+    S : (..., n, m, m) ndarray
+        Innovation covariances (only the used rows and columns are read).
+    used : (..., n, m) bool ndarray
+        Observations used by the update of each step.
+
+    Returns
+    -------
+    (..., n, m) ndarray
+        Whitened innovations in the positions of the used observations, NaN elsewhere.
+    """
+    nu = np.asarray(innovation, dtype=float)
+    S = np.asarray(S, dtype=float)
+    used = np.asarray(used, dtype=bool)
+    if nu.shape != used.shape or S.shape != nu.shape + nu.shape[-1:]:
+        raise TrackingError(f"innovation {nu.shape}, S {S.shape} and used {used.shape} must be (..., n, m), "
+                            f"(..., n, m, m) and (..., n, m)")
+    out = np.full(nu.shape, np.nan)
+    flat_nu, flat_S, flat_u, flat_out = (a.reshape((-1,) + a.shape[-k:]) for a, k in
+                                         ((nu, 1), (S, 2), (used, 1), (out, 1)))
+    # group the steps by their mask, so each group is one batched Cholesky solve
+    keys = np.packbits(flat_u, axis=1)
+    for key in np.unique(keys, axis=0):
+        rows = np.all(keys == key, axis=1)
+        sel = flat_u[rows][0]
+        if not sel.any():
+            continue
+        v = flat_nu[rows][:, sel]
+        Ssub = flat_S[rows][:, sel][:, :, sel]
+        good = np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(Ssub), axis=(1, 2))
+        idx = np.flatnonzero(rows)[good]
+        if idx.size == 0:
+            continue
+        L = np.linalg.cholesky(Ssub[good])
+        e = np.linalg.solve(L, v[good][..., None])[..., 0]
+        block = flat_out[idx]
+        block[:, sel] = e
+        flat_out[idx] = block
+    return flat_out.reshape(nu.shape)
+
+
+def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
+    """The whiteness test of the innovations of one run (n, m) or of runs stacked on a leading axis (module
+    docstring; Bar-Shalom et al. 2001 §5.4.2).
+
+    Parameters
+    ----------
+    innovation, S, used
+        As in :func:`whitened_innovations`; a step whose update was skipped (predict only, gated) has ``used``
+        all False.
+    lags : sequence of int
+        Lags ≥ 1 [steps].
+    confidence : float
+        1 − α of the per-lag intervals, in (0, 1).
+    """
+    confidence = float(confidence)
+    if not 0.0 < confidence < 1.0:
+        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
+    lags = tuple(int(v) for v in lags)
+    if not lags or min(lags) < 1:
+        raise TrackingError(f"lags must be integers >= 1, got {lags!r}")
+    e = whitened_innovations(innovation, S, used)
+    if e.ndim == 2:
+        e = e[None]
+    mask = np.isfinite(e)
+    rho = np.full(len(lags), np.nan)
+    pairs = np.zeros(len(lags), dtype=int)
+    for i, lag in enumerate(lags):
+        if lag >= e.shape[1]:
+            continue
+        a, b = e[:, :-lag], e[:, lag:]
+        # only steps whose used observations are the same at both ends: component j pairs with component j
+        same = np.all(mask[:, :-lag] == mask[:, lag:], axis=2) & mask[:, :-lag].any(axis=2)
+        both = same[..., None] & mask[:, :-lag]
+        n = int(both.sum())
+        if n == 0:
+            continue
+        a0, b0 = np.where(both, a, 0.0), np.where(both, b, 0.0)
+        rho[i] = float(np.sum(a0 * b0) / np.sqrt(np.sum(a0**2) * np.sum(b0**2)))
+        pairs[i] = n
+    z = _normal_quantile(0.5 + confidence / 2.0)
+    zf = _normal_quantile(1.0 - (1.0 - confidence) / (2.0 * len(lags)))
+    with np.errstate(divide="ignore"):
+        root = np.where(pairs > 0, np.sqrt(np.maximum(pairs, 1)), np.nan)
+    return Whiteness(lags, rho, pairs, z / root, zf / root, confidence)
