@@ -8,8 +8,8 @@ this process (imports done). Serial: :func:`tracking.studies.montecarlo.run_mont
 ``workers=2`` (a new local cluster each time; runs in chunks of
 :func:`tracking.studies.montecarlo.tasks.chunk_size`, the shared study work scattered once). Wall time of the call
 (:attr:`MonteCarloResult.wall_time`), the two alternated, best of ``REPEATS``; printed with the ratio dask / serial
-(< 1: the cluster pays off). No timing assertion. The end-to-end numbers of the README's "when a cluster is worth
-it" table are ``vlp-track mc`` from the command line (process start included), measured as it says.
+(< 1: the cluster pays off). No timing assertion. The end-to-end numbers of docs/MONTE_CARLO.md's "when a cluster is
+worth it" table are ``vlp-track mc`` from the command line (process start included), measured as it says.
 """
 
 from __future__ import annotations
