@@ -12,7 +12,8 @@ Over M independent runs of a *matched* study (truth drawn from the filter's own 
 
 :func:`assert_consistent` tests all of them at once with a *family-wise* confidence: each of the k statistics is
 tested at 1 − (1 − confidence)/k (Bonferroni), so a consistent filter fails the whole check with probability at most
-1 − confidence. It raises ``AssertionError`` naming every statistic outside its interval (and any diverged run), and
+1 − confidence. The check is :func:`tracking.metrics.family.family_report`, the same one ``vlp-track mc --check``
+applies. It raises ``AssertionError`` naming every statistic outside its interval (and any diverged run), and
 returns the :class:`ConsistencyReport` otherwise.
 
 The pytest plugin (entry point group ``pytest11``, name ``vlp_track``) gives a fixture ``vlp_consistency``: called
@@ -21,18 +22,24 @@ with a :class:`~tracking.studies.config.StudyConfig`, it runs M matched runs wit
 
     def test_my_filter(vlp_consistency):
         vlp_consistency(StudyConfig(method="rtof", filter="my-ekf", truth="matched", duration=1.0), runs=20)
+
+Its defaults (runs 20, seed 0, confidence 0.95) are set for a whole session with ``pytest --vlp-runs M
+--vlp-seed N --vlp-confidence C``; a failing test's report gains a section with the statistics table of each check.
 """
 
 from __future__ import annotations
-
-import math
-from dataclasses import dataclass
 
 import numpy as np
 
 import tracking
 from tracking.errors import TrackingError
-from tracking.metrics.consistency import anees, anis, efficiency
+from tracking.metrics.family import (
+    DEFAULT_FAMILY_CONFIDENCE,
+    ConsistencyReport,
+    Statistic,
+    check_confidence,
+    family_report,
+)
 
 try:
     import pytest
@@ -40,74 +47,15 @@ except ImportError:        # assert_consistent needs no pytest; only the fixture
     pytest = None
 
 TRACKED_AXES = ("x", "y", "z")
+CONFIDENCE = DEFAULT_FAMILY_CONFIDENCE
+"""Default family-wise confidence."""
+
+__all__ = ["ConsistencyReport", "Statistic", "assert_consistent", "consistency_check", "consistency_report",
+           "matched_runs"]
 
 
-@dataclass(frozen=True)
-class Statistic:
-    """One tested statistic: its value, the interval it must lie in, and whether it does."""
-
-    name: str
-    value: float
-    lower: float
-    upper: float
-
-    @property
-    def inside(self) -> bool:
-        return bool(self.lower <= self.value <= self.upper)
-
-    def line(self) -> str:
-        mark = "inside" if self.inside else "OUTSIDE"
-        return f"{self.name} = {self.value:.4g}, interval [{self.lower:.4g}, {self.upper:.4g}]: {mark}"
-
-
-@dataclass(frozen=True)
-class ConsistencyReport:
-    """What :func:`assert_consistent` measured.
-
-    Attributes
-    ----------
-    statistics : tuple[Statistic, ...]
-        ANEES at the last step, time-averaged ANIS, RMSE/√PCRLB per axis.
-    runs : int
-    confidence : float
-        Family-wise confidence of the whole check.
-    per_statistic_confidence : float
-        1 − (1 − confidence)/k.
-    diverged : tuple[int, ...]
-        Indices of runs that reported divergence.
-    """
-
-    statistics: tuple
-    runs: int
-    confidence: float
-    per_statistic_confidence: float
-    diverged: tuple
-
-    @property
-    def passed(self) -> bool:
-        return not self.diverged and all(s.inside for s in self.statistics)
-
-    def failures(self) -> list[str]:
-        out = [s.line() for s in self.statistics if not s.inside]
-        if self.diverged:
-            out.append(f"{len(self.diverged)} of {self.runs} runs diverged (runs {list(self.diverged)[:10]})")
-        return out
-
-    def __str__(self) -> str:
-        head = (f"consistency over {self.runs} runs, family-wise confidence {self.confidence:g} "
-                f"(each statistic at {self.per_statistic_confidence:.4g}):")
-        return "\n".join([head] + ["  " + s.line() for s in self.statistics]
-                         + ([f"  diverged runs: {list(self.diverged)}"] if self.diverged else []))
-
-
-def _check_confidence(confidence) -> float:
-    c = float(confidence)
-    if not (0.0 < c < 1.0):
-        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
-    return c
-
-
-def consistency_report(results, confidence: float = 0.95, allow_scenario_truth: bool = False) -> ConsistencyReport:
+def consistency_report(results, confidence: float = CONFIDENCE,
+                       allow_scenario_truth: bool = False) -> ConsistencyReport:
     """The statistics of :func:`assert_consistent` without asserting (module docstring).
 
     Parameters
@@ -121,7 +69,7 @@ def consistency_report(results, confidence: float = 0.95, allow_scenario_truth: 
         no χ² distribution, so the default refuses them.
     """
     results = list(results)
-    c = _check_confidence(confidence)
+    c = check_confidence(confidence)
     if len(results) < 2:
         raise TrackingError(f"results must hold at least 2 runs of one study, got {len(results)}")
     first = results[0]
@@ -135,34 +83,22 @@ def consistency_report(results, confidence: float = 0.95, allow_scenario_truth: 
                             "(truth='matched', drawn from the filter's own model); pass allow_scenario_truth=True "
                             "to compute them anyway")
     axes = [ax for ax in TRACKED_AXES if getattr(first, f"error_{ax}", None) is not None]
-    k = 2 + len(axes)
-    each = 1.0 - (1.0 - c) / k
-    M = len(results)
-    nx = int(np.shape(first.x_est)[1])
-    stats = []
-    a = anees(np.stack([np.asarray(r.nees, dtype=float) for r in results]), nx, each)
-    stats.append(Statistic("ANEES at the last step", float(a.final), a.final_interval.lower,
-                           a.final_interval.upper))
-    b = anis(np.stack([np.asarray(r.nis, dtype=float) for r in results]),
-             np.stack([np.asarray(r.nis_dof) for r in results]), each)
-    stats.append(Statistic("time-averaged ANIS", float(b.time_average), b.time_average_interval.lower,
-                           b.time_average_interval.upper))
-    for ax in axes:
-        errors = np.stack([np.asarray(getattr(r, f"error_{ax}"), dtype=float) for r in results])
-        bound = np.stack([np.asarray(getattr(r, f"sqrt_pcrlb_{ax}"), dtype=float) for r in results]) ** 2
-        if not np.any(np.isfinite(bound)):
-            raise TrackingError("results carry no PCRLB (compute_pcrlb=False): RMSE/sqrt(PCRLB) cannot be tested")
-        e = efficiency(errors, bound, each)
-        stats.append(Statistic(f"RMSE/sqrt(PCRLB) of {ax}", float(e.ratio), e.lower, e.upper))
-    diverged = tuple(i for i, r in enumerate(results) if bool(getattr(r, "diverged", False)))
-    for s in stats:
-        if not math.isfinite(s.value):
+
+    def stack(name):
+        return np.stack([np.asarray(getattr(r, name), dtype=float) for r in results])
+
+    report = family_report(stack("nees"), int(np.shape(first.x_est)[1]), stack("nis"), stack("nis_dof"),
+                           {ax: stack(f"error_{ax}") for ax in axes},
+                           {ax: stack(f"sqrt_pcrlb_{ax}") ** 2 for ax in axes},
+                           diverged=[i for i, r in enumerate(results) if bool(getattr(r, "diverged", False))],
+                           confidence=c)
+    for s in report.statistics:
+        if not np.isfinite(s.value):
             raise TrackingError(f"{s.name} is not finite ({s.value!r}): no run produced it")
-    return ConsistencyReport(statistics=tuple(stats), runs=M, confidence=c, per_statistic_confidence=each,
-                             diverged=diverged)
+    return report
 
 
-def assert_consistent(results, confidence: float = 0.95, allow_scenario_truth: bool = False) -> ConsistencyReport:
+def assert_consistent(results, confidence: float = CONFIDENCE, allow_scenario_truth: bool = False) -> ConsistencyReport:
     """Assert that the runs of a matched study are consistent (module docstring); return the report.
 
     Raises
@@ -186,13 +122,71 @@ def matched_runs(config, runs: int = 20, seed: int = 0) -> list:
     return [tracking.run_study(config, seed=child) for child in np.random.SeedSequence(int(seed)).spawn(int(runs))]
 
 
-def consistency_check(config, runs: int = 20, seed: int = 0, confidence: float = 0.95) -> ConsistencyReport:
+def consistency_check(config, runs: int = 20, seed: int = 0, confidence: float = CONFIDENCE) -> ConsistencyReport:
     """Run a matched study of ``config`` (:func:`matched_runs`) and :func:`assert_consistent` it."""
     return assert_consistent(matched_runs(config, runs, seed), confidence)
 
 
+PLUGIN_DEFAULTS = {"runs": 20, "seed": 0, "confidence": CONFIDENCE}
+"""Defaults of the ``vlp_consistency`` fixture; ``pytest --vlp-runs / --vlp-seed / --vlp-confidence`` change them."""
+
+
+def _plugin_int(lo: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = lo - 1
+        if value < lo:
+            raise ValueError(f"must be an integer >= {lo}, got {text!r}")
+        return value
+    parse.__name__ = "integer"
+    return parse
+
+
+def _plugin_confidence(text: str) -> float:
+    try:
+        return check_confidence(text)
+    except TrackingError as exc:
+        raise ValueError(str(exc)) from None
+
+
 if pytest is not None:
+    REPORTS = pytest.StashKey[list]()
+    """Where the fixture keeps the reports of a test, for the failure section (:func:`pytest_runtest_makereport`)."""
+
+    def pytest_addoption(parser):
+        group = parser.getgroup("vlp_track", "vlp-track consistency checks (the vlp_consistency fixture)")
+        group.addoption("--vlp-runs", type=_plugin_int(2), default=PLUGIN_DEFAULTS["runs"], metavar="M",
+                        help="matched runs per consistency check (default %(default)s)")
+        group.addoption("--vlp-seed", type=_plugin_int(0), default=PLUGIN_DEFAULTS["seed"], metavar="N",
+                        help="study seed of the checks; run i uses child i of SeedSequence(N) (default %(default)s)")
+        group.addoption("--vlp-confidence", type=_plugin_confidence, default=PLUGIN_DEFAULTS["confidence"],
+                        metavar="C", help="family-wise confidence of the checks, in (0, 1) (default %(default)s)")
+
     @pytest.fixture
-    def vlp_consistency():
-        """:func:`consistency_check`: ``vlp_consistency(config, runs=20, seed=0, confidence=0.95)``."""
-        return consistency_check
+    def vlp_consistency(request):
+        """:func:`consistency_check` with the defaults of ``--vlp-runs``, ``--vlp-seed``, ``--vlp-confidence``:
+        ``vlp_consistency(config, runs=None, seed=None, confidence=None)``. The statistics table of every check
+        is added to the report of a failing test."""
+        opt = request.config.getoption
+        reports = request.node.stash.setdefault(REPORTS, [])
+
+        def check(config, runs=None, seed=None, confidence=None) -> ConsistencyReport:
+            runs = opt("--vlp-runs") if runs is None else runs
+            seed = opt("--vlp-seed") if seed is None else seed
+            confidence = opt("--vlp-confidence") if confidence is None else confidence
+            report = consistency_report(matched_runs(config, runs, seed), confidence)
+            reports.append(report)
+            if not report.passed:
+                raise AssertionError("filter not consistent: " + "; ".join(report.failures()) + f"\n{report}")
+            return report
+        return check
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_makereport(item, call):
+        outcome = yield
+        rep = outcome.get_result()
+        reports = item.stash.get(REPORTS, None)
+        if rep.when == "call" and rep.failed and reports:
+            rep.sections.append(("vlp-track consistency", "\n".join(str(r) for r in reports)))

@@ -68,6 +68,10 @@ VOLATILE = ("wall_time_s", "run_wall_time_s", "recording_wall_time_s", "compute_
             "throughput_runs_per_s", "rrd", "out", "config_hash")
 """Keys whose values depend on the machine or the output path, not on the numbers."""
 
+ADDED_KEYS = ("consistent", "verdicts", "family_confidence", "per_statistic_confidence")
+"""Keys added to the documents after they were recorded: compared where a recorded document holds them, and
+otherwise not an unexpected key."""
+
 
 def compare(name: str, expected: dict, actual: dict) -> list[str]:
     """Differences of case ``name``'s JSON beyond its tolerance: :data:`LOOSER`'s for its named keys,

@@ -26,5 +26,6 @@ def test_golden_output(name, tmp_path, monkeypatch):
     with gzip.open(HERE / "data" / f"{name}.json.gz", "rt") as fh:
         expected = json.load(fh)
     actual = json.loads(json.dumps(make_golden.run_case(make_golden.CASES[name]), sort_keys=True))
+    actual = {k: v for k, v in actual.items() if k in expected or k not in make_golden.ADDED_KEYS}
     problems = make_golden.compare(name, expected, actual)
     assert not problems, f"vlp-track {' '.join(make_golden.CASES[name])}: " + "; ".join(problems[:6])

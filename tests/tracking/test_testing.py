@@ -1,4 +1,5 @@
-"""``tracking.testing``: assert_consistent catches a mistuned filter and passes a matched one; the pytest plugin."""
+"""``tracking.testing``: assert_consistent catches a mistuned filter and passes a matched one; the pytest plugin
+(its fixture, its options, the statistics table of a failing test)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import pytest
 from tracking import StudyConfig, assert_consistent
 from tracking.errors import TrackingError
 from tracking.testing import consistency_report, matched_runs
+
+pytest_plugins = ["pytester"]
 
 # M = 20 matched runs of 1 s. K = 300 variance draws keeps the NIS bias of a sampled R, (K − 1)/(K − 3) − 1 = 0.7 %,
 # well inside the ANIS interval of 20 · 200 · 4 degrees of freedom (±2.8 % at the per-statistic confidence).
@@ -58,3 +61,34 @@ def test_the_plugin_is_registered_and_its_fixture_runs(vlp_consistency):
     assert names.get("vlp_track") == "tracking.testing"
     report = vlp_consistency(StudyConfig(method="rtof", truth="matched", duration=0.5, trials=300), runs=8, seed=3)
     assert report.runs == 8
+
+PLUGIN_TEST = '''
+from tracking import StudyConfig
+
+def test_filter(vlp_consistency):
+    report = vlp_consistency(StudyConfig(method="rtof", truth="matched", duration=0.25, trials=50, r_scale={r}))
+    print("RUNS", report.runs, "CONF", report.confidence)
+'''
+
+
+def test_the_plugin_options_set_the_fixture_defaults(pytester):
+    pytester.makepyfile(PLUGIN_TEST.format(r=1.0))
+    result = pytester.runpytest_inprocess("-s", "-p", "no:cacheprovider", "--vlp-runs", "3", "--vlp-seed", "5",
+                                          "--vlp-confidence", "0.9")
+    result.assert_outcomes(passed=1)
+    result.stdout.fnmatch_lines(["*RUNS 3 CONF 0.9*"])
+
+
+def test_a_failing_check_prints_the_statistics_table(pytester):
+    pytester.makepyfile(PLUGIN_TEST.format(r=0.25))
+    result = pytester.runpytest_inprocess("-p", "no:cacheprovider", "--vlp-runs", "3")
+    result.assert_outcomes(failed=1)
+    result.stdout.fnmatch_lines(["*vlp-track consistency*", "*consistency over 3 runs, family-wise confidence 0.95*",
+                                 "*time-averaged ANIS = *OUTSIDE*"])
+
+
+def test_a_bad_plugin_option_is_a_usage_error(pytester):
+    pytester.makepyfile(PLUGIN_TEST.format(r=1.0))
+    result = pytester.runpytest_inprocess("-p", "no:cacheprovider", "--vlp-confidence", "1.5")
+    assert result.ret == pytest.ExitCode.USAGE_ERROR
+    result.stderr.fnmatch_lines(["*--vlp-confidence*"])

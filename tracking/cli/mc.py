@@ -53,6 +53,9 @@ from tracking.studies.montecarlo.store import is_store_file
 
 TRUTHS = ("scenario", "matched")
 
+EXIT_INCONSISTENT = 3
+"""Exit status of ``mc --check`` when the family-wise consistency check fails."""
+
 JSON_KEYS = ("scenario", "method", "filter", "truth", "runs", "anees", "anees_interval", "anis", "anis_interval",
              "rmse_x", "rmse_y", "sqrt_pcrlb_x", "sqrt_pcrlb_y", "diverged", "t", "nees", "nis", "rmse_x_t",
              "sqrt_pcrlb_x_t")
@@ -114,6 +117,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--check", action="store_true",
+                   help="a CI gate: exit status 3 when the study is not consistent, i.e. a statistic of the "
+                        "family-wise check (ANEES at the last step, time-averaged ANIS, RMSE/sqrt(PCRLB) per axis, "
+                        "each at 1 - 0.05/k: the test of tracking.testing.assert_consistent) lies outside its "
+                        "interval or a run diverged; without it the verdict is printed and in --json, exit 0")
     p.set_defaults(func=run)
 
     return p
@@ -208,6 +216,8 @@ def run(args) -> int:
     if args.json is not None:
         atomic_write_json(args.json, summary_json(result))
         print(f"wrote {args.json}")
+    if args.check and not result.consistent:
+        return EXIT_INCONSISTENT
     return 0
 
 
@@ -224,14 +234,39 @@ def _length(x, scale: float) -> str:
     return f"{scale * x:9.3f}" if x is not None and np.isfinite(x) else f"{'n/a':>9}"
 
 
-def _verdict(value: float, interval) -> str:
-    if not (np.isfinite(value) and np.isfinite(interval.lower)):
+def _verdict(value: float, lower: float, upper: float, rmse: bool = False) -> str:
+    if not (np.isfinite(value) and np.isfinite(lower)):
         return "n/a"
-    if value < interval.lower:
-        return "below (conservative)"
-    if value > interval.upper:
-        return "above (over-confident)"
+    if value < lower:
+        return "below (RMSE under the bound)" if rmse else "below (conservative)"
+    if value > upper:
+        return "above (RMSE over the bound)" if rmse else "above (over-confident)"
     return "inside"
+
+
+def check_lines(result) -> list[str]:
+    """The family-wise check (:mod:`tracking.metrics.family`, the test of ``assert_consistent``) as table lines."""
+    check = result.aggregates.consistency
+    if check is None:
+        return ["consistency check: not possible (the runs carry no PCRLB)"]
+    k = len(check.statistics)
+    lines = [f"consistency check, family-wise {100 * check.confidence:g} % (Bonferroni: each of {k} statistics at "
+             f"{100 * check.per_statistic_confidence:.4g} %)",
+             f"{'':<26}{'value':>9}   {'interval':<22}verdict"]
+    for st in check.statistics:
+        iv = f"[{st.lower:.3f}, {st.upper:.3f}]" if np.isfinite(st.lower) else "n/a"
+        lines.append(f"{st.name:<26}{st.value:9.3f}   {iv:<22}"
+                     f"{_verdict(st.value, st.lower, st.upper, rmse=st.name.startswith('RMSE'))}")
+    if check.diverged:
+        lines.append(f"{'diverged runs':<26}{len(check.diverged):9d}   (a diverged run fails the check)")
+    if check.passed:
+        lines.append("verdict: CONSISTENT")
+    else:
+        lines.append(f"verdict: NOT CONSISTENT ({len(check.failures())} of {k + bool(check.diverged)} failed)")
+    if result.config.truth != "matched":
+        lines.append("note: --truth scenario: the truth is not drawn from the filter's model, so these intervals "
+                     "are a yardstick, not a test with a known error rate (use --truth matched)")
+    return lines
 
 
 def summary_text(result, wall: float) -> str:
@@ -245,42 +280,38 @@ def summary_text(result, wall: float) -> str:
     lines = [f"vlp-track mc: scenario={c.scenario} method={c.method}{setting} filter={c.filter} truth={c.truth} "
              f"runs={result.runs} seed={result.seed}",
              f"{a.t.size} steps per run ({a.t[0]:.3f} .. {a.t[-1]:.3f} s, {1 / dt:g} Hz); tracked point "
-             f"{result.tracked_point}; {result.scheduler}",
-             "",
-             f"{'':<16}{'value':>9}   {pct + ' interval':<22}{'verdict':<24}steps inside per-step interval"]
-    ai, bi = a.anees_interval, a.anis_interval
+             f"{result.tracked_point}; {result.scheduler}", ""]
+    lines += check_lines(result)
+    lines += ["", f"{'other statistics':<16}{'value':>9}   {pct + ' interval':<22}{'verdict':<24}"
+                  f"steps inside per-step {pct} interval"]
+    ai = a.anees_interval
     lines.append(f"{f'ANEES (n_x {a.nx})':<16}{a.anees:9.3f}   {f'[{ai.lower:.3f}, {ai.upper:.3f}] *':<22}"
-                 f"{_verdict(a.anees, ai):<24}{100 * a.anees_fraction_inside:.1f} %")
-    fi = a.anees_final_interval
-    lines.append(f"{'  last step':<16}{a.anees_final:9.3f}   {f'[{fi.lower:.3f}, {fi.upper:.3f}]':<22}"
-                 f"{_verdict(a.anees_final, fi):<24}")
-    lines.append(f"{f'ANIS (dof {a.anis_dof:.3g})':<16}{a.anis:9.3f}   {f'[{bi.lower:.3f}, {bi.upper:.3f}]':<22}"
-                 f"{_verdict(a.anis, bi):<24}{100 * a.anis_fraction_inside:.1f} %")
+                 f"{_verdict(a.anees, ai.lower, ai.upper):<24}{100 * a.anees_fraction_inside:.1f} %")
+    lines.append(f"{f'ANIS (dof {a.anis_dof:.3g})':<16}{a.anis:9.3f}   {'(tested above)':<22}{'':<24}"
+                 f"{100 * a.anis_fraction_inside:.1f} %")
     gated_any = any(r.n_gated for r in result.records)
     if gated_any and np.isfinite(a.anis_accepted):
         ci = a.anis_accepted_interval
         lines.append(f"{'  accepted only':<16}{a.anis_accepted:9.3f}   {f'[{ci.lower:.3f}, {ci.upper:.3f}] +':<22}"
-                     f"{_verdict(a.anis_accepted, ci):<24}")
-    lines.append(f"* M-run interval of one step (M = {a.anees_runs_used}), conservative for the time average; "
-                 "the ANIS interval is exact (white innovations)")
+                     f"{_verdict(a.anis_accepted, ci.lower, ci.upper):<24}")
+    lines.append(f"* time-averaged ANEES against the M-run interval of one step (M = {a.anees_runs_used}), "
+                 "conservative for the time average; not part of the check")
     if gated_any:
         lines.append("+ NIS of the updates the chi2 gate accepted, against the chi2 truncated at the gate; the ANIS "
-                     "above also counts the rejected ones")
+                     "of the check also counts the rejected ones")
     lines.append("")
-    axes = [("x", a.rmse_x, a.sqrt_pcrlb_x, a.efficiency_x), ("y", a.rmse_y, a.sqrt_pcrlb_y, a.efficiency_y)]
+    axes = [("x", a.rmse_x, a.sqrt_pcrlb_x), ("y", a.rmse_y, a.sqrt_pcrlb_y)]
     if a.rmse_z is not None:
-        axes.append(("z", a.rmse_z, a.sqrt_pcrlb_z, a.efficiency_z))
-    sizes = [v for _, r, b, _ in axes for v in (r, b) if v is not None and np.isfinite(v)]
+        axes.append(("z", a.rmse_z, a.sqrt_pcrlb_z))
+    sizes = [v for _, r, b in axes for v in (r, b) if v is not None and np.isfinite(v)]
     scale, unit = (1e3, "mm") if sizes and max(sizes) < 0.01 else (1e2, "cm")
-    lines.append(f"{'axis':<6}{'RMSE':>9}  {'sqrt PCRLB':>10}  {'ratio':>7}  {'sqrt mean(e^2/PCRLB)':>21}  "
-                 f"{'efficient range':>17}   [{unit}]")
-    for ax, rmse, bound, eff in axes:
+    lines.append(f"{'axis':<6}{'RMSE':>9}  {'sqrt PCRLB':>10}  {'ratio':>7}   [{unit}]")
+    for ax, rmse, bound in axes:
         ratio = rmse / bound if np.isfinite(rmse) and np.isfinite(bound) and bound > 0 else float("nan")
         r = f"{ratio:7.3f}" if np.isfinite(ratio) else f"{'n/a':>7}"
-        e = f"{eff.ratio:21.3f}" if eff is not None else f"{'n/a':>21}"
-        rng = f"[{eff.lower:.3f}, {eff.upper:.3f}]" if eff is not None else "n/a"
-        lines.append(f"{ax:<6}{_length(rmse, scale)}  {_length(bound, scale):>10}  {r}  {e}  {rng:>17}")
-    lines.append("RMSE and sqrt PCRLB: sqrt of the time average of the per-step mean squares over the runs")
+        lines.append(f"{ax:<6}{_length(rmse, scale)}  {_length(bound, scale):>10}  {r}")
+    lines.append("RMSE and sqrt PCRLB: sqrt of the time average of the per-step mean squares over the runs; the "
+                 "check tests sqrt(mean(e^2/PCRLB)) instead")
     lines.append("")
     div = f", runs {', '.join(map(str, a.diverged_runs[:10]))}{' ...' if a.diverged > 10 else ''}" \
         if a.diverged else ""

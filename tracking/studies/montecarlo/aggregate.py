@@ -10,6 +10,7 @@ import numpy as np
 from tracking.errors import TrackingError
 from tracking.filters.protocol import FilterConfig
 from tracking.metrics.consistency import ChiSquareInterval, accepted_anis, anees, anis, chi2_interval, efficiency
+from tracking.metrics.family import ConsistencyReport, family_report
 
 CONFIDENCE = 0.95
 """Default two-sided confidence of the χ² intervals."""
@@ -68,6 +69,9 @@ class Aggregates:
     diverged : int
         Runs that diverged; ``diverged_runs`` their indices.
     confidence : float
+    consistency : ConsistencyReport or None
+        The family-wise check at ``confidence`` (:func:`tracking.metrics.family.family_report`, the test of
+        :func:`tracking.testing.assert_consistent`); None when the runs carry no PCRLB.
     """
 
     runs: int
@@ -109,6 +113,7 @@ class Aggregates:
     rmse_z: float | None = None
     sqrt_pcrlb_z: float | None = None
     efficiency_z: object = None
+    consistency: ConsistencyReport | None = None
 
 
 def _rms_over_runs(values: np.ndarray) -> np.ndarray:
@@ -195,6 +200,13 @@ def aggregate_runs(records, confidence: float = CONFIDENCE,
             eff = None
         axes[ax] = (rmse_t, pcrlb_t, _rms_over_steps(rmse_t), _rms_over_steps(pcrlb_t), eff)
     div = tuple(r.index for r in records if r.diverged)
+    try:
+        family = family_report(nees_runs, nx, stack("nis"), stack("nis_dof"),
+                               {ax: stack(f"error_{ax}") for ax in axes},
+                               {ax: stack(f"sqrt_pcrlb_{ax}") ** 2 for ax in axes},
+                               diverged=div, confidence=confidence)
+    except TrackingError:       # no PCRLB (compute_pcrlb=False): nothing to test the RMSE against
+        family = None
     z = axes.get("z")
     return Aggregates(
         runs=M, nx=nx, t=t.copy(), nees=a_vals[0], nees_lower=a_vals[1], nees_upper=a_vals[2],
@@ -209,5 +221,5 @@ def aggregate_runs(records, confidence: float = CONFIDENCE,
         confidence=float(confidence),
         rmse_z_t=None if z is None else z[0], sqrt_pcrlb_z_t=None if z is None else z[1],
         rmse_z=None if z is None else z[2], sqrt_pcrlb_z=None if z is None else z[3],
-        efficiency_z=None if z is None else z[4])
+        efficiency_z=None if z is None else z[4], consistency=family)
 

@@ -74,8 +74,15 @@ class MonteCarloResult:
     def tracked_point(self) -> str:
         return "receiver" if scenario_platform(self.config.scenario) == "robot" else "TX1"
 
+    @property
+    def consistent(self) -> bool:
+        """The family-wise check passed (:attr:`Aggregates.consistency`; False without one)."""
+        return self.aggregates.consistency is not None and self.aggregates.consistency.passed
+
     def summary(self) -> dict:
-        """JSON-ready summary: the keys of ``vlp-track mc --json`` (issue 5) and extras."""
+        """JSON-ready summary: the keys of ``vlp-track mc --json`` and extras; ``consistent`` (bool) and
+        ``verdicts`` ({statistic: {value, interval, inside}}) are the family-wise check at ``family_confidence``
+        (:mod:`tracking.metrics.family`)."""
         a = self.aggregates
         c = self.config
 
@@ -106,6 +113,12 @@ class MonteCarloResult:
             "throughput_runs_per_s": self.throughput, "variance_computations": self.variance_computations,
             "out": self.out_dir, "config_hash": self.config_hash, "notes": list(self.notes),
         }
+        # the family-wise check of tracking.testing.assert_consistent (``vlp-track mc --check``)
+        check = a.consistency
+        out["consistent"] = None if check is None else check.passed
+        out["verdicts"] = None if check is None else check.verdicts()
+        out["family_confidence"] = None if check is None else check.confidence
+        out["per_statistic_confidence"] = None if check is None else check.per_statistic_confidence
         if a.rmse_z_t is not None:
             out.update({"rmse_z": a.rmse_z, "sqrt_pcrlb_z": a.sqrt_pcrlb_z, "rmse_z_t": a.rmse_z_t,
                         "sqrt_pcrlb_z_t": a.sqrt_pcrlb_z_t, "efficiency_z": eff(a.efficiency_z)})
