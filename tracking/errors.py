@@ -18,3 +18,8 @@ def require_nonnegative(name: str, value) -> float:
     if not (math.isfinite(value) and value >= 0.0):
         raise TrackingError(f"{name} must be finite and >= 0, got {value!r}")
     return value
+
+
+class FilterProtocolError(TrackingError):
+    """A registered filter that does not follow the filter protocol (:mod:`tracking.filters.probe`): names the
+    filter and what it lacks."""

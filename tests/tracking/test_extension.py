@@ -129,12 +129,18 @@ def test_registered_method_in_the_cli(registered, tmp_path, capsys):
 
 
 class CountingEKF(FilterpyEKF):
-    """The built-in EKF, counting its updates: a user's own filter with filterpy's names."""
+    """The built-in EKF, counting its updates: a user's own filter with filterpy's names. Each instance counts its
+    own (the protocol probe builds one before the run, :mod:`tracking.filters.probe`)."""
 
-    updates = 0
+    built: list = []
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.updates = 0
+        type(self).built.append(self)
 
     def update(self, z, R=None, mask=None, offset=None):
-        type(self).updates += 1
+        self.updates += 1
         super().update(z, R=R, mask=mask, offset=offset)
 
 
@@ -146,7 +152,8 @@ def test_registered_filter_runs_in_studies_and_the_cli(tmp_path):
         r = run_study(cfg.with_(filter="counting-ekf"), seed=1)
         ref = run_study(cfg, seed=1)
         np.testing.assert_array_equal(r.x_est, ref.x_est)      # same algebra, same numbers
-        assert CountingEKF.updates == int(np.count_nonzero(r.nis_dof))
+        probe, run_filter = CountingEKF.built                   # the protocol probe's filter, then the run's
+        assert 0 < probe.updates <= 3 and run_filter.updates == int(np.count_nonzero(r.nis_dof))
         assert main(["run", "--filter", "counting-ekf", "--duration", "0.5", "--no-rrd"]) == 0
         with pytest.raises(TrackingError, match="already registered"):
             register_filter("counting-ekf", FilterpyEKF)

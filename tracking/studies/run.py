@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.filter_check import check_study_filter
 from tracking.studies.robot_run import run_robot_study
 from tracking.studies.shared import StudyShared, prepare_study
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
@@ -42,6 +43,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
         runs of a study; None: the run does it itself. Same numbers either way.
     """
     platform = method_specs(config.method, registry)[0].platform
+    check_study_filter(config)          # a filter outside the protocol is refused before the run, in one line
     if shared is None or shared.setup is None:
         if shared is not None:
             shared.check(config)

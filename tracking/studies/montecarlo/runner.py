@@ -17,6 +17,7 @@ from tracking.filters.registry import FILTER_PATHS
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
 from tracking.studies import run as study
 from tracking.studies.config import StudyConfig
+from tracking.studies.filter_check import check_study_filter
 from tracking.studies.montecarlo.aggregate import CONFIDENCE, aggregate_runs
 from tracking.studies.montecarlo.cluster import check_dashboard, dask_client
 from tracking.studies.montecarlo.identity import config_hash, shares_variances
@@ -138,6 +139,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     if isinstance(chunk_runs, bool) or not isinstance(chunk_runs, (int, np.integer)) or chunk_runs < 1:
         raise TrackingError(f"chunk_runs must be an integer >= 1, got {chunk_runs!r}")
     _precheck(config)
+    check_study_filter(config)          # a filter outside the protocol is refused before any run, in one line
     runs, seed = int(runs), int(seed)
     check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit,
                      chunk_runs=int(chunk_runs))
