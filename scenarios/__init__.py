@@ -6,6 +6,7 @@ Registry (:mod:`scenarios.registry`, re-exported here)::
     scenarios.names()                               # ('platoon', 'join', 'lane-change', 'robot', ...)
     sc = scenarios.get("platoon", rate_hz=100.0)    # VehicleScenario
     robot = scenarios.get("robot")                  # RobotScenario
+    scenarios.parameter_table("platoon")            # each parameter: default, unit, valid range, meaning
 
 ``get`` passes keyword overrides to the scenario's builder (:mod:`scenarios.highway`, :mod:`scenarios.indoor`),
 which validates them; an unknown name or an unknown override raises :class:`ScenarioError` listing the valid ones.
@@ -18,9 +19,10 @@ from __future__ import annotations
 
 from .errors import ScenarioError
 from .indoor import Concentric, CustomLayout, RobotScenario, UniformCircular, proposition1_layout
-from .registry import ROBOT_SCENARIOS, VEHICLE_SCENARIOS, get, names, parameters
+from .registry import ROBOT_SCENARIOS, VEHICLE_SCENARIOS, get, names, parameter_table, parameters, parse_overrides
 from .vehicles import VehicleBody, VehicleScenario
 
 __all__ = ["Concentric", "CustomLayout", "ROBOT_SCENARIOS", "RobotScenario", "ScenarioError", "UniformCircular",
-           "VEHICLE_SCENARIOS", "VehicleBody", "VehicleScenario", "get", "names", "parameters",
+           "VEHICLE_SCENARIOS", "VehicleBody", "VehicleScenario", "get", "names", "parameter_table", "parameters",
+           "parse_overrides",
            "proposition1_layout"]

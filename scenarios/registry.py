@@ -1,4 +1,5 @@
-"""The scenario registry: ``get(name, **overrides)``, ``names()``, ``parameters(name)``.
+"""The scenario registry: ``get(name, **overrides)``, ``names()``, ``parameters(name)`` (defaults),
+``parameter_table(name)`` (defaults, units, ranges) and ``parse_overrides(name, ["NAME=VALUE", ...])``.
 
 Re-exported by the package (``scenarios.get``). Builders live in :mod:`scenarios.highway` and
 :mod:`scenarios.indoor`; each validates its own keyword arguments, and :func:`get` rejects unknown ones first.
@@ -12,6 +13,7 @@ from collections.abc import Callable
 from . import highway, indoor
 from .errors import ScenarioError
 from .indoor import RobotScenario
+from .parameters import Parameter, describe
 from .vehicles import VehicleScenario
 
 _BUILDERS: dict[str, Callable] = {
@@ -45,6 +47,29 @@ def _builder(name: str) -> Callable:
 def parameters(name: str) -> dict[str, object]:
     """The overridable parameters of scenario ``name`` and their defaults (SI units unless suffixed)."""
     return {p.name: p.default for p in inspect.signature(_builder(name)).parameters.values()}
+
+
+def parameter_table(name: str) -> tuple[Parameter, ...]:
+    """The parameters of scenario ``name`` with default, unit, valid range and meaning
+    (:mod:`scenarios.parameters`), in the builder's order."""
+    return describe(name, parameters(name))
+
+
+def parse_overrides(name: str, assignments) -> dict:
+    """``NAME=VALUE`` strings (``--set``) as keyword overrides of :func:`get`, each value parsed as its parameter's
+    kind; an unknown name raises ScenarioError listing the valid ones."""
+    table = {p.name: p for p in parameter_table(name)}
+    out = {}
+    for text in assignments:
+        key, sep, value = str(text).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ScenarioError(f"--set must be NAME=VALUE, got {text!r}")
+        if key not in table:
+            raise ScenarioError(f"--set {text!r}: scenario {name!r} has no parameter {key!r}; valid: "
+                                f"{', '.join(p for p, d in table.items() if d.kind != 'object')}")
+        out[key] = table[key].parse(value)
+    return out
 
 
 def get(name: str, **overrides) -> VehicleScenario | RobotScenario:

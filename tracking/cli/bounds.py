@@ -1,23 +1,37 @@
-"""``vlp-track bounds``: per-step √CRLB of x11, y11 over a scenario from sampled variances (000 Figs. 4-6)."""
+"""``vlp-track bounds``: per-step √CRLB of x11, y11 over a driving scenario from sampled variances (000 Figs. 4-6),
+or of the receiver position over a robot scenario (001's SIMO RSS bound, :mod:`tracking.studies.robot_bounds`).
+
+``--noise`` defaults to the platform's first noise (vehicles ``low``, robot ``signal-dependent``); ``--trials``,
+``--seed``, ``--path``, ``--qrx``, ``--aoa1-dt`` and ``--png`` concern the driving scenarios only.
+"""
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 
 import scenarios
 from scenarios.highway import RATE_HZ
-from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, int_range
+from tracking.cli.common import method_help, scenario_help
+from tracking.cli.options import (
+    HelpFormatter,
+    add_aoa1_dt_option,
+    add_qrx_option,
+    add_set_option,
+    int_range,
+    scenario_overrides,
+)
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
-from tracking.methods.registry import method_names
+from tracking.methods.registry import method_names, method_specs, scenario_platform
 from tracking.studies.bounds import applicability, bound_sweep
+from tracking.studies.common import scenario_by_name
+from tracking.studies.config import noise_choices
+from tracking.studies.robot_bounds import robot_bound_sweep
 from tracking.views.figures.common import save_figure
 from tracking.views.figures.vehicle import bounds_figure
 
-SCENARIOS = ("platoon", "join", "lane-change")
 MAX_TRIALS = 10**7
 """Largest --trials accepted by the parser (the memory check below usually refuses earlier)."""
 BYTES_PER_DRAW = 16
@@ -34,33 +48,58 @@ def check_trials_memory(trials: int, path: str = "fast") -> None:
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
-        "bounds", help="per-step sqrt(CRLB) of x11, y11 over a driving scenario (000 Figs. 4-6)",
-        description="Simulate the method's parameter measurement K times at every step of a driving scenario, "
-                    "sample the variances sigma_w^2 of its observations, and evaluate the snapshot CRLB of "
-                    "000 eq. (15)/(17) at the true geometry.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--scenario", required=True, choices=SCENARIOS, help="driving scenario of 000 Section IV")
-    p.add_argument("--method", required=True, choices=method_names("vehicle"),
-                   help="VLP method whose bound is evaluated (a registered vehicle method)")
-    p.add_argument("--noise", required=True, choices=("low", "high"), help="channel condition of 000 Table I")
-    p.add_argument("--trials", type=int_range(2, MAX_TRIALS), default=100,
+        "bounds", help="per-step sqrt(CRLB) of the tracked position over a scenario (000 Figs. 4-6; the robot: 001)",
+        description="Driving scenarios: simulate the method's parameter measurement K times at every step, sample "
+                    "the variances sigma_w^2 of its observations, and evaluate the snapshot CRLB of 000 eq. "
+                    "(15)/(17) of x11, y11 at the true geometry. Robot scenarios: the snapshot CRLB of the "
+                    "receiver position from the SIMO RSS Fisher information (001 eq. 3.4-3.10, with the variance "
+                    "term of a signal-dependent noise), analytic (no draws).",
+        formatter_class=HelpFormatter)
+    p.add_argument("--scenario", required=True, choices=scenarios.names(), metavar="S", help=scenario_help())
+    p.add_argument("--method", required=True, choices=method_names(), metavar="M",
+                   help=method_help(fusion=False) + " (a registered method of the scenario's platform)")
+    p.add_argument("--noise", default=None, metavar="N",
+                   help="vehicles: channel condition of 000 Table I, low or high (default: low); robot: "
+                        "signal-dependent (002 eq. 5, default) or constant (001 Chapter 4's sigma^2)")
+    p.add_argument("--trials", type=int_range(2, MAX_TRIALS), default=None, metavar="K",
                    help=f"K, procedure runs per step used to sample sigma_w^2 ({2} .. {MAX_TRIALS}, and the draws "
-                        "must fit in a quarter of the machine's memory)")
-    p.add_argument("--seed", type=int_range(0), default=0, help="seed of the variance draw (>= 0)")
+                        "must fit in a quarter of the machine's memory; default: 100; vehicles only)")
+    p.add_argument("--seed", type=int_range(0), default=0, metavar="N",
+                   help="seed of the variance draw (>= 0; vehicles only)")
     p.add_argument("--path", choices=("fast", "waveform"), default="fast",
                    help="signal simulation: sufficient statistics (fast) or the full 10 MHz waveform (slow)")
     add_qrx_option(p)
     add_aoa1_dt_option(p)
+    add_set_option(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
-    p.add_argument("--png", metavar="PATH", help="write the figure of 000 Figs. 4-6 for this method")
+    p.add_argument("--png", metavar="PATH", help="write the figure of 000 Figs. 4-6 for this method (vehicles)")
     p.add_argument("--json", metavar="PATH", help="write per-step results as JSON")
     p.set_defaults(func=run)
 
 
+def _noise(args, platform: str) -> str:
+    valid = noise_choices(platform)
+    noise = valid[0] if args.noise is None else str(args.noise).strip().lower()
+    if noise not in valid:
+        raise TrackingError(f"--noise must be one of {', '.join(valid)} for the {platform} scenario "
+                            f"{args.scenario}; got {args.noise!r}")
+    return noise
+
+
 def run(args) -> int:
 
-    check_trials_memory(args.trials, args.path)
+    platform = scenario_platform(args.scenario)
+    if method_specs(args.method)[0].platform != platform:
+        raise TrackingError(f"--method {args.method} is not possible in --scenario {args.scenario} (a {platform} "
+                            f"scenario); use {', '.join(method_names(platform))}")
+    noise = _noise(args, platform)
+    trials = 100 if args.trials is None else args.trials
+    if platform == "vehicle":
+        check_trials_memory(trials, args.path)
+    elif args.png is not None:
+        raise TrackingError("--png draws 000 Figs. 4-6 of a driving scenario; the robot has no such figure (use "
+                            "--json)")
     for option, path in (("--png", args.png), ("--json", args.json)):
         if path is not None:
             check_writable(path, option)
@@ -69,9 +108,20 @@ def run(args) -> int:
     if reason and not args.allow_invalid:
         raise TrackingError(f"--method {args.method} is not valid in --scenario {args.scenario}: {reason}; "
                             "pass --allow-invalid to study the resulting bias")
+    overrides = scenario_overrides(args.scenario, args.set)
     start = time.perf_counter()
-    scenario = scenarios.get(args.scenario)
-    sweep = bound_sweep(scenario, args.method, args.noise, trials=args.trials, seed=args.seed, path=args.path,
+    scenario = scenario_by_name(args.scenario, overrides)
+    if platform == "robot":
+        sweep = robot_bound_sweep(scenario, noise)
+        print(robot_summary_text(sweep, time.perf_counter() - start))
+        ignored = [o for o, given in (("--trials", args.trials is not None), ("--seed", args.seed != 0)) if given]
+        for option in ignored:
+            print(f"note: {option} does not apply to the robot (its bound is analytic): ignored")
+        if args.json is not None:
+            atomic_write_json(args.json, robot_sweep_json(sweep))
+            print(f"wrote {args.json}")
+        return 0
+    sweep = bound_sweep(scenario, args.method, noise, trials=trials, seed=args.seed, path=args.path,
                         allow_invalid=args.allow_invalid, qrx=args.qrx, aoa1_dt=args.aoa1_dt)
     wall = time.perf_counter() - start
     print(summary_text(sweep, wall))
@@ -80,9 +130,38 @@ def run(args) -> int:
         print(f"wrote {args.json}")
     if args.png is not None:
 
-        save_figure(bounds_figure(scenario, {args.noise: [sweep]}), args.png)
+        save_figure(bounds_figure(scenario, {noise: [sweep]}), args.png)
         print(f"wrote {args.png}")
     return 0
+
+
+def robot_sweep_json(sweep) -> dict:
+    """The robot's ``--json``: scenario, method, noise, axes, t, receiver (true position, room frame), and per axis
+    ``sqrt_crlb_<axis>`` (exact) and ``sqrt_crlb_variance_only_<axis>`` [m], null where unbounded; ``valid``."""
+    out = {"scenario": sweep.scenario, "method": sweep.method, "noise": sweep.noise, "axes": list(sweep.axes),
+           "t": sweep.t, "receiver": sweep.receiver, "valid": sweep.valid}
+    for i, ax in enumerate(sweep.axes):
+        out[f"sqrt_crlb_{ax}"] = sweep.sqrt_crlb[:, i]
+        out[f"sqrt_crlb_variance_only_{ax}"] = sweep.sqrt_crlb_variance_only[:, i]
+    return out
+
+
+def robot_summary_text(sweep, wall: float) -> str:
+    """Median and max √CRLB per axis of the robot's position, with and without the variance term [mm]."""
+    lines = [f"bounds: scenario={sweep.scenario} method={sweep.method} noise={sweep.noise} steps={sweep.t.size} "
+             f"valid={int(sweep.valid.sum())} ({wall:.2f} s)",
+             f"{'':>22} {'median':>10} {'max':>10}   [mm]"]
+    for i, ax in enumerate(sweep.axes):
+        for label, values in (("sqrt CRLB", sweep.sqrt_crlb[:, i]),
+                              ("  variance known", sweep.sqrt_crlb_variance_only[:, i])):
+            fin = values[np.isfinite(values)]
+            med, top = (f"{1e3 * np.median(fin):10.3g}", f"{1e3 * np.max(fin):10.3g}") if fin.size else \
+                (f"{'unbounded':>10}", f"{'unbounded':>10}")
+            lines.append(f"{label + ' ' + ax:>22} {med} {top}")
+    lines.append("constant noise: no variance term (the two bounds are equal)" if sweep.noise == "constant" else
+                 "the variance term: 1/2 tr(C^-1 dC C^-1 dC) of the signal-dependent noise (002 eq. 12, SIMO form); "
+                 "'variance known' leaves it out")
+    return "\n".join(lines)
 
 
 def sweep_json(sweep) -> dict:

@@ -1,7 +1,31 @@
-"""What the subcommands share: one choice check and the method check against the registry."""
+"""What the subcommands share: one choice check, the method check against the registry, and the help texts of
+``--scenario``, ``--method``, ``--filter`` listed from the registries (so a registered filter or method is named)."""
 
+from scenarios.registry import ROBOT_SCENARIOS, VEHICLE_SCENARIOS
 from tracking.errors import TrackingError
+from tracking.filters.registry import filter_names
 from tracking.methods.registry import check_scenario, fusion_members, method_names, method_specs
+
+
+def scenario_help(robot: bool = True) -> str:
+    """``--scenario``'s help: the registered scenarios by platform."""
+    text = f"one of {', '.join(VEHICLE_SCENARIOS)} (vehicles)"
+    return text + (f" or {', '.join(ROBOT_SCENARIOS)} (robot)" if robot else "")
+
+
+def method_help(robot: bool = True, fusion: bool = True) -> str:
+    """``--method``'s help: the registered methods by platform."""
+    text = f"one of {', '.join(method_names('vehicle'))}"
+    if fusion:
+        text += ", or a fusion of them joined by '+' (e.g. rtof+aoa2)"
+    return text + (f"; the robot: {', '.join(method_names('robot'))}" if robot else "")
+
+
+def filter_help() -> str:
+    """``--filter``'s help: every registered filter (built-ins and users'), the ones with a batched form marked."""
+    names = filter_names()
+    return (f"a registered filter: {', '.join(names)} (ekf, ukf: filterpy's; iekf: the iterated EKF; others "
+            "registered with tracking.register_filter or the entry point group vlp_track.filters)")
 
 
 def choice(option: str, value, valid) -> str:

@@ -20,6 +20,7 @@ import json
 import time
 from pathlib import Path
 
+from tracking.cli.options import HelpFormatter
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_writable, check_writable_dir
 from tracking.views.figures.catalogue import check_names, figure_names, make_all
@@ -35,7 +36,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                     "with chi-square bounds), write them as PNG files with a caption saying which seed figure each "
                     "reproduces, its set-up and where our numbers differ, and list them in captions.md and "
                     "index.json.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory (created if needed; must be writable, checked before any work)")
     p.add_argument("--quick", action="store_true",

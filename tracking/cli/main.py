@@ -26,7 +26,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 COMMANDS = {
     "scenario": "ground truth and per-step geometry of a scenario",
-    "bounds": "per-step sqrt(CRLB) of x11, y11 over a driving scenario (000 Figs. 4-6)",
+    "bounds": "per-step sqrt(CRLB) of the tracked position over a scenario (000 Figs. 4-6; the robot: 001)",
     "run": "one tracked run: summary table, rerun recording",
     "mc": "Monte Carlo consistency study (serial or Dask), resumable",
     "figures": "every reproduced seed figure and the tracking figures",

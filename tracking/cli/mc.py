@@ -39,13 +39,20 @@ from pathlib import Path
 import numpy as np
 
 import scenarios
-from tracking.cli.common import check_method, choice
-from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options
+from tracking.cli.common import check_method, choice, filter_help, method_help, scenario_help
+from tracking.cli.options import (
+    HelpFormatter,
+    add_aoa1_dt_option,
+    add_process_noise_options,
+    add_qrx_option,
+    add_set_option,
+    add_tracking_options,
+    scenario_overrides,
+)
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import FILTER_PATHS, filter_names
 from tracking.io import atomic_write_json, check_writable
-from tracking.methods.registry import method_names
 from tracking.studies.config import StudyConfig, noise_choices
 from tracking.studies.montecarlo import check_out_dir, check_study_size, run_monte_carlo
 from tracking.studies.montecarlo.cluster import check_dashboard
@@ -66,18 +73,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "mc", help="Monte Carlo consistency study: NEES / NIS with chi-square intervals, RMSE vs sqrt(PCRLB); "
                    "serial or on Dask, resumable",
-        description="Run R tracked runs of one configuration (seeds from one SeedSequence), then report the "
-                    "ANEES and ANIS against their two-sided 95 % chi-square intervals, the RMSE of the tracked "
-                    "point against sqrt(PCRLB) per axis, and the number of diverged runs. Serial by default, on a "
+        description="Run R tracked runs of one configuration (seeds from one SeedSequence), then test their "
+                    "consistency: ANEES at the last step, time-averaged ANIS and RMSE/sqrt(PCRLB) per axis against "
+                    "family-wise 95 % intervals (the test of tracking.testing.assert_consistent; --check makes an "
+                    "inconsistent study exit 3), besides the time-averaged ANEES and the number of diverged "
+                    "runs. Serial by default, on a "
                     "local Dask cluster with --workers, or on an existing one with --scheduler; identical numbers "
                     "either way. With --out, finished runs are saved as they finish and a rerun resumes.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--scenario", required=True, metavar="S",
-                   help="platoon, join, lane-change (vehicles) or robot, robot-loop, robot-3d")
-    p.add_argument("--method", required=True, metavar="M",
-                   help=f"one of {', '.join(method_names('vehicle'))} or a fusion joined by '+' (e.g. rtof+aoa2); "
-                        "rss for the robot")
-    p.add_argument("--filter", required=True, metavar="F", help="ekf or ukf (filterpy)")
+        formatter_class=HelpFormatter)
+    p.add_argument("--scenario", required=True, metavar="S", help=scenario_help())
+    p.add_argument("--method", required=True, metavar="M", help=method_help())
+    p.add_argument("--filter", required=True, metavar="F", help=filter_help())
     p.add_argument("--runs", required=True, type=int, metavar="R", help="number of Monte Carlo runs M (>= 1)")
     p.add_argument("--noise", default=None, metavar="N",
                    help="vehicles: channel condition of 000 Table I, low or high (default low); robot: "
@@ -102,11 +108,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="save each finished run in DIR (study.json + run-NNNNNN.npz) and resume from it")
     p.add_argument("--json", default=None, metavar="PATH", help="write the study summary as JSON")
-    p.add_argument("--seed", type=int, default=0, help="study seed; run i uses child i of SeedSequence(seed)")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="study seed; run i uses child i of SeedSequence(N)")
     p.add_argument("--trials", type=int, default=100, metavar="K",
                    help="procedure draws per step used to sample the variances sigma_w^2 (R and the bounds); "
                         "the sampled R biases the NIS by about 2/(K-3)")
-    p.add_argument("--start", type=float, default=0.0, metavar="S", help="start of the scenario window [s]")
+    p.add_argument("--start", type=float, default=0.0, metavar="S",
+                   help="start of the scenario window [s] (default: 0)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="length of the scenario window [s] (default: to the scenario's end)")
     p.add_argument("--path", default="fast", metavar="P",
@@ -114,6 +122,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_qrx_option(p)
     add_aoa1_dt_option(p)
     add_tracking_options(p)
+    add_process_noise_options(p)
+    add_set_option(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -186,7 +196,9 @@ def build_config(args):
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
                        seed=args.seed, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
                        dropout=args.dropout,
-                       outliers=args.outliers, outlier_sigma=args.outlier_sigma)
+                       outliers=args.outliers, outlier_sigma=args.outlier_sigma,
+                       scenario_overrides=scenario_overrides(scenario, args.set), q_long=args.q_long,
+                       q_lat=args.q_lat, q_yaw=args.q_yaw)
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")
     return config

@@ -12,6 +12,8 @@ import argparse
 import math
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
+from scenarios.registry import parse_overrides
+from tracking.studies.common import scenario_by_name
 from tracking.studies.config import DEFAULT_AOA1_DT
 
 
@@ -90,3 +92,50 @@ def add_tracking_options(p) -> None:
                    help="each kept observation is replaced by an outlier with probability P (default 0)")
     p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
                    help="outlier size in units of the observation's sigma_w (default 20)")
+
+
+def add_set_option(p) -> None:
+    """``--set NAME=VALUE`` (repeatable): a scenario parameter (``scenario``, ``bounds``, ``run``, ``mc``)."""
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="change a parameter of the scenario, e.g. --set ego_speed=20 (repeatable); "
+                        "'vlp-track scenario NAME --params' lists them with units and ranges")
+
+
+def add_process_noise_options(p) -> None:
+    """``--q-long``, ``--q-lat``, ``--q-yaw``: the filter's process noise PSDs (``run``, ``mc``)."""
+    for name, unit, what in (("long", "m^2/s^3", "relative acceleration along the target's heading (robot: "
+                                                 "horizontal acceleration q_h)"),
+                             ("lat", "m^2/s^3", "relative acceleration across it (robot: vertical, q_z)"),
+                             ("yaw", "rad^2/s^3", "relative yaw acceleration (vehicles only)")):
+        p.add_argument(f"--q-{name}", type=float_range(0.0, unit=unit), default=None, metavar="X",
+                       help=f"process noise PSD [{unit}] of the {what}; default: tuned to the scenario "
+                            f"(--truth scenario) or the matched model's value (--truth matched)")
+
+
+def scenario_overrides(scenario: str, assignments) -> tuple:
+    """``--set`` assignments as ``StudyConfig.scenario_overrides`` (sorted (name, value) pairs), after building the
+    scenario once with them (:func:`tracking.studies.common.scenario_by_name`, memoised: the run reuses it), so a
+    bad value is refused before any work. A ScenarioError (exit 2) names an unknown parameter and lists the valid
+    ones."""
+    overrides = tuple(sorted(parse_overrides(scenario, assignments or ()).items()))
+    if overrides:
+        scenario_by_name(scenario, overrides)
+    return overrides
+
+
+def help_text(action: argparse.Action) -> str:
+    """An option's help with its default printed once: appended as ``(default: X)`` unless the help already says
+    what the default is, the option is required, or there is no default to show (None, a flag, an empty list)."""
+    text = action.help or ""
+    d = action.default
+    if (action.required or d is None or d is False or d is argparse.SUPPRESS or d == [] or not action.option_strings
+            or "default" in text.lower() or action.nargs == 0):
+        return text
+    return text + " (default: %(default)s)"
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """The subcommands' help formatter: :func:`help_text` for every option."""
+
+    def _get_help_string(self, action):
+        return help_text(action)

@@ -48,13 +48,21 @@ import numpy as np
 
 from scenarios.highway import RATE_HZ
 from tracking.cli.clock import process_start_time
-from tracking.cli.common import check_method, choice
-from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
+from tracking.cli.common import check_method, choice, filter_help, method_help, scenario_help
+from tracking.cli.options import (
+    HelpFormatter,
+    add_aoa1_dt_option,
+    add_process_noise_options,
+    add_qrx_option,
+    add_set_option,
+    add_tracking_options,
+    int_range,
+    scenario_overrides,
+)
 from tracking.cli.recorder import ForkedRecorder, can_fork
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
-from tracking.methods.registry import method_names
 from tracking.metrics.consistency import per_step_interval, time_averaged
 from tracking.studies.config import StudyConfig, noise_choices
 from tracking.studies.run import run_study
@@ -83,17 +91,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
                     "from the same sampled variances that set each step's CRLB, print RMSE against the filter's "
                     "sigma, sqrt(CRLB) and sqrt(PCRLB), NEES/NIS against their chi-square intervals, and write a "
                     "rerun recording with a stored layout (open it with: rerun PATH).",
-        formatter_class=argparse.HelpFormatter)
-    p.add_argument("--scenario", default="platoon", metavar="NAME",
-                   help=f"one of: {', '.join(SCENARIOS)} (default: platoon)")
-    p.add_argument("--method", default=None, metavar="M",
-                   help=f"one of {', '.join(method_names('vehicle'))}, or a fusion joined by '+' (e.g. rtof+aoa2); "
-                        "'rss' (SIMO RSS) for the robot (default: rtof; robot: rss)")
+        formatter_class=HelpFormatter)
+    p.add_argument("--scenario", default="platoon", metavar="NAME", help=scenario_help())
+    p.add_argument("--method", default=None, metavar="M", help=method_help() + " (default: rtof; robot: rss)")
     p.add_argument("--noise", default=None, metavar="LEVEL",
                    help="vehicles: channel condition of 000 Table I, low or high (default: low); robot: "
                         "signal-dependent (002 eq. 5 with signal shot noise, default) or constant (001 Chapter 4's "
                         "sigma^2 per photodiode)")
-    p.add_argument("--filter", default="ekf", metavar="F", help="ekf or ukf, from filterpy (default: ekf)")
+    p.add_argument("--filter", default="ekf", metavar="F", help=filter_help())
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model "
                         "(default: scenario)")
@@ -125,6 +130,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_qrx_option(p)
     add_aoa1_dt_option(p)
     add_tracking_options(p)
+    add_process_noise_options(p)
+    add_set_option(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")
@@ -175,7 +182,8 @@ def validate(args) -> dict:
         check_writable(args.json, "--json")
         check_distinct({"--rrd": rrd, "--json": args.json})
     return dict(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, path=path, rrd=rrd,
-                robot=robot, trials=100 if args.trials is None else args.trials, ignored=tuple(ignored))
+                robot=robot, trials=100 if args.trials is None else args.trials, ignored=tuple(ignored),
+                overrides=scenario_overrides(scenario, args.set))
 
 
 def run(args) -> int:
@@ -292,7 +300,8 @@ def _run_study(args, s):
                          coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
                          dropout=args.dropout,
                          outliers=args.outliers, outlier_sigma=args.outlier_sigma,
-                         allow_invalid=args.allow_invalid, seed=args.seed)
+                         allow_invalid=args.allow_invalid, seed=args.seed, scenario_overrides=s["overrides"],
+                         q_long=args.q_long, q_lat=args.q_lat, q_yaw=args.q_yaw)
     return run_study(config)
 
 

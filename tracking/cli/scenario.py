@@ -24,11 +24,14 @@ from measurement import layouts
 
 # submodule imports (not ``import scenarios``): they also work where a ``tests/scenarios`` directory on sys.path
 # makes the top-level name resolve to a namespace package
+from scenarios.errors import ScenarioError
 from scenarios.indoor import CustomLayout, RobotScenario, UniformCircular
 from scenarios.plotting import plot_scenario
-from scenarios.registry import get, names
+from scenarios.registry import names, parameter_table
 from scenarios.vehicles import VehicleScenario
+from tracking.cli.options import HelpFormatter, add_set_option, scenario_overrides
 from tracking.io import atomic_write_bytes, atomic_write_json, check_distinct, check_writable
+from tracking.studies.common import scenario_by_name
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -39,8 +42,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "(duration, steps, gap and relative-heading ranges, validity counts) and optionally export "
                     "it as JSON and PNG. Files are written atomically (temporary name, then rename); an "
                     "unwritable path fails before any work.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("name", metavar="NAME", help=f"scenario name, one of: {valid}")
+    p.add_argument("--params", action="store_true",
+                   help="list the scenario's parameters (for --set here and in bounds, run, mc): name, default, "
+                        "unit, valid range, meaning; --json writes them as JSON")
+    add_set_option(p)
     p.add_argument("--png", metavar="PATH", default=None,
                    help="write a PNG: the target's trajectory in the ego frame with heading arrows (vehicle "
                         "scenarios) or the receiver's path in the room (robot scenarios)")
@@ -109,6 +116,18 @@ def summary_lines(sc) -> list[str]:
     return lines
 
 
+def params_lines(name: str, table) -> list[str]:
+    """The ``--params`` table: name, default, unit, valid range, meaning (one parameter a line)."""
+    w = max(len(q.valid) for q in table) + 2
+    lines = [f"scenario {name}: parameters (vlp-track ... --set NAME=VALUE)",
+             f"  {'name':<22}{'default':>12}  {'unit':<10}{'valid':<{w}}meaning"]
+    for q in table:
+        default = "-" if q.kind == "object" else ("none" if q.default is None else f"{q.default:g}"
+                                                 if isinstance(q.default, float) else str(q.default).lower())
+        lines.append(f"  {q.name:<22}{default:>12}  {q.unit or '-':<10}{q.valid:<{w}}{q.description}")
+    return lines
+
+
 def _png_bytes(sc) -> bytes:
 
     ax = plot_scenario(sc)
@@ -123,8 +142,18 @@ def run(args) -> int:
     out = check_writable(args.json, "--json") if args.json is not None else None
     check_distinct({"--json": out, "--png": png})
     if args.name not in names():
-        get(args.name)   # raises ScenarioError listing the valid names
-    sc = get(args.name)
+        raise ScenarioError(f"unknown scenario {args.name!r}; valid names: {', '.join(names())}")
+    if args.params:
+        table = parameter_table(args.name)
+        for line in params_lines(args.name, table):
+            print(line)
+        if out is not None:
+            atomic_write_json(out, {"name": args.name, "parameters": [
+                {"name": q.name, "default": q.default if q.kind != "object" else None, "unit": q.unit,
+                 "valid": q.valid, "description": q.description, "kind": q.kind} for q in table]})
+            print(f"wrote {out}")
+        return 0
+    sc = scenario_by_name(args.name, scenario_overrides(args.name, args.set))
     for line in summary_lines(sc):
         print(line)
     if out is not None:
