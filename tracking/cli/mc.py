@@ -18,7 +18,10 @@ yet (the study creates it), but not one of the study's own files there.
 time-averaged; x, y of the tracked point: TX1 for vehicles, the receiver for the robot), ``diverged`` (count), and
 the per-step arrays ``t``, ``nees``, ``nis``, ``rmse_x_t``, ``sqrt_pcrlb_x_t``; extras (noise, seed, the per-step
 intervals, the y arrays, efficiency ratios, timing, ...) from
-:meth:`tracking.studies.montecarlo.MonteCarloResult.summary`.
+:meth:`tracking.studies.montecarlo.MonteCarloResult.summary`, among them the family-wise consistency check of
+:func:`tracking.testing.assert_consistent` (:mod:`tracking.metrics.family`): ``consistent`` (bool), ``verdicts``
+({statistic: {value, interval, inside}}), ``family_confidence``, ``per_statistic_confidence``. The printed table
+shows the same check; ``--check`` exits 3 when it fails (the study ran and its files are written).
 
 Bad input — an unknown scenario, method, filter, noise or truth name (the valid ones are listed), ``--runs`` < 1,
 ``--workers`` < 1, both ``--workers`` and ``--scheduler``, an unwritable ``--out`` or ``--json``, a ``--out`` that

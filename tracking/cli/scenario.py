@@ -1,4 +1,7 @@
-"""``vlp-track scenario NAME [--png PATH] [--json PATH]``: ground truth and per-step geometry of a scenario.
+"""``vlp-track scenario NAME [--png PATH] [--json PATH] [--set NAME=VALUE ...] [--params]``: ground truth and
+per-step geometry of a scenario; ``--params`` lists its parameters (default, unit, valid range, meaning: the
+declarations of :mod:`scenarios.parameters`) that ``--set`` changes here and in ``bounds``, ``run``, ``mc``; with
+``--json`` they are written as ``{"name", "parameters": [{name, default, unit, valid, description, kind}]}``.
 
 Prints a summary (duration, steps, gap / distance / relative-heading ranges and validity counts for the vehicle
 scenarios; distance from the room centre, height and speed for the robot ones) and optionally exports the ground
