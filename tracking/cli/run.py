@@ -87,10 +87,10 @@ JSON_KEYS = ("scenario", "method", "noise", "filter", "seed", "n_steps", "rate_h
 def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run", help="one tracked run: summary table, rerun recording (.rrd), optional JSON",
-        description="Simulate a scenario's VLP measurements at 200 Hz, track them with an EKF or UKF whose R comes "
-                    "from the same sampled variances that set each step's CRLB, print RMSE against the filter's "
-                    "sigma, sqrt(CRLB) and sqrt(PCRLB), NEES/NIS against their chi-square intervals, and write a "
-                    "rerun recording with a stored layout (open it with: rerun PATH).",
+        description="Simulate a scenario's VLP measurements at 200 Hz, track them with the --filter whose R "
+                    "comes from the same sampled variances that set each step's CRLB, print RMSE against the "
+                    "filter's sigma, sqrt(CRLB) and sqrt(PCRLB), NEES/NIS against their chi-square intervals, and "
+                    "write a rerun recording with a stored layout (open it with: rerun PATH).",
         formatter_class=HelpFormatter)
     p.add_argument("--scenario", default="platoon", metavar="NAME", help=scenario_help())
     p.add_argument("--method", default=None, metavar="M", help=method_help() + " (default: rtof; robot: rss)")
