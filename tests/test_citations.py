@@ -73,11 +73,23 @@ def _resolves(dotted: str) -> bool:
     return True
 
 
+DECLARED = re.compile(r"# file: ((?:[\w-]+/)*[\w-]+\.py)\b")
+"""A Markdown block that is a file of its own (``# file: test_my_filter.py``, run by ``tests/test_docs.py``)."""
+
+
+def _placeholder(cited: str) -> bool:
+    """A name that stands for any file (``NAME.py``)."""
+    stem = Path(cited).stem
+    return stem.isupper()
+
+
 def missing_citations(paths) -> list[str]:
     bad = set()
     for path in paths:
+        declared = set(DECLARED.findall((ROOT / path).read_text()))
         for text in _texts(path):
-            bad.update(f"{path}: {c}" for c in PY_PATH.findall(text) if not _cites_a_file(c))
+            bad.update(f"{path}: {c}" for c in PY_PATH.findall(text)
+                       if c not in declared and not _placeholder(c) and not _cites_a_file(c))
             bad.update(f"{path}: {c}" for c in DOTTED.findall(text) if not _resolves(c))
     return sorted(bad)
 
@@ -94,7 +106,8 @@ def test_every_cited_module_exists():
                                         ("see ``tracking/studies/robot_run.py``", True),
                                         ("(:mod:`tracking.filters.adapter`)", False),
                                         ("(:func:`tracking.filters.run.run_filter`)", True),
-                                        ("(:class:`tracking.studies.config.RunResult`)", False)])
+                                        ("(:class:`tracking.studies.config.RunResult`)", False),
+                                        ("```python\n# file: test_mine.py\n```\nrun test_mine.py", True)])
 def test_the_check_finds_a_stale_citation(tmp_path, monkeypatch, text, found):
     (tmp_path / "note.md").write_text(text)
     monkeypatch.setattr(f"{__name__}.ROOT", tmp_path)
