@@ -111,3 +111,14 @@ def test_monte_carlo_to_xarray():
     np.testing.assert_array_equal(ds["rmse_t"].sel(axis="y").values, mc.rmse_y_t)
     np.testing.assert_array_equal(ds["anees_t"].values, mc.nees)
     assert ds.attrs["anees"] == mc.anees and ds.attrs["runs"] == 3
+
+
+def test_a_3d_robot_run_has_three_axes():
+    run = run_study(StudyConfig(scenario="robot-3d", method="rss", duration=0.3), seed=1)
+    assert run.axis_names == ("x", "y", "z") and run.error.shape == (run.n_steps, 3)
+    np.testing.assert_array_equal(run.error_z, run.x_est[:, 2] - run.x_true[:, 2])
+    ds = run.to_xarray()
+    assert list(ds["axis"].values) == ["x", "y", "z"] and list(ds["state"].values) == list(run.state_names)
+    np.testing.assert_array_equal(ds["sqrt_pcrlb"].sel(axis="z").values, run.sqrt_pcrlb_z)
+    # the robot's filter R is r_scale · σ_n² at its predicted power, σ_w² the σ_n² at the true power
+    np.testing.assert_array_equal(run.sigma_w2, run.R_true)
