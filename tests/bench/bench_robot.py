@@ -4,7 +4,7 @@ Run: ``pytest tests/bench/bench_robot.py --benchmark-only -s``.
 
 * ``test_kernel_cost``: one h + H evaluation (12 photodiodes) by the filters' kernel against the validated
   ``measurement.rss.simo_rss`` + ``simo_rss_jacobian`` pair.
-* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.adapter.run_filter`, the 2-D state padded
+* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.loop.run_filter`, the 2-D state padded
 to 6)
   over 1000 steps of the ``robot`` diagonal against bare filterpy on the 4-state model with the same kernel
   (EKF; UKF with κ = 2, the padded filter's exact equivalent). The padding costs the adapter two inert states.
@@ -26,8 +26,8 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from measurement.rss import simo_rss, simo_rss_jacobian
+from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver
 from tracking.models.robot import RobotProcessModel
 from tracking.studies.common import scenario_by_name as _scenario

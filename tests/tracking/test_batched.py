@@ -1,30 +1,31 @@
-"""The batched filter path (tracking.filters.batched, batched_run, studies/batch.py) against the per-run filterpy
-path: every run's estimates, covariances, NEES, NIS and innovations equal to 1e-9 relative, every mask identical;
-the vectorised kernels against finite differences; the Monte Carlo chunking bit for bit."""
+"""The one filter loop over stacks of runs (tracking.filters.loop, kalman, per_run; studies/batch.py): runs
+filtered together against each run alone (run_study: a stack of one with single-state linearisations) and against
+an independent per-run reference (per_run_reference: the per-run loop over filterpy objects): every run's
+estimates, covariances, NEES, NIS and innovations equal to 1e-9 relative, every mask identical; the vectorised
+kernels against finite differences; the Monte Carlo chunking bit for bit."""
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
 
+from tests.tracking.per_run_reference import run_filter as reference_run_filter
 from tracking.cli.main import main
-from tracking.errors import TrackingError
-from tracking.filters.batched import BatchedUKF
-from tracking.filters.batched_run import run_filter_batched
 from tracking.filters.filterpy_adapter import FastSigmaPoints, FilterpyEKF
 from tracking.filters.initiation import FixInitiator
+from tracking.filters.kalman import StackEKF, StackUKF
+from tracking.filters.loop import run_filters
 from tracking.filters.numerics import RobustSqrt
+from tracking.filters.per_run import PerRunStack
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.registry import get_batched_filter, has_batched_filter, register_filter, unregister_filter
-from tracking.filters.run import run_filter
+from tracking.filters.registry import register_filter, stack_factory, unregister_filter
 from tracking.methods.observation import observation_function
 from tracking.metrics.pcrlb import pcrlb, pcrlb_batched
 from tracking.models.vehicle import ProcessModel
 from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig, r_correction_factor
 from tracking.studies.montecarlo import run_monte_carlo
+from tracking.studies.montecarlo.tasks import child_seed
 from tracking.studies.run import run_study
 from tracking.studies.variances import VarianceCache
 
@@ -124,10 +125,11 @@ def test_batched_study_equals_per_run_study(kw):
         assert_same_result(run_study(config, s, cache=CACHE), b)
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("kind", ["ekf", "ukf", "iekf"])
 def test_reinitiation_and_divergence_paths_equal_per_run(kind):
     """A long gap (re-initiation from the fix after it), a persistent +3 m range bias on one run (20 gated updates
-    declare divergence, forced re-initiation) and a clean run, filtered together, equal run_filter run by run."""
+    declare divergence, forced re-initiation) and a clean run, filtered together, equal the per-run reference
+    (filterpy objects, one run at a time) run by run."""
     base = run_study(StudyConfig(method="rtof", filter=kind, duration=3.0), 3, cache=CACHE)
     obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
     R = base.R * r_correction_factor(100)
@@ -137,32 +139,32 @@ def test_reinitiation_and_divergence_paths_equal_per_run(kind):
     x0 = np.repeat(base.x_est[:1], 3, axis=0)
     fc = FilterConfig(kind=kind)
     inits = [FixInitiator(obs, divergence_sigma=10 * np.asarray(base.config.initial_sigma)) for _ in range(3)]
-    got = run_filter_batched(obs, base.process, fc, x0, base.P0, z, np.repeat(R[None], 3, axis=0),
-                             initiators=inits)
+    got = run_filters(obs, base.process, fc, x0, base.P0, z, np.repeat(R[None], 3, axis=0), initiators=inits)
     assert got[0].reinitialised[400] and got[1].diverged and got[1].n_reinitialised >= 2
     for b in range(3):
-        assert_same_filter_run(run_filter(obs, base.process, fc, x0[b], base.P0, z[b], R, initiator=inits[b]),
-                               got[b])
+        ref = reference_run_filter(obs, base.process, fc, x0[b], base.P0, z[b], R, initiator=inits[b])
+        assert_same_filter_run(ref, got[b])
 
 
 # --- registration and Monte Carlo chunks
 
 
 class MyEKF(FilterpyEKF):
-    """A user's filter (here filterpy's EKF under another class): it has no batched form."""
+    """A user's filter (here filterpy's EKF under another class): the loop wraps one object per run."""
 
 
-def test_a_user_filter_has_no_batched_path():
+def test_a_user_filter_runs_in_the_one_loop_one_object_per_run():
     register_filter("mine", MyEKF)
     try:
-        assert has_batched_filter("mine") is False and has_batched_filter("ekf") and has_batched_filter("ukf")
-        with pytest.raises(TrackingError, match="no batched path"):
-            get_batched_filter("mine")
-        config = StudyConfig(method="rtof", filter="mine", duration=0.2)
+        assert stack_factory("ekf") is StackEKF and stack_factory("ukf") is StackUKF
+        assert stack_factory("mine").func is PerRunStack
+        config = StudyConfig(method="rtof", filter="mine", duration=0.2, dropout=0.1)
         seeds = [np.random.SeedSequence(2, spawn_key=(i,)) for i in range(2)]
-        got = run_studies_batched(config, seeds, cache=CACHE)          # the per-run path, bit for bit
+        got = run_studies_batched(config, seeds, cache=CACHE)          # B objects behind the stack interface
         for s, b in zip(seeds, got):
-            assert b.nees.tobytes() == run_study(config, s, cache=CACHE).nees.tobytes()
+            a = run_study(config, s, cache=CACHE)
+            assert b.nees.tobytes() == a.nees.tobytes()                 # the same objects, bit for bit
+            assert_same_result(run_study(config.with_(filter="ekf"), s, cache=CACHE), b)   # the built-in EKF
     finally:
         unregister_filter("mine")
 
@@ -170,23 +172,23 @@ def test_a_user_filter_has_no_batched_path():
 @pytest.mark.parametrize("kw", [dict(method="rtof", dropout=0.1),
                                 dict(method="aoa1", filter="ukf", truth="matched", outliers=0.05)],
                          ids=["rtof-ekf-dropout", "aoa1-ukf-matched-outliers"])
-def test_chunk_size_changes_no_number_and_paths_agree(tmp_path, kw):
+def test_chunk_size_changes_no_number_and_runs_equal_run_study(tmp_path, kw):
     config = StudyConfig(duration=0.3, **kw)
     by_chunk = [run_monte_carlo(config, 7, seed=4, progress=False, cache=CACHE, chunk_runs=c) for c in (1, 3, 7)]
     for other in by_chunk[1:]:
         assert all(a.arrays_equal(b) for a, b in zip(by_chunk[0].records, other.records))
-    per_run = run_monte_carlo(config, 7, seed=4, progress=False, cache=CACHE, filter_path="filterpy")
-    for a, b in zip(per_run.records, by_chunk[0].records):
-        np.testing.assert_allclose(b.nees, a.nees, rtol=RTOL)
-        np.testing.assert_allclose(b.nis, a.nis, rtol=RTOL)
-    # resume on the batched path: bit for bit
+    for i, rec in enumerate(by_chunk[0].records):
+        alone = run_study(config, child_seed(4, i), cache=CACHE)
+        np.testing.assert_allclose(rec.nees, alone.nees, rtol=RTOL)
+        np.testing.assert_allclose(rec.nis, alone.nis, rtol=RTOL)
+    # resume: bit for bit
     d = tmp_path / "study"
     run_monte_carlo(config, 3, seed=4, out_dir=d, progress=False, chunk_runs=2)
     resumed = run_monte_carlo(config, 7, seed=4, out_dir=d, progress=False, chunk_runs=3)
     assert resumed.loaded == (0, 1, 2)
     assert all(a.arrays_equal(b) for a, b in zip(by_chunk[0].records, resumed.records))
-    with pytest.raises(TrackingError, match="filter_path"):
-        run_monte_carlo(config, 2, progress=False, filter_path="numba")
+    with pytest.raises(TypeError, match="filter_path"):
+        run_monte_carlo(config, 2, progress=False, filter_path="batched")
 
 
 @pytest.mark.parametrize("kw", [dict(scenario="robot", filter="ekf", duration=0.8, dropout=0.1, outliers=0.05),
@@ -212,7 +214,7 @@ def test_ukf_square_root_fallbacks_are_counted_per_run(rng):
     process = ProcessModel(q_long=0.5, q_lat=0.05, q_yaw=1e-3)
     A = rng.normal(size=(6, 6))
     P = A @ A.T + 6 * np.eye(6)
-    filt = BatchedUKF(obs, process, FilterConfig(kind="ukf"), np.zeros((3, 6)), np.stack([P, P, P]))
+    filt = StackUKF(obs, process, FilterConfig(kind="ukf"), np.zeros((3, 6)), np.stack([P, P, P]))
     bad = P - 2 * np.linalg.eigvalsh(P)[-1] * np.outer(np.eye(6)[0], np.eye(6)[0])   # one negative eigenvalue
     x = rng.normal(size=(3, 6))
     filt.sigma_points(np.arange(3), x, np.stack([P, bad, P]))
@@ -222,20 +224,14 @@ def test_ukf_square_root_fallbacks_are_counted_per_run(rng):
         np.testing.assert_allclose(filt.sigmas_f[b], ref.sigma_points(x[b], Pb), rtol=1e-12, atol=1e-12)
 
 
-def test_cli_filter_path_choice(tmp_path, capsys):
-    """``vlp-track mc --filter-path``: both paths' summaries agree to 1e-9; an unknown path is refused."""
-    argv = ["mc", "--no-progress", "--scenario", "platoon", "--method", "aoa2", "--filter", "ukf", "--runs", "3",
-            "--duration", "0.25", "--trials", "30"]
-    out = {}
-    for path in ("batched", "filterpy"):
-        j = tmp_path / f"{path}.json"
-        assert main(argv + ["--filter-path", path, "--json", str(j)]) == 0
-        out[path] = json.loads(j.read_text())
-    for key in ("anees", "anis"):
-        np.testing.assert_allclose(out["batched"][key], out["filterpy"][key], rtol=RTOL)
-    with pytest.raises(SystemExit) as exc:
-        main(argv + ["--filter-path", "numba"])
-    assert exc.value.code == 2
+def test_cli_has_no_filter_path():
+    """``vlp-track mc --filter-path`` is gone: there is one filter loop."""
+    try:
+        code = main(["mc", "--no-progress", "--scenario", "platoon", "--method", "aoa2", "--filter", "ukf", "--runs",
+                     "2", "--duration", "0.1", "--filter-path", "batched"])
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
 
 
 SLOW_GRID = [(m, s) for s in ("platoon", "join", "lane-change") for m in ("rtof", "aoa2", "rtof+aoa2")] + \

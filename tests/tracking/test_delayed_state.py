@@ -15,9 +15,9 @@ from measurement.procedures.aoa1 import AoA1Procedure, baseline_distances, senso
 from tracking import StudyConfig, cli
 from tracking.errors import TrackingError
 from tracking.filters.iterated import IteratedEKF
+from tracking.filters.loop import run_filter
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.vehicle import AOA1_CLONE, aoa1_delayed_batch, aoa1_delayed_kernel

@@ -145,7 +145,8 @@ def test_registered_filter_runs_in_studies_and_the_cli(tmp_path):
         cfg = StudyConfig(method="rtof", duration=0.5)
         r = run_study(cfg.with_(filter="counting-ekf"), seed=1)
         ref = run_study(cfg, seed=1)
-        np.testing.assert_array_equal(r.x_est, ref.x_est)      # same algebra, same numbers
+        # the same algebra: the user's per-run filterpy objects and the built-in EKF on stacks agree to rounding
+        np.testing.assert_allclose(r.x_est, ref.x_est, rtol=1e-9, atol=1e-12)
         assert CountingEKF.updates == int(np.count_nonzero(r.nis_dof))
         assert main(["run", "--filter", "counting-ekf", "--duration", "0.5", "--no-rrd"]) == 0
         with pytest.raises(TrackingError, match="already registered"):

@@ -14,9 +14,9 @@ from scipy.stats import chi2
 
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.loop import run_filter
 from tracking.filters.numerics import RobustSqrt, gate_thresholds, nis_divergence, repair_covariance
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import pdoa_parameters

@@ -17,7 +17,7 @@ from distributed import LocalCluster
 from scipy.stats import chi2
 
 from tracking.errors import TrackingError
-from tracking.studies import run as study
+from tracking.studies import batch
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import (
     FORMAT_VERSION,
@@ -105,19 +105,19 @@ def test_local_cluster_from_workers():
 
 def test_run_i_uses_child_i_of_one_seed_sequence():
     cache = VarianceCache()
-    res = run_monte_carlo(CFG, 4, seed=7, progress=False, cache=cache, filter_path="filterpy")
+    res = run_monte_carlo(CFG, 4, seed=7, progress=False, cache=cache)
     children = np.random.SeedSequence(7).spawn(4)
     for i in (0, 3):
-        direct = run_study(CFG, children[i], cache=cache)
+        direct = run_study(CFG, children[i], cache=cache)      # alone: single-state linearisations, to rounding
         rec = res.records[i]
         assert rec.index == i
-        assert rec.nees.tobytes() == direct.nees.tobytes()
-        assert rec.error_x.tobytes() == direct.error_x.tobytes()
+        np.testing.assert_allclose(rec.nees, direct.nees, rtol=1e-9)
+        np.testing.assert_allclose(rec.error_x, direct.error_x, rtol=1e-9, atol=1e-12)
         assert rec.arrays_equal(compute_run(CFG, children[i], i, cache))
     # the first k runs of a longer study are the runs of the shorter one
-    short = run_monte_carlo(CFG, 2, seed=7, progress=False, cache=cache, filter_path="filterpy")
+    short = run_monte_carlo(CFG, 2, seed=7, progress=False, cache=cache)
     assert all(a.arrays_equal(b) for a, b in zip(short.records, res.records[:2]))
-    other = run_monte_carlo(CFG, 2, seed=8, progress=False, cache=cache, filter_path="filterpy")
+    other = run_monte_carlo(CFG, 2, seed=8, progress=False, cache=cache)
     assert other.records[0].nees.tobytes() != res.records[0].nees.tobytes()
 
 
@@ -127,63 +127,63 @@ def test_run_i_uses_child_i_of_one_seed_sequence():
 
 @pytest.fixture
 def counted(monkeypatch):
-    """Counts run_study calls (the runner looks the function up at call time)."""
+    """Counts the runs prepared (the chunks look the function up at call time)."""
     calls = []
-    real = study.run_study
+    real = batch.prepare_vehicle_run
 
-    def spy(config, seed=None, cache=None, **kw):
+    def spy(config, seed=None, *args, **kw):
         calls.append(tuple(seed.spawn_key))
-        return real(config, seed, cache=cache, **kw)
+        return real(config, seed, *args, **kw)
 
-    monkeypatch.setattr(study, "run_study", spy)
+    monkeypatch.setattr(batch, "prepare_vehicle_run", spy)
     return calls
 
 
 def test_resume_computes_only_missing_runs(tmp_path, counted):
     d = tmp_path / "study"
-    full = run_monte_carlo(CFG, 7, seed=5, progress=False, filter_path="filterpy")
+    full = run_monte_carlo(CFG, 7, seed=5, progress=False)
     counted.clear()
-    first = run_monte_carlo(CFG, 3, seed=5, out_dir=d, progress=False, filter_path="filterpy")
+    first = run_monte_carlo(CFG, 3, seed=5, out_dir=d, progress=False)
     assert first.computed == (0, 1, 2) and first.loaded == () and len(counted) == 3
     counted.clear()
-    second = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False, filter_path="filterpy")
+    second = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False)
     assert second.loaded == (0, 1, 2) and second.computed == (3, 4, 5, 6)
     assert sorted(counted) == [(3,), (4,), (5,), (6,)]
     assert_same(second, full)
     # a lost run file is recomputed, and only that one
     (d / "run-000004.npz").unlink()
     counted.clear()
-    third = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False, filter_path="filterpy")
+    third = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False)
     assert third.computed == (4,) and counted == [(4,)]
     assert_same(third, full)
     # nothing missing: nothing computed; fewer runs use the first ones
     counted.clear()
-    again = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False, filter_path="filterpy")
-    fewer = run_monte_carlo(CFG, 4, seed=5, out_dir=d, progress=False, filter_path="filterpy")
+    again = run_monte_carlo(CFG, 7, seed=5, out_dir=d, progress=False)
+    fewer = run_monte_carlo(CFG, 4, seed=5, out_dir=d, progress=False)
     assert counted == [] and again.computed == () and fewer.loaded == (0, 1, 2, 3)
-    assert_same(fewer, run_monte_carlo(CFG, 4, seed=5, progress=False, filter_path="filterpy"))
+    assert_same(fewer, run_monte_carlo(CFG, 4, seed=5, progress=False))
 
 
 def test_interrupted_study_keeps_finished_runs(tmp_path, monkeypatch):
     d = tmp_path / "study"
-    real = study.run_study
+    real = batch.prepare_vehicle_run
     calls = []
 
-    def interrupted(config, seed=None, cache=None, **kw):
+    def interrupted(config, seed=None, *args, **kw):
         if len(calls) == 2:
             raise KeyboardInterrupt
         calls.append(seed)
-        return real(config, seed, cache=cache, **kw)
+        return real(config, seed, *args, **kw)
 
-    monkeypatch.setattr(study, "run_study", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False, filter_path="filterpy")
+    monkeypatch.setattr(batch, "prepare_vehicle_run", interrupted)
+    with pytest.raises(KeyboardInterrupt):                  # chunks of one run: each is saved as it finishes
+        run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False, chunk_runs=1)
     files = sorted(p for p in os.listdir(d) if not p.startswith("variances"))
     assert files == ["run-000000.npz", "run-000001.npz", MANIFEST]       # no partial file either
-    monkeypatch.setattr(study, "run_study", real)
-    resumed = run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False, filter_path="filterpy")
+    monkeypatch.setattr(batch, "prepare_vehicle_run", real)
+    resumed = run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False)
     assert resumed.loaded == (0, 1) and resumed.computed == (2, 3, 4)
-    assert_same(resumed, run_monte_carlo(MATCHED, 5, seed=9, progress=False, filter_path="filterpy"))
+    assert_same(resumed, run_monte_carlo(MATCHED, 5, seed=9, progress=False))
 
 
 def test_resume_on_dask_after_serial(tmp_path, cluster):
@@ -252,7 +252,7 @@ def test_different_study_refused_and_nothing_written(tmp_path):
 
 def test_aggregates_match_a_direct_computation():
     M, seed = 5, 13
-    res = run_monte_carlo(MATCHED, M, seed=seed, progress=False, filter_path="filterpy")
+    res = run_monte_carlo(MATCHED, M, seed=seed, progress=False)
     runs = [run_study(MATCHED, s) for s in np.random.SeedSequence(seed).spawn(M)]
     nees = np.array([r.nees for r in runs])
     nis = np.array([r.nis for r in runs])
@@ -387,16 +387,16 @@ def test_progress_bar_on_stderr(capsys):
 
 
 def test_robot_runs_through_the_study_function():
-    # the filterpy path calls tracking.study.run_study, which hands the robot's method to its tracker: a 4- and a
-    # 6-entry robot state are aggregated like a vehicle's
+    # a chunk hands the robot's method to its tracker: a 4- and a 6-entry robot state are aggregated like a
+    # vehicle's, equal to the robot's study run by run
     from tracking.studies.robot_run import run_robot_study
     for scenario, nx in (("robot", 4), ("robot-3d", 6)):
         cfg = StudyConfig(scenario=scenario, method="rss", filter="ekf", truth="matched", duration=0.25)
-        res = run_monte_carlo(cfg, 3, seed=1, progress=False, filter_path="filterpy")
+        res = run_monte_carlo(cfg, 3, seed=1, progress=False)
         direct = [run_robot_study(cfg, s) for s in np.random.SeedSequence(1).spawn(3)]
         nees = np.array([r.nees for r in direct])
         assert res.nx == nx and res.tracked_point == "receiver" and res.variance_computations == 0
-        np.testing.assert_allclose(res.anees, np.nanmean(nees), rtol=1e-13)
+        np.testing.assert_allclose(res.anees, np.nanmean(nees), rtol=1e-9)
         np.testing.assert_allclose(res.anees_interval.as_list(), chi2.ppf([0.025, 0.975], 3 * nx) / 3, rtol=1e-13)
         np.testing.assert_allclose(res.rmse_x_t, np.sqrt(np.mean(np.array([r.error_x for r in direct])**2, axis=0)),
                                    rtol=1e-13)

@@ -14,9 +14,9 @@ from measurement.procedures.base import observation_validity
 from tracking import StudyConfig, run_study
 from tracking.cli.main import main
 from tracking.filters.initiation import FixInitiator, iterated_fix_update
+from tracking.filters.loop import run_filter
 from tracking.filters.numerics import DivergenceMonitor
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
 from tracking.studies.config import r_correction_factor
 from tracking.studies.faults import inject_faults
@@ -133,12 +133,20 @@ def test_divergence_monitor_false_alarm_rate():
     """Rule 1 on χ² NIS of a consistent filter: false alarms at about ``probability`` per window; gated runs fire
     after exactly ``gated_run`` gated updates."""
     rng = np.random.default_rng(7)
-    mon = DivergenceMonitor(window=20, probability=0.05, gated_run=5)
-    fired = sum(mon.accepted(float(v), 4) for v in rng.chisquare(4, 20000))
+    mon = DivergenceMonitor(2, window=20, probability=0.05, gated_run=5)
+    draws = rng.chisquare(4, (20000, 2))
+    fired = np.zeros(2)
+    for v in draws:                                 # two runs at once, then the first run on its own
+        hit = mon.accepted(slice(None), v, 4)
+        fired += 0 if hit is None else hit
     windows = 20000 - 19
-    assert abs(fired / windows - 0.05) < 5 * np.sqrt(0.05 * 0.95 / (windows / 20))
-    mon.reset()
-    assert [mon.gated() for _ in range(5)] == [False] * 4 + [True]
+    band = 5 * np.sqrt(0.05 * 0.95 / (windows / 20))
+    assert np.all(np.abs(fired / windows - 0.05) < band)
+    one = DivergenceMonitor(2, window=20, probability=0.05, gated_run=5)
+    alone = sum(one.accepted(np.array([0]), v[:1], 4) is not None for v in draws)
+    assert alone == fired[0]                        # a run's test does not depend on the others
+    mon.reset(slice(None))
+    assert [bool(mon.gated(np.array([1]))[0]) for _ in range(5)] == [False] * 4 + [True]
 
 
 def test_faults_use_their_own_draws():

@@ -26,8 +26,8 @@ from measurement.rss import (
 )
 from scenarios.indoor import CustomLayout, UniformCircular
 from tracking.errors import TrackingError
+from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver, rss_kernel
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.pcrlb import pcrlb

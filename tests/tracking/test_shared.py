@@ -134,19 +134,18 @@ def test_chunks_partition_indices_in_order(size):
     assert all(len(p) == size for p in parts[:-1]) and 1 <= len(parts[-1]) <= size
 
 
-@pytest.mark.parametrize("path", ["batched", "filterpy"])
 @pytest.mark.parametrize("name", ["scenario-rtof-ekf", "matched-truth-ukf", "robot"])
-def test_compute_chunk_equals_run_by_run(name, path):
+def test_compute_chunk_equals_run_by_run(name):
     config = CONFIGS[name]
     idx = [4, 1, 6]
     seeds = [child_seed(9, i) for i in idx]
     cache = VarianceCache()
-    recs = compute_chunk(config, seeds, idx, cache, None, path)        # prepares the shared work itself
+    recs = compute_chunk(config, seeds, idx, cache, None)              # prepares the shared work itself
     assert [r.index for r in recs] == idx
     shared = prepare_study(config, VarianceCache())
     for rec, ss, i in zip(recs, seeds, idx):
-        assert rec.arrays_equal(compute_run(config, ss, i, VarianceCache(), path=path))
-        assert rec.arrays_equal(compute_chunk(config, [ss], [i], VarianceCache(), shared, path)[0])
+        assert rec.arrays_equal(compute_run(config, ss, i, VarianceCache()))          # a chunk of one, bit for bit
+        assert rec.arrays_equal(compute_chunk(config, [ss], [i], VarianceCache(), shared)[0])
     draws = [r.variance_computations for r in recs]
     assert draws == ([1, 0, 0] if name.startswith("scenario") else [0, 0, 0] if name == "robot" else [1, 1, 1])
     with pytest.raises(ValueError, match="same length"):

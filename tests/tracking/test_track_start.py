@@ -1,4 +1,4 @@
-"""A track start that took an outlier (:mod:`tracking.filters.run`, the tentative track). One step carries no
+"""A track start that took an outlier (:mod:`tracking.filters.loop`, the tentative track). One step carries no
 redundancy against an outlier (four RToF ranges for the four coordinates of two lamps) and the prior at the start is
 wide, so the outlier is absorbed and the next, correct measurements are gated. The track is tentative until a later
 update is accepted; a gated update of a tentative track re-initiates it at the next measured step, on the per-run
@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study

@@ -43,7 +43,7 @@ from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
-from tracking.filters.registry import FILTER_PATHS, filter_names
+from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable
 from tracking.methods.registry import method_names
 from tracking.studies.config import StudyConfig, noise_choices
@@ -86,10 +86,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        help="start a local Dask cluster of W single-threaded worker processes (default: serial)")
     group.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of an existing Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--filter-path", choices=FILTER_PATHS, default="batched",
-                   help="batched (default): the runs of a chunk filtered together, numpy over the run axis, equal "
-                        "to the per-run filter to 1e-9 (built-in ekf / ukf on the vehicle methods; other filters "
-                        "and the robot run per run); filterpy: each run through the registered filterpy filter")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
                    help="seconds to wait for --scheduler to answer")
     p.add_argument("--dashboard", default=None, metavar="ADDR",
@@ -202,7 +198,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     result = run_monte_carlo(config, args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                              out_dir=args.out, progress=not args.no_progress,
-                             timeout=args.connect_timeout, dashboard=args.dashboard, filter_path=args.filter_path)
+                             timeout=args.connect_timeout, dashboard=args.dashboard)
     wall = time.perf_counter() - t0
     print(summary_text(result, wall))
     if args.json is not None:

@@ -1,3 +1,3 @@
 """The filter protocol (filterpy's names), the filter registry, the filterpy EKF/UKF adapters, and the one loop
-(:func:`~tracking.filters.run.run_filter`) that applies masks, the χ² gate, covariance checks and the divergence
+(:func:`~tracking.filters.loop.run_filters`) that applies masks, the χ² gate, covariance checks and the divergence
 test to every registered filter."""

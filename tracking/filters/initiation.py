@@ -1,7 +1,7 @@
 """Track initiation and re-initiation: the iterated (Gauss-Newton) update of the prior with the step's measurement,
 started from the prior and from the two-step position fix (000 Fig. 2) of the measured parameters.
 
-:class:`FixInitiator` is the initiator hook of :func:`tracking.filters.run.run_filter` for the vehicle methods.
+:class:`FixInitiator` is the initiator hook of :func:`tracking.filters.loop.run_filters` for the vehicle methods.
 When it initiates (the rule below), the new state is the maximum a posteriori estimate of the prior N(x⁻, P_b)
 and the step's measurement z ~ N(h(x), R) (the usable observations, R = diag(σ_w²)), found by Gauss-Newton: the
 iterated EKF update (Bell & Cathey, IEEE TAC 38(2), 1993)::
@@ -59,7 +59,7 @@ When (the rule)
   decides the observed directions; no gate.
 
 A step where no member has a complete observation set (or every fix fails) starts from x⁻ alone. The known
-previous-state offsets of AoA1 in matched studies (:func:`tracking.filters.run.run_filter`'s ``offsets``) enter
+previous-state offsets of AoA1 in matched studies (:func:`tracking.filters.loop.run_filters`'s ``offsets``) enter
 h (``offsets`` of :class:`FixInitiator`); they are not applied to the fix's parameter map (as in
 :mod:`tracking.filters.loose`), which only gives a starting point.
 """
@@ -232,7 +232,7 @@ def second_order_moments(obs, x, P, offset=None) -> tuple[np.ndarray, np.ndarray
 
 
 class FixInitiator:
-    """Initiator hook (:func:`tracking.filters.run.run_filter`) from per-member position fixes (module docstring).
+    """Initiator hook (:func:`tracking.filters.loop.run_filters`) from per-member position fixes (module docstring).
 
     Parameters
     ----------
@@ -245,7 +245,7 @@ class FixInitiator:
     gate_probability : float
         Quantile of the χ²(m) gate on the MAP cost (module docstring).
     offsets : (n, nx), optional
-        Known previous-state offsets per step (AoA1 in matched studies; :func:`tracking.filters.run.run_filter`).
+        Known previous-state offsets per step (AoA1 in matched studies; :func:`tracking.filters.loop.run_filters`).
     """
 
     def __init__(self, obs, divergence_sigma, max_error: float = MAX_LINEARISATION_ERROR,

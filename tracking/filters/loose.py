@@ -1,6 +1,6 @@
 """Loosely coupled tracking: a two-step position fix per step, fed to the filter with R = its CRLB (issue 5 option).
 
-The tightly coupled trackers (:mod:`tracking.filters.adapter`) update with the measured parameters G themselves. The
+The tightly coupled trackers (:mod:`tracking.filters.loop`) update with the measured parameters G themselves. The
 loose
 alternative runs 000's two-step estimator (Fig. 2) at every step — a weighted least-squares position fix
 P̂ from the measured G with weights 1/σ_w² (:func:`measurement.estimators.position_fix`) — and hands the filter
@@ -17,7 +17,7 @@ so the loose filter matches the tight one (the test shows it); where it is not, 
 the observations that the state's prior makes informative — AoA1 in ``platoon`` is an example).
 
 Limits: one method at a time (a fusion would need a joint fix over the members' parameter vectors); the known
-previous-state offset of AoA1 in matched studies (:func:`tracking.filters.adapter.run_filter`'s ``offsets``) is not
+previous-state offset of AoA1 in matched studies (:func:`tracking.filters.loop.run_filters`' ``offsets``) is not
 used.
 """
 
@@ -64,7 +64,7 @@ class _WhitenedFix:
 def run_loose_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None) -> FilterRun:
     """Filter a measurement sequence through per-step position fixes (module docstring).
 
-    Parameters are those of :func:`tracking.filters.adapter.run_filter` (``z``, ``variances``: (n, m) measured G and
+    Parameters are those of :func:`tracking.filters.loop.run_filter` (``z``, ``variances``: (n, m) measured G and
     σ_w²).
     Returns a :class:`~tracking.filters.FilterRun` whose ``innovation`` / ``innovation_var`` hold the whitened
     fix residuals (n, p) and whose ``nis_dof`` is p at updated steps. A step whose fix fails (no convergence, a

@@ -1,10 +1,8 @@
 """Numerical safeguards shared by the filters: covariance repair, a robust matrix square root for sigma points,
 χ² gate thresholds, the windowed NIS divergence test (:func:`nis_divergence`, after the fact) and its online form
-over accepted updates (:class:`DivergenceMonitor`)."""
+over the accepted updates of B runs (:class:`DivergenceMonitor`)."""
 
 from __future__ import annotations
-
-from collections import deque
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf
@@ -123,9 +121,9 @@ def nis_divergence(nis: np.ndarray, dof: np.ndarray, window: int, probability: f
 
 
 class DivergenceMonitor:
-    """Online divergence test of a filter loop, robust to gated outliers.
+    """Online divergence test of the filter loop for B runs, robust to gated outliers.
 
-    Two rules, checked as the loop runs:
+    Two rules, checked per run as the loop runs:
 
     1. **NIS of the accepted updates.** The sum of the NIS over the last ``window`` *accepted* updates exceeds
        the ``1 − probability`` quantile of χ²(Σ dof). A consistent filter's innovations are white, so the windowed
@@ -140,43 +138,98 @@ class DivergenceMonitor:
        16 % of the observations of a 4-observation step, 11 % of a 6-observation one). A persistent bias is
        detected after N = 20 steps (0.1 s at 200 Hz).
 
-    :meth:`accepted` / :meth:`gated` return True when a rule fires; :meth:`reset` starts afresh (after a
-    re-initialisation, or after reporting).
+    Per run: a ring buffer of the last ``window`` accepted NIS and their dof, the running sums (adding the new
+    value, then removing the oldest) and the run length of gated updates. :meth:`accepted` / :meth:`gated` take
+    the runs ``rows`` (an index array, or ``slice(None)`` for all) and return where a rule fires; :meth:`reset`
+    starts afresh (after a re-initialisation, or after reporting).
     """
 
-    def __init__(self, window: int, probability: float, gated_run: int = 20) -> None:
+    def __init__(self, B: int, window: int, probability: float, gated_run: int = 20) -> None:
         self.window = int(window)
         self.probability = float(probability)
         self.gated_run = int(gated_run)
-        self._thresholds: dict[int, float] = {}
-        self.reset()
+        self.arange = np.arange(B)
+        self.nis = np.zeros((B, self.window))
+        self.dof = np.zeros((B, self.window), dtype=np.int64)
+        self.count = np.zeros(B, dtype=np.int64)
+        self.head = np.zeros(B, dtype=np.int64)
+        self.sum = np.zeros(B)
+        self.dof_sum = np.zeros(B, dtype=np.int64)
+        self.run = np.zeros(B, dtype=np.int64)
+        self.thresholds = np.full(1, np.nan)        # index: Σ dof; filled as dof sums appear
+        self.scalar_thresholds: dict[int, float] = {}
+        self.fired_one = np.ones(1, dtype=bool)
 
-    def reset(self) -> None:
-        self._nis: deque = deque()
-        self._dof: deque = deque()
-        self._sum = 0.0
-        self._dof_sum = 0
-        self._run = 0
+    def reset(self, rows) -> None:
+        self.count[rows] = self.head[rows] = self.dof_sum[rows] = self.run[rows] = 0
+        self.sum[rows] = 0.0
 
-    def _threshold(self, dof: int) -> float:
-        thr = self._thresholds.get(dof)
+    def threshold(self, dof: np.ndarray) -> np.ndarray:
+        """χ²(dof) upper quantile at ``probability`` per entry (computed once per distinct dof)."""
+        top = int(dof.max())
+        if top >= self.thresholds.size:
+            self.thresholds = np.concatenate([self.thresholds, np.full(top + 1 - self.thresholds.size, np.nan)])
+        out = self.thresholds[dof]
+        missing = np.isnan(out)
+        if missing.any():
+            new = np.unique(dof[missing])
+            self.thresholds[new] = chi2_isf(self.probability, new)
+            out = self.thresholds[dof]
+        return out
+
+    def accepted(self, rows, nis: np.ndarray, dof: int) -> np.ndarray:
+        """Accepted updates of the runs ``rows`` (NIS (r,), ``dof`` each): True where rule 1 fires, or None where it
+        fires for none of them."""
+        at = self.arange[rows]
+        if at.size == 1:
+            return self.fired_one if self.accepted_one(int(at[0]), float(nis[0]), dof) else None
+        self.run[at] = 0
+        pos = self.head[at]
+        count = self.count[at]
+        s = self.sum[at] + nis
+        ds = self.dof_sum[at] + dof
+        full = count == self.window
+        if np.count_nonzero(full):
+            s = np.where(full, s - self.nis[at, pos], s)
+            ds = np.where(full, ds - self.dof[at, pos], ds)
+        self.nis[at, pos] = nis
+        self.dof[at, pos] = dof
+        pos += 1
+        pos[pos == self.window] = 0
+        self.head[at] = pos
+        count = np.minimum(count + 1, self.window)
+        self.count[at] = count
+        self.sum[at], self.dof_sum[at] = s, ds
+        ready = count == self.window
+        if not np.count_nonzero(ready):
+            return None
+        fired = ready & (s > self.threshold(np.where(ready, ds, 0)))
+        return fired if np.count_nonzero(fired) else None
+
+    def accepted_one(self, b: int, nis: float, dof: int) -> bool:
+        """:meth:`accepted` for one run, on Python scalars (the same additions in the same order)."""
+        self.run[b] = 0
+        pos, count = int(self.head[b]), int(self.count[b])
+        s = float(self.sum[b]) + nis
+        ds = int(self.dof_sum[b]) + dof
+        if count == self.window:
+            s = s - float(self.nis[b, pos])
+            ds = ds - int(self.dof[b, pos])
+        else:
+            count += 1
+            self.count[b] = count
+        self.nis[b, pos] = nis
+        self.dof[b, pos] = dof
+        self.head[b] = pos + 1 if pos + 1 < self.window else 0
+        self.sum[b], self.dof_sum[b] = s, ds
+        if count < self.window:
+            return False
+        thr = self.scalar_thresholds.get(ds)
         if thr is None:
-            thr = self._thresholds[dof] = float(chi2_isf(self.probability, dof))
-        return thr
+            thr = self.scalar_thresholds[ds] = float(self.threshold(np.array([ds]))[0])
+        return s > thr
 
-    def accepted(self, nis: float, dof: int) -> bool:
-        """An accepted update with NIS ``nis`` on ``dof`` observations; True if rule 1 fires."""
-        self._run = 0
-        self._nis.append(nis)
-        self._dof.append(dof)
-        self._sum += nis
-        self._dof_sum += dof
-        if len(self._nis) > self.window:
-            self._sum -= self._nis.popleft()
-            self._dof_sum -= self._dof.popleft()
-        return len(self._nis) == self.window and self._sum > self._threshold(self._dof_sum)
-
-    def gated(self) -> bool:
-        """An update rejected by the gate; True if rule 2 fires."""
-        self._run += 1
-        return self._run >= self.gated_run
+    def gated(self, rows) -> np.ndarray:
+        """Gated updates of the runs ``rows``; True where rule 2 fires."""
+        self.run[rows] += 1
+        return self.run[rows] >= self.gated_run

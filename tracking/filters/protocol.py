@@ -3,7 +3,7 @@
 A filter is any object with filterpy's attribute names (rlabbe/filterpy; STYLE.md):
 
 * ``x`` (nx,), ``P`` (nx, nx): the state estimate and its covariance (readable and assignable: the χ² gate of
-  :func:`tracking.filters.run.run_filter` restores the prior by assigning them);
+  one loop, :mod:`tracking.filters.loop`, sets a state through them);
 * ``predict(u=None)``: x = F x (+ u), P = F P Fᵀ + Q;
 * ``update(z, R=R)``: the measurement update with a per-step R (VLC noise depends on the received power); when
   only some observations are used or a known previous-state offset applies, ``update(z, R=R, mask=mask,
@@ -33,7 +33,8 @@ from tracking.filters.registry import filter_names
 
 @runtime_checkable
 class Filter(Protocol):
-    """What :func:`tracking.filters.run.run_filter` needs of a filter (module docstring)."""
+    """What the one filter loop needs of a per-run filter (module docstring; :class:`tracking.filters.per_run.
+    PerRunStack` wraps B of them as a stack)."""
 
     x: np.ndarray
     P: np.ndarray
@@ -135,7 +136,7 @@ class FilterRun:
     wall_time : float [s]
         Time spent in the filter loop.
     reinitialised : (n,) bool or None
-        The track was (re)initiated at this step (:mod:`tracking.filters.run`, the initiator hook).
+        The track was (re)initiated at this step (:mod:`tracking.filters.loop`, the initiator hook).
     used : (n, m) bool or None
         Observations that entered an accepted update (or a re-initialisation).
     """
@@ -174,7 +175,7 @@ class FilterRun:
 def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped, div_step,
                  reason, fallbacks, clips, wall) -> FilterRun:
     """A filtered sequence's :class:`FilterRun` after the end-of-loop checks shared by every filter loop
-    (:func:`tracking.filters.run.run_filter`, :func:`tracking.filters.batched_run.run_filter_batched`): a
+    (:func:`tracking.filters.loop.run_filters`): a
     non-finite state stops the run there, a stopped run is NaN from that step and diverged, eigenvalue clipping of
     the UKF's square root declares divergence, and a re-initialised step has no NIS dof. ``xs`` and ``Ps`` are
     modified in place."""

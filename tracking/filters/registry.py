@@ -7,24 +7,25 @@ EKF on filterpy's EKF (:mod:`tracking.filters.iterated`). A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
 
-The batched path
-----------------
-The *filter* (``"ekf"``, ``"ukf"``) and the *path* that computes it are separate choices. A filter has a batched
-form (:mod:`tracking.filters.batched`: all runs of a Monte Carlo chunk advanced together, equal to the per-run
-filter to rounding) when :data:`BATCHED_FILTERS` pairs its per-run factory with a batched class:
-:func:`get_batched_filter` returns that class only while the name still maps to that same per-run factory, so a
-filter registered (or re-registered with ``replace=True``) by a user always runs per run.
+Stacks
+------
+The one filter loop (:func:`tracking.filters.loop.run_filters`) advances B runs at once through a filter on
+stacks, :func:`stack_factory`: the built-ins are written on stacks (:mod:`tracking.filters.kalman`, paired with
+their per-run factory in :data:`STACK_FILTERS`, used only while the name still maps to that factory); any other
+registered factory is built once per run and wrapped (:class:`tracking.filters.per_run.PerRunStack`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from importlib.metadata import entry_points
 
 from tracking.errors import TrackingError
-from tracking.filters.batched import BatchedEKF, BatchedUKF
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
 from tracking.filters.iterated import IteratedEKF
+from tracking.filters.kalman import StackEKF, StackIEKF, StackUKF
+from tracking.filters.per_run import PerRunStack
 
 ENTRY_POINT_GROUP = "vlp_track.filters"
 
@@ -100,25 +101,15 @@ def filter_names() -> tuple[str, ...]:
     return FILTERS.names()
 
 
-BATCHED_FILTERS: dict = {FilterpyEKF: BatchedEKF, FilterpyUKF: BatchedUKF}
-"""Per-run factory → its batched class ``cls(obs, process, config, x0 (B, nx), P0 (B, nx, nx))``."""
-
-FILTER_PATHS = ("batched", "filterpy")
-"""Ways to compute a Monte Carlo study's runs: all runs of a chunk at once (``batched``, built-in filters only) or
-one at a time through the registered per-run filter (``filterpy``)."""
+STACK_FILTERS: dict = {FilterpyEKF: StackEKF, FilterpyUKF: StackUKF, IteratedEKF: StackIEKF}
+"""Per-run factory → the same filter on stacks, ``cls(obs, process, config, x0 (B, nx), P0 (B, nx, nx))``."""
 
 
-def has_batched_filter(name: str) -> bool:
-    """True if filter ``name`` has a batched form (a built-in that has not been replaced)."""
-    return get_filter(name) in BATCHED_FILTERS
-
-
-def get_batched_filter(name: str):
-    """The batched class of filter ``name``; a filter without one (registered by a user) raises TrackingError."""
+def stack_factory(name: str):
+    """``factory(obs, process, config, x0 (B, nx), P0 (B, nx, nx))`` of filter ``name`` on stacks (module
+    docstring): a built-in's stacked class, or the registered per-run factory wrapped once per run."""
     factory = get_filter(name)
     try:
-        return BATCHED_FILTERS[factory]
+        return STACK_FILTERS[factory]
     except (KeyError, TypeError):
-        batched = [n for n in filter_names() if has_batched_filter(n)]
-        raise TrackingError(f"filter {name!r} has no batched path (filters with one: {', '.join(batched)}); use the "
-                            f"filterpy path") from None
+        return partial(PerRunStack, factory)

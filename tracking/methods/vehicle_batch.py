@@ -2,7 +2,7 @@
 
 Same formulas as the single-state kernels of :mod:`tracking.methods.vehicle` (000 eq. 8/21, 10/23, 6/19,
 12-13/24), evaluated on numpy arrays with a leading stack axis: the batched filter path
-(:mod:`tracking.filters.batched_run`) linearises all Monte Carlo runs of a step with one call.
+(:mod:`tracking.filters.loop`) linearises all Monte Carlo runs of a step with one call.
 ``tests/tracking/test_vehicle_batch.py`` checks them against the single-state kernels and finite differences.
 """
 

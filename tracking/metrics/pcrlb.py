@@ -17,7 +17,7 @@ J_z,k is the per-step measurement information, evaluated on the truth with the t
 that step (:func:`measurement_information`); a step without a valid measurement (predict-only) adds none. The
 expectation over the truth is approximated by the truth of the run (a conditional bound) or by the average over
 the Monte Carlo truths (pass the mean J_z). The recursion starts from the prior J_0⁻ = P_0⁻¹ and applies J_z,0
-at step 0 without a prediction, exactly as :func:`tracking.filters.adapter.run_filter` does, so that on a
+at step 0 without a prediction, exactly as :func:`tracking.filters.loop.run_filters` does, so that on a
 linear-Gaussian
 model the bound equals the Kalman filter's covariance.
 """

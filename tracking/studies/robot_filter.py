@@ -9,9 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tracking.filters.batched_run import run_filter_batched
+from tracking.filters.loop import run_filter, run_filters
 from tracking.filters.protocol import FilterRun
-from tracking.filters.run import run_filter
 from tracking.methods.rss import SimoObservation
 from tracking.models.robot import RobotProcessModel
 
@@ -47,8 +46,8 @@ def predicted_states(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndar
 def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
                                 inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
                                 r_scale: float = 1.0) -> PredictedNoiseRun:
-    """A registered filter (:func:`tracking.filters.run.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the filter's own
-    priors.
+    """A registered filter (:func:`tracking.filters.loop.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the
+    filter's own priors.
 
     Fixed point (module docstring): pass 1 with the signal-independent σ_T² part, then R from the previous pass's
     priors, until max |R_new − R_used| / R_new <= ``rtol`` and the set of photodiodes used is unchanged (or
@@ -103,7 +102,7 @@ def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProc
                                         inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
                                         r_scale: float = 1.0) -> list[PredictedNoiseRun]:
     """:func:`filter_with_predicted_noise` for B runs at once: each pass filters the runs whose fixed point has not
-    converged together (:func:`tracking.filters.batched_run.run_filter_batched`), and each run follows its own
+    converged together (:func:`tracking.filters.loop.run_filters`), and each run follows its own
     sequence of passes, the one of the per-run function.
 
     Parameters
@@ -128,8 +127,8 @@ def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProc
     todo = np.arange(B)
     for p in range(1, int(max_passes) + 1):
         R_filter = R[todo] * r_scale if r_scale != 1.0 else R[todo]
-        frs = run_filter_batched(obs, process, fconfig, x0[todo], P0[todo], np.where(used[todo], z[todo], np.nan),
-                                 R_filter, None if inputs is None else inputs[todo])
+        frs = run_filters(obs, process, fconfig, x0[todo], P0[todo], np.where(used[todo], z[todo], np.nan),
+                        R_filter, None if inputs is None else inputs[todo])
         keep = []
         for b, fr in zip(todo.tolist(), frs):
             runs[b], passes[b] = fr, p

@@ -18,7 +18,7 @@ Nearly-constant velocity, continuous white-noise acceleration (Bar-Shalom et al.
 with Σ = diag(q_h, q_h[, q_z]) [m²/s³] (isotropic horizontally: the robot turns; the blocks are
 :func:`tracking.models.vehicle.cwna_block`). :class:`RobotProcessModel`.
 
-The shared filter adapter (:mod:`tracking.filters.adapter`) is written for a 6-entry state
+The shared filter adapter (:mod:`tracking.filters.loop`) is written for a 6-entry state
 (``tracking.models.vehicle.NX``). The
 3-D state has 6 entries; the 2-D state is *padded* to 6 with two inert entries (F = 1, Q = 0, prior variance 1, not
 observed): the EKF on the padded state is exactly the 4-state EKF (the inert block never couples), and the UKF on
@@ -35,7 +35,7 @@ How the filter and the bound treat the state-dependent variance
 ---------------------------------------------------------------
 * **Measurements** are drawn with σ_n² at the *true* power f_n(l_R).
 * **The filter** plugs in the *predicted* power: R_k = diag σ_n²(f_n(x̂_k⁻)) at its own prior x̂_k⁻ = F x̂_{k−1}
-  (+ u_k). :func:`tracking.filters.adapter.run_filter` takes R for the whole sequence up front, so this is computed as a
+  (+ u_k). :func:`tracking.filters.loop.run_filters` takes R for the whole sequence up front, so this is computed as a
   fixed point (:func:`filter_with_predicted_noise`): pass 1 uses the signal-independent σ_T² part only (no state
   needed, nothing from the truth), every further pass uses the priors of the previous one, until the R used equals
   σ²(f(x̂⁻)) of the run's own priors to ``rtol`` = 1e-9 (relative). Pass 2 changes R by <= 9.1e-4 (the RSN share),

@@ -34,7 +34,7 @@ Pipeline of a run
    so that this stays below their resolution (``tests/tracking/test_consistency_checks.py``).
 3. **Measurement**: one draw ``procedure.sample(link, params, rng, n_draws=1)`` at the truth geometry with the
    run's own generator; NaN at invalid steps.
-4. **Filter** (:func:`tracking.filters.adapter.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
+4. **Filter** (:func:`tracking.filters.loop.run_filters`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
    P₀ = diag(``initial_sigma``²).
 5. **Bounds and consistency**: NEES against the truth; the snapshot CRLB of (x11, y11) at each step from the same
    step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.metrics.pcrlb`) with J_z on
@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -70,8 +70,8 @@ from measurement.link import link_geometry, wrap_angle
 from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
+from tracking.filters.loop import run_filters
 from tracking.filters.loose import run_loose_filter
-from tracking.filters.run import run_filter
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
@@ -215,7 +215,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     Parameters and errors as :func:`prepare_vehicle_run`.
     """
     prep = prepare_vehicle_run(config, seed, cache, registry, shared)
-    return finish_vehicle_run(prep, *filter_prepared(prep))
+    return finish_vehicle_run(prep, *filter_prepared([prep], per_state=True)[0])
 
 
 def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
@@ -312,28 +312,43 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, setup=setup, correlations=correlations)
 
 
-def filter_prepared(prep: PreparedVehicleRun):
-    """The filter of one prepared run: (FilterRun, residual, residual variance) (loose or tight coupling)."""
-    config = prep.config
+def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
+    """The filter of prepared runs of one study, all of them through one call of the one loop
+    (:func:`tracking.filters.loop.run_filters`; loose coupling: its per-step fixes, run by run): per run
+    (FilterRun, residual, residual variance). ``per_state``: single-state linearisations (one tracked run; a Monte
+    Carlo chunk leaves it False, :func:`~tracking.filters.loop.run_filters`)."""
+    first = preps[0]
+    config = first.config
     if config.coupling == "loose":
-        fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
-                              prep.R_filter, prep.inputs)
-        prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS "
-                          "is the fixes' (dof = len(P)); per-observation residuals are not available")
-        return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
-    delayed = prep.setup.delayed
+        out = []
+        for prep in preps:
+            fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
+                                  prep.R_filter, prep.inputs)
+            prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
+                              "NIS is the fixes' (dof = len(P)); per-observation residuals are not available")
+            out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
+        return out
+
+    def stack(name):
+        arrays = [getattr(p, name) for p in preps]
+        return None if arrays[0] is None else np.stack(arrays)
+
+    delayed = first.setup.delayed
     if delayed is None:
-        fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
-                        prep.inputs, initiator=prep.initiator, correlations=prep.correlations)
-        return fr, fr.innovation, fr.innovation_var
+        frs = run_filters(first.obs, first.process, config.filter_config(), stack("x_hat0"), stack("P0"),
+                          stack("z"), stack("R_filter"), stack("inputs"), None,
+                          [p.initiator for p in preps], stack("correlations"), per_state)
+        return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
     # AoA1: the delayed-state (stochastic cloning) filter; NEES, bounds and metrics on the current state
-    x_aug0, P_aug0 = delayed.prior(prep.x_hat0, prep.P0)
-    fr = run_filter(DelayedObservation(prep.obs, delayed), delayed, config.filter_config(), x_aug0, P_aug0, prep.z,
-                    prep.R_filter, delayed.augment_input(prep.inputs),
-                    initiator=None if prep.initiator is None else DelayedInitiator(prep.initiator, NX),
-                    correlations=prep.correlations)
-    fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])
-    return fr, fr.innovation, fr.innovation_var
+    priors = [delayed.prior(p.x_hat0, p.P0) for p in preps]
+    inputs = [delayed.augment_input(p.inputs) for p in preps]
+    frs = run_filters(DelayedObservation(first.obs, delayed), delayed, config.filter_config(),
+                      np.stack([x for x, _ in priors]), np.stack([P for _, P in priors]), stack("z"),
+                      stack("R_filter"), None if inputs[0] is None else np.stack(inputs), None,
+                      [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
+                      stack("correlations"), per_state)
+    frs = [replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX]) for fr in frs]
+    return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
 
 
 def bounds_key(prep: PreparedVehicleRun) -> bytes:

@@ -41,7 +41,7 @@ PER_RUN_OVERHEAD = 4096
 """Bytes of Python objects per record (dataclass, array headers, notes, dict entry)."""
 
 CHUNK_BYTES_PER_STEP = 2048
-"""Peak bytes per run and step of a chunk on the batched path (measured with tracemalloc on chunks of 16 and 64
+"""Peak bytes per run and step of a chunk of runs filtered together (measured with tracemalloc on chunks of 16 and 64
 runs: 1.1 kB for ``platoon``, 1.9 kB for ``robot-loop``), counted for one chunk: the serial ``chunk_runs``
 (:data:`CHUNK_RUNS` by default), :data:`MAX_CHUNK` on Dask."""
 

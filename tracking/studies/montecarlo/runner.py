@@ -13,7 +13,6 @@ import time
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.filters.registry import FILTER_PATHS
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
 from tracking.studies import run as study
 from tracking.studies.config import StudyConfig
@@ -73,8 +72,7 @@ def _precheck(config) -> None:
 def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None, scheduler: str | None = None,
                     out_dir=None, progress: bool = True, cache=None, broadcast_variances: bool = True,
                     confidence: float = CONFIDENCE, timeout: float = 30.0, dashboard: str | None = None,
-                    memory_limit: int | None = None, filter_path: str = "batched",
-                    chunk_runs: int = CHUNK_RUNS) -> MonteCarloResult:
+                    memory_limit: int | None = None, chunk_runs: int = CHUNK_RUNS) -> MonteCarloResult:
     """M tracked runs of ``config`` and their consistency aggregates (module docstring).
 
     Parameters
@@ -110,15 +108,8 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     memory_limit : int [bytes], optional
         Refuse a study whose estimated memory exceeds this (default: half of this machine's memory,
         :mod:`tracking.studies.montecarlo.resources`).
-    filter_path : str
-        ``"batched"`` (default): the runs of a chunk are filtered together (:mod:`tracking.filters.batched`; a
-        filter registered by a user, the robot and loose coupling run per run there); ``"filterpy"``: each run
-        through the registered per-run filter. The path is a way of computing the same study, not part of its
-        identity (the config hash and the store's manifest do not hold it): the two paths agree to 1e-9 relative
-        (``tests/tracking/test_batched.py``), serial ≡ Dask and resume hold bit for bit within each path, and a
-        store resumed with the other path mixes runs that agree to that tolerance.
     chunk_runs : int
-        Runs per chunk of the serial batched path (>= 1); it changes no number.
+        Runs per chunk of the serial runner (>= 1); it changes no number.
 
     Returns
     -------
@@ -133,8 +124,6 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     """
     t_call = time.perf_counter()
     _validate(config, runs, seed, workers, scheduler, confidence, timeout, dashboard)
-    if filter_path not in FILTER_PATHS:
-        raise TrackingError(f"filter_path must be one of {', '.join(FILTER_PATHS)}, got {filter_path!r}")
     if isinstance(chunk_runs, bool) or not isinstance(chunk_runs, (int, np.integer)) or chunk_runs < 1:
         raise TrackingError(f"chunk_runs must be an integer >= 1, got {chunk_runs!r}")
     _precheck(config)
@@ -172,7 +161,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
             if missing and workers is None and scheduler is None:
                 t_first = time.perf_counter()
                 prepared = _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache,
-                                           finish, filter_path, int(chunk_runs))
+                                           finish, int(chunk_runs))
                 variance_computations += prepared
             elif missing:
                 with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
@@ -180,7 +169,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
                     client.run(preload)
                     t_first = time.perf_counter()
                     prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc, cache,
-                                             finish, filter_path)
+                                             finish)
                     variance_computations += prepared
         if store is not None and not store.manifest_written:
             store.write_manifest()      # every run was loaded, the requested count changed
@@ -198,23 +187,19 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         out_dir=None if store is None else str(store.dir), config_hash=digest, notes=notes)
 
 
-def _compute_serial(run_config, seed: int, missing, memo, finish, path: str = "batched",
-                    chunk_runs: int = CHUNK_RUNS) -> int:
+def _compute_serial(run_config, seed: int, missing, memo, finish, chunk_runs: int = CHUNK_RUNS) -> int:
     """The missing runs in this process, in index order, through one variance memo and one shared set-up
-    (:func:`tracking.studies.shared.prepare_study`): one run at a time on the filterpy path, ``chunk_runs`` at a
-    time on the batched path, each run finished (saved) as soon as its chunk is computed. Returns the variance
-    computations of the set-up."""
+    (:func:`tracking.studies.shared.prepare_study`), ``chunk_runs`` at a time, each run finished (saved) as soon
+    as its chunk is computed. Returns the variance computations of the set-up."""
     shared = prepare_study(run_config, memo)
-    step = 1 if path == "filterpy" else chunk_runs
-    for part in chunks(missing, step):
-        for rec in compute_chunk(run_config, [child_seed(seed, i) for i in part], part, memo, shared, path):
+    for part in chunks(missing, chunk_runs):
+        for rec in compute_chunk(run_config, [child_seed(seed, i) for i in part], part, memo, shared):
             finish(rec)
     return shared.variance_computations
 
 
-def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_workers: int, cache, finish,
-                  path: str = "batched") -> int:
-    """The missing runs on ``client``'s workers in chunks of :func:`chunk_size` runs on ``path``, each chunk's
+def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_workers: int, cache, finish) -> int:
+    """The missing runs on ``client``'s workers in chunks of :func:`chunk_size` runs, each chunk's
     records finished (saved) as soon as it completes. With ``broadcast`` the study's shared work is prepared here
     once (through ``cache``, default a fresh memo) and scattered to every worker before the chunks are submitted;
     otherwise each chunk prepares its own through its worker's memo. Returns the variance computations done here."""
@@ -226,7 +211,7 @@ def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_wor
         shared_future = client.scatter(shared, broadcast=True, hash=False)
     size = chunk_size(len(missing), n_workers)
     futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i) for i in part], part, None,
-                             shared_future, path, pure=False)
+                             shared_future, pure=False)
                for part in chunks(missing, size)]
     try:
         for fut in as_completed(futures, loop=client.loop):

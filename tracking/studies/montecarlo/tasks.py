@@ -4,10 +4,10 @@ Run i's seed is child i of ``numpy.random.SeedSequence(seed).spawn(runs)``; :fun
 alone (same entropy, spawn key (i,)), so a study never holds a list of ``runs`` seed sequences.
 
 :func:`compute_chunk` is the one function that computes runs: the serial runner calls it once per chunk of
-``chunk_runs`` runs on the batched path (one run at a time on ``"filterpy"``; each run saved as it finishes), the
-Dask runner submits it once per chunk of :func:`chunk_size` runs with the study's shared work scattered once. On the
-batched path the runs of a chunk are filtered together (numpy over the run axis, :mod:`tracking.studies.batch`), on
-``"filterpy"`` one by one; both return the same records, in the same order.
+``chunk_runs`` runs (each run saved as it finishes), the Dask runner submits it once per chunk of
+:func:`chunk_size` runs with the study's shared work scattered once. The runs of a chunk are filtered together
+(the one filter loop, numpy over the run axis, :mod:`tracking.studies.batch`); a run's record does not depend on
+the chunk.
 """
 
 from __future__ import annotations
@@ -19,25 +19,24 @@ import numpy as np
 
 import scenarios  # noqa: F401  (imported with the pipeline on every worker: see preload)
 from tracking.errors import TrackingError
-from tracking.filters.registry import FILTER_PATHS
 from tracking.studies import run as study
 from tracking.studies.batch import run_studies_counted
 from tracking.studies.montecarlo.records import RunRecord
 
 MAX_CHUNK = 64
-"""Most runs in one Dask task (a killed worker loses at most this many finished-but-unsaved runs; the batched path's
+"""Most runs in one Dask task (a killed worker loses at most this many finished-but-unsaved runs; the filter loop's
 per-step cost is shared by a chunk's runs, :data:`CHUNK_RUNS`)."""
 
 CHUNKS_PER_WORKER = 4
 """Tasks per worker the chunk size aims at (a few per worker balance the last ones; fewer cost less overhead)."""
 
 CHUNK_RUNS = 64
-"""Runs per chunk of a serial study on the batched path (:func:`compute_chunk`); it changes no number. The batched
-filter's per-step cost (~0.3 ms of numpy calls per step, whatever the number of runs) is shared by a chunk's runs:
-256 runs of the default study took 11.6-12.1 s serial in chunks of 16, 7.5-8.0 s in chunks of 32, 5.8-6.6 s in
-chunks of 64 and 4.7-5.0 s in chunks of 128 (this 2-core machine, idle, identical numbers). 64 keeps a chunk's working
-set near 80 MB for the vehicle scenarios and 490 MB for the 20 s robot loop (peak 1.1 and 1.9 kB per run and step,
-measured with tracemalloc; :data:`tracking.studies.montecarlo.resources.CHUNK_BYTES_PER_STEP`) and a kill loses at
+"""Runs per chunk of a serial study (:func:`compute_chunk`); it changes no number. The filter loop's per-step cost
+(~0.3 ms of numpy calls per step, whatever the number of runs) is shared by a chunk's runs: 256 runs of the default
+study took 11.6-12.1 s serial in chunks of 16, 7.5-8.0 s in chunks of 32, 5.8-6.6 s in chunks of 64 and 4.7-5.0 s
+in chunks of 128 (this 2-core machine, idle, identical numbers). 64 keeps a chunk's working set near 80 MB for the
+vehicle scenarios and 490 MB for the 20 s robot loop (peak 1.1 and 1.9 kB per run and step, measured with
+tracemalloc; :data:`tracking.studies.montecarlo.resources.CHUNK_BYTES_PER_STEP`) and a kill loses at
 most one chunk's runs, a few seconds of work."""
 
 
@@ -66,7 +65,7 @@ def chunks(indices: Sequence[int], size: int) -> list[list[int]]:
     return [indices[i:i + size] for i in range(0, len(indices), size)]
 
 
-def compute_chunk(config, seeds, indices, cache=None, shared=None, path: str = "batched") -> list[RunRecord]:
+def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRecord]:
     """Runs ``indices`` of a study with their ``seeds`` → their :class:`RunRecord`, in the order given.
 
     This is the task a Dask worker executes (and the serial runner, one chunk at a time).
@@ -84,21 +83,15 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None, path: str = "
     shared : StudyShared, optional
         The study's seed-independent work (:func:`tracking.studies.shared.prepare_study`); None: prepared here
         once for the chunk (its variance computations are counted on the chunk's first record).
-    path : {"batched", "filterpy"}
-        ``"batched"``: the runs are filtered together (:func:`tracking.studies.batch.run_studies_counted`; a study
-        without a batched form — a user's filter, loose coupling — runs per run there); ``"filterpy"``:
-        ``run_study`` per run.
 
     Returns
     -------
     list of RunRecord
         ``record.index == indices[j]``; a run's record does not depend on the chunk it is computed in, nor on
-        whether ``shared`` was given (each run is prepared from its own seed; on the batched path its filter
-        algebra is per run on the stack). ``run_study`` is looked up on its module at call time (tests replace
-        it).
+        whether ``shared`` was given (each run is prepared from its own seed, and the runs are filtered together
+        through the one loop, :func:`tracking.studies.batch.run_studies_counted`, whose algebra is per run on the
+        stack).
     """
-    if path not in FILTER_PATHS:
-        raise TrackingError(f"filter path must be one of {', '.join(FILTER_PATHS)}, got {path!r}")
     seeds, indices = list(seeds), [int(i) for i in indices]
     if len(seeds) != len(indices):
         raise TrackingError(f"seeds and indices must have the same length, got {len(seeds)} and {len(indices)}")
@@ -108,25 +101,17 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None, path: str = "
         misses = cache.misses
         shared = study.prepare_study(config, cache)
         pending = cache.misses - misses
-    if path == "batched":
-        counted = run_studies_counted(config, seeds, cache, shared=shared)
-        counted = [(r, m + (pending if j == 0 else 0)) for j, (r, m) in enumerate(counted)]
-        return [RunRecord.from_result(i, result, variance_computations=misses)
-                for i, (result, misses) in zip(indices, counted)]
-    out = []
-    for ss, index in zip(seeds, indices):
-        misses = cache.misses
-        result = study.run_study(config, ss, cache=cache, shared=shared)
-        out.append(RunRecord.from_result(index, result, variance_computations=cache.misses - misses + pending))
-        pending = 0
-    return out
+    counted = run_studies_counted(config, seeds, cache, shared=shared)
+    counted = [(r, m + (pending if j == 0 else 0)) for j, (r, m) in enumerate(counted)]
+    return [RunRecord.from_result(i, result, variance_computations=misses)
+            for i, (result, misses) in zip(indices, counted)]
 
 
-def compute_run(config, seed_sequence, index: int, cache=None, shared=None, path: str = "filterpy") -> RunRecord:
-    """Run ``index`` of a study → its :class:`RunRecord` (:func:`compute_chunk` of one run, by default on the
-    per-run ``"filterpy"`` path). ``cache`` None: a fresh :class:`~tracking.studies.variances.VarianceCache`."""
+def compute_run(config, seed_sequence, index: int, cache=None, shared=None) -> RunRecord:
+    """Run ``index`` of a study → its :class:`RunRecord` (:func:`compute_chunk` of one run). ``cache`` None: a
+    fresh :class:`~tracking.studies.variances.VarianceCache`."""
     cache = study.VarianceCache() if cache is None else cache
-    return compute_chunk(config, [seed_sequence], [index], cache, shared, path)[0]
+    return compute_chunk(config, [seed_sequence], [index], cache, shared)[0]
 
 
 def compute_run_worker_memo(config, seed_sequence, index: int, shared=None) -> RunRecord:

@@ -1,6 +1,7 @@
-"""Filter a whole measurement sequence with a registered filter: predict-only steps, partial updates, the χ² gate,
-covariance checks, the divergence test and track (re)initiation, the same for every filter
-(:mod:`tracking.filters.protocol`).
+"""An independent per-run reference for the one filter loop (:mod:`tracking.filters.loop`): the per-run loop the
+project had before the loop over stacks, kept here, for tests only, with its own per-run divergence monitor. It
+drives one registered per-run filter object (filterpy's names) step by step: predict-only steps, partial updates,
+the χ² gate, covariance checks, the divergence test and track (re)initiation.
 
 (Re)initiation hook
 -------------------
@@ -26,14 +27,76 @@ probability, once per track start.
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
-from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, psd_to_rounding, repair_covariance
+from tracking.filters.numerics import gate_thresholds, psd_to_rounding, repair_covariance
 from tracking.filters.protocol import FilterConfig, FilterRun, finished_run
 from tracking.filters.registry import get_filter
+from tracking.metrics.chi2 import chi2_isf
+
+
+class DivergenceMonitor:
+    """Online divergence test of a filter loop, robust to gated outliers.
+
+    Two rules, checked as the loop runs:
+
+    1. **NIS of the accepted updates.** The sum of the NIS over the last ``window`` *accepted* updates exceeds
+       the ``1 − probability`` quantile of χ²(Σ dof). A consistent filter's innovations are white, so the windowed
+       sum is χ²(Σ dof) and the false-alarm probability per window is ``probability``. Updates rejected by the χ²
+       gate do not enter: a gated outlier is an outlier of the measurement, not evidence against the state (the
+       test over attempted updates, :func:`nis_divergence`, called every run with gated outliers diverged).
+    2. **A run of gated updates.** ``gated_run`` consecutive attempted updates all rejected by the gate: the
+       measurements persistently disagree with the state (a bias, a lost track), which rule 1 cannot see since
+       nothing is accepted. Without outliers a consistent filter gates an update with probability 1 − p_gate
+       (1e-4), so a run of N has probability 1e-4^N; if gross outliers make a step gated with probability g, a run
+       has probability g^N, below ``probability`` = 1e-6 for N = 20 as long as g ≤ 0.5 (outliers in fewer than
+       16 % of the observations of a 4-observation step, 11 % of a 6-observation one). A persistent bias is
+       detected after N = 20 steps (0.1 s at 200 Hz).
+
+    :meth:`accepted` / :meth:`gated` return True when a rule fires; :meth:`reset` starts afresh (after a
+    re-initialisation, or after reporting).
+    """
+
+    def __init__(self, window: int, probability: float, gated_run: int = 20) -> None:
+        self.window = int(window)
+        self.probability = float(probability)
+        self.gated_run = int(gated_run)
+        self._thresholds: dict[int, float] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self._nis: deque = deque()
+        self._dof: deque = deque()
+        self._sum = 0.0
+        self._dof_sum = 0
+        self._run = 0
+
+    def _threshold(self, dof: int) -> float:
+        thr = self._thresholds.get(dof)
+        if thr is None:
+            thr = self._thresholds[dof] = float(chi2_isf(self.probability, dof))
+        return thr
+
+    def accepted(self, nis: float, dof: int) -> bool:
+        """An accepted update with NIS ``nis`` on ``dof`` observations; True if rule 1 fires."""
+        self._run = 0
+        self._nis.append(nis)
+        self._dof.append(dof)
+        self._sum += nis
+        self._dof_sum += dof
+        if len(self._nis) > self.window:
+            self._sum -= self._nis.popleft()
+            self._dof_sum -= self._dof.popleft()
+        return len(self._nis) == self.window and self._sum > self._threshold(self._dof_sum)
+
+    def gated(self) -> bool:
+        """An update rejected by the gate; True if rule 2 fires."""
+        self._run += 1
+        return self._run >= self.gated_run
 
 
 def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
@@ -43,7 +106,7 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
     The filter is the registered factory ``config.kind`` (:func:`tracking.filters.registry.get_filter`). The χ²
     gate is applied here, for every filter alike: an update whose NIS = yᵀ S⁻¹ y exceeds
     ``chi2.ppf(gate_probability, dof)`` is undone (x and P are set back to the prior) and counted. Divergence is
-    tested online (:class:`tracking.filters.numerics.DivergenceMonitor`: NIS of the accepted updates, runs of
+    tested online (:class:`DivergenceMonitor`: NIS of the accepted updates, runs of
     gated ones), besides non-PD covariances and non-finite states.
 
     Parameters
