@@ -86,15 +86,12 @@ def test_batched_marginal_run_vs_bare_filterpy(benchmark):
     benchmark.pedantic(chunk_cost, args=(config, cache, N1, 9000), rounds=1, iterations=1)
     ratio = min(marginal) / min(bare)
     t0 = time.perf_counter()
-    batched = run_monte_carlo(config, N2, seed=1, progress=False, cache=cache)
+    study = run_monte_carlo(config, N2, seed=1, progress=False, cache=cache)
     t1 = time.perf_counter()
-    per_run = run_monte_carlo(config, N2 // 4, seed=1, progress=False, cache=cache)
-    t2 = time.perf_counter()
-    rates = {"batched_runs_per_s": N2 / (t1 - t0), "filterpy_runs_per_s": (N2 // 4) / (t2 - t1)}
-    assert batched.runs == N2 and per_run.runs == N2 // 4
+    rates = {"runs_per_s": N2 / (t1 - t0)}
+    assert study.runs == N2
     benchmark.extra_info.update({"marginal_ms_per_run": min(marginal) * 1e3, "bare_ekf_ms": min(bare) * 1e3,
                                  "ratio": ratio, "goal": GOAL, **rates})
-    print(f"\nbatched path: {min(marginal) * 1e3:.1f} ms CPU per additional {STEPS}-step run (measurement, filter, "
+    print(f"\none filter loop: {min(marginal) * 1e3:.1f} ms CPU per additional {STEPS}-step run (measurement, filter, "
           f"metrics); bare filterpy EKF {STEPS} steps: {min(bare) * 1e3:.1f} ms; ratio {ratio:.2f} (goal <= {GOAL})")
-    print(f"serial run_monte_carlo: batched {rates['batched_runs_per_s']:.1f} runs/s, filterpy "
-          f"{rates['filterpy_runs_per_s']:.1f} runs/s")
+    print(f"serial run_monte_carlo: {rates['runs_per_s']:.1f} runs/s")

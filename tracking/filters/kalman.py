@@ -58,13 +58,11 @@ def as_index(rows, B: int) -> np.ndarray:
     return np.arange(B) if isinstance(rows, slice) else rows
 
 
-def observe_batch(obs, X: np.ndarray, offsets) -> tuple[np.ndarray, np.ndarray]:
-    """(h (r, m), H (r, m, nx)) at a stack of states: ``obs.h_and_jacobian_batch`` when the observation function
-    has it, else its single-state ``h_and_jacobian`` per state. Either way one state's numbers do not depend on
-    the stack it is in (an observation function's single-state call is its stack of one)."""
-    fn = getattr(obs, "h_and_jacobian_batch", None)
-    if fn is not None:
-        return fn(X, offsets)
+def observe_each(obs, X: np.ndarray, offsets) -> tuple[np.ndarray, np.ndarray]:
+    """(h (r, m), H (r, m, nx)) by the single-state ``obs.h_and_jacobian``, state by state."""
+    if X.shape[0] == 1:
+        h, H = obs.h_and_jacobian(X[0], None if offsets is None else offsets[0])
+        return h[None], H[None]
     rows = [obs.h_and_jacobian(x, None if offsets is None else offsets[i]) for i, x in enumerate(X)]
     return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
 
@@ -189,6 +187,8 @@ class StackFilter:
         self.eye = np.eye(nx)
         self.angular = np.asarray(obs.angular, dtype=bool)
         self.any_angular = bool(self.angular.any())
+        batch = getattr(obs, "h_and_jacobian_batch", None)
+        self.observe = batch if batch is not None else (lambda X, offsets: observe_each(obs, X, offsets))
         self.x, self.P = x0, P0
         self.cholesky_fallbacks = np.zeros(self.B, dtype=int)
         self.eigen_clips = np.zeros(self.B, dtype=int)
@@ -226,7 +226,7 @@ class StackEKF(StackFilter):
             The posterior of each run, not applied: the stacks are left unchanged.
         """
         x, P = self.x[rows], self.P[rows]
-        h, H = observe_batch(self.obs, x, offsets)
+        h, H = self.observe(x, offsets)
         if cols is not None:
             h, H = h[:, cols], H[:, cols]
         PHT = P @ np.swapaxes(H, 1, 2)
@@ -253,11 +253,11 @@ class StackIEKF(StackEKF):
         failed: dict[int, Exception] = {}
 
         def linearise(at, X):
-            h, H = observe_batch(self.obs, X, None if offsets is None else offsets[at])
+            h, H = self.observe(X, None if offsets is None else offsets[at])
             if cols is not None:
                 h, H = h[:, cols], H[:, cols]
             PHT = P[at] @ np.swapaxes(H, 1, 2)
-            S = add_noise(H @ PHT, R[at].copy() if R.ndim == 3 else R[at])
+            S = add_noise(H @ PHT, R[at])
             dz = z[at] - h
             y = self.residual(dz, cols) - (H @ (x_prior[at] - X)[:, :, None])[:, :, 0]
             return H, PHT, S, y
@@ -265,20 +265,22 @@ class StackIEKF(StackEKF):
         for _ in range(IEKF_ITERATIONS):
             H, PHT, S, y = linearise(todo, xi[todo])
             try:
-                np.linalg.cholesky(S)                      # cho_factor's refusal of a non-PD S
                 step = np.linalg.solve(S, y[:, :, None])
             except np.linalg.LinAlgError:
                 step = np.full(y.shape + (1,), np.nan)
-                for i in range(todo.size):
+                for i in range(todo.size):      # the stack's routine per run, then cho_factor's refusal
                     try:
-                        c = scipy.linalg.cho_factor(S[i])
-                        step[i, :, 0] = scipy.linalg.cho_solve(c, y[i])
-                    except (ValueError, np.linalg.LinAlgError) as exc:
-                        failed[int(todo[i])] = exc
+                        step[i] = np.linalg.solve(S[i], y[i][:, None])
+                    except np.linalg.LinAlgError:
+                        try:
+                            scipy.linalg.cho_factor(S[i])
+                            raise np.linalg.LinAlgError("singular innovation covariance S")
+                        except (ValueError, np.linalg.LinAlgError) as exc:
+                            failed[int(todo[i])] = exc
             x_new = x_prior[todo] + (PHT @ step)[:, :, 0]
             done = np.all(np.abs(x_new - xi[todo]) <= IEKF_TOLERANCE * scale[todo], axis=1)
             xi[todo] = x_new
-            todo = todo[~done & ~np.isin(todo, list(failed))]
+            todo = todo[~done] if not failed else todo[~done & ~np.isin(todo, list(failed))]
             if not todo.size:
                 break
         every = np.arange(r)
