@@ -128,7 +128,7 @@ def joseph(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, eye: np.n
     """(I − K H) P (I − K H)ᵀ + K R Kᵀ on stacks (R variances (r, q) or matrices (r, q, q))."""
     I_KH = eye - K @ H
     KR = K * R[:, None, :] if R.ndim == 2 else K @ R
-    return (I_KH @ P) @ np.swapaxes(I_KH, 1, 2) + KR @ np.swapaxes(K, 1, 2)
+    return (I_KH @ P) @ I_KH.swapaxes(1, 2) + KR @ K.swapaxes(1, 2)
 
 
 class Update(NamedTuple):
@@ -229,7 +229,7 @@ class StackEKF(StackFilter):
         h, H = self.observe(x, offsets)
         if cols is not None:
             h, H = h[:, cols], H[:, cols]
-        PHT = P @ np.swapaxes(H, 1, 2)
+        PHT = P @ H.swapaxes(1, 2)
         S = add_noise(H @ PHT, R)
         failed: dict[int, Exception] = {}
         SI = inverse(S, failed)
@@ -256,7 +256,7 @@ class StackIEKF(StackEKF):
             h, H = self.observe(X, None if offsets is None else offsets[at])
             if cols is not None:
                 h, H = h[:, cols], H[:, cols]
-            PHT = P[at] @ np.swapaxes(H, 1, 2)
+            PHT = P[at] @ H.swapaxes(1, 2)
             S = add_noise(H @ PHT, R[at])
             dz = z[at] - h
             y = self.residual(dz, cols) - (H @ (x_prior[at] - X)[:, :, None])[:, :, 0]
@@ -316,7 +316,7 @@ class StackUKF(StackFilter):
         A = self.scale * P
         failed: dict[int, Exception] = {}
         try:
-            U = np.swapaxes(np.linalg.cholesky(np.swapaxes(A, 1, 2)), 1, 2)   # upper triangle of A, as dpotrf
+            U = np.swapaxes(np.linalg.cholesky(A.swapaxes(1, 2)), 1, 2)   # upper triangle of A, as dpotrf
         except np.linalg.LinAlgError:
             rows = as_index(rows, self.B)
             U = np.full_like(A, np.nan)
@@ -351,7 +351,7 @@ class StackUKF(StackFilter):
             sig = sig + u[:, None, :]
         x = np.matmul(self.Wm, sig)
         d = sig - x[:, None, :]
-        P = np.swapaxes(d, 1, 2) @ (d * self.Wc_col) + self.Q
+        P = d.swapaxes(1, 2) @ (d * self.Wc_col) + self.Q
         self.x[rows], self.P[rows] = x, P
         again = self.sigma_points(rows, x, P)
         if again:
@@ -382,7 +382,7 @@ class StackUKF(StackFilter):
         else:
             zp = np.matmul(Wm, hz)
             res = hz - zp[:, None, :]
-        S = add_noise(np.swapaxes(res, 1, 2) @ (res * self.Wc_col), R)
+        S = add_noise(res.swapaxes(1, 2) @ (res * self.Wc_col), R)
         failed: dict[int, Exception] = {}
         try:
             SI = np.linalg.inv(S)
@@ -399,5 +399,5 @@ class StackUKF(StackFilter):
         K = Pxz @ SI
         y = self.residual(z - zp, cols)
         x_new = x + (K @ y[:, :, None])[:, :, 0]
-        P_new = self.P[rows] - K @ (S @ np.swapaxes(K, 1, 2))
+        P_new = self.P[rows] - K @ (S @ K.swapaxes(1, 2))
         return Update(y, S, SI, x_new, P_new, failed)

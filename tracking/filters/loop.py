@@ -181,6 +181,7 @@ class PerState:
 
     def __init__(self, obs) -> None:
         self.obs = obs
+        self.h_and_jacobian = obs.h_and_jacobian          # bound once: the per-step call skips __getattr__
 
     def __getattr__(self, name: str):
         if name == "h_and_jacobian_batch":
