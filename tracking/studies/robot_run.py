@@ -30,7 +30,7 @@ How the filter and the bound treat the state-dependent variance
 ---------------------------------------------------------------
 * **Measurements** are drawn with σ_n² at the *true* power f_n(l_R).
 * **The filter** plugs in the *predicted* power: R_k = diag σ_n²(f_n(x̂_k⁻)) at its own prior x̂_k⁻ = F x̂_{k−1}
-  (+ u_k). :func:`tracking.filters.run.run_filter` takes R for the whole sequence up front, so this is computed as a
+  (+ u_k). :func:`tracking.filters.loop.run_filters` takes R for the whole sequence up front, so this is computed as a
   fixed point (:func:`filter_with_predicted_noise`): pass 1 uses the signal-independent σ_T² part only (no state
   needed, nothing from the truth), every further pass uses the priors of the previous one, until the R used equals
   σ²(f(x̂⁻)) of the run's own priors to ``rtol`` = 1e-9 (relative). Pass 2 changes R by <= 9.1e-4 (the RSN share),
