@@ -1,5 +1,5 @@
 """What the documentation cites exists: every ``*.py`` path and every dotted name of the project
-(``tracking.filters.run.run_filter``) in a docstring, a comment or a Markdown file names a file of the repository,
+(``tracking.filters.loop.run_filter``) in a docstring, a comment or a Markdown file names a file of the repository,
 a module, or an attribute of a module; a module that was renamed or removed leaves no citation behind."""
 
 from __future__ import annotations
@@ -105,7 +105,8 @@ def test_every_cited_module_exists():
 @pytest.mark.parametrize("text,found", [("see ``vehicle_pipeline_v0.py``", False), ("see ``config.py``", True),
                                         ("see ``tracking/studies/robot_run.py``", True),
                                         ("(:mod:`tracking.filters.adapter`)", False),
-                                        ("(:func:`tracking.filters.run.run_filter`)", True),
+                                        ("(:func:`tracking.filters.loop.run_filter`)", True),
+                                        ("(:func:`tracking.filters.run.run_filter`)", False),
                                         ("(:class:`tracking.studies.config.RunResult`)", False),
                                         ("```python\n# file: test_mine.py\n```\nrun test_mine.py", True)])
 def test_the_check_finds_a_stale_citation(tmp_path, monkeypatch, text, found):
