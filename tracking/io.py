@@ -15,6 +15,8 @@ Rules (docs/RELIABILITY.md):
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
 import math
 import os
@@ -38,23 +40,46 @@ class OutputError(OSError):
         return f"cannot write {self.filename!r}: {self.strerror}"
 
 
+def _absolute(path) -> str:
+    """``path`` made absolute without normalising it: ``a/../x`` must resolve ``a`` first (it may be a symlink),
+    which ``os.path.abspath`` would not do."""
+    p = os.fspath(path)
+    return p if os.path.isabs(p) else os.path.join(os.getcwd(), p)
+
+
 def _resolve(path) -> tuple[str, int | None]:
     """The target of ``path`` with every symlink resolved, and the fd number if it is a ``/proc/.../fd/N`` link.
 
     ``/proc`` fd links are not followed (their target may be ``pipe:[N]`` or a file the shell opened): such a path is
-    written to as the descriptor it names.
+    written to as the descriptor it names. A symlink loop raises ``OSError`` (ELOOP).
     """
-    p = os.path.abspath(os.fspath(path))
+    p = _absolute(path)
     for _ in range(64):
         head, name = os.path.split(p)
+        if name in ("", ".", ".."):
+            return os.path.realpath(p), None
         p = os.path.join(os.path.realpath(head), name)
         m = _FD_LINK.match(p)
         if m:
             return p, int(m.group(1))
         if not os.path.islink(p):
             return p, None
-        p = os.path.normpath(os.path.join(os.path.dirname(p), os.readlink(p)))
-    raise TrackingError(f"{str(path)!r}: too many levels of symbolic links")
+        p = os.path.join(os.path.dirname(p), os.readlink(p))
+    raise OSError(errno.ELOOP, os.strerror(errno.ELOOP), os.fspath(path))
+
+
+def resolve_output(path) -> str:
+    """The file an output path is written to: every symlink resolved (a ``/proc/.../fd/N`` link is kept), so two
+    spellings of one file compare equal (``a/../x`` resolves ``a`` first). Raises ``OSError`` on a symlink loop."""
+    return _resolve(path)[0]
+
+
+def names_a_directory(path) -> bool:
+    """Whether the spelling of ``path`` itself says directory: it ends in a separator, ``.`` or ``..`` (POSIX
+    resolves such a path only if it is a directory: ``x.txt/`` is ENOTDIR, never the file ``x.txt``)."""
+    text = os.fspath(path)
+    return text.endswith(os.sep) or (os.altsep is not None and text.endswith(os.altsep)) or \
+        os.path.basename(text) in (".", "..")
 
 
 def _kind(target: str) -> str:
@@ -81,22 +106,34 @@ def _kind(target: str) -> str:
 def check_writable(path, what: str = "output path") -> Path:
     """Fail early (before any work) unless ``path`` may be written (module docstring); returns ``Path(path)``.
 
-    ``what`` names the option in the message (e.g. ``"--json"``).
+    ``what`` names the option in the message (e.g. ``"--json"``). Every ``OSError`` of the checks (a name too long,
+    a symlink loop, ...) is reported as a ``TrackingError`` naming ``what``. A regular file or a new path is only
+    accepted where a file can actually be created beside it (a probe created and removed at once, as the atomic
+    write will): ``os.access`` says yes to root in ``/proc``, where no file can be created.
     """
     if path is None or not str(path).strip():
         raise TrackingError(f"{what} must be a file path, got {'' if path is None else str(path)!r}")
+    try:
+        return _check_writable(path, what)
+    except OSError as exc:
+        raise TrackingError(f"{what} {str(path)!r}: {exc.strerror or exc}") from None
+
+
+def _check_writable(path, what: str) -> Path:
     p = Path(path)
-    target, fd = _resolve(p)
-    shown = str(p) if target == os.path.abspath(p) else f"{str(p)} (-> {target})"
+    target, fd = _resolve(path)
+    shown = str(path) if target == os.path.abspath(p) else f"{str(path)} (-> {target})"
     if fd is not None:
-        try:
-            mode = os.fstat(fd).st_mode if _own_fd_link(target) else os.stat(target).st_mode
-        except OSError as exc:
-            raise TrackingError(f"{what} {shown!r}: {exc.strerror}") from None
+        mode = os.fstat(fd).st_mode if _own_fd_link(target) else os.stat(target).st_mode
         if stat.S_ISDIR(mode):
             raise TrackingError(f"{what} {shown!r} is a directory, expected a file path")
         return p
     kind = _kind(target)
+    if names_a_directory(path):
+        if kind == "a directory":
+            raise TrackingError(f"{what} {shown!r} is a directory, expected a file path")
+        raise TrackingError(f"{what} {str(path)!r}: {os.strerror(errno.ENOTDIR)} (a path ending in '/', '.' or "
+                            "'..' names a directory, not a file)")
     if kind == "direct":
         if not os.access(target, os.W_OK):
             raise TrackingError(f"{what} {shown!r} is not writable")
@@ -106,6 +143,11 @@ def check_writable(path, what: str = "output path") -> Path:
     if kind not in ("regular", "missing"):
         raise TrackingError(f"{what} {shown!r} is {kind}: only a regular file (replaced), a character device or "
                             "a FIFO (written to) can take the output")
+    head = os.path.dirname(_absolute(path))
+    if not os.path.isdir(head):          # as spelled: POSIX does not resolve 'missing/../x' to 'x'
+        raise TrackingError(f"{what} {str(path)!r}: directory {os.path.dirname(os.fspath(path))!r} does not exist"
+                            if not os.path.lexists(head) else
+                            f"{what} {str(path)!r}: {os.path.dirname(os.fspath(path))!r} is not a directory")
     parent = os.path.dirname(target) or "."
     if not os.path.exists(parent):
         raise TrackingError(f"{what} {shown!r}: directory {parent!r} does not exist")
@@ -113,6 +155,12 @@ def check_writable(path, what: str = "output path") -> Path:
         raise TrackingError(f"{what} {shown!r}: {parent!r} is not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise TrackingError(f"{what} {shown!r}: directory {parent!r} is not writable")
+    try:
+        fd_probe, probe = tempfile.mkstemp(prefix=f".{os.path.basename(target)}.", suffix=".part", dir=parent)
+    except OSError as exc:
+        raise TrackingError(f"{what} {shown!r}: no file can be created in {parent!r} ({exc.strerror})") from None
+    os.close(fd_probe)
+    os.unlink(probe)
     return p
 
 
@@ -125,7 +173,10 @@ def check_distinct(outputs: dict) -> None:
     for option, path in outputs.items():
         if path is None or not str(path).strip():
             continue
-        target, fd = _resolve(path)
+        try:
+            target, fd = _resolve(path)
+        except OSError as exc:
+            raise TrackingError(f"{option} {str(path)!r}: {exc.strerror}") from None
         if fd is not None or _kind(target) == "direct":
             continue
         key = target
@@ -197,7 +248,10 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     A failed write raises :class:`OutputError` and leaves no temporary file behind.
     """
     p = Path(path)
-    target, fd_number = _resolve(p)
+    try:
+        target, fd_number = _resolve(path)
+    except OSError as exc:
+        raise OutputError(exc.errno, exc.strerror, str(path)) from None
     if fd_number is not None:
         _write_direct(p, target, fd_number, data)
         return p
@@ -231,6 +285,19 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             raise OutputError(exc.errno, exc.strerror, str(p)) from None
         raise
     return p
+
+
+def content_checksum(arrays: dict, text: str = "") -> str:
+    """Hex digest (BLAKE2b, 128 bits) of named arrays (name, dtype, shape and bytes of each, in name order) and a
+    text: what a file read back must still hold. The zip CRC of an ``.npz`` member catches a damaged member, not
+    a valid file of other content put in its place or an entry lost from it; this covers the whole content."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(text.encode())
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"\0{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def to_jsonable(obj):

@@ -166,7 +166,7 @@ PARENT_IS_FILE = [
     (["figures", "--out", "figs", "--json", "f/x.json"], "--json"),
     (["figures", "--out", "new/deep/figs", "--json", "f/x.json"], "--json"),     # created dirs are removed again
     (["mc", *CHEAP_MC, "--json", "f/x.json"], "--json"),
-    (["mc", *CHEAP_MC, "--out", "f/study"], "out_dir"),
+    (["mc", *CHEAP_MC, "--out", "f/study"], "--out"),
 ]
 
 

@@ -11,7 +11,8 @@ bar (runs done, rate, ETA) goes to stderr (``--no-progress`` to hide it). Defini
 The local cluster listens on 127.0.0.1 only and serves no dashboard unless ``--dashboard ADDR`` asks for one. A
 ``--runs`` whose records cannot fit in half of this machine's memory is refused before any work
 (:mod:`tracking.studies.montecarlo.resources`). ``--json`` may name a file inside a ``--out`` that does not exist
-yet (the study creates it), but not one of the study's own files there.
+yet (the study creates it), but not one of the study's own files there, whatever path leads to it (a symlink, ``..``,
+a hard link: paths are compared by the file they resolve to).
 
 ``--json PATH`` keys: ``scenario``, ``method``, ``filter``, ``truth``, ``runs``, ``anees``, ``anees_interval``
 ([lo, hi]), ``anis``, ``anis_interval``, ``rmse_x``, ``rmse_y``, ``sqrt_pcrlb_x``, ``sqrt_pcrlb_y`` (m,
@@ -34,7 +35,6 @@ import argparse
 import math
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -44,12 +44,12 @@ from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_trackin
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import FILTER_PATHS, filter_names
-from tracking.io import atomic_write_json, check_writable
+from tracking.io import atomic_write_json, check_writable, resolve_output
 from tracking.methods.registry import method_names
 from tracking.studies.config import StudyConfig, noise_choices
 from tracking.studies.montecarlo import check_out_dir, check_study_size, run_monte_carlo
 from tracking.studies.montecarlo.cluster import check_dashboard
-from tracking.studies.montecarlo.store import is_store_file
+from tracking.studies.montecarlo.store import VARIANCE_DIR, is_store_file
 
 TRUTHS = ("scenario", "matched")
 
@@ -171,7 +171,7 @@ def build_config(args):
                                 "--workers")
         check_dashboard(args.dashboard)
     if args.out is not None:
-        check_out_dir(args.out)
+        check_out_dir(args.out, "--out")
     if args.json is not None:
         _check_json(args.json, args.out)
     config = StudyConfig(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, trials=args.trials,
@@ -185,15 +185,44 @@ def build_config(args):
 
 
 def _check_json(path, out) -> None:
-    """--json must be creatable; inside a --out that does not exist yet (created by the study) is fine, a name the
-    study store owns there (study.json, run-NNNNNN.npz, variances) is not."""
-    j = Path(os.path.normpath(Path(path).absolute()))
-    inside_out = out is not None and j.parent == Path(os.path.normpath(Path(out).absolute()))
-    if inside_out and is_store_file(j.name):
-        raise TrackingError(f"--json {path!r} would overwrite a file of the study store in --out ({j.name})")
-    if inside_out and not Path(out).exists():
-        return                                  # the study creates --out (checked by check_out_dir)
+    """--json must be creatable and must not be a file of the study store in --out. Paths are compared by the file
+    they resolve to (symlinks, ``..``, hard links), never by their spelling. A name inside a --out that does not
+    exist yet (the study creates it) is fine, unless it is one the store owns (study.json, run-NNNNNN.npz,
+    variances/)."""
+    if out is not None:
+        try:
+            target, store = resolve_output(path), os.path.realpath(out)
+        except OSError:
+            target = store = None           # check_writable names the option and the reason
+        if target is not None:
+            rel = os.path.relpath(target, store)
+            first = rel.split(os.sep)[0]
+            if (first not in (os.curdir, os.pardir) and is_store_file(first)) or _hard_link_into(target, store):
+                via = "" if os.path.abspath(path) == target else f" (-> {target})"
+                raise TrackingError(f"--json {path!r}{via} would overwrite a file of the study store in --out "
+                                    f"{out!r} ({rel}); give it another path")
+            if os.path.dirname(target) == store and not os.path.exists(store):
+                return                          # the study creates --out (checked by check_out_dir)
     check_writable(path, "--json")
+
+
+def _hard_link_into(target: str, store: str) -> bool:
+    """Whether the existing file ``target`` is also a file of the study store (a hard link to it)."""
+    try:
+        st = os.stat(target)
+    except OSError:
+        return False
+    if st.st_nlink < 2 or not os.path.isdir(store):
+        return False
+    folders = [store] + ([os.path.join(store, VARIANCE_DIR)] if os.path.isdir(os.path.join(store, VARIANCE_DIR))
+                         else [])
+    for folder in folders:
+        with os.scandir(folder) as entries:
+            for entry in entries:
+                if (folder != store or is_store_file(entry.name)) and entry.is_file(follow_symlinks=False) \
+                        and os.path.samestat(entry.stat(follow_symlinks=False), st):
+                    return True
+    return False
 
 
 def run(args) -> int:
@@ -202,7 +231,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     result = run_monte_carlo(config, args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                              out_dir=args.out, progress=not args.no_progress,
-                             timeout=args.connect_timeout, dashboard=args.dashboard, filter_path=args.filter_path)
+                             timeout=args.connect_timeout, dashboard=args.dashboard, filter_path=args.filter_path,
+                             out_name="--out")
     wall = time.perf_counter() - t0
     print(summary_text(result, wall))
     if args.json is not None:

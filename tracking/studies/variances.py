@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import io
+import logging
+import os
+import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from measurement.procedures.base import residual as procedure_residual
-from tracking.io import atomic_write_bytes, check_writable_dir
+from tracking.errors import TrackingError
+from tracking.io import atomic_write_bytes, check_writable_dir, content_checksum
+
+LOG = logging.getLogger(__name__)
+"""Where a disk cache file that was not used is reported (one line; with no logging set up, on stderr)."""
+
+ENTRIES = ("variances", "bias", "valid", "reason", "trials", "received_power", "snr", "valid_obs")
+"""Arrays of a disk cache file, besides its ``key`` and ``checksum``."""
 
 
 @dataclass(frozen=True)
@@ -41,7 +51,11 @@ class VarianceCache:
     """Memo of :func:`sampled_variances` in memory (LRU, ``max_entries``) and optionally on disk (``.npz``).
 
     The values depend only on the key (procedure, preset, K, variance seed, path, geometry digest), so the cache
-    changes no number: a hit returns exactly what a recomputation would. Disk files are written atomically.
+    changes no number: a hit returns exactly what a recomputation would. Disk files are written atomically and
+    carry their key and a checksum of their content; a file read back is used only if it is intact, holds the key
+    it is named for and has the shapes and types written. Any other file (damaged, truncated, empty, another
+    key's, an older layout) is a miss, reported in one line (:data:`LOG`) and replaced by the recomputed value; a
+    name that is not a regular file is refused.
     """
 
     def __init__(self, max_entries: int = 64) -> None:
@@ -57,13 +71,8 @@ class VarianceCache:
             return self._mem[key]
         if cache_dir is not None:
             path = Path(cache_dir) / f"variances-{key}.npz"
-            if path.exists():
-                with np.load(path, allow_pickle=False) as f:
-                    if "valid_obs" not in f.files:        # written before per-observation validity: recompute
-                        self.misses += 1
-                        return None
-                    value = SampledVariances(f["variances"], f["bias"], f["valid"], f["reason"], int(f["trials"]),
-                                             f["received_power"], f["snr"], f["valid_obs"])
+            value = read_cache_file(path, key)
+            if value is not None:
                 self._put_mem(key, value)
                 self.hits += 1
                 return value
@@ -74,11 +83,7 @@ class VarianceCache:
         self._put_mem(key, value)
         if cache_dir is not None:
             check_writable_dir(cache_dir, "cache_dir")
-            buf = io.BytesIO()
-            np.savez(buf, variances=value.variances, bias=value.bias, valid=value.valid,
-                     reason=value.reason.astype(str), trials=np.int64(value.trials),
-                     received_power=value.received_power, snr=value.snr, valid_obs=value.valid_obs)
-            atomic_write_bytes(Path(cache_dir) / f"variances-{key}.npz", buf.getvalue())
+            atomic_write_bytes(Path(cache_dir) / f"variances-{key}.npz", cache_file_bytes(key, value))
 
     def _put_mem(self, key, value) -> None:
         self._mem[key] = value
@@ -88,6 +93,64 @@ class VarianceCache:
 
     def clear(self) -> None:
         self._mem.clear()
+
+
+def _entries(value: SampledVariances) -> dict:
+    return {"variances": value.variances, "bias": value.bias, "valid": value.valid,
+            "reason": np.asarray(value.reason).astype(str), "trials": np.int64(value.trials),
+            "received_power": value.received_power, "snr": value.snr, "valid_obs": value.valid_obs}
+
+
+def cache_file_bytes(key: str, value: SampledVariances) -> bytes:
+    """The disk cache file of ``value``: its :data:`ENTRIES`, its ``key`` and their checksum."""
+    entries = {name: np.asarray(a) for name, a in _entries(value).items()}
+    buf = io.BytesIO()
+    np.savez(buf, key=np.array(key), checksum=np.array(content_checksum(entries, key)), **entries)
+    return buf.getvalue()
+
+
+def read_cache_file(path, key: str) -> SampledVariances | None:
+    """The value in the disk cache file ``path`` if it is intact and holds ``key``; None if there is none, or
+    (reported through :data:`LOG`) if it cannot be used. A name that is not a regular file raises TrackingError."""
+    path = Path(path)
+    if not os.path.lexists(path):
+        return None
+    if not path.is_file():
+        raise TrackingError(f"variance cache {str(path)!r} is not a regular file: remove it or use another "
+                            "directory")
+    try:
+        return _parse_cache_file(path.read_bytes(), key)
+    except Exception as exc:            # noqa: BLE001 - untrusted bytes: every failure of the readers is a bad file
+        LOG.warning("note: variance cache %s not used (%s: %s): recomputed", str(path), type(exc).__name__,
+                    str(exc).splitlines()[0] if str(exc) else "")
+        return None
+
+
+def _parse_cache_file(data: bytes, key: str) -> SampledVariances:
+    buf = io.BytesIO(data)
+    with zipfile.ZipFile(buf) as z:
+        bad = z.testzip()               # every member's CRC, before any is parsed
+        if bad is not None:
+            raise ValueError(f"zip member {bad!r} fails its CRC")
+    buf.seek(0)
+    with np.load(buf, allow_pickle=False) as f:
+        missing = [name for name in ("key", "checksum", *ENTRIES) if name not in f.files]
+        if missing:
+            raise ValueError(f"no {', '.join(missing)} (an older or foreign file)")
+        stored_key, checksum = str(f["key"]), str(f["checksum"])
+        entries = {name: f[name] for name in ENTRIES}
+    if stored_key != key:
+        raise ValueError(f"it holds the variances of key {stored_key}, not {key}")
+    if checksum != content_checksum(entries, key):
+        raise ValueError("checksum does not match the content")
+    var, valid, trials = entries["variances"], entries["valid"], entries["trials"]
+    n = var.shape[:1]
+    if var.ndim != 2 or entries["bias"].shape != var.shape or entries["valid_obs"].shape != var.shape \
+            or valid.shape != n or entries["reason"].shape != n or trials.shape != () \
+            or valid.dtype != np.bool_ or entries["valid_obs"].dtype != np.bool_ or entries["reason"].dtype.kind != "U":
+        raise ValueError("entries of the wrong shape or type")
+    return SampledVariances(var, entries["bias"], valid, entries["reason"], int(trials), entries["received_power"],
+                            entries["snr"], entries["valid_obs"])
 
 
 DEFAULT_CACHE = VarianceCache()

@@ -8,10 +8,11 @@ import json
 import os
 import socket
 import zipfile
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
+
+from tracking.io import content_checksum
 
 ARRAYS = ("t", "nees", "nis", "nis_dof", "error_x", "error_y", "sigma_x", "sigma_y", "sqrt_crlb_x", "sqrt_crlb_y",
           "sqrt_pcrlb_x", "sqrt_pcrlb_y", "valid", "gated")
@@ -134,36 +135,57 @@ class RunRecord:
                    "notes": list(self.notes), "worker": self.worker}
         arrays = {name: getattr(self, name) for name in ARRAYS}
         arrays.update({name: getattr(self, name) for name in OPTIONAL_ARRAYS if getattr(self, name) is not None})
+        scalars_text = json.dumps(scalars)
+        meta = {**meta, "checksum": _checksum(meta, scalars_text, arrays)}
         buf = io.BytesIO()
-        np.savez(buf, meta=np.array(json.dumps(meta)), scalars=np.array(json.dumps(scalars)), **arrays)
+        np.savez(buf, meta=np.array(json.dumps(meta)), scalars=np.array(scalars_text), **arrays)
         return buf.getvalue()
 
     @classmethod
     def from_npz(cls, path) -> tuple[RunRecord, dict]:
-        """(record, meta) of a saved run file.
+        """(record, meta) of a saved run file (:meth:`from_npz_bytes` of its content).
 
         Raises
         ------
         InvalidRunFileError
-            The file is not a complete run file (truncated, not a zip, missing or malformed entries, arrays of
-            the wrong type or length).
+            The file is not a complete, intact run file.
         OSError
             The file cannot be read.
         """
+        with open(path, "rb") as fh:
+            data = fh.read()
+        return cls.from_npz_bytes(data)
+
+    @classmethod
+    def from_npz_bytes(cls, data: bytes) -> tuple[RunRecord, dict]:
+        """(record, meta) of the bytes of a run file, validated before use: every zip member's CRC, the entries,
+        their types and shapes, and the checksum of the whole content written with it (``meta["checksum"]``).
+
+        Raises
+        ------
+        InvalidRunFileError
+            The bytes are not a complete, intact run file: truncated, not a zip, a damaged zip structure (the
+            ``zipfile`` and ``numpy`` readers raise many types for it: ``BadZipFile``, ``EOFError``,
+            ``NotImplementedError`` for an unknown version, ``RuntimeError`` for a flag read as encryption, ...),
+            missing or malformed entries, arrays of the wrong type or length, or a checksum that does not match.
+        """
         try:
-            with np.load(path, allow_pickle=False) as f:
-                meta = json.loads(str(f["meta"]))
-                s = json.loads(str(f["scalars"]))
-                arrays = {name: f[name] for name in ARRAYS}
-                optional = {name: (f[name] if name in f.files else None) for name in OPTIONAL_ARRAYS}
-        except (zipfile.BadZipFile, EOFError, zlib.error, KeyError, ValueError, TypeError) as exc:
+            meta, s_text, arrays, optional = _read_entries(data)
+            s = json.loads(s_text)
+        except InvalidRunFileError:
+            raise
+        except Exception as exc:        # noqa: BLE001 - untrusted bytes: any failure of the readers is a bad file
             raise InvalidRunFileError(f"{type(exc).__name__}: {exc}") from None
         if not isinstance(meta, dict) or not isinstance(s, dict) or set(s) != set(SCALARS):
             raise InvalidRunFileError("meta / scalars entries are not the fields of a run record")
         if not isinstance(s["notes"], list) or not all(isinstance(n, str) for n in s["notes"]):
             raise InvalidRunFileError("scalars: notes is not a list of strings")
-        s["notes"] = tuple(s["notes"])
         _check_arrays(arrays, optional)
+        present = {**arrays, **{k: v for k, v in optional.items() if v is not None}}
+        stored = meta.pop("checksum", None)
+        if stored != _checksum(meta, s_text, present):
+            raise InvalidRunFileError(f"checksum {stored!r} does not match the content")
+        s["notes"] = tuple(s["notes"])
         try:
             return cls(**s, **arrays, **optional), meta
         except TypeError as exc:
@@ -183,6 +205,28 @@ class RunRecord:
                                       and a.tobytes() == b.tobytes()):
                 return False
         return True
+
+
+def _checksum(meta: dict, scalars_text: str, arrays: dict) -> str:
+    """Checksum of a run file's content: its meta (but the checksum), its scalars' JSON text and its arrays."""
+    fields = {k: v for k, v in meta.items() if k != "checksum"}
+    return content_checksum(arrays, json.dumps(fields, sort_keys=True) + "\0" + scalars_text)
+
+
+def _read_entries(data: bytes) -> tuple:
+    """(meta, scalars' JSON text, arrays, optional arrays) of a run file's bytes; any reader error propagates. Each
+    member is read whole first (``ZipFile.read`` checks its CRC), so no array is parsed from damaged bytes."""
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        names = z.namelist()
+        if len(set(names)) != len(names):
+            raise InvalidRunFileError("two zip members of one name")
+        raw = {name[:-4]: z.read(name) for name in names if name.endswith(".npy")}
+    entries = {k: np.lib.format.read_array(io.BytesIO(v), allow_pickle=False) for k, v in raw.items()}
+    meta = json.loads(str(entries["meta"]))
+    s_text = str(entries["scalars"])
+    arrays = {name: entries[name] for name in ARRAYS}
+    optional = {name: entries.get(name) for name in OPTIONAL_ARRAYS}
+    return meta, s_text, arrays, optional
 
 
 def _check_arrays(arrays: dict, optional: dict) -> None:

@@ -74,7 +74,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
                     out_dir=None, progress: bool = True, cache=None, broadcast_variances: bool = True,
                     confidence: float = CONFIDENCE, timeout: float = 30.0, dashboard: str | None = None,
                     memory_limit: int | None = None, filter_path: str = "batched",
-                    chunk_runs: int = CHUNK_RUNS) -> MonteCarloResult:
+                    chunk_runs: int = CHUNK_RUNS, out_name: str = "out_dir") -> MonteCarloResult:
     """M tracked runs of ``config`` and their consistency aggregates (module docstring).
 
     Parameters
@@ -90,7 +90,9 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         Address of an existing Dask scheduler (``tcp://host:8786``); exclusive with ``workers``. Its workers
         need this package installed.
     out_dir : path, optional
-        Save each finished run there and resume from it (module docstring).
+        Save each finished run there and resume from it (module docstring). The directory is claimed (created
+        and locked, :class:`~tracking.studies.montecarlo.store.StudyStore`) before any run is computed: a second
+        study on it, in another process or thread, is refused at once.
     progress : bool
         tqdm progress bar (runs done, rate, ETA) on stderr.
     cache : tracking.studies.variances.VarianceCache, optional
@@ -119,6 +121,8 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         store resumed with the other path mixes runs that agree to that tolerance.
     chunk_runs : int
         Runs per chunk of the serial batched path (>= 1); it changes no number.
+    out_name : str
+        How messages about ``out_dir`` name it (the command line passes ``"--out"``).
 
     Returns
     -------
@@ -142,7 +146,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     check_study_size(config, runs, dask=workers is not None or scheduler is not None, limit=memory_limit,
                      chunk_runs=int(chunk_runs))
     digest = config_hash(config, seed)
-    store = None if out_dir is None else StudyStore(out_dir, config, seed, runs, digest).open()
+    store = None if out_dir is None else StudyStore(out_dir, config, seed, runs, digest, out_name).open()
     try:
         records: dict[int, RunRecord] = {} if store is None else store.load()
         loaded = tuple(sorted(records))
