@@ -197,6 +197,12 @@ def check_writable_dir(path, what: str = "output directory") -> Path:
         raise TrackingError(f"{what} must be a directory path, got {'' if path is None else str(path)!r}")
     p = Path(path)
     try:
+        os.stat(p)                          # a loop of symlinks or a name too long: the reason, not "exists"
+    except (FileNotFoundError, NotADirectoryError):
+        pass
+    except OSError as exc:
+        raise TrackingError(f"{what} {str(p)!r}: {exc.strerror}") from None
+    try:
         p.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
         raise TrackingError(f"{what} {str(p)!r} exists and is not a directory") from None

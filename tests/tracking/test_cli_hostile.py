@@ -494,3 +494,77 @@ def _fuzz(command, config):
 for _name in COMMANDS:
     globals()[f"test_fuzz_{_name}"] = _fuzz(_name, FAST)
     globals()[f"test_fuzz_{_name}_long"] = pytest.mark.slow(_fuzz(_name, SLOW))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# paths the system refuses: a name too long, a loop of symlinks, a file used as a directory, a file that cannot be
+# created beside its target — one line naming the option, exit 2, before any work, nothing written
+
+PATH_OPTIONS = OUTPUTS + [
+    (["figures", "--quick", "--only", "002-fig2"], "--out"),
+    (["figures", "--quick", "--only", "002-fig2", "--out", "figs"], "--json"),
+    (["mc", *CHEAP_MC], "--json"),
+    (["mc", *CHEAP_MC], "--out"),
+]
+PATH_IDS = [f"{a[0]} {o}" for a, o in PATH_OPTIONS]
+FILE_OPTIONS = [(a, o) for a, o in PATH_OPTIONS if not (o == "--out")]
+
+
+@contextlib.contextmanager
+def no_work():
+    with mock.patch("tracking.cli.run.run_study", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.bounds.bound_sweep", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.mc.run_monte_carlo", side_effect=AssertionError("work started")), \
+            mock.patch("tracking.cli.figures.make_all", side_effect=AssertionError("work started")):
+        yield
+
+
+@pytest.mark.parametrize("path", ["n" * 300, "deep/" + "n" * 300 + "/x", "loop", "loop/x"],
+                         ids=["name too long", "directory name too long", "symlink loop", "loop as parent"])
+@pytest.mark.parametrize("base,option", PATH_OPTIONS, ids=PATH_IDS)
+def test_a_path_the_system_refuses_is_one_line_naming_the_option(tmp_path, monkeypatch, capsys, base, option, path):
+    monkeypatch.chdir(tmp_path)
+    os.symlink("loop2", "loop1")
+    os.symlink("loop1", "loop2")
+    os.symlink("loop1", "loop")
+    os.mkdir("deep")
+    before = sorted(os.listdir(tmp_path))
+    with no_work():
+        rc = vlp(_argv(base, option, path))
+    line = one_line(capsys.readouterr().err, base[0])
+    assert rc == 2 and option in line, line
+    assert any(r in line for r in ("File name too long", "Too many levels of symbolic links")), line
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+@pytest.mark.parametrize("base,option", FILE_OPTIONS, ids=[f"{a[0]} {o}" for a, o in FILE_OPTIONS])
+def test_a_file_path_ending_in_a_slash_is_refused_not_the_file_replaced(tmp_path, monkeypatch, capsys, base, option):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "existing.txt").write_text("keep me")
+    for path in ("existing.txt/", "missing.txt/", "existing.txt/."):
+        with no_work():
+            rc = vlp(_argv(base, option, path))
+        line = one_line(capsys.readouterr().err, base[0])
+        assert rc == 2 and option in line and "Not a directory" in line, line
+    assert (tmp_path / "existing.txt").read_text() == "keep me"
+    assert sorted(os.listdir(tmp_path)) == ["existing.txt"]
+
+
+@pytest.mark.parametrize("base,option", FILE_OPTIONS, ids=[f"{a[0]} {o}" for a, o in FILE_OPTIONS])
+def test_a_file_that_cannot_be_created_beside_its_target_is_refused_before_work(tmp_path, monkeypatch, capsys,
+                                                                                base, option):
+    monkeypatch.chdir(tmp_path)
+    argv = _argv(base, option, "/proc/version")
+    if base[0] == "run" and option == "--json":
+        argv = [a for a in argv if a != "--no-rrd"]          # a recording is asked for: none may be left behind
+    with no_work():
+        rc = vlp(argv)
+    line = one_line(capsys.readouterr().err, base[0])
+    assert rc == 2 and option in line and "no file can be created in '/proc'" in line, line
+    assert os.listdir(tmp_path) == []
+
+
+def test_run_json_in_proc_is_refused_before_the_work_and_no_recording_is_left(tmp_path):
+    proc = shell(["run", *CHEAP_RUN, "--json", "/proc/version"], tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 2 and "--json" in one_line(proc.stderr, "run")
+    assert proc.stdout == "" and os.listdir(tmp_path) == []

@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import random
+import re
 import shutil
 import struct
 import subprocess
@@ -422,3 +423,25 @@ def test_a_run_file_of_the_right_key_with_other_content_is_recomputed(tmp_path):
     res = run_monte_carlo(CFG, 2, seed=8, out_dir=d, progress=False)
     assert res.computed == (1,) and any("run-000001.npz unreadable (checksum" in n for n in res.notes), res.notes
     assert same_runs(res, first)
+
+
+def test_every_test_that_reliability_md_names_exists():
+    doc = (REPO / "docs" / "RELIABILITY.md").read_text()
+    tests = REPO / "tests"
+    source = "\n".join(p.read_text() for p in tests.rglob("*.py"))
+    files = {p.stem for p in tests.rglob("test_*.py")}
+    named = {n for n in re.findall(r"\b(test_\w+)", doc) if not n.endswith("_")}    # test_fuzz_{...}: a family
+    assert named, "no test named"
+    missing = sorted(n for n in named if n not in files and not re.search(rf"^\s*def {n}\(", source, re.M))
+    assert not missing, missing
+
+
+def test_a_variances_name_that_cannot_take_the_cache_is_refused_naming_out(tmp_path, capsys):
+    d = tmp_path / "s"
+    d.mkdir()
+    (d / "variances").write_text("not a directory")
+    with mock.patch("tracking.studies.montecarlo.runner._compute_serial", side_effect=AssertionError("work")):
+        assert main(MC + ["--runs", "2"] + SHORT + ["--out", str(d)]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert "--out" in line and "'variances' there is not a directory" in line and "cache_dir" not in line
+    assert sorted(os.listdir(d)) == ["variances"]

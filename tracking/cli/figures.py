@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -55,9 +56,10 @@ def run(args) -> int:
         raise TrackingError("--out must be a directory path, got ''")
     if args.json is not None and not str(args.json).strip():
         raise TrackingError("--json must be a file path, got ''")
-    created = [d for d in (Path(args.out), *Path(args.out).parents) if not d.exists()]   # deepest first
-    out = check_writable_dir(args.out, "--out directory")
+    # deepest first; lexists: a name too long or a loop of symlinks is reported by check_writable_dir, not here
+    created = [d for d in (Path(args.out), *Path(args.out).parents) if not os.path.lexists(d)]
     try:
+        out = check_writable_dir(args.out, "--out directory")
         # after --out exists, so that a --json path inside it is accepted
         json_path = check_writable(args.json, "--json") if args.json is not None else None
         if json_path is not None and Path(args.json).resolve().parent == out.resolve() and (
@@ -65,7 +67,10 @@ def run(args) -> int:
             raise TrackingError(f"--json {args.json!r} would overwrite a file that figures writes in --out")
     except ValueError:
         for d in created:                            # leave nothing behind: the directories made for --out
-            d.rmdir()
+            try:
+                d.rmdir()
+            except OSError:
+                break                                # not made (the check failed first), or not empty
         raise
     start = time.perf_counter()
     written = make_all(out, quick=args.quick, only=names, log=print)

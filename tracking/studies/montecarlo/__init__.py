@@ -23,7 +23,9 @@ the same ``out_dir``, configuration and seed loads the finished runs and compute
 fields that differ, before anything is written. An interrupted study (Ctrl-C, a killed worker, a crash) therefore
 keeps every run that finished. An unreadable or invalid run file (e.g. truncated by a disk that filled up) is
 recomputed, with a note naming it; temporaries of an interrupted write are removed when the next study opens the
-directory (:mod:`tracking.studies.montecarlo.store`).
+directory (:mod:`tracking.studies.montecarlo.store`). The directory has one owner: it is claimed (created and
+locked) before any run is computed, so a second study on it, in another process or thread, is refused at once. Every
+file read back (manifest, run files, variance cache) carries its key and a checksum and is checked before use.
 
 Modules
 -------

@@ -217,6 +217,9 @@ class StudyStore:
         if os.path.lexists(v) and not v.is_dir():
             raise TrackingError(f"{self.name} {str(self.dir)!r}: {VARIANCE_DIR!r} there is not a directory (the "
                                 "study's variance cache goes there); remove it or use another directory")
+        if v.is_dir() and not os.access(v, os.W_OK | os.X_OK):
+            raise TrackingError(f"{self.name} {str(self.dir)!r}: {VARIANCE_DIR!r} there is not writable (the "
+                                "study's variance cache goes there)")
 
     def remove_temporaries(self) -> list[str]:
         """Delete the temporary files of this store (:func:`is_store_temporary`) in ``out_dir`` and its
