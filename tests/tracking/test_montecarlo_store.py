@@ -166,6 +166,39 @@ def test_threads_of_one_process_claiming_one_new_dir_get_one_owner(tmp_path):
     assert resumed.computed == () and same_runs(resumed, results[owner])
 
 
+def test_json_naming_a_new_out_dir_itself_is_refused_before_work(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with mock.patch("tracking.cli.mc.run_monte_carlo", side_effect=AssertionError("work started")):
+        assert main(MC + ["--runs", "2"] + SHORT + ["--out", "new", "--json", "./new"]) == 2
+    assert "names the --out directory" in one_line(capsys.readouterr().err) and os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("how", ["removed before the open", "replaced before the lock"])
+def test_a_claim_on_a_directory_its_previous_owner_removes_is_made_again(tmp_path, how):
+    d = tmp_path / "study"
+    real_open, calls = os.open, []
+
+    def racing_open(path, flags, *args, **kw):
+        if os.fspath(path) == str(d) and not calls:     # the previous owner removes it under our feet, once
+            calls.append(path)
+            if how == "removed before the open":
+                os.rmdir(d)
+            else:
+                fd = real_open(path, flags, *args, **kw)
+                os.rmdir(d)
+                os.mkdir(d)                              # another inode at the same name
+                return fd
+        return real_open(path, flags, *args, **kw)
+
+    with mock.patch("tracking.studies.montecarlo.store.os.open", side_effect=racing_open):
+        store = StudyStore(d, CFG, 1, 2, config_hash(CFG, 1)).open()
+    try:
+        assert calls and os.path.samestat(os.fstat(store._lock_fd), os.stat(d))   # the lock is on the one there
+    finally:
+        store.close()
+    assert d.exists() == (how == "replaced before the lock")    # a directory someone else made is left to them
+
+
 def test_a_study_that_fails_before_saving_leaves_no_directory(tmp_path):
     d = tmp_path / "new" / "deep" / "study"
     with pytest.raises(TrackingError, match="cannot connect"):
@@ -192,13 +225,14 @@ def test_json_reaching_a_store_file_by_any_path_is_refused_before_work(tmp_path,
     os.symlink(tmp_path / "elsewhere", tmp_path / "up")            # up/.. is tmp_path, not '.' spelled lexically
     os.link(d / "run-000001.npz", tmp_path / "hard.npz")
     capsys.readouterr()
-    paths = ["s.json", "alias/study.json", "alias/run-000000.npz", "vj3/./run-000001.npz", "up/../vj3/study.json",
-             "hard.npz", "vj3/variances/x.json", "alias/run-000007.npz"]
+    paths = ["vj3", "alias", "s.json", "alias/study.json", "alias/run-000000.npz", "vj3/./run-000001.npz",
+             "up/../vj3/study.json", "hard.npz", "vj3/variances/x.json", "alias/run-000007.npz"]
     with mock.patch("tracking.cli.mc.run_monte_carlo", side_effect=AssertionError("work started")):
         for path in paths:
             rc = main(MC + ["--runs", "2"] + SHORT + ["--out", "vj3", "--json", path])
             line = one_line(capsys.readouterr().err)
-            assert rc == 2 and "--json" in line and "study store" in line, (path, line)
+            assert rc == 2 and "--json" in line and ("study store" in line or "the --out directory" in line), \
+                (path, line)
     assert snapshot(d) == before
     assert main(MC + ["--runs", "2"] + SHORT + ["--out", "vj3"]) == 0       # it still resumes
     assert "0 runs computed, 2 loaded" in capsys.readouterr().out

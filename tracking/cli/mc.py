@@ -218,6 +218,8 @@ def _check_json(path, out) -> None:
         except OSError:
             target = store = None           # check_writable names the option and the reason
         if target is not None:
+            if target == store:
+                raise TrackingError(f"--json {path!r} names the --out directory {out!r}; give it a file path")
             rel = os.path.relpath(target, store)
             first = rel.split(os.sep)[0]
             if (first not in (os.curdir, os.pardir) and is_store_file(first)) or _hard_link_into(target, store):
