@@ -102,6 +102,7 @@ def test_a_new_out_dir_in_use_by_another_process_is_refused_before_any_work(tmp_
     assert not d.exists()                           # the holder saved nothing: it removed what it created
 
 
+@pytest.mark.slow
 def test_two_commands_racing_on_one_new_out_leave_one_intact_study(tmp_path, capsys):
     d = tmp_path / "c3"
     first = MC + ["--runs", "8", "--seed", "1"] + SHORT + ["--out", str(d)]
