@@ -29,7 +29,7 @@ from tracking.cli.main import main
 from tracking.errors import TrackingError
 from tracking.studies.montecarlo import MANIFEST, run_monte_carlo
 from tracking.studies.montecarlo.identity import config_hash
-from tracking.studies.montecarlo.records import InvalidRunFileError, RunRecord
+from tracking.studies.montecarlo.records import ARRAYS, InvalidRunFileError, RunRecord
 from tracking.studies.montecarlo.store import StudyStore
 from tracking.studies.run import StudyConfig, VarianceCache
 from tracking.studies.variances import SampledVariances, cache_file_bytes, read_cache_file
@@ -428,7 +428,8 @@ def _check_flips(data: bytes, record, bits) -> int:
 def test_bit_flips_of_the_zip_records_and_a_sample_elsewhere_are_the_same_data_or_rejected(run_file):
     data, record = run_file
     lay = _layout(data)
-    assert len(lay["members"]) == len(lay["entries"]) == 16 and lay["end"].stop == len(data)
+    # one member per array, plus meta and scalars
+    assert len(lay["members"]) == len(lay["entries"]) == len(ARRAYS) + 2 and lay["end"].stop == len(data)
     # exhaustively: the end record, one member's central-directory entry and local header (the fields that
     # escaped before: version needed, flags read as encryption); each other entry and header alike, sampled
     exhaustive = [*lay["end"], *lay["entries"][0], *lay["headers"][0]]
