@@ -99,6 +99,10 @@ def _as_fim(F, name: str = "F") -> np.ndarray:
     F = require_finite(name, F)
     if F.ndim not in (2, 3) or F.shape[-1] != F.shape[-2]:
         raise MeasurementError(f"{name} must have shape (p, p) or (n, p, p), got shape {F.shape}")
+    if F.shape[-1] == 0:
+        # numpy's reductions below would fail with an anonymous ValueError; a bound on no parameter is no bound
+        raise MeasurementError(f"{name} must have shape (p, p) or (n, p, p) with p >= 1 parameters, got shape "
+                               f"{F.shape}")
     scale = np.max(np.abs(F), axis=(-2, -1), keepdims=True)
     asym = np.max(np.abs(F - np.swapaxes(F, -1, -2)), axis=(-2, -1), keepdims=True)
     if np.any(asym > _SYMMETRY_RTOL * scale):

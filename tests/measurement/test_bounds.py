@@ -14,6 +14,7 @@ from measurement.bounds import (
     SingularGeometryError,
     crlb,
     crlb_std,
+    estimable_crlb,
     fim_rank,
     fisher_information,
     fused_fisher_information,
@@ -138,6 +139,15 @@ def test_crlb_rejects_non_fisher_matrices():
         crlb(np.array([[1.0, np.nan], [np.nan, 1.0]]))
     with pytest.raises(MeasurementError, match="rcond"):
         crlb(np.eye(2), rcond=0.0)
+
+
+@pytest.mark.parametrize("shape", [(0, 0), (3, 0, 0)])
+@pytest.mark.parametrize("func", [crlb, crlb_std, fim_rank, estimable_crlb, lambda F: fused_fisher_information([F])],
+                         ids=["crlb", "crlb_std", "fim_rank", "estimable_crlb", "fused"])
+def test_an_empty_fisher_information_is_refused_naming_the_parameter(func, shape):
+    # numpy's own reductions fail on p = 0 with an anonymous "zero-size array" ValueError
+    with pytest.raises(MeasurementError, match=r"(F|fims\[0\]) must have shape .* p >= 1 parameters, got shape"):
+        func(np.zeros(shape))
 
 
 # --- the two rank claims of 000 ----------------------------------------------------------------------------------
