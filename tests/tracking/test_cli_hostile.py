@@ -273,15 +273,18 @@ def test_a_full_stdout_is_one_line(tmp_path, argv):
     assert "No space left on device" in one_line(proc.stderr, argv[0])
 
 
-@pytest.mark.parametrize("argv", [["scenario", "join"], ["run", "--no-rrd", *CHEAP_RUN]], ids=["scenario", "run"])
-def test_a_stdout_closed_early_is_one_line(tmp_path, argv):
+@pytest.mark.parametrize("argv", [["scenario", "join", "--json", "s.json"], ["run", "--no-rrd", *CHEAP_RUN]],
+                         ids=["scenario", "run"])
+def test_a_stdout_closed_early_stops_quietly(tmp_path, argv):
     env = {**os.environ, "RERUN_ANALYTICS": "off"}
     proc = subprocess.Popen([sys.executable, "-m", "tracking.cli", *argv], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     proc.stdout.close()                         # the reader is gone before anything is printed
     err = proc.stderr.read()
-    assert proc.wait(120) == 1, err
-    assert "broken pipe" in one_line(err, argv[0])
+    # as a coreutils program SIGPIPE ends: no word, the shell's 128 + 13; the files asked for are written
+    assert proc.wait(120) == 141, err
+    assert err == ""
+    assert "--json" not in argv or json.loads((tmp_path / "s.json").read_text())
 
 
 # ---------------------------------------------------------------------------------------------------------------

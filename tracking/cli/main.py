@@ -1,7 +1,12 @@
 """The ``vlp-track`` command line: ``scenario``, ``bounds``, ``run``, ``mc``, ``figures``.
 
 Every error caused by bad input (a ``ValueError``) is one line on stderr and exit status 2; an output that cannot
-be written (full disk, file size limit, full or closed stdout) is one line and exit status 1 (docs/RELIABILITY.md).
+be written (full disk, file size limit, full stdout) is one line and exit status 1; a reader of stdout that went
+away (``vlp-track mc | head``) ends the command quietly with status 141, as a coreutils program killed by SIGPIPE,
+once the files it was asked for are written;
+SIGINT, SIGTERM and SIGHUP stop it through the same clean-up with 130, 143 and 129 (docs/RELIABILITY.md). Text the
+terminal cannot encode is spelled in ASCII, and diagnostics on a closed or full stderr are dropped
+(:mod:`tracking.cli.process`).
 """
 
 from __future__ import annotations
@@ -14,7 +19,11 @@ import signal
 import sys
 
 from tracking import __version__
+from tracking.cli.process import Terminated, console_streams, terminate_like_interrupt
 from tracking.io import OutputError
+
+BROKEN_PIPE_STATUS = 128 + 13
+"""Exit status when stdout's reader went away: what a shell reports for a program SIGPIPE ended (``yes | head``)."""
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -68,6 +77,10 @@ def _say(line: str) -> None:
         pass
 
 
+def _is_broken_pipe(exc: OSError) -> bool:
+    return isinstance(exc, BrokenPipeError) or exc.errno == errno.EPIPE
+
+
 def _drop_stdout() -> None:
     """Point stdout at /dev/null so the interpreter's flush at exit does not print a second error."""
     try:
@@ -80,17 +93,26 @@ def _drop_stdout() -> None:
 
 
 def _stdout_error(command: str, exc: OSError) -> int:
-    reason = "closed (broken pipe)" if isinstance(exc, BrokenPipeError) else (exc.strerror or str(exc))
-    _say(f"vlp-track {command}: error: cannot write to stdout: {reason}")
+    """A full stdout is one line and status 1; a reader that went away is quiet, status 141 (coreutils: a program
+    writing into a closed pipe ends by SIGPIPE without a word, and the shell reports 128 + 13)."""
     _drop_stdout()
+    if _is_broken_pipe(exc):
+        return BROKEN_PIPE_STATUS
+    _say(f"vlp-track {command}: error: cannot write to stdout: {exc.strerror or exc}")
     return 1
 
 
 def main(argv: list[str] | None = None, *, fork_recording: bool = False) -> int:
     """Run one subcommand. Exit status: 0 done; 2 bad input (one line on stderr, nothing written); 1 an output
-    could not be written (full disk, file size limit, full or closed stdout: one line, no partial file); 130
-    interrupted. ``fork_recording`` (the console script): ``run`` may write its recording in a forked process that
-    imports rerun during the run (:mod:`tracking.cli.recorder`)."""
+    could not be written (full disk, file size limit, full stdout: one line, no partial file); 141 stdout's reader
+    went away (quiet); 130 interrupted (SIGINT), 143 / 129 terminated (SIGTERM / SIGHUP), no temporary file left.
+    ``fork_recording`` (the console script): ``run`` may write its recording in a forked process that imports rerun
+    during the run (:mod:`tracking.cli.recorder`)."""
+    with console_streams(), terminate_like_interrupt():
+        return _main(argv, fork_recording)
+
+
+def _main(argv: list[str] | None, fork_recording: bool) -> int:
     try:
         # a file size limit (ulimit -f) then fails the write with EFBIG instead of killing the process
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -114,7 +136,20 @@ def main(argv: list[str] | None = None, *, fork_recording: bool = False) -> int:
     try:
         rc = int(args.func(args) or 0)
         sys.stdout.flush()
+        # a failed stdout did not stop the work (tracking.console): its files are written, now say so
+        failed = getattr(sys.stdout, "error", None)
+        if isinstance(failed, OSError):
+            return _stdout_error(args.command, failed)
+        if failed is not None:
+            _say(f"vlp-track {args.command}: error: cannot write to stdout: {failed}")
+            _drop_stdout()
+            return 1
         return rc
+    except UnicodeError as exc:
+        # text the console streams could not take is spelled in ASCII; this is a file name or a library's text,
+        # not the user's input
+        _say(f"vlp-track {args.command}: error: cannot encode text: {exc}")
+        return 1
     except ValueError as exc:
         _say(f"vlp-track {args.command}: error: {exc}")
         return 2
@@ -131,6 +166,9 @@ def main(argv: list[str] | None = None, *, fork_recording: bool = False) -> int:
         where = f" {exc.filename!r}" if exc.filename else ""
         _say(f"vlp-track {args.command}: error: {exc.strerror or exc}{where}")
         return 1
+    except Terminated as exc:
+        _say(f"vlp-track {args.command}: terminated by {exc.name}")
+        return exc.exit_status
     except KeyboardInterrupt:
         _say(f"vlp-track {args.command}: interrupted")
         return 130

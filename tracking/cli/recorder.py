@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import sys
 import time
 from pathlib import Path
@@ -35,6 +36,9 @@ from tracking.errors import TrackingError
 from tracking.views.rerun import RecordingInfo, write_recording
 
 __all__ = ["ForkedRecorder", "can_fork", "idle_cpus"]
+
+STOP_TIMEOUT = 10.0
+"""Seconds a terminated parent waits for the recording process to clean up before it kills it."""
 
 
 def idle_cpus() -> float:
@@ -136,13 +140,19 @@ class ForkedRecorder:
         the child raised."""
         t0 = time.perf_counter()
         try:
-            _write_all(self._send, pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
-        except BrokenPipeError:
-            pass                                                         # the child failed early: its reply says why
-        finally:
-            os.close(self._send)
-        data = _read_all(self._reply)
-        os.close(self._reply)
+            try:
+                _write_all(self._send, pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+            except BrokenPipeError:
+                pass                                                     # the child failed early: its reply says why
+            finally:
+                self._close("_send")
+            data = _read_all(self._reply)
+        except BaseException:
+            # interrupted or terminated while the child writes: it must stop too, through its own clean-up (its
+            # temporary .part is removed by tracking.io), before this process leaves
+            self._stop()
+            raise
+        self._close("_reply")
         os.waitpid(self.pid, 0)
         if not data:
             raise TrackingError(f"the recording process (pid {self.pid}) exited without writing {self.path}")
@@ -155,9 +165,34 @@ class ForkedRecorder:
 
     def abort(self) -> None:
         """The study failed: tell the child there is nothing to write and reap it."""
-        for fd in (self._send, self._reply):
+        self._close("_send")
+        self._close("_reply")
+        os.waitpid(self.pid, 0)
+
+    def _close(self, name: str) -> None:
+        """Close the pipe end ``name`` once (its number may be reused by a later open)."""
+        fd = getattr(self, name)
+        if fd >= 0:
+            setattr(self, name, -1)
             try:
                 os.close(fd)
             except OSError:
                 pass
+
+    def _stop(self) -> None:
+        """Send the child SIGTERM (its handler, inherited from :func:`tracking.cli.process.terminate_like_interrupt`,
+        runs the clean-up of an interrupted write) and reap it; a child that has not ended after
+        :data:`STOP_TIMEOUT` s is killed, so that this process never waits for good."""
+        self._close("_send")
+        self._close("_reply")
+        try:
+            os.kill(self.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        end = time.monotonic() + STOP_TIMEOUT
+        while time.monotonic() < end:
+            if os.waitpid(self.pid, os.WNOHANG)[0]:
+                return
+            time.sleep(0.01)
+        os.kill(self.pid, signal.SIGKILL)
         os.waitpid(self.pid, 0)

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from tracking.console import ConsoleStream, usable
 from tracking.errors import TrackingError
 from tracking.filters.registry import FILTER_PATHS
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
@@ -30,8 +31,12 @@ from tracking.studies.variances import VarianceCache
 
 
 def _progress_bar(progress: bool, total: int, initial: int, label: str):
+    """tqdm on stderr; none where stderr cannot take it (``2>&-``: None; closed), and a stderr that fails later
+    (full, broken pipe) ends the bar, not the study (:class:`tracking.console.ConsoleStream`)."""
     from tqdm import tqdm
-    return tqdm(total=total, initial=initial, desc=label, unit="run", file=sys.stderr, disable=not progress,
+    show = bool(progress) and usable(sys.stderr)
+    stream = sys.stderr if isinstance(sys.stderr, ConsoleStream) or not show else ConsoleStream(sys.stderr)
+    return tqdm(total=total, initial=initial, desc=label, unit="run", file=stream, disable=not show,
                 dynamic_ncols=True, leave=True)
 
 
