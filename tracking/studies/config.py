@@ -7,11 +7,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
+import scenarios
 from measurement.presets import NOISE_CONDITIONS
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.errors import TrackingError
@@ -21,6 +22,7 @@ from tracking.methods.registry import method_specs
 from tracking.methods.rss import ROBOT_NOISE_MODELS
 from tracking.models.delayed import baseline_steps
 from tracking.models.vehicle import DEFAULT_DT, NX, ProcessModel
+from tracking.studies import config_checks as checks
 
 TRUTH_KINDS = ("scenario", "matched")
 COUPLINGS = ("tight", "loose")
@@ -200,63 +202,56 @@ class StudyConfig:
     aoa1_dt: float = DEFAULT_AOA1_DT
 
     def __post_init__(self) -> None:
+        # every field's type and range, named in the message (tracking.studies.config_checks)
+        put = partial(object.__setattr__, self)
+        put("scenario", checks.choice("scenario", self.scenario, scenarios.names()))
+        if not isinstance(self.method, str):
+            raise TrackingError(f"method must be a method name or a fusion joined by '+' (e.g. 'rtof+aoa2'), got "
+                                f"{self.method!r}")
+        put("aoa1_dt", checks.number("aoa1_dt", self.aoa1_dt, 0.0, lo_open=True, unit="s"))
         baseline_steps(self.aoa1_dt, DEFAULT_DT, "aoa1_dt")
-        object.__setattr__(self, "aoa1_dt", float(self.aoa1_dt))
         platform = method_specs(self.method)[0].platform
         valid = noise_choices(platform)
         if self.noise is None:
-            object.__setattr__(self, "noise", valid[0])
-        elif self.noise not in valid:
+            put("noise", valid[0])
+        elif not isinstance(self.noise, str) or self.noise not in valid:
             raise TrackingError(f"noise must be one of {', '.join(valid)} for {platform} method {self.method!r}, got "
                                 f"{self.noise!r}")
-        if self.filter not in filter_names():
-            raise TrackingError(f"filter must be one of {', '.join(filter_names())}, got {self.filter!r}")
-        r = self.r_scale
-        if isinstance(r, bool) or not isinstance(r, (int, float, np.integer, np.floating)) or not (
-                math.isfinite(r) and r > 0):
-            raise TrackingError(f"r_scale must be a finite number > 0 (the filter's R = r_scale × σ_w²), got {r!r}")
-        object.__setattr__(self, "r_scale", float(r))
-        if self.qrx not in QRX_DESIGNS:
-            raise TrackingError(f"qrx must be one of {list(QRX_DESIGNS)}, got {self.qrx!r}")
-        for name in ("dropout", "outliers"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not 0.0 <= v <= 1.0:
-                raise TrackingError(f"{name} must be a probability in [0, 1], got {v!r}")
-            object.__setattr__(self, name, float(v))
-        v = self.outlier_sigma
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not (
-                math.isfinite(v) and v > 0):
-            raise TrackingError(f"outlier_sigma must be a finite number > 0 (units of sigma_w), got {v!r}")
-        object.__setattr__(self, "outlier_sigma", float(v))
-        if self.coupling not in COUPLINGS:
-            raise TrackingError(f"coupling must be one of {list(COUPLINGS)}, got {self.coupling!r}")
-        if self.truth not in TRUTH_KINDS:
-            raise TrackingError(f"truth must be one of {list(TRUTH_KINDS)}, got {self.truth!r}")
-        if self.matched_variances not in MATCHED_VARIANCES:
-            raise TrackingError(f"matched_variances must be one of {list(MATCHED_VARIANCES)}, got "
-                                f"{self.matched_variances!r}")
-        if not isinstance(self.trials, (int, np.integer)) or self.trials < 2:
-            raise TrackingError(f"trials must be an integer >= 2, got {self.trials!r}")
-        if self.r_correction and self.trials < 4:
+        put("filter", checks.choice("filter", self.filter, filter_names()))
+        put("truth", checks.choice("truth", self.truth, TRUTH_KINDS))
+        put("trials", checks.integer("trials", self.trials, 2))
+        if self.r_correction is True and self.trials < 4:
             raise TrackingError(f"trials must be >= 4 with r_correction=True (c_K = (K - 1)/(K - 3)), got "
                                 f"{self.trials!r}")
-        if self.path not in ("fast", "waveform"):
-            raise TrackingError(f"path must be 'fast' or 'waveform', got {self.path!r}")
-        if not (self.start == "valid" or (isinstance(self.start, (int, float)) and math.isfinite(self.start)
-                                          and self.start >= 0)):
-            raise TrackingError(f"start must be finite and >= 0 s or 'valid', got {self.start!r}")
-        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
-            raise TrackingError(f"duration must be finite and > 0 s or None, got {self.duration!r}")
+        put("variance_seed", checks.integer("variance_seed", self.variance_seed, 0))
+        put("path", checks.choice("path", self.path, ("fast", "waveform")))
+        if not (isinstance(self.start, str) and self.start == "valid"):
+            try:
+                put("start", checks.number("start", self.start, 0.0, unit="s"))
+            except TrackingError:
+                raise TrackingError(f"start must be a finite number >= 0 s or 'valid', got {self.start!r}") from None
+        put("duration", checks.optional_number("duration", self.duration, 0.0, lo_open=True, unit="s"))
         for name in ("q_long", "q_lat", "q_yaw"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v >= 0):
-                raise TrackingError(f"{name} must be finite and >= 0 or None, got {v!r}")
-        sig = tuple(float(s) for s in self.initial_sigma)
-        if len(sig) != NX or not all(math.isfinite(s) and s > 0 for s in sig):
-            raise TrackingError(f"initial_sigma must hold {NX} finite values > 0, got {self.initial_sigma!r}")
-        object.__setattr__(self, "initial_sigma", sig)
-        if isinstance(self.scenario_overrides, Mapping):
-            object.__setattr__(self, "scenario_overrides", tuple(sorted(self.scenario_overrides.items())))
+            put(name, checks.optional_number(name, getattr(self, name), 0.0))
+        put("initial_sigma", checks.positive_sequence("initial_sigma", self.initial_sigma, NX))
+        put("gate_probability", checks.optional_number("gate_probability", self.gate_probability, 0.0, 1.0,
+                                                       lo_open=True, hi_open=True))
+        put("divergence_window", checks.integer("divergence_window", self.divergence_window, 1))
+        put("ukf_alpha", checks.number("ukf_alpha", self.ukf_alpha, 0.0, 1.0, lo_open=True))
+        put("ukf_beta", checks.number("ukf_beta", self.ukf_beta, 0.0))
+        put("ukf_kappa", checks.number("ukf_kappa", self.ukf_kappa))
+        put("matched_variances", checks.choice("matched_variances", self.matched_variances, MATCHED_VARIANCES))
+        put("scenario_overrides", checks.scenario_overrides(self.scenario_overrides))
+        put("cache_dir", checks.path_text("cache_dir", self.cache_dir))
+        put("seed", checks.integer("seed", self.seed, 0))
+        put("coupling", checks.choice("coupling", self.coupling, COUPLINGS))
+        put("r_scale", checks.number("r_scale", self.r_scale, 0.0, lo_open=True))
+        put("qrx", checks.choice("qrx", self.qrx, QRX_DESIGNS))
+        for name in ("dropout", "outliers"):
+            put(name, checks.number(name, getattr(self, name), 0.0, 1.0))
+        put("outlier_sigma", checks.number("outlier_sigma", self.outlier_sigma, 0.0, lo_open=True, unit="(sigma_w)"))
+        for name in ("matched_input", "allow_invalid", "compute_pcrlb", "r_correction", "reinitiate"):
+            put(name, checks.flag(name, getattr(self, name)))
         FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta, ukf_kappa=self.ukf_kappa,
                      gate_probability=self.gate_probability, divergence_window=self.divergence_window)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from tracking.errors import TrackingError
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.spec import MethodSpec
 from tracking.studies.config import RunResult, StudyConfig
@@ -40,7 +41,16 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     shared : StudyShared, optional
         The seed-independent work of ``config`` (:func:`tracking.studies.shared.prepare_study`), done once for all
         runs of a study; None: the run does it itself. Same numbers either way.
+
+    Raises
+    ------
+    TrackingError
+        ``config`` is not a :class:`StudyConfig` (a dict or another object: build one, ``StudyConfig(**d)``, so
+        that every field is checked), or any error of the run.
     """
+    if not isinstance(config, StudyConfig):
+        raise TrackingError(f"config must be a tracking.StudyConfig (e.g. StudyConfig(**settings)), got "
+                            f"{type(config).__name__} {config!r:.80}")
     platform = method_specs(config.method, registry)[0].platform
     if shared is None or shared.setup is None:
         if shared is not None:
