@@ -8,6 +8,11 @@ class TrackingError(ValueError):
     """Bad input to a tracking-package function or CLI option."""
 
 
+class ClusterError(RuntimeError):
+    """The Dask cluster failed while a study ran (its workers lost, the scheduler gone): the message says what
+    happened and what was saved; the CLI makes it one line and exit status 1."""
+
+
 class FilterDivergedError(RuntimeError):
     """A filter's covariance lost positive definiteness or its NIS stayed excessive (reported, not hidden)."""
 

@@ -1,6 +1,7 @@
 """Hostile input to every ``vlp-track`` subcommand: device nodes, FIFOs, symlinks, parents that are files, empty
 paths, two outputs on one file, full disks and closed stdout, out-of-range numbers, memory bombs; and a
-property-based fuzz of the whole argument space (docs/RELIABILITY.md lists which promise each test proves).
+property-based fuzz of the whole argument space and of the process's environment (terminal encoding, closed or
+full stdout / stderr; docs/RELIABILITY.md lists which promise each test proves).
 
 Runs as root here (``os.mknod``); the device tests are skipped where creating a device node is not allowed.
 """
@@ -8,6 +9,8 @@ Runs as root here (``os.mknod``); the device tests are skipped where creating a 
 from __future__ import annotations
 
 import contextlib
+import errno
+import io
 import json
 import os
 import resource
@@ -458,25 +461,82 @@ def _requested(argv) -> set:
     return want
 
 
-def check_property(command, args, capsys):
+class _FullStream(io.TextIOBase):
+    """A text stream on a full disk: every write fails with ENOSPC."""
+
+    def __init__(self, encoding: str):
+        self._encoding = encoding
+
+    @property
+    def encoding(self):
+        return self._encoding
+
+    def writable(self):
+        return True
+
+    def write(self, text):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+
+class _Kept(io.BytesIO):
+    """Bytes that stay readable after the text stream over them is closed (or collected)."""
+
+    def close(self):
+        pass
+
+
+ENVIRONMENTS = st.fixed_dictionaries({
+    "encoding": st.sampled_from(["utf-8", "ascii", "latin-1"]),
+    "stdout": st.sampled_from(["ok", "ok", "ok", "closed", "full"]),
+    "stderr": st.sampled_from(["ok", "ok", "ok", "closed", "full"]),
+})
+"""The process's environment: the terminal's encoding (PYTHONIOENCODING / LC_ALL), stdout and stderr usable,
+closed (``>&-``: None) or full (``> /dev/full``)."""
+
+
+@contextlib.contextmanager
+def _environment(env):
+    """sys.stdout / sys.stderr as ``env`` says, in-process; yields the bytes written to each."""
+    raw = {"stdout": _Kept(), "stderr": _Kept()}
+
+    def stream(name):
+        if env[name] == "closed":
+            return None
+        if env[name] == "full":
+            return _FullStream(env["encoding"])
+        return io.TextIOWrapper(raw[name], encoding=env["encoding"], errors="strict", write_through=True)
+    old = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = stream("stdout"), stream("stderr")
+    try:
+        yield raw
+    finally:
+        sys.stdout, sys.stderr = old
+
+
+def check_property(command, args, capsys, env=None):
+    env = env or {"encoding": "utf-8", "stdout": "ok", "stderr": "ok"}
     argv = [command, *args]
     with _arena() as d, mock.patch("tracking.cli.figures.make_all", _fake_make_all):
         before = _tree(d)
-        rc = vlp(argv)
-        out, err = capsys.readouterr()
+        with _environment(env) as raw:
+            rc = vlp(argv)
+        err = raw["stderr"].getvalue().decode(env["encoding"])
         assert "Traceback" not in err, err
-        assert rc in (0, 1, 2), (argv, rc, err)
+        assert rc in (0, 1, 2), (argv, env, rc, err)
         new = _tree(d) - before
-        if rc == 0:
-            allowed = _requested(argv)
-            # an output, a file inside a requested --out, or a directory created on the way to one
-            stray = {p for p in new if not any(a == "." or p == a or p.startswith(a.rstrip("/") + "/") or
-                                               a.startswith(p + "/") for a in allowed)}
-            assert not stray, (argv, stray)
+        allowed = _requested(argv)
+        # an output, a file inside a requested --out, or a directory created on the way to one
+        stray = {p for p in new if not any(a == "." or p == a or p.startswith(a.rstrip("/") + "/") or
+                                           a.startswith(p + "/") for a in allowed)}
+        if env["stdout"] == "closed":
+            assert rc in (1, 2) and not new, (argv, env, rc, new)      # refused before any work
+        elif rc == 0 or env["stdout"] == "full":
+            assert not stray, (argv, env, stray)       # a full stdout loses no file: they are written first
         else:
-            assert len(err.strip().splitlines()) == 1, (argv, err)
-            assert err.startswith(f"vlp-track {command}: error:") or err.startswith("vlp-track: error:"), err
             assert not new, (argv, new)
+        if rc != 0 and env["stderr"] == "ok":
+            assert len(err.strip().splitlines()) == 1, (argv, env, err)
+            assert err.startswith(f"vlp-track {command}: error:") or err.startswith("vlp-track: error:"), err
         assert not [p for p in new if p.endswith(".part")], (argv, new)
 
 
@@ -488,9 +548,9 @@ SLOW = settings(max_examples=80, deadline=None, database=None,
 
 def _fuzz(command, config):
     @config
-    @given(args=COMMANDS[command])
-    def test(capsys, args):
-        check_property(command, args, capsys)
+    @given(args=COMMANDS[command], env=ENVIRONMENTS)
+    def test(capsys, args, env):
+        check_property(command, args, capsys, env)
     return test
 
 

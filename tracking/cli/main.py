@@ -20,6 +20,7 @@ import sys
 
 from tracking import __version__
 from tracking.cli.process import Terminated, console_streams, terminate_like_interrupt
+from tracking.errors import ClusterError
 from tracking.io import OutputError
 
 BROKEN_PIPE_STATUS = 128 + 13
@@ -153,6 +154,10 @@ def _main(argv: list[str] | None, fork_recording: bool) -> int:
     except ValueError as exc:
         _say(f"vlp-track {args.command}: error: {exc}")
         return 2
+    except ClusterError as exc:
+        # the finished runs are saved (the message says where): one line, not the cluster's traceback
+        _say(f"vlp-track {args.command}: error: {exc}")
+        return 1
     except OutputError as exc:
         # the file's temporary has been removed by tracking.io: nothing partial is left
         _say(f"vlp-track {args.command}: error: {exc}")

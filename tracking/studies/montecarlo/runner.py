@@ -6,6 +6,9 @@ Definitions: :mod:`tracking.studies.montecarlo`.
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
+import contextlib
 import math
 import sys
 import time
@@ -13,7 +16,7 @@ import time
 import numpy as np
 
 from tracking.console import ConsoleStream, usable
-from tracking.errors import TrackingError
+from tracking.errors import ClusterError, TrackingError
 from tracking.filters.registry import FILTER_PATHS
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
 from tracking.studies import run as study
@@ -28,6 +31,23 @@ from tracking.studies.montecarlo.store import VARIANCE_DIR, StudyStore
 from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, chunk_size, chunks, compute_chunk, preload
 from tracking.studies.shared import prepare_study
 from tracking.studies.variances import VarianceCache
+
+TASK_RETRIES = 2
+"""Times a chunk whose task failed on a worker is run again (a run's numbers do not depend on where it runs). A
+worker that dies is handled by the scheduler itself: its tasks go to the other workers (up to
+``distributed.scheduler.allowed-failures`` times, then ``KilledWorker``)."""
+
+WAIT_POLL = 0.05
+"""Seconds between looks at the finished chunks (and at whether the scheduler still has a worker)."""
+
+
+def _cluster_failures() -> tuple:
+    """What a Dask study raises when its cluster fails (not when a run fails): a cancelled future (the scheduler
+    forgot the task), a worker killed too often, a closed comm, a timeout, no worker left."""
+    from distributed.comm.core import CommClosedError
+    from distributed.scheduler import KilledWorker
+    return (ClusterError, KilledWorker, CommClosedError, TimeoutError, asyncio.TimeoutError,
+            concurrent.futures.CancelledError, asyncio.CancelledError)
 
 
 def _progress_bar(progress: bool, total: int, initial: int, label: str):
@@ -181,11 +201,14 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
                 variance_computations += prepared
             elif missing:
                 with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
-                    # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
-                    client.run(preload)
-                    t_first = time.perf_counter()
-                    prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc, cache,
-                                             finish, filter_path)
+                    try:
+                        # import the pipeline on every worker at once (≈ 1.4 s each), not in the first task of each
+                        client.run(preload)
+                        t_first = time.perf_counter()
+                        prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc,
+                                                 cache, finish, filter_path, timeout)
+                    except _cluster_failures() as exc:
+                        raise _lost(exc, len(records), runs, store) from None
                     variance_computations += prepared
         if store is not None and not store.manifest_written:
             store.write_manifest()      # every run was loaded, the requested count changed
@@ -203,6 +226,15 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         out_dir=None if store is None else str(store.dir), config_hash=digest, notes=notes)
 
 
+def _lost(exc: BaseException, saved: int, runs: int, store) -> ClusterError:
+    """The one line of a study the cluster failed: what happened, what is saved and how to go on."""
+    where = (f"{saved} of {runs} runs are saved in {store.dir}; the same command resumes from them"
+             if store is not None else f"{saved} of {runs} runs were done (give out_dir / --out to keep them)")
+    text = str(exc).strip().splitlines()
+    return ClusterError(f"the Dask cluster failed during the study ({type(exc).__name__}"
+                        f"{': ' + text[0][:200] if text else ''}); {where}")
+
+
 def _compute_serial(run_config, seed: int, missing, memo, finish, path: str = "batched",
                     chunk_runs: int = CHUNK_RUNS) -> int:
     """The missing runs in this process, in index order, through one variance memo and one shared set-up
@@ -218,12 +250,12 @@ def _compute_serial(run_config, seed: int, missing, memo, finish, path: str = "b
 
 
 def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_workers: int, cache, finish,
-                  path: str = "batched") -> int:
+                  path: str = "batched", timeout: float = 30.0) -> int:
     """The missing runs on ``client``'s workers in chunks of :func:`chunk_size` runs on ``path``, each chunk's
     records finished (saved) as soon as it completes. With ``broadcast`` the study's shared work is prepared here
     once (through ``cache``, default a fresh memo) and scattered to every worker before the chunks are submitted;
-    otherwise each chunk prepares its own through its worker's memo. Returns the variance computations done here."""
-    from distributed import as_completed
+    otherwise each chunk prepares its own through its worker's memo. A scheduler without a worker for ``timeout`` s
+    ends the study (:func:`_completed`). Returns the variance computations done here."""
     shared_future, here = None, 0
     if broadcast:
         shared = prepare_study(run_config, VarianceCache() if cache is None else cache)
@@ -231,12 +263,36 @@ def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_wor
         shared_future = client.scatter(shared, broadcast=True, hash=False)
     size = chunk_size(len(missing), n_workers)
     futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i) for i in part], part, None,
-                             shared_future, path, pure=False)
+                             shared_future, path, pure=False, retries=TASK_RETRIES)
                for part in chunks(missing, size)]
     try:
-        for fut in as_completed(futures, loop=client.loop):
+        for fut in _completed(client, futures, timeout):
             for rec in fut.result():
                 finish(rec)
     finally:
-        client.cancel(futures)
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
     return here
+
+
+def _completed(client, futures, timeout: float):
+    """``futures`` as they complete; a ClusterError when the scheduler has had no worker for ``timeout`` s (its
+    tasks would wait for good: the last worker was killed, and no nanny restarts it)."""
+    from distributed import as_completed
+    done = as_completed(futures, loop=client.loop)
+    idle_since = None
+    while True:
+        batch = done.next_batch(block=False)
+        if batch:
+            idle_since = None
+            yield from batch
+            continue
+        if done.is_empty():
+            return
+        if not client.scheduler_info().get("workers"):
+            idle_since = idle_since or time.monotonic()
+            if time.monotonic() - idle_since > timeout:
+                raise ClusterError(f"the scheduler has had no worker for {timeout:g} s")
+        else:
+            idle_since = None
+        time.sleep(WAIT_POLL)

@@ -1,0 +1,174 @@
+"""``vlp-track mc`` against Dask endpoints that are not what they claim: a listener that never answers, an HTTP
+server, a scheduler without workers, malformed ``DASK_*`` settings, a cluster that fails mid-study
+(docs/RELIABILITY.md, "Process and environment"). Every server here listens on 127.0.0.1 only."""
+
+from __future__ import annotations
+
+import contextlib
+import http.server
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+pytest.importorskip("distributed")
+
+from tracking import cli  # noqa: E402
+from tracking.errors import ClusterError, TrackingError  # noqa: E402
+from tracking.studies.config import StudyConfig  # noqa: E402
+from tracking.studies.montecarlo import run_monte_carlo  # noqa: E402
+from tracking.studies.montecarlo import runner as mc_runner  # noqa: E402
+
+TINY_MC = ["mc", "--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "2", "--duration", "0.2",
+           "--trials", "4", "--no-progress"]
+
+
+@contextlib.contextmanager
+def silent_listener():
+    """A TCP listener on loopback that accepts connections and never says a word."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    held = []
+
+    def accept():
+        with contextlib.suppress(OSError):
+            while True:
+                held.append(srv.accept()[0])
+    threading.Thread(target=accept, daemon=True).start()
+    try:
+        yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    finally:
+        srv.close()
+        for c in held:
+            c.close()
+
+
+@contextlib.contextmanager
+def http_server():
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        yield f"tcp://127.0.0.1:{httpd.server_address[1]}"
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+
+
+def one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("vlp-track mc: error:"), lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize("endpoint", [silent_listener, http_server], ids=["silent listener", "HTTP server"])
+def test_a_scheduler_that_does_not_speak_dask_is_one_line_within_the_timeout(endpoint, capsys):
+    with endpoint() as address:
+        t0 = time.monotonic()
+        rc = cli.main([*TINY_MC, "--scheduler", address, "--connect-timeout", "2"])
+        wall = time.monotonic() - t0
+    assert rc == 2
+    line = one_line(capsys.readouterr().err)
+    assert address in line
+    assert wall < 15, wall                      # the connect timeout and the close, not 300 s
+
+
+def test_a_scheduler_without_workers_is_one_line_after_the_timeout(capsys):
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+        t0 = time.monotonic()
+        rc = cli.main([*TINY_MC, "--scheduler", cluster.scheduler_address, "--connect-timeout", "1"])
+        wall = time.monotonic() - t0
+    assert rc == 2
+    assert "has no workers" in one_line(capsys.readouterr().err)
+    assert wall < 15, wall
+
+
+@pytest.fixture
+def dask_environment(monkeypatch):
+    """Set a DASK_* variable and make dask read the environment again (it does so at import); restored after."""
+    import dask
+
+    def put(name, value):
+        monkeypatch.setenv(name, value)
+        dask.config.refresh()
+    yield put
+    monkeypatch.undo()
+    dask.config.refresh()
+
+
+def test_a_malformed_dask_setting_is_one_line_naming_it(dask_environment, capsys):
+    dask_environment("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "abc")
+    t0 = time.monotonic()
+    rc = cli.main([*TINY_MC, "--workers", "1"])
+    assert rc == 2
+    assert "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT='abc'" in one_line(capsys.readouterr().err)
+    assert time.monotonic() - t0 < 30
+
+
+@pytest.mark.slow
+def test_a_malformed_worker_setting_is_one_line_naming_it(tmp_path):
+    # read by the worker processes, which fail to start; distributed gives up on them only after its own
+    # start-up timeouts (measured 20 s idle, 256 s under a load of 10)
+    env = {**os.environ, "RERUN_ANALYTICS": "off", "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET": "x"}
+    proc = subprocess.run([sys.executable, "-m", "tracking.cli", *TINY_MC, "--workers", "1"], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    assert "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET='x'" in one_line(proc.stderr)
+
+
+def test_a_cluster_failing_mid_study_is_one_line_with_what_was_saved(tmp_path, monkeypatch, capsys):
+    # the failure a killed external worker surfaces as (FutureCancelledError), raised after the first chunk
+    from distributed.client import FutureCancelledError
+    real = mc_runner._completed
+
+    def failing(client, futures, timeout):
+        for k, fut in enumerate(real(client, futures, timeout)):
+            if k == 1:
+                raise FutureCancelledError("compute_chunk-0123", "lost")
+            yield fut
+    monkeypatch.setattr(mc_runner, "_completed", failing)
+    monkeypatch.setattr(mc_runner, "chunk_size", lambda runs, workers: 1)
+    out = tmp_path / "study"
+    rc = cli.main([*TINY_MC[:8], "3", *TINY_MC[9:], "--workers", "1", "--out", str(out)])
+    line = one_line(capsys.readouterr().err)
+    assert rc == 1
+    assert "the Dask cluster failed during the study (FutureCancelledError" in line
+    assert f"1 of 3 runs are saved in {out}" in line
+    assert len(list(out.glob("run-*.npz"))) == 1
+
+
+def test_no_worker_left_ends_the_study_after_the_timeout(monkeypatch):
+    # the last worker of an external cluster was killed: its tasks wait for a worker that never comes
+    import distributed
+
+    class Pending:
+        def next_batch(self, block=False):
+            return []
+
+        def is_empty(self):
+            return False
+
+    class NoWorkers:
+        loop = None
+
+        def scheduler_info(self):
+            return {"workers": {}}
+    monkeypatch.setattr(distributed, "as_completed", lambda futures, loop=None: Pending())
+    t0 = time.monotonic()
+    with pytest.raises(ClusterError, match="no worker for 0.3 s"):
+        list(mc_runner._completed(NoWorkers(), [], 0.3))
+    assert time.monotonic() - t0 < 5
+
+
+def test_the_library_refuses_a_silent_scheduler_with_a_tracking_error():
+    with silent_listener() as address, pytest.raises(TrackingError, match="no Dask handshake within"):
+        run_monte_carlo(StudyConfig(duration=0.2, trials=4), 2, scheduler=address, timeout=1.0, progress=False)
