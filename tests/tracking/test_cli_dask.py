@@ -117,7 +117,7 @@ def test_a_malformed_dask_setting_is_one_line_naming_it(dask_environment, capsys
 @pytest.mark.slow
 def test_a_malformed_worker_setting_is_one_line_naming_it(tmp_path):
     # read by the worker processes, which fail to start; distributed gives up on them only after its own
-    # start-up timeouts (measured 20 s idle, 256 s under a load of 10)
+    # start-up timeouts (256 s in one run on the shared 2-core machine)
     env = {**os.environ, "RERUN_ANALYTICS": "off", "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET": "x"}
     proc = subprocess.run([sys.executable, "-m", "tracking.cli", *TINY_MC, "--workers", "1"], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=600)

@@ -91,7 +91,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "to the per-run filter to 1e-9 (built-in ekf / ukf on the vehicle methods; other filters "
                         "and the robot run per run); filterpy: each run through the registered filterpy filter")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
-                   help="seconds to wait for --scheduler to answer")
+                   help="seconds to wait for --scheduler's Dask handshake, then for it to have a worker, and the "
+                        "longest a study waits with no worker left")
     p.add_argument("--dashboard", default=None, metavar="ADDR",
                    help="serve the local cluster's Dask dashboard at ADDR, e.g. 127.0.0.1:8787 (needs --workers and "
                         "bokeh; ':8787' listens on every interface). Default: no dashboard; the local cluster "
