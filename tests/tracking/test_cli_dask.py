@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import contextlib
 import http.server
+import json
 import os
 import socket
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -172,3 +174,60 @@ def test_no_worker_left_ends_the_study_after_the_timeout(monkeypatch):
 def test_the_library_refuses_a_silent_scheduler_with_a_tracking_error():
     with silent_listener() as address, pytest.raises(TrackingError, match="no Dask handshake within"):
         run_monte_carlo(StudyConfig(duration=0.2, trials=4), 2, scheduler=address, timeout=1.0, progress=False)
+
+
+def _dask(*args) -> list[str]:
+    exe = Path(sys.executable).parent / "dask"
+    return [str(exe), *args] if exe.exists() else [sys.executable, "-m", "dask", *args]
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_study_is_one_line_and_the_study_resumes_to_the_same_numbers(tmp_path):
+    # an external cluster: a scheduler and one worker without a nanny, so that nothing restarts it
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    study = ["--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "40", "--duration", "0.5",
+             "--trials", "20", "--seed", "5", "--no-progress"]
+    out = tmp_path / "study"
+    procs = []
+
+    def worker(name):
+        procs.append(subprocess.Popen(_dask("worker", address, "--nthreads", "1", "--host", "127.0.0.1",
+                                            "--no-dashboard", "--no-nanny", "--name", name),
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path))
+        return procs[-1]
+    try:
+        procs.append(subprocess.Popen(_dask("scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+                                            "--no-dashboard"), stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, cwd=tmp_path))
+        first = worker("w0")
+        env = {**os.environ, "RERUN_ANALYTICS": "off"}
+        mc = [sys.executable, "-m", "tracking.cli", "mc", *study, "--scheduler", address, "--connect-timeout", "60",
+              "--out", str(out)]
+        proc = subprocess.Popen(mc, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + 240
+        while not list(out.glob("run-*.npz")) and time.monotonic() < end and proc.poll() is None:
+            time.sleep(0.05)
+        first.kill()
+        _, err = proc.communicate(timeout=300)
+        if proc.returncode == 0:
+            pytest.skip("the study finished before the worker was killed")
+        assert proc.returncode == 1, err
+        line = err.strip().splitlines()
+        assert len(line) == 1 and "the Dask cluster failed during the study" in line[0], err
+        assert "runs are saved in" in line[0] and "the same command resumes" in line[0]
+        worker("w1")
+        resumed = subprocess.run(mc + ["--json", str(tmp_path / "resumed.json")], env=env, capture_output=True,
+                                 text=True, timeout=300)
+        assert resumed.returncode == 0, resumed.stderr
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(timeout=30)
+    serial = subprocess.run([sys.executable, "-m", "tracking.cli", "mc", *study, "--json", str(tmp_path / "s.json")],
+                            env=env, capture_output=True, text=True, timeout=300)
+    assert serial.returncode == 0, serial.stderr
+    a, b = (json.loads((tmp_path / f).read_text()) for f in ("resumed.json", "s.json"))
+    for key in ("anees", "anis", "rmse_x", "rmse_y", "nees", "nis"):
+        assert json.dumps(a[key]) == json.dumps(b[key]), key

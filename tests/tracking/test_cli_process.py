@@ -156,7 +156,7 @@ def test_a_unicode_error_is_not_bad_input(monkeypatch, capsys):
     # add_parser binds the module's run when it is called
     monkeypatch.setattr(importlib.import_module("tracking.cli.scenario"), "run", fail)
     assert cli.main(["scenario", "join"]) == 1
-    assert "cannot encode text" in capsys.readouterr().err
+    assert "cannot convert text" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------------------------------------------------

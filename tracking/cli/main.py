@@ -3,10 +3,9 @@
 Every error caused by bad input (a ``ValueError``) is one line on stderr and exit status 2; an output that cannot
 be written (full disk, file size limit, full stdout) is one line and exit status 1; a reader of stdout that went
 away (``vlp-track mc | head``) ends the command quietly with status 141, as a coreutils program killed by SIGPIPE,
-once the files it was asked for are written;
-SIGINT, SIGTERM and SIGHUP stop it through the same clean-up with 130, 143 and 129 (docs/RELIABILITY.md). Text the
-terminal cannot encode is spelled in ASCII, and diagnostics on a closed or full stderr are dropped
-(:mod:`tracking.cli.process`).
+once the files it was asked for are written; SIGINT, SIGTERM and SIGHUP stop it through the same clean-up with 130,
+143 and 129 (docs/RELIABILITY.md). Text the terminal cannot encode is spelled in ASCII, and diagnostics on a closed
+or full stderr are dropped (:mod:`tracking.cli.process`).
 """
 
 from __future__ import annotations
@@ -110,7 +109,11 @@ def main(argv: list[str] | None = None, *, fork_recording: bool = False) -> int:
     ``fork_recording`` (the console script): ``run`` may write its recording in a forked process that imports rerun
     during the run (:mod:`tracking.cli.recorder`)."""
     with console_streams(), terminate_like_interrupt():
-        return _main(argv, fork_recording)
+        try:
+            return _main(argv, fork_recording)
+        except Terminated as exc:                # before a command was chosen (while importing its modules)
+            _say(f"vlp-track: terminated by {exc.name}")
+            return exc.exit_status
 
 
 def _main(argv: list[str] | None, fork_recording: bool) -> int:
@@ -149,7 +152,7 @@ def _main(argv: list[str] | None, fork_recording: bool) -> int:
     except UnicodeError as exc:
         # text the console streams could not take is spelled in ASCII; this is a file name or a library's text,
         # not the user's input
-        _say(f"vlp-track {args.command}: error: cannot encode text: {exc}")
+        _say(f"vlp-track {args.command}: error: cannot convert text: {exc}")
         return 1
     except ValueError as exc:
         _say(f"vlp-track {args.command}: error: {exc}")

@@ -32,13 +32,14 @@ from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, chunk_size
 from tracking.studies.shared import prepare_study
 from tracking.studies.variances import VarianceCache
 
-TASK_RETRIES = 2
-"""Times a chunk whose task failed on a worker is run again (a run's numbers do not depend on where it runs). A
-worker that dies is handled by the scheduler itself: its tasks go to the other workers (up to
-``distributed.scheduler.allowed-failures`` times, then ``KilledWorker``)."""
-
 WAIT_POLL = 0.05
-"""Seconds between looks at the finished chunks (and at whether the scheduler still has a worker)."""
+"""Seconds between looks at the finished chunks."""
+
+WORKER_CHECK = 1.0
+"""Seconds between asking the scheduler whether it still has a worker, while no chunk finishes. A worker that dies
+is replaced by the scheduler itself (its tasks go to the other workers, up to
+``distributed.scheduler.allowed-failures`` times, then ``KilledWorker``); a task that fails is not retried, its
+error (a run's) is the same wherever it runs."""
 
 
 def _cluster_failures() -> tuple:
@@ -263,7 +264,7 @@ def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_wor
         shared_future = client.scatter(shared, broadcast=True, hash=False)
     size = chunk_size(len(missing), n_workers)
     futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i) for i in part], part, None,
-                             shared_future, path, pure=False, retries=TASK_RETRIES)
+                             shared_future, path, pure=False)
                for part in chunks(missing, size)]
     try:
         for fut in _completed(client, futures, timeout):
@@ -281,6 +282,7 @@ def _completed(client, futures, timeout: float):
     from distributed import as_completed
     done = as_completed(futures, loop=client.loop)
     idle_since = None
+    checked = time.monotonic()
     while True:
         batch = done.next_batch(block=False)
         if batch:
@@ -289,10 +291,13 @@ def _completed(client, futures, timeout: float):
             continue
         if done.is_empty():
             return
-        if not client.scheduler_info().get("workers"):
-            idle_since = idle_since or time.monotonic()
-            if time.monotonic() - idle_since > timeout:
-                raise ClusterError(f"the scheduler has had no worker for {timeout:g} s")
-        else:
-            idle_since = None
+        now = time.monotonic()
+        if now - checked >= WORKER_CHECK:
+            checked = now
+            if client.scheduler_info().get("workers"):
+                idle_since = None
+            else:
+                idle_since = idle_since or now
+                if now - idle_since > timeout:
+                    raise ClusterError(f"the scheduler has had no worker for {timeout:g} s")
         time.sleep(WAIT_POLL)
