@@ -18,6 +18,7 @@ against 19.1 / 16.9 s spawned, close 0.1 / 0.2 s against 3.5 / 2.3 s.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import importlib.util
 import inspect
@@ -60,8 +61,6 @@ def check_dashboard(dashboard) -> None:
 
 async def _handshake(scheduler: str, timeout: float) -> dict:
     """Open a comm to ``scheduler``, ask for its identity and read the answer, all within ``timeout`` s."""
-    import asyncio
-
     from distributed.comm import connect
     from distributed.security import Security
 
@@ -85,8 +84,6 @@ def probe_scheduler(scheduler: str, timeout: float) -> dict:
     listener that accepts and never answers, or an HTTP server that answers something else, kept it waiting past
     300 s. Here the whole exchange — connect, the comm handshake, one identity request — has one deadline.
     """
-    import asyncio
-
     try:
         info = asyncio.run(_handshake(scheduler, timeout))
     except (asyncio.TimeoutError, TimeoutError):
