@@ -99,7 +99,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     group.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
-                   help="seconds to wait for --scheduler to answer")
+                   help="seconds to wait for --scheduler's Dask handshake, then for it to have a worker, and the "
+                        "longest a study waits with no worker left")
     p.add_argument("--dashboard", default=None, metavar="ADDR",
                    help="serve the local cluster's Dask dashboard at ADDR, e.g. 127.0.0.1:8787 (needs --workers and "
                         "bokeh; ':8787' listens on every interface). Default: no dashboard; the local cluster "

@@ -6,13 +6,17 @@ Definitions: :mod:`tracking.studies.montecarlo`.
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
+import contextlib
 import math
 import sys
 import time
 
 import numpy as np
 
-from tracking.errors import TrackingError
+from tracking.console import ConsoleStream, usable
+from tracking.errors import ClusterError, TrackingError
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
 from tracking.studies import run as study
 from tracking.studies.config import StudyConfig
@@ -28,10 +32,32 @@ from tracking.studies.results import MonteCarloResult
 from tracking.studies.study_setup import prepare_study
 from tracking.studies.variances import VarianceCache
 
+WAIT_POLL = 0.05
+"""Seconds between looks at the finished chunks."""
+
+WORKER_CHECK = 1.0
+"""Seconds between asking the scheduler whether it still has a worker, while no chunk finishes. A worker that dies
+is replaced by the scheduler itself (its tasks go to the other workers, up to
+``distributed.scheduler.allowed-failures`` times, then ``KilledWorker``); a task that fails is not retried, its
+error (a run's) is the same wherever it runs."""
+
+
+def _cluster_failures() -> tuple:
+    """What a Dask study raises when its cluster fails (not when a run fails): a cancelled future (the scheduler
+    forgot the task), a worker killed too often, a closed comm, a timeout, no worker left."""
+    from distributed.comm.core import CommClosedError
+    from distributed.scheduler import KilledWorker
+    return (ClusterError, KilledWorker, CommClosedError, TimeoutError, asyncio.TimeoutError,
+            concurrent.futures.CancelledError, asyncio.CancelledError)
+
 
 def _progress_bar(progress: bool, total: int, initial: int, label: str):
+    """tqdm on stderr; none where stderr cannot take it (``2>&-``: None; closed), and a stderr that fails later
+    (full, broken pipe) ends the bar, not the study (:class:`tracking.console.ConsoleStream`)."""
     from tqdm import tqdm
-    return tqdm(total=total, initial=initial, desc=label, unit="run", file=sys.stderr, disable=not progress,
+    show = bool(progress) and usable(sys.stderr)
+    stream = sys.stderr if isinstance(sys.stderr, ConsoleStream) or not show else ConsoleStream(sys.stderr)
+    return tqdm(total=total, initial=initial, desc=label, unit="run", file=stream, disable=not show,
                 dynamic_ncols=True, leave=True)
 
 
@@ -172,11 +198,14 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
                 variance_computations += prepared
             elif missing:
                 with dask_client(workers, scheduler, timeout, dashboard) as (client, scheduler_name, n_proc):
-                    # import the pipeline on every worker at once (≈ 1.4 s each), not inside the first task of each
-                    client.run(preload)
-                    t_first = time.perf_counter()
-                    prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc, cache,
-                                             finish)
+                    try:
+                        # import the pipeline on every worker at once (≈ 1.4 s each), not in the first task of each
+                        client.run(preload)
+                        t_first = time.perf_counter()
+                        prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc,
+                                                 cache, finish, timeout)
+                    except _cluster_failures() as exc:
+                        raise _lost(exc, len(records), runs, store) from None
                     variance_computations += prepared
         if store is not None and not store.manifest_written:
             store.write_manifest()      # every run was loaded, the requested count changed
@@ -194,6 +223,15 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
         out_dir=None if store is None else str(store.dir), config_hash=digest, notes=notes)
 
 
+def _lost(exc: BaseException, saved: int, runs: int, store) -> ClusterError:
+    """The one line of a study the cluster failed: what happened, what is saved and how to go on."""
+    where = (f"{saved} of {runs} runs are saved in {store.dir}; the same command resumes from them"
+             if store is not None else f"{saved} of {runs} runs were done (give out_dir / --out to keep them)")
+    text = str(exc).strip().splitlines()
+    return ClusterError(f"the Dask cluster failed during the study ({type(exc).__name__}"
+                        f"{': ' + text[0][:200] if text else ''}); {where}")
+
+
 def _compute_serial(run_config, seed: int, missing, memo, finish, chunk_runs: int = CHUNK_RUNS) -> int:
     """The missing runs in this process, in index order, through one variance memo and one shared set-up
     (:func:`tracking.studies.study_setup.prepare_study`), ``chunk_runs`` at a time, each run finished (saved) as soon
@@ -205,12 +243,13 @@ def _compute_serial(run_config, seed: int, missing, memo, finish, chunk_runs: in
     return shared.variance_computations
 
 
-def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_workers: int, cache, finish) -> int:
+def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_workers: int, cache, finish,
+                  timeout: float = 30.0) -> int:
     """The missing runs on ``client``'s workers in chunks of :func:`chunk_size` runs, each chunk's
     records finished (saved) as soon as it completes. With ``broadcast`` the study's shared work is prepared here
     once (through ``cache``, default a fresh memo) and scattered to every worker before the chunks are submitted;
-    otherwise each chunk prepares its own through its worker's memo. Returns the variance computations done here."""
-    from distributed import as_completed
+    otherwise each chunk prepares its own through its worker's memo. A scheduler without a worker for ``timeout`` s
+    ends the study (:func:`_completed`). Returns the variance computations done here."""
     shared_future, here = None, 0
     if broadcast:
         shared = prepare_study(run_config, VarianceCache() if cache is None else cache)
@@ -221,9 +260,37 @@ def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_wor
                              shared_future, pure=False)
                for part in chunks(missing, size)]
     try:
-        for fut in as_completed(futures, loop=client.loop):
+        for fut in _completed(client, futures, timeout):
             for rec in fut.result():
                 finish(rec)
     finally:
-        client.cancel(futures)
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
     return here
+
+
+def _completed(client, futures, timeout: float):
+    """``futures`` as they complete; a ClusterError when the scheduler has had no worker for ``timeout`` s (its
+    tasks would wait for good: the last worker was killed, and no nanny restarts it)."""
+    from distributed import as_completed
+    done = as_completed(futures, loop=client.loop)
+    idle_since = None
+    checked = time.monotonic()
+    while True:
+        batch = done.next_batch(block=False)
+        if batch:
+            idle_since = None
+            yield from batch
+            continue
+        if done.is_empty():
+            return
+        now = time.monotonic()
+        if now - checked >= WORKER_CHECK:
+            checked = now
+            if client.scheduler_info().get("workers"):
+                idle_since = None
+            else:
+                idle_since = idle_since or now
+                if now - idle_since > timeout:
+                    raise ClusterError(f"the scheduler has had no worker for {timeout:g} s")
+        time.sleep(WAIT_POLL)
