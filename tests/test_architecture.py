@@ -157,9 +157,9 @@ ROLES = ("models", "methods", "filters", "metrics", "studies", "views", "cli", "
 """The roles inside ``tracking``, lowest first (``docs/ARCHITECTURE.md``): a module imports only from its own role or
 the roles below it."""
 
-BASE = ("errors", "io", "registry")
-"""Modules of ``tracking`` below every role (the exception type, atomic file writing, the registry type); they
-import no role."""
+BASE = ("errors", "io", "registry", "console")
+"""Modules of ``tracking`` below every role (the exception type, atomic file writing, the registry type, the
+terminal streams that survive a closed or non-UTF-8 stdout / stderr); they import no role."""
 
 
 def _role(module: str) -> str | None:

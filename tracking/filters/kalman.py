@@ -54,8 +54,11 @@ ALL = slice(None)
 
 
 def as_index(rows, B: int) -> np.ndarray:
-    """``rows`` as an index array (``ALL`` → 0..B−1)."""
-    return np.arange(B) if isinstance(rows, slice) else rows
+    """``rows`` as an index array (``ALL`` → 0..B−1; a list of run indices → its array)."""
+    if isinstance(rows, slice):
+        return np.arange(B)
+    rows = np.asarray(rows)
+    return np.flatnonzero(rows) if rows.dtype == bool else rows.astype(np.intp, copy=False)
 
 
 def observe_each(obs, X: np.ndarray, offsets) -> tuple[np.ndarray, np.ndarray]:

@@ -42,13 +42,13 @@ is replaced by the scheduler itself (its tasks go to the other workers, up to
 error (a run's) is the same wherever it runs."""
 
 
-def _cluster_failures() -> tuple:
-    """What a Dask study raises when its cluster fails (not when a run fails): a cancelled future (the scheduler
-    forgot the task), a worker killed too often, a closed comm, a timeout, no worker left."""
+def _is_cluster_failure(exc: BaseException) -> bool:
+    """Whether a Dask study's exception says its cluster failed (not that a run failed): a cancelled future (the
+    scheduler forgot the task), a worker killed too often, a closed comm, a timeout, no worker left."""
     from distributed.comm.core import CommClosedError
     from distributed.scheduler import KilledWorker
-    return (ClusterError, KilledWorker, CommClosedError, TimeoutError, asyncio.TimeoutError,
-            concurrent.futures.CancelledError, asyncio.CancelledError)
+    return isinstance(exc, (ClusterError, KilledWorker, CommClosedError, TimeoutError, asyncio.TimeoutError,
+                            concurrent.futures.CancelledError, asyncio.CancelledError))
 
 
 def _progress_bar(progress: bool, total: int, initial: int, label: str):
@@ -204,7 +204,9 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
                         t_first = time.perf_counter()
                         prepared = _compute_dask(client, run_config, seed, missing, broadcast_variances, n_proc,
                                                  cache, finish, timeout)
-                    except _cluster_failures() as exc:
+                    except (Exception, asyncio.CancelledError) as exc:
+                        if not _is_cluster_failure(exc):
+                            raise
                         raise _lost(exc, len(records), runs, store) from None
                     variance_computations += prepared
         if store is not None and not store.manifest_written:
