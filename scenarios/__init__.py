@@ -10,17 +10,18 @@ Registry (:mod:`scenarios.registry`, re-exported here)::
 ``get`` passes keyword overrides to the scenario's builder (:mod:`scenarios.highway`, :mod:`scenarios.indoor`),
 which validates them; an unknown name or an unknown override raises :class:`ScenarioError` listing the valid ones.
 Modules: ``errors``, ``profiles`` (input profiles), ``kinematics`` (kinematic bicycle), ``vehicles`` (bodies, light
-units, ego-frame geometry), ``highway``, ``indoor``, ``registry``, ``plotting`` (matplotlib, imported on demand).
-This package imports neither ``measurement`` nor ``tracking``.
+units, ego-frame geometry), ``highway``, ``chain`` (a platoon of N vehicles), ``indoor``, ``registry``,
+``plotting`` (matplotlib, imported on demand). This package imports neither ``measurement`` nor ``tracking``.
 """
 
 from __future__ import annotations
 
+from .chain import ChainScenario
 from .errors import ScenarioError
 from .indoor import Concentric, CustomLayout, RobotScenario, UniformCircular, proposition1_layout
-from .registry import ROBOT_SCENARIOS, VEHICLE_SCENARIOS, get, names, parameters
+from .registry import CHAIN_SCENARIOS, ROBOT_SCENARIOS, VEHICLE_SCENARIOS, get, names, parameters
 from .vehicles import VehicleBody, VehicleScenario
 
-__all__ = ["Concentric", "CustomLayout", "ROBOT_SCENARIOS", "RobotScenario", "ScenarioError", "UniformCircular",
-           "VEHICLE_SCENARIOS", "VehicleBody", "VehicleScenario", "get", "names", "parameters",
-           "proposition1_layout"]
+__all__ = ["CHAIN_SCENARIOS", "ChainScenario", "Concentric", "CustomLayout", "ROBOT_SCENARIOS", "RobotScenario",
+           "ScenarioError", "UniformCircular", "VEHICLE_SCENARIOS", "VehicleBody", "VehicleScenario", "get", "names",
+           "parameters", "proposition1_layout"]

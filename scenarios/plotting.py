@@ -11,6 +11,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from .chain import ChainScenario
 from .errors import ScenarioError
 from .indoor import RobotScenario
 from .vehicles import VehicleScenario
@@ -96,8 +97,25 @@ def plot_robot_path(sc: RobotScenario, ax: Axes | None = None, n_arrows: int = 1
     return ax
 
 
-def plot_scenario(sc: VehicleScenario | RobotScenario, ax: Axes | None = None, n_arrows: int = 12) -> Axes:
-    """:func:`plot_relative_trajectory` for a vehicle scenario, :func:`plot_robot_path` for a robot."""
+def plot_chain(sc: ChainScenario, ax: Axes | None = None) -> Axes:
+    """A platoon chain: each vehicle's rear-axle position along the road relative to the tail's, over time."""
+    ax = _axes(ax, (6.0, 4.0))
+    for j in range(sc.n_vehicles):
+        ax.plot(sc.t, sc.poses[j, :, 0] - sc.poses[-1, :, 0], lw=1.5,
+                label="leader" if j == 0 else ("tail" if j == sc.n_vehicles - 1 else f"vehicle {j}"))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("X − X_tail (rear axles, along the road) [m]")
+    ax.set_title(f"{sc.name}: {sc.n_vehicles} vehicles")
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def plot_scenario(sc: VehicleScenario | RobotScenario | ChainScenario, ax: Axes | None = None,
+                  n_arrows: int = 12) -> Axes:
+    """:func:`plot_relative_trajectory` for a vehicle scenario, :func:`plot_robot_path` for a robot,
+    :func:`plot_chain` for a platoon chain."""
+    if isinstance(sc, ChainScenario):
+        return plot_chain(sc, ax)
     if isinstance(sc, VehicleScenario):
         return plot_relative_trajectory(sc, ax, n_arrows)
     if isinstance(sc, RobotScenario):

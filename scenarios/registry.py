@@ -1,7 +1,8 @@
 """The scenario registry: ``get(name, **overrides)``, ``names()``, ``parameters(name)``.
 
-Re-exported by the package (``scenarios.get``). Builders live in :mod:`scenarios.highway` and
-:mod:`scenarios.indoor`; each validates its own keyword arguments, and :func:`get` rejects unknown ones first.
+Re-exported by the package (``scenarios.get``). Builders live in :mod:`scenarios.highway`,
+:mod:`scenarios.indoor` and :mod:`scenarios.chain`; each validates its own keyword arguments, and :func:`get`
+rejects unknown ones first.
 """
 
 from __future__ import annotations
@@ -9,7 +10,8 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 
-from . import highway, indoor
+from . import chain, highway, indoor
+from .chain import ChainScenario
 from .errors import ScenarioError
 from .indoor import RobotScenario
 from .vehicles import VehicleScenario
@@ -18,6 +20,7 @@ _BUILDERS: dict[str, Callable] = {
     "platoon": highway.platoon,
     "join": highway.join,
     "lane-change": highway.lane_change,
+    "platoon-chain": chain.platoon_chain,
     "robot": indoor.robot_diagonal,
     "robot-loop": indoor.robot_loop,
     "robot-3d": indoor.robot_3d,
@@ -25,6 +28,10 @@ _BUILDERS: dict[str, Callable] = {
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 """Names whose :func:`get` returns a :class:`~scenarios.vehicles.VehicleScenario`."""
+
+CHAIN_SCENARIOS = ("platoon-chain",)
+"""Names whose :func:`get` returns a :class:`~scenarios.chain.ChainScenario` (``link=i``: its link i, a
+:class:`~scenarios.vehicles.VehicleScenario`)."""
 
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
 """Names whose :func:`get` returns a :class:`~scenarios.indoor.RobotScenario`."""
@@ -47,7 +54,7 @@ def parameters(name: str) -> dict[str, object]:
     return {p.name: p.default for p in inspect.signature(_builder(name)).parameters.values()}
 
 
-def get(name: str, **overrides) -> VehicleScenario | RobotScenario:
+def get(name: str, **overrides) -> VehicleScenario | RobotScenario | ChainScenario:
     """Build scenario ``name`` with its documented defaults, changed by ``overrides``.
 
     Parameters

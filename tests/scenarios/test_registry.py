@@ -10,13 +10,13 @@ import pytest
 
 from scenarios.errors import ScenarioError
 from scenarios.indoor import RobotScenario
-from scenarios.registry import ROBOT_SCENARIOS, VEHICLE_SCENARIOS, get, names, parameters
+from scenarios.registry import CHAIN_SCENARIOS, ROBOT_SCENARIOS, VEHICLE_SCENARIOS, get, names, parameters
 from scenarios.vehicles import VehicleScenario
 
 
 def test_names_and_result_types():
-    assert {"platoon", "join", "lane-change", "robot", "robot-loop", "robot-3d"} == set(names())
-    assert set(VEHICLE_SCENARIOS) | set(ROBOT_SCENARIOS) == set(names())
+    assert {"platoon", "join", "lane-change", "platoon-chain", "robot", "robot-loop", "robot-3d"} == set(names())
+    assert set(VEHICLE_SCENARIOS) | set(ROBOT_SCENARIOS) | set(CHAIN_SCENARIOS) == set(names())
     for name in VEHICLE_SCENARIOS:
         assert isinstance(get(name, duration=0.5), VehicleScenario)
     for name in ROBOT_SCENARIOS:

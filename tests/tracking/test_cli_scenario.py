@@ -30,7 +30,7 @@ def vlp(*args, cwd):
 def test_help_explains_every_option(tmp_path):
     out = vlp("--help", cwd=tmp_path)
     assert out.returncode == 0
-    text = " ".join(out.stdout.split())
+    text = " ".join(out.stdout.split()).replace("- ", "-")    # argparse may wrap "platoon-chain" at its hyphen
     for word in ("NAME", "--png PATH", "--json PATH", "heading arrows", "ground truth", *names()):
         assert word in text, word
 

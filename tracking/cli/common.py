@@ -2,6 +2,7 @@
 
 from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, fusion_members, method_names, method_specs
+from tracking.methods.selection import is_alias
 
 
 def choice(option: str, value, valid) -> str:
@@ -20,6 +21,12 @@ def check_method(method: str, scenario: str, robot: bool, allow_invalid: bool) -
     scenario's methods; a method outside its assumptions (000 Section IV) is refused with the reason unless
     ``allow_invalid``.
     """
+    if is_alias(method):
+        alias = method.strip().lower()
+        if robot:
+            raise TrackingError(f"--method {alias} combines the vehicle methods of 000; --scenario {scenario} is a "
+                                "robot scenario: use rss")
+        return alias
     members = fusion_members(method)
     valid = method_names()
     for m in members:

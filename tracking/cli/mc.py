@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import scenarios
+from tracking.cli.chain import mc_chain
 from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options
 from tracking.cli.run import check_duration, check_trials_memory
@@ -122,7 +123,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def build_config(args):
     """Validate every option before any work; returns the StudyConfig. Raises TrackingError."""
 
-    valid_scenarios = tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.ROBOT_SCENARIOS)
+    valid_scenarios = (tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.CHAIN_SCENARIOS)
+                       + tuple(scenarios.ROBOT_SCENARIOS))
     scenario = choice("--scenario", args.scenario, valid_scenarios)
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
@@ -199,6 +201,8 @@ def _check_json(path, out) -> None:
 def run(args) -> int:
 
     config = build_config(args)
+    if config.scenario in scenarios.CHAIN_SCENARIOS:
+        return mc_chain(args, config)
     t0 = time.perf_counter()
     result = run_monte_carlo(config, args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                              out_dir=args.out, progress=not args.no_progress,

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from scenarios.highway import RATE_HZ
+from tracking.cli.chain import run_chain_command
 from tracking.cli.clock import process_start_time
 from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
@@ -61,8 +62,9 @@ from tracking.studies.run import run_study
 from tracking.views.rerun import write_recording
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
+CHAIN_SCENARIOS = ("platoon-chain",)
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
-SCENARIOS = VEHICLE_SCENARIOS + ROBOT_SCENARIOS
+SCENARIOS = VEHICLE_SCENARIOS + CHAIN_SCENARIOS + ROBOT_SCENARIOS
 """Scenario names accepted by ``--scenario`` (``robot-3d``: unknown receiver height, a 3-D state)."""
 
 TRUTHS = ("scenario", "matched")
@@ -184,6 +186,8 @@ def run(args) -> int:
     started = process_start_time()
     startup = max(time.time() - started, 0.0)   # interpreter, imports, argument parsing: what the user waited for first
     s = validate(args)
+    if s["scenario"] in CHAIN_SCENARIOS:
+        return run_chain_command(study_config(args, s), args.json, s["rrd"], args.n_sigma)
     recorder = start_recorder(args, s)
     t0 = time.perf_counter()
     try:
@@ -285,15 +289,19 @@ def _start_time(text: str):
 
 
 def _run_study(args, s):
-    config = StudyConfig(scenario=s["scenario"], method=s["method"], noise=s["noise"], filter=s["filter"],
-                         truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
-                         # outside the method's assumptions no step may be valid: study the bias from t = 0
-                         start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
-                         coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
-                         dropout=args.dropout,
-                         outliers=args.outliers, outlier_sigma=args.outlier_sigma,
-                         allow_invalid=args.allow_invalid, seed=args.seed)
-    return run_study(config)
+    return run_study(study_config(args, s))
+
+
+def study_config(args, s) -> StudyConfig:
+    """The StudyConfig of the validated settings ``s``."""
+    return StudyConfig(scenario=s["scenario"], method=s["method"], noise=s["noise"], filter=s["filter"],
+                       truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
+                       # outside the method's assumptions no step may be valid: study the bias from t = 0
+                       start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
+                       coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
+                       dropout=args.dropout,
+                       outliers=args.outliers, outlier_sigma=args.outlier_sigma,
+                       allow_invalid=args.allow_invalid, seed=args.seed)
 
 
 def _quote(path: str) -> str:

@@ -24,6 +24,7 @@ from measurement import layouts
 
 # submodule imports (not ``import scenarios``): they also work where a ``tests/scenarios`` directory on sys.path
 # makes the top-level name resolve to a namespace package
+from scenarios.chain import ChainScenario
 from scenarios.indoor import CustomLayout, RobotScenario, UniformCircular
 from scenarios.plotting import plot_scenario
 from scenarios.registry import get, names
@@ -84,7 +85,20 @@ def _range(lo_hi, fmt=".3f") -> str:
     return f"{lo:{fmt}} .. {hi:{fmt}}"
 
 
+def chain_json(sc: ChainScenario) -> dict:
+    """The JSON document of a platoon chain: name, rate_hz, t, n_vehicles, poses (leader first), leader_tx1 (in
+    each follower's ego frame) and every link's vehicle document."""
+    return {"name": sc.name, "rate_hz": sc.rate_hz, "t": sc.t, "n_vehicles": sc.n_vehicles, "poses": sc.poses,
+            "leader_tx1": sc.leader_tx1, "links": [vehicle_json(link) for link in sc.links]}
+
+
 def summary_lines(sc) -> list[str]:
+    if isinstance(sc, ChainScenario):
+        lines = [f"scenario {sc.name}: {sc.n_vehicles} vehicles, {sc.duration:.3f} s, {sc.n_steps} steps at "
+                 f"{sc.rate_hz:g} Hz; link i = follower i tracking vehicle i - 1"]
+        for i, link in enumerate(sc.links, start=1):
+            lines += [f"link {i}:"] + ["  " + line for line in summary_lines(link)[1:]]
+        return lines
     s = sc.summary()
     lines = [f"scenario {s['name']}: {s['duration_s']:.3f} s, {s['steps']} steps at {s['rate_hz']:g} Hz"]
     if isinstance(sc, VehicleScenario):
@@ -128,7 +142,8 @@ def run(args) -> int:
     for line in summary_lines(sc):
         print(line)
     if out is not None:
-        doc = vehicle_json(sc) if isinstance(sc, VehicleScenario) else robot_json(sc)
+        doc = (vehicle_json(sc) if isinstance(sc, VehicleScenario) else chain_json(sc)
+               if isinstance(sc, ChainScenario) else robot_json(sc))
         atomic_write_json(out, doc)
         print(f"wrote {out}")
     if png is not None:

@@ -19,6 +19,7 @@ from importlib.metadata import entry_points
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.methods.rss import RSS_METHOD
+from tracking.methods.selection import expand_alias, is_alias
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import VEHICLE_METHODS
 
@@ -116,8 +117,9 @@ def get_method(name: str, registry: Mapping[str, MethodSpec] = METHODS) -> Metho
 
 
 def method_specs(name: str, registry: Mapping[str, MethodSpec] = METHODS) -> tuple[MethodSpec, ...]:
-    """The specs of a method or fusion; a fusion's members share one platform."""
-    specs = tuple(get_method(part, registry) for part in fusion_members(name))
+    """The specs of a method or fusion (an alias of :mod:`tracking.methods.selection`: its members); a fusion's
+    members share one platform."""
+    specs = tuple(get_method(part, registry) for part in fusion_members(expand_alias(name)))
     platforms = {s.platform for s in specs}
     if len(platforms) > 1:
         raise TrackingError(f"method {name!r} mixes platforms ({', '.join(sorted(platforms))}): a fusion's members "
@@ -134,7 +136,8 @@ def check_scenario(method: str, scenario: str, registry: Mapping[str, MethodSpec
     """(valid, reason) for a method or fusion in a named scenario; a fusion is invalid if any member is.
 
     A method of another platform than the scenario's (a vehicle method in a robot scenario) is invalid, and so is
-    a method in a scenario its :attr:`~MethodSpec.invalid_scenarios` names (000 Section IV).
+    a method in a scenario its :attr:`~MethodSpec.invalid_scenarios` names (000 Section IV), except inside the
+    aliases ``all`` / ``best``, which use each member only at its valid steps.
     """
     platform = scenario_platform(scenario)
     reasons = []
@@ -142,6 +145,8 @@ def check_scenario(method: str, scenario: str, registry: Mapping[str, MethodSpec
         if spec.platform != platform:
             reasons.append(f"{spec.name}: a {spec.platform} method, and {scenario!r} is a {platform} scenario")
             continue
+        if is_alias(method):
+            continue        # its members' observations are used only where valid (tracking.methods.selection)
         ok, why = spec.validity_in(scenario)
         if not ok:
             reasons.append(f"{spec.name}: {why}")

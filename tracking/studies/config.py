@@ -343,6 +343,9 @@ class RunResult:
         The track was (re)initiated from the position fix (:mod:`tracking.filters.initiation`).
     dropped, outlier : (n, m) bool or None
         Injected dropouts and outliers (:mod:`tracking.studies.faults`).
+    selection : MemberSelection or None
+        ``method="best"``: the member used at each step and every member's bound
+        (:class:`tracking.studies.selection.MemberSelection`); the snapshot √CRLB is then the chosen member's.
     """
 
     config: StudyConfig
@@ -399,6 +402,7 @@ class RunResult:
     reinitialised: np.ndarray | None = field(default=None, kw_only=True)
     dropped: np.ndarray | None = field(default=None, kw_only=True)
     outlier: np.ndarray | None = field(default=None, kw_only=True)
+    selection: object = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:
@@ -460,6 +464,8 @@ class RunResult:
             "eigen_clips": self.eigen_clips, "diverged": self.diverged, "divergence_step": self.divergence_step,
             "divergence_reason": self.divergence_reason, "wall_time_s": self.wall_time,
             "real_time_factor": self.real_time_factor,
+            **({} if self.selection is None else {"method_steps": self.selection.steps(),
+                                                  "method_choice": self.selection.labels()}),
         }
 
 

@@ -74,6 +74,7 @@ from tracking.filters.loose import run_loose_filter
 from tracking.filters.run import run_filter
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
+from tracking.methods.selection import is_alias, is_selection
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
@@ -82,6 +83,7 @@ from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_traje
 from tracking.studies.common import child_generator, seed_sequence
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.selection import MemberSelection, select_members
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry
@@ -136,6 +138,7 @@ class PreparedVehicleRun:
     initiator: object
     setup: VehicleSetup
     correlations: np.ndarray | None = None
+    selection: MemberSelection | None = None
 
 
 
@@ -291,6 +294,14 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     faults = inject_faults(z, truth, np.sqrt(R), obs.angular, child_generator(ss, FAULT_CHILD), config.dropout,
                            config.outliers, config.outlier_sigma)
     z = faults.z
+    selection = None
+    if is_alias(config.method):
+        # all / best use each member where it is valid: a step is valid where any observation is
+        valid = valid_obs.any(axis=1)
+        reason = np.where(valid, "", reason)
+    if is_selection(config.method):
+        selection = select_members(obs, X_true, R, valid_obs, setup.lag)
+        z = selection.mask(z, obs.slices)
     measurement_wall = time.perf_counter() - t_meas
     n_invalid = int(np.count_nonzero(~valid))
     if config.truth == "matched" and n_invalid:
@@ -309,7 +320,8 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
         R=R, R_filter=R_filter, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason, power=power,
         member_snr=member_snr, faults=faults, n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0,
-        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, setup=setup, correlations=correlations)
+        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, setup=setup, correlations=correlations,
+        selection=selection)
 
 
 def filter_prepared(prep: PreparedVehicleRun):
@@ -409,6 +421,8 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
     nees = nees_fn(X_true, fr.x, fr.P)
     err = -state_error(X_true, fr.x)
     crlb_xy, pc, sp = run_bounds(prep) if bounds is None else bounds
+    if prep.selection is not None:
+        crlb_xy = prep.selection.chosen_sqrt_crlb_xy      # the bound of the member each step used
     wall = time.perf_counter() - prep.t_start
     return RunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
@@ -425,4 +439,4 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, valid_obs=valid_obs, used=fr.used,
-        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)
+        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier, selection=prep.selection)

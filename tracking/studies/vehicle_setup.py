@@ -31,6 +31,7 @@ from tracking.errors import TrackingError
 from tracking.methods.delayed import DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, check_scenario, method_specs
+from tracking.methods.selection import is_alias
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
@@ -45,7 +46,8 @@ from tracking.studies.vehicle_process import matched_process, scenario_process
 
 def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapping[str, MethodSpec] = METHODS,
                   overrides: tuple = (), qrx: str = DEFAULT_QRX, aoa1_lag: int = 1) -> list[tuple[float, float]]:
-    """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step.
+    """Intervals [t_start, t_end] [s] of the scenario where every member's procedure is valid at every step (any
+    member's, for the aliases ``all`` and ``best`` of :mod:`tracking.methods.selection`).
 
     Computed from the procedures' validity on the scenario's own geometry (no sampling). Useful to place a study
     window where the method applies (e.g. AoA1 in ``platoon`` needs a relative speed that the scenario reaches
@@ -55,9 +57,11 @@ def valid_windows(scenario: str, method: str, noise: str = "low", registry: Mapp
     link = link_geometry(scn.t, scn.tx, scn.relative_heading, scn.L, scn.ego_step_distance,
                          scn.target_step_distance)
     params = vehicle_preset(noise)
-    ok = np.ones(scn.n_steps, dtype=bool)
+    any_member = is_alias(method)       # all / best: a step is valid where any member is
+    ok = np.full(scn.n_steps, not any_member)
     for spec in method_specs(method, registry):
-        ok &= spec.procedure_factory(**procedure_options(spec, qrx, aoa1_lag)).validity(link, params).valid
+        v = spec.procedure_factory(**procedure_options(spec, qrx, aoa1_lag)).validity(link, params).valid
+        ok = (ok | v) if any_member else (ok & v)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
     return [(float(scn.t[a]), float(scn.t[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
 

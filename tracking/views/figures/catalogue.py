@@ -22,6 +22,10 @@ name                          reproduces
                               baseline Δt, join and platoon (the argument for the default Δt)
 ``tracking-SCENARIO-METHOD``  not in the seeds: RMSE vs √PCRLB vs √CRLB and NEES with χ² bounds over M
                               matched Monte Carlo runs (EKF, low noise)
+``methods-SCENARIO``          not in the seeds: 2-D RMSE and √PCRLB over time of each method, best and all,
+                              and the member best uses at each step (join, lane-change)
+``chain-growth``              not in the seeds: composed error and bound against the follower index of a
+                              platoon chain
 ============================  =========================================================================
 
 ``quick=True`` uses fewer trials, grid points, Monte Carlo draws and runs (the figures keep their layout); the
@@ -43,6 +47,7 @@ from tracking.io import atomic_write_bytes, atomic_write_json, check_writable_di
 from tracking.views.figures import amini_002, kokdogan_001
 from tracking.views.figures.aoa1_baseline import aoa1_baseline_figure
 from tracking.views.figures.common import FigureUnavailableError, png_bytes
+from tracking.views.figures.method_choice import chain_growth_figure, method_choice_figure
 from tracking.views.figures.tracking import method_tracking_figure
 from tracking.views.figures.vehicle import scenario_bounds_figure
 
@@ -93,6 +98,9 @@ FIGURES: dict[str, Callable] = {
     "tracking-platoon-rtof": _tracking("platoon", "rtof"),
     "tracking-platoon-aoa2": _tracking("platoon", "aoa2"),
     "tracking-join-aoa1": _tracking("join", "aoa1"),
+    "methods-join": lambda quick: [method_choice_figure("join", quick=quick)],
+    "methods-lane-change": lambda quick: [method_choice_figure("lane-change", quick=quick)],
+    "chain-growth": lambda quick: [chain_growth_figure(quick=quick)],
 }
 """Figure name → builder(quick) returning a list of :class:`FigureResult`; it raises
 :class:`FigureUnavailableError` when the figure cannot be made in this installation (skipped with the reason)."""

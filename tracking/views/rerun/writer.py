@@ -18,6 +18,7 @@ from tracking.views.rerun.blueprint import run_blueprint
 from tracking.views.rerun.entities import APP_ID, DEFAULT_CONFIDENCE, DEFAULT_N_SIGMA, trail_paths
 from tracking.views.rerun.geometry import check_n_sigma
 from tracking.views.rerun.robot_room import log_robot_run
+from tracking.views.rerun.selection_series import log_selection
 from tracking.views.rerun.series import log_power_snr, log_time_series
 from tracking.views.rerun.vehicle_scene import log_vehicle_scene
 
@@ -73,6 +74,7 @@ def log_run(rec, result, scenario=None, n_sigma: float = DEFAULT_N_SIGMA, confid
         trails = log_vehicle_scene(rec, result, scn, n_sigma)
     log_time_series(rec, result, confidence)
     log_power_snr(rec, result)
+    log_selection(rec, result)
     return trails
 
 
