@@ -90,7 +90,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help=f"one of: {', '.join(SCENARIOS)} (default: platoon)")
     p.add_argument("--method", default=None, metavar="M",
                    help=f"one of {', '.join(method_names('vehicle'))}, or a fusion joined by '+' (e.g. rtof+aoa2); "
-                        "'rss' (SIMO RSS) for the robot (default: rtof; robot: rss)")
+                        "all (every valid observation of the four fused) or best (per step the valid method with "
+                        "the smallest snapshot bound); 'rss' (SIMO RSS) for the robot (default: rtof; robot: rss)")
     p.add_argument("--noise", default=None, metavar="LEVEL",
                    help="vehicles: channel condition of 000 Table I, low or high (default: low); robot: "
                         "signal-dependent (002 eq. 5 with signal shot noise, default) or constant (001 Chapter 4's "
@@ -187,7 +188,11 @@ def run(args) -> int:
     startup = max(time.time() - started, 0.0)   # interpreter, imports, argument parsing: what the user waited for first
     s = validate(args)
     if s["scenario"] in CHAIN_SCENARIOS:
-        return run_chain_command(study_config(args, s), args.json, s["rrd"], args.n_sigma)
+        status = run_chain_command(study_config(args, s), args.json, s["rrd"], args.n_sigma)
+        warning = spawn_viewer(s["rrd"]) if args.spawn and s["rrd"] is not None else None
+        if warning:
+            print(f"vlp-track run: warning: {warning}", file=sys.stderr)
+        return status
     recorder = start_recorder(args, s)
     t0 = time.perf_counter()
     try:

@@ -8,6 +8,9 @@ argmin_j b_jk over the members with a finite b_jk (a member outside its validity
 has none); the run then updates with that member's observations only (the others' measurements are masked), and a
 step where no member bounds TX1 is predict-only. The filter, its R and the posterior bound are those of the fusion
 with this per-step mask (the PCRLB counts only the observations used).
+
+Evaluating the bounds at the true parameters makes this the choice of a selector that knows the geometry (as the
+snapshot bounds of every run are computed); a receiver would evaluate them at its predicted state.
 """
 
 from __future__ import annotations
