@@ -129,3 +129,14 @@ def test_mc_cli_writes_each_followers_anees(tmp_path, capsys):
     assert "ANEES" in capsys.readouterr().out
     assert cli.main(["mc", "--scenario", "platoon-chain", "--runs", "2", "--out", str(tmp_path / "d"),
                      "--method", "rtof", "--filter", "ekf"]) == 2
+
+
+def test_scenario_cli_summarises_and_exports_the_chain(tmp_path, capsys):
+    out_json = tmp_path / "chain.json"
+    assert cli.main(["scenario", "platoon-chain", "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    assert "4 vehicles" in text and "link 3:" in text
+    doc = json.loads(out_json.read_text())
+    assert doc["n_vehicles"] == 4 and len(doc["links"]) == 3
+    assert np.asarray(doc["poses"]).shape == (4, doc["links"][0]["t"].__len__(), 3)
+    assert np.asarray(doc["leader_tx1"])[2, -1, 1] == pytest.approx(3 * 18.0 + 2 * 5.0)

@@ -23,6 +23,10 @@ refused (as ``signal-dependent`` / ``constant`` are for vehicles); ``--trials`` 
 (its noise models are analytic) and are ignored with a note. A 3-D run adds
 ``rmse_z``, ``mean_sigma_z``, ``mean_sqrt_crlb_z``, ``mean_sqrt_pcrlb_z`` to the table and the JSON.
 
+``--scenario platoon-chain`` runs every link of the platoon and prints one row per follower; its JSON adds
+``chain`` and ``links`` (:mod:`tracking.cli.chain`). ``--method best`` adds ``method_steps`` and ``method_choice``
+(:mod:`tracking.studies.selection`).
+
 The NEES and NIS lines compare the time averages with χ²(Σ dof)/n at 95 % (exact for the NIS of a consistent
 filter; too narrow for the NEES, whose errors are correlated in time) and give the fraction of steps inside the
 per-step 95 % interval (:func:`consistency`).
