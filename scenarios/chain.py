@@ -43,6 +43,13 @@ MIN_VEHICLES = 2
 MAX_VEHICLES = 10
 
 
+def _whole(value) -> bool:
+    """An integer, or a float with an integral value (``--set n_vehicles=5`` parses as 5.0); not a bool."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return False
+    return math.isfinite(value) and float(value).is_integer()
+
+
 def rx1_from_tx1(rx_body: VehicleBody, tx_body: VehicleBody) -> np.ndarray:
     """o: a vehicle's own RX1 relative to its own TX1, in its ego frame (000 Fig. 1: +x right, +y forward) [m].
 
@@ -131,12 +138,12 @@ def platoon_chain(*, n_vehicles: int = 4, link: int = 0, rate_hz: float = RATE_H
     min_distance
         As in :func:`scenarios.highway.platoon`.
     """
-    if isinstance(n_vehicles, bool) or not isinstance(n_vehicles, (int, np.integer)) or not (
-            MIN_VEHICLES <= n_vehicles <= MAX_VEHICLES):
+    if not (_whole(n_vehicles) and MIN_VEHICLES <= n_vehicles <= MAX_VEHICLES):
         raise ScenarioError(f"n_vehicles must be an integer in [{MIN_VEHICLES}, {MAX_VEHICLES}], got {n_vehicles!r}")
     n_vehicles = int(n_vehicles)
-    if isinstance(link, bool) or not isinstance(link, (int, np.integer)) or not 0 <= link <= n_vehicles - 1:
+    if not (_whole(link) and 0 <= link <= n_vehicles - 1):
         raise ScenarioError(f"link must be an integer in [0, {n_vehicles - 1}] (0: the whole chain), got {link!r}")
+    link = int(link)
     L = require_positive("L", L)
     D = require_positive("D", D)
     max_steer = math.radians(require_range("max_steer_deg", max_steer_deg, 0.0, 90.0, open_lo=True, open_hi=True))

@@ -14,6 +14,7 @@ follower ``rmse``, ``rmse_composed``, ``sqrt_pcrlb_composed`` [m] and the extras
 from __future__ import annotations
 
 import shlex
+import sys
 import time
 
 from tracking.errors import TrackingError
@@ -46,8 +47,9 @@ def chain_run_table(result, wall: float) -> str:
     return "\n".join(lines)
 
 
-def run_chain_command(config, json_path=None, rrd=None, n_sigma: float = 3.0) -> int:
-    """``vlp-track run`` on a chain config: table, the recording (``rrd``, if not None), optional JSON."""
+def run_chain_command(config, json_path=None, rrd=None, n_sigma: float = 3.0, spawn=None) -> int:
+    """``vlp-track run`` on a chain config: table, the recording (``rrd``, if not None), optional JSON;
+    ``spawn``: a callable opening a viewer on the recording (``--spawn``), returning a warning or None."""
     t0 = time.perf_counter()
     result = run_chain(config)
     wall = time.perf_counter() - t0
@@ -63,6 +65,9 @@ def run_chain_command(config, json_path=None, rrd=None, n_sigma: float = 3.0) ->
                    links=[r.summary() for r in result.links], chain=result.followers(), run_wall_time_s=wall)
         atomic_write_json(json_path, doc)
         print(f"wrote {json_path}")
+    warning = spawn(rrd) if spawn is not None and rrd is not None else None
+    if warning:
+        print(f"vlp-track run: warning: {warning}", file=sys.stderr)
     return 0
 
 
