@@ -123,10 +123,12 @@ def test_mc_cli_writes_each_followers_anees(tmp_path, capsys):
                      "--json", str(out_json)]) == 0
     doc = json.loads(out_json.read_text())
     assert [f["follower"] for f in doc["chain"]] == [1, 2, 3]
+    assert doc["consistent"] == all(f["anees_inside"] and not f["diverged"] for f in doc["chain"])
     for f in doc["chain"]:
         lo, hi = f["anees_interval"]
         assert 0 < lo < 2 < hi and f["anees"] > 0
-    assert "ANEES" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "ANEES" in text and "verdict:" in text
     assert cli.main(["mc", "--scenario", "platoon-chain", "--runs", "2", "--out", str(tmp_path / "d"),
                      "--method", "rtof", "--filter", "ekf"]) == 2
 
@@ -140,3 +142,11 @@ def test_scenario_cli_summarises_and_exports_the_chain(tmp_path, capsys):
     assert doc["n_vehicles"] == 4 and len(doc["links"]) == 3
     assert np.asarray(doc["poses"]).shape == (4, doc["links"][0]["t"].__len__(), 3)
     assert np.asarray(doc["leader_tx1"])[2, -1, 1] == pytest.approx(3 * 18.0 + 2 * 5.0)
+
+
+def test_run_cli_sets_the_number_of_vehicles(tmp_path):
+    out_json = tmp_path / "chain.json"
+    assert cli.main(["run", "--scenario", "platoon-chain", "--set", "n_vehicles=3", "--duration", "0.3", "--trials",
+                     "20", "--no-rrd", "--json", str(out_json)]) == 0
+    assert [f["follower"] for f in json.loads(out_json.read_text())["chain"]] == [1, 2]
+    assert cli.main(["run", "--scenario", "platoon-chain", "--set", "n_vehicles=2.5", "--no-rrd"]) == 2

@@ -8,7 +8,8 @@ filter σ, √PCRLB and mean NEES (:mod:`tracking.studies.chain`); ``--json`` ho
 study's, so every ``run`` key is present), ``links`` (every link's summary), ``n_vehicles`` and ``chain``: per
 follower ``rmse``, ``rmse_composed``, ``sqrt_pcrlb_composed`` [m] and the extras of
 :meth:`tracking.studies.chain.ChainResult.followers`. ``mc`` runs serially (no ``--workers`` / ``--scheduler`` /
-``--out``) and writes ``chain``: per follower ``anees`` (dof 2) with ``anees_interval``.
+``--out``) and writes ``chain``: per follower ``anees`` (dof 2) with ``anees_interval``; with ``--check`` it exits
+with :data:`EXIT_INCONSISTENT` when a follower's composed ANEES is outside its interval or a link diverged.
 """
 
 from __future__ import annotations
@@ -22,7 +23,10 @@ from tracking.io import atomic_write_json
 from tracking.studies.chain import chain_monte_carlo, n_vehicles, run_chain
 from tracking.views.rerun.chain_scene import write_chain_recording
 
-__all__ = ["chain_mc_table", "chain_run_table", "mc_chain", "run_chain_command"]
+EXIT_INCONSISTENT = 3
+"""Exit status of ``mc --check`` on an inconsistent chain (the same as ``mc``'s)."""
+
+__all__ = ["EXIT_INCONSISTENT", "chain_mc_table", "chain_run_table", "mc_chain", "run_chain_command"]
 
 
 def _cm(x) -> str:
@@ -100,11 +104,14 @@ def mc_chain(args, config) -> int:
     result = chain_monte_carlo(config, args.runs, seed=args.seed)
     wall = time.perf_counter() - t0
     print(chain_mc_table(result, wall))
+    followers = result.followers()
+    consistent = all(f["anees_inside"] and not f["diverged"] for f in followers)
+    print(f"verdict: {'CONSISTENT' if consistent else 'NOT CONSISTENT'} (every follower's composed ANEES inside its "
+          "interval, no link diverged)")
     if args.json is not None:
-        followers = result.followers()
         doc = {"scenario": config.scenario, "method": config.method, "filter": config.filter, "truth": config.truth,
                "noise": config.noise, "runs": result.runs, "seed": result.seed, "n_vehicles": len(followers) + 1,
-               "chain": followers, "t": result.t, "wall_time_s": wall}
+               "consistent": consistent, "chain": followers, "t": result.t, "wall_time_s": wall}
         atomic_write_json(args.json, doc)
         print(f"wrote {args.json}")
-    return 0
+    return EXIT_INCONSISTENT if getattr(args, "check", False) and not consistent else 0
