@@ -14,7 +14,7 @@ PACKAGES = ("measurement", "scenarios", "tracking")
 MAX_LINES = 500
 
 LAZY_ALLOWED = ("rerun", "matplotlib", "dask", "distributed", "tqdm", "psutil", "fcntl", "optiland", "rayoptics",
-                "pyarrow", "shlex", "inspect", "subprocess", "shutil", "resource", "signal")
+                "xarray", "pyarrow", "shlex", "inspect", "subprocess", "shutil", "resource", "signal")
 """Top-level names a function may import locally: heavy or optional libraries (and a few stdlib modules used only
 on one rare path)."""
 
@@ -151,3 +151,105 @@ def test_module_size(name):
 
 def test_the_circle_check_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
+
+
+ROLES = ("models", "methods", "filters", "metrics", "studies", "views", "cli", "testing")
+"""The roles inside ``tracking``, lowest first (``docs/ARCHITECTURE.md``): a module imports only from its own role or
+the roles below it."""
+
+BASE = ("errors", "io", "registry")
+"""Modules of ``tracking`` below every role (the exception type, atomic file writing, the registry type); they
+import no role."""
+
+
+def _role(module: str) -> str | None:
+    """The role of a ``tracking`` module (``"base"`` for :data:`BASE`, ``"root"`` for the package itself)."""
+    parts = module.split(".")
+    if parts[0] != "tracking":
+        return None
+    if len(parts) == 1:
+        return "root"
+    return "base" if parts[1] in BASE else parts[1]
+
+
+def _rank(role: str) -> int:
+    return -1 if role == "base" else ROLES.index(role)
+
+
+def test_every_tracking_module_has_a_role():
+    unknown = sorted(m for m in MODULES if _role(m) not in (None, "root", "base") + ROLES)
+    assert not unknown, f"modules of tracking outside the roles {ROLES} and {BASE}: {unknown}"
+
+
+def _role_violations(modules) -> list[str]:
+    bad = []
+    for name, path in modules.items():
+        role = _role(name)
+        if role in (None, "root"):
+            continue
+        where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+        for target, names, _, line in _imports(name, path):
+            if target == "tracking":
+                # the package root holds the lazy public API: only its version, or the plugin on top, read it
+                if set(names) <= {"__version__"} and names or role == "testing":
+                    continue
+                bad.append(f"{where}:{line} ({role}) imports the package root tracking")
+                continue
+            for t in [target] + [f"{target}.{n}" for n in names]:
+                mod = _resolve(t)
+                other = _role(mod) if mod else None
+                if other in (None, "root"):
+                    continue
+                if _rank(other) > _rank(role):
+                    bad.append(f"{where}:{line} ({role}) imports {mod} ({other})")
+    return sorted(set(bad))
+
+
+def test_roles_import_downwards_only():
+    bad = _role_violations(MODULES)
+    assert not bad, "imports against the role order " + " ← ".join(ROLES) + ":\n" + "\n".join(bad)
+
+
+def test_the_role_check_finds_an_upward_import(tmp_path):
+    path = tmp_path / "gate.py"
+    path.write_text("from tracking.metrics.consistency import nees\nfrom tracking.models.vehicle import NX\n")
+    bad = _role_violations({"tracking.filters.gate": path})
+    assert len(bad) == 1 and "(filters) imports tracking.metrics.consistency (metrics)" in bad[0]
+
+
+MAX_TUPLE = 4
+"""A function returns at most this many values as a bare tuple; more is a NamedTuple or a dataclass that names them."""
+
+WIDE_TUPLES_PENDING = {("measurement/geometry/aoa1.py", "_terms"), ("measurement/geometry/pdoa.py", "_terms"),
+                       ("measurement/geometry/pdoa.py", "_terms_free")}
+"""The observation models' private kernels, being rewritten with the one filter loop; each entry must still be an
+offender (so the list shrinks as they are refactored)."""
+
+
+def _wide_returns(modules) -> set[tuple[str, str, int, int]]:
+    out = set()
+    for path in modules:
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for fn in ast.walk(tree):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.Return) and isinstance(node.value, ast.Tuple) and \
+                            len(node.value.elts) > MAX_TUPLE:
+                        where = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
+                        out.add((where, fn.name, node.lineno, len(node.value.elts)))
+    return out
+
+
+def test_no_function_returns_a_tuple_of_more_than_four():
+    wide = _wide_returns(MODULES.values())
+    bad = sorted(w for w in wide if w[:2] not in WIDE_TUPLES_PENDING)
+    assert not bad, "\n".join(f"{p}:{line} {fn} returns a tuple of {n}: name them (NamedTuple)"
+                              for p, fn, line, n in bad)
+    stale = WIDE_TUPLES_PENDING - {w[:2] for w in wide}
+    assert not stale, f"no longer returning a wide tuple, remove from WIDE_TUPLES_PENDING: {sorted(stale)}"
+
+
+def test_the_tuple_check_counts_the_values(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text("def f():\n    return 1, 2, 3, 4\n\n\ndef g():\n    return (1, 2, 3, 4, 5)\n")
+    assert {(fn, n) for _, fn, _, n in _wide_returns([path])} == {("g", 5)}

@@ -1,13 +1,12 @@
-"""Robot SIMO RSS tracker (tracking.robot): per-step filter cost and the real-time factor of a full run.
+"""Robot SIMO RSS tracker (tracking.studies.robot_run): per-step filter cost and the real-time factor of a full run.
 
 Run: ``pytest tests/bench/bench_robot.py --benchmark-only -s``.
 
 * ``test_kernel_cost``: one h + H evaluation (12 photodiodes) by the filters' kernel against the validated
   ``measurement.rss.simo_rss`` + ``simo_rss_jacobian`` pair.
-* ``test_cost_per_step``: one pass of the adapter (:func:`tracking.filters.adapter.run_filter`, the 2-D state padded
-to 6)
-  over 1000 steps of the ``robot`` diagonal against bare filterpy on the 4-state model with the same kernel
-  (EKF; UKF with κ = 2, the padded filter's exact equivalent). The padding costs the adapter two inert states.
+* ``test_cost_per_step``: one pass of the one filter loop (:func:`tracking.filters.loop.run_filter`, on the 2-D state
+  padded to 6) over 1000 steps of the ``robot`` diagonal against bare filterpy on the 4-state model with the same
+  kernel (EKF; UKF with κ = 2, the padded filter's exact equivalent).
 * ``test_real_time_factor``: a whole ``robot`` run (12 s, 2401 steps, scenario truth): measurement draw, the
   predicted-state R fixed point (two filter passes as a rule), NEES, snapshot CRLB with and without the variance
   term, both PCRLBs. Real-time factor = simulated time / CPU time (``time.process_time``, best of ``REPEATS``).
@@ -26,13 +25,13 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from measurement.rss import simo_rss, simo_rss_jacobian
+from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver
 from tracking.models.robot import RobotProcessModel
-from tracking.studies.common import scenario_by_name as _scenario
 from tracking.studies.config import StudyConfig
 from tracking.studies.robot_run import run_robot_study
+from tracking.studies.scenario_input import scenario_by_name as _scenario
 
 N = 1000
 REPEATS = 5

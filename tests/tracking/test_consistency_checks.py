@@ -8,8 +8,9 @@ Design of the checks (all tolerances derived from the number of runs, none tuned
   manoeuvre as a known input), measurements from the signal-level procedures (fast path) at the truth geometry, R
   from K-trial variances sampled at that geometry;
 * window: the first interval where the method's procedures are valid on the scenario geometry
-  (:func:`tracking.studies.run.valid_windows`), so the filter starts with its prior there (a long predict-only phase
-  followed by a very informative nonlinear update is a different, known EKF weakness: reported, not tested here);
+  (:func:`tracking.studies.vehicle_setup.valid_windows`), so the filter starts with its prior there (a long
+  predict-only phase followed by a very informative nonlinear update is a different, known EKF weakness: reported,
+  not tested here);
 * ANEES: the exact single-step test at the last step, M · ANEES ~ χ²(M n_x);
 * ANIS: the time average over all steps and runs, Σ NIS ~ χ²(Σ dof) (innovations of a consistent filter are
   white); a filter with R = σ̂² would be biased by E[σ²/σ̂²] − 1 = 2/(K − 3); the studies' R = (K − 1)/(K − 3) σ̂²
@@ -41,7 +42,9 @@ import pytest
 from scipy.stats import binom, norm
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX
-from tracking.methods.registry import check_scenario
+from tracking.filters.registry import filter_names
+from tracking.methods.observation import observation_function
+from tracking.methods.registry import check_scenario, method_names
 from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
@@ -52,9 +55,10 @@ ENTROPY = 20261214                     # the suite's seed (tests/conftest.py), f
 CONFIDENCE = 0.95
 EFFICIENCY_CONFIDENCE = 0.999
 SCENARIOS = ("platoon", "join", "lane-change")
-SINGLE = ("pdoa", "rtof", "aoa2", "aoa1")
+SINGLE = method_names("vehicle")
 FUSIONS = ("rtof+aoa2", "rtof+aoa1", "aoa2+aoa1", "pdoa+rtof")
-N_OBS = {"pdoa": 2, "rtof": 4, "aoa2": 4, "aoa1": 6}
+N_OBS = {m: observation_function(m, 1.6, 1.6, 0.005).n_obs for m in SINGLE}
+"""Observations per step of each method (any baseline: the count does not depend on L, D, Δt)."""
 
 
 def trials_for(runs: int, steps: int, n_obs: int, confidence: float = CONFIDENCE) -> int:
@@ -147,7 +151,7 @@ def check(method, scenario, noise, kind, runs, duration, n_checks):
             f"[{e.lower:.3f}, {e.upper:.3f}]")
 
 
-KINDS = ("ekf", "ukf")
+KINDS = filter_names()
 DEFAULT_GRID = combos(SINGLE)
 FULL_GRID = combos(SINGLE + FUSIONS, ("low", "high"))
 DEFAULT = dict(runs=20, duration=1.0, n_checks=2 * len(KINDS) * len(DEFAULT_GRID))

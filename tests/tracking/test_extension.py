@@ -25,8 +25,8 @@ from tracking import (
 from tracking.cli import main
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF
-from tracking.filters.registry import FilterRegistry, unregister_filter
-from tracking.methods.registry import MethodRegistry, unregister_method
+from tracking.filters.registry import filter_registry, unregister_filter
+from tracking.methods.registry import method_registry, unregister_method
 from tracking.methods.vehicle import TX1_NOW, pdoa_parameters
 
 SIGMA = 0.02
@@ -104,7 +104,7 @@ def test_registered_method_is_listed_and_runs(registered):
     # the snapshot bound of two independent ranges is the inverse of their Fisher information (000 eq. 15-17)
     P = r.x_true[:, :2]
     J = TwoRanges(1.6).jacobian(P)
-    C = np.linalg.inv(np.einsum("nmi,nm,nmj->nij", J, 1.0 / r.R, J))
+    C = np.linalg.inv(np.einsum("nmi,nm,nmj->nij", J, 1.0 / r.sigma_w2, J))
     np.testing.assert_allclose(r.sqrt_crlb_x, np.sqrt(C[:, 0, 0]), rtol=1e-10)
     # the fused bound with RToF is never above either member's
     f = run_study(StudyConfig(method="tworange+rtof", truth="matched", duration=1.0, trials=50), seed=2)
@@ -151,7 +151,8 @@ def test_registered_filter_runs_in_studies_and_the_cli(tmp_path):
         cfg = StudyConfig(method="rtof", duration=0.5)
         r = run_study(cfg.with_(filter="counting-ekf"), seed=1)
         ref = run_study(cfg, seed=1)
-        np.testing.assert_array_equal(r.x_est, ref.x_est)      # same algebra, same numbers
+        # the same algebra: the user's per-run filterpy objects and the built-in EKF on stacks agree to rounding
+        np.testing.assert_allclose(r.x_est, ref.x_est, rtol=1e-9, atol=1e-12)
         probe, run_filter = CountingEKF.built                   # the protocol probe's filter, then the run's
         assert 0 < probe.updates <= 3 and run_filter.updates == int(np.count_nonzero(r.nis_dof))
         assert main(["run", "--filter", "counting-ekf", "--duration", "0.5", "--no-rrd"]) == 0
@@ -176,12 +177,12 @@ def test_entry_points_add_methods_and_filters(monkeypatch):
     lookup."""
     groups = {"vlp_track.methods": [_EntryPoint("tworange", SPEC)],
               "vlp_track.filters": [_EntryPoint("mine", ("mine", CountingEKF))]}
-    monkeypatch.setattr("tracking.methods.registry.entry_points", lambda group: groups.get(group, []))
-    monkeypatch.setattr("tracking.filters.registry.entry_points", lambda group: groups.get(group, []))
-    methods = MethodRegistry({})
+    monkeypatch.setattr("tracking.registry.entry_points", lambda group: groups.get(group, []))
+    methods = method_registry({})
     assert list(methods) == ["tworange"] and methods["tworange"] is SPEC
-    filters = FilterRegistry({})
-    assert filters.names() == ("mine",) and filters.get("mine") is CountingEKF
+    filters = filter_registry({})
+    assert filters.names() == ("mine",) and filters.lookup("mine") is CountingEKF
+    assert type(methods) is type(filters)                  # one registry type for both
 
 
 def test_a_spec_is_checked_when_built():

@@ -14,9 +14,9 @@ from scipy.stats import chi2
 
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.loop import run_filter
 from tracking.filters.numerics import RobustSqrt, gate_thresholds, nis_divergence, repair_covariance
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import pdoa_parameters
@@ -281,7 +281,7 @@ def test_bad_configuration():
 
 
 def test_heading_state_is_not_wrapped_by_the_filter(rng):
-    """ψ is carried unwrapped; only its error is wrapped (tracking.motion.state_error)."""
+    """ψ is carried unwrapped; only its error is wrapped (tracking.models.vehicle.state_error)."""
     process = ProcessModel()
     obs = observation_function("rtof", L, D, process.dt)
     x0 = X0.copy()

@@ -14,9 +14,9 @@ from measurement.procedures.base import observation_validity
 from tracking import StudyConfig, run_study
 from tracking.cli.main import main
 from tracking.filters.initiation import FixInitiator, iterated_fix_update
+from tracking.filters.loop import run_filter
 from tracking.filters.numerics import DivergenceMonitor
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.observation import observation_function
 from tracking.studies.config import r_correction_factor
 from tracking.studies.faults import inject_faults
@@ -86,7 +86,7 @@ def test_a_long_gap_reinitiates_the_track(kind):
     z = base.z.copy()
     z[100:400] = np.nan
     obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
-    R = base.R * r_correction_factor(100)
+    R = base.R                                  # the filter's R, c_K σ_w²
     x0 = base.x_est[0]
     fc = FilterConfig(kind=kind)
     init = FixInitiator(obs, divergence_sigma=10 * np.asarray(base.config.initial_sigma))
@@ -111,11 +111,11 @@ def test_a_persistent_bias_is_detected_and_reinitialised():
     z[200:] += 3.0
     obs = observation_function("rtof", 1.6, 1.6, base.process.dt)
     init = FixInitiator(obs, divergence_sigma=10 * np.asarray(base.config.initial_sigma))
-    fr = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, z, base.R * 99 / 97, initiator=init)
+    fr = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, z, base.R, initiator=init)
     assert fr.diverged and 200 <= fr.divergence_step <= 240 and "gate" in fr.divergence_reason
     k = int(np.flatnonzero(fr.reinitialised[200:])[0]) + 200
     assert k == fr.divergence_step + 1 and np.all(np.isfinite(fr.x))
-    clean = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, base.z, base.R * 99 / 97,
+    clean = run_filter(obs, base.process, FilterConfig(), base.x_est[0], base.P0, base.z, base.R,
                        initiator=init)
     assert not clean.diverged and not clean.reinitialised[1:].any()
 
@@ -133,12 +133,20 @@ def test_divergence_monitor_false_alarm_rate():
     """Rule 1 on χ² NIS of a consistent filter: false alarms at about ``probability`` per window; gated runs fire
     after exactly ``gated_run`` gated updates."""
     rng = np.random.default_rng(7)
-    mon = DivergenceMonitor(window=20, probability=0.05, gated_run=5)
-    fired = sum(mon.accepted(float(v), 4) for v in rng.chisquare(4, 20000))
+    mon = DivergenceMonitor(2, window=20, probability=0.05, gated_run=5)
+    draws = rng.chisquare(4, (20000, 2))
+    fired = np.zeros(2)
+    for v in draws:                                 # two runs at once, then the first run on its own
+        hit = mon.accepted(slice(None), v, 4)
+        fired += 0 if hit is None else hit
     windows = 20000 - 19
-    assert abs(fired / windows - 0.05) < 5 * np.sqrt(0.05 * 0.95 / (windows / 20))
-    mon.reset()
-    assert [mon.gated() for _ in range(5)] == [False] * 4 + [True]
+    band = 5 * np.sqrt(0.05 * 0.95 / (windows / 20))
+    assert np.all(np.abs(fired / windows - 0.05) < band)
+    one = DivergenceMonitor(2, window=20, probability=0.05, gated_run=5)
+    alone = sum(one.accepted(np.array([0]), v[:1], 4) is not None for v in draws)
+    assert alone == fired[0]                        # a run's test does not depend on the others
+    mon.reset(slice(None))
+    assert [bool(mon.gated(np.array([1]))[0]) for _ in range(5)] == [False] * 4 + [True]
 
 
 def test_faults_use_their_own_draws():

@@ -1,5 +1,5 @@
-"""The SIMO RSS robot tracker (tracking/robot.py): noise model, observation function and Jacobian, process model,
-the unpadded state, the predicted-state R, FOV handling, bounds and the RunResult contract."""
+"""The SIMO RSS robot tracker (tracking/studies/robot_run.py): noise model, observation function and Jacobian, process
+model, the unpadded state, the predicted-state R, FOV handling, bounds and the RunResult contract."""
 
 from __future__ import annotations
 
@@ -26,18 +26,19 @@ from measurement.rss import (
 )
 from scenarios.indoor import CustomLayout, UniformCircular
 from tracking.errors import TrackingError
+from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.run import run_filter
 from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver, rss_kernel
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import RobotProcessModel
 from tracking.models.white_noise import cwna_block
-from tracking.studies.common import scenario_by_name as _scenario
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.config import StudyConfig
+from tracking.studies.results import RunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_run import RobotRunResult, run_robot_study
 from tracking.studies.robot_truth import noise_survey
+from tracking.studies.scenario_input import scenario_by_name as _scenario
 
 BETA_STAR = math.radians(26.68)
 

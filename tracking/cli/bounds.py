@@ -13,7 +13,7 @@ import numpy as np
 
 import scenarios
 from scenarios.highway import RATE_HZ
-from tracking.cli.common import method_help, scenario_help
+from tracking.cli.choices import method_help, scenario_help
 from tracking.cli.options import (
     HelpFormatter,
     add_aoa1_dt_option,
@@ -26,10 +26,10 @@ from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names, method_specs, scenario_platform
 from tracking.studies.bounds import applicability, bound_sweep
-from tracking.studies.common import scenario_by_name
 from tracking.studies.config import noise_choices
 from tracking.studies.robot_bounds import robot_bound_sweep
-from tracking.views.figures.common import save_figure
+from tracking.studies.scenario_input import scenario_by_name
+from tracking.views.figures.rendering import save_figure
 from tracking.views.figures.vehicle import bounds_figure
 
 MAX_TRIALS = 10**7

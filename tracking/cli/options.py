@@ -13,8 +13,8 @@ import math
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.registry import parse_overrides
-from tracking.studies.common import scenario_by_name
 from tracking.studies.config import DEFAULT_AOA1_DT
+from tracking.studies.scenario_input import scenario_by_name
 
 
 def _range_text(lo, hi) -> str:
@@ -114,8 +114,8 @@ def add_process_noise_options(p) -> None:
 
 def scenario_overrides(scenario: str, assignments) -> tuple:
     """``--set`` assignments as ``StudyConfig.scenario_overrides`` (sorted (name, value) pairs), after building the
-    scenario once with them (:func:`tracking.studies.common.scenario_by_name`, memoised: the run reuses it), so a
-    bad value is refused before any work. A ScenarioError (exit 2) names an unknown parameter and lists the valid
+    scenario once with them (:func:`tracking.studies.scenario_input.scenario_by_name`, memoised: the run reuses it),
+    so a bad value is refused before any work. A ScenarioError (exit 2) names an unknown parameter and lists the valid
     ones."""
     overrides = tuple(sorted(parse_overrides(scenario, assignments or ()).items()))
     if overrides:

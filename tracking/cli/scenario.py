@@ -35,7 +35,7 @@ from scenarios.registry import names, parameter_table
 from scenarios.vehicles import VehicleScenario
 from tracking.cli.options import HelpFormatter, add_set_option, scenario_overrides
 from tracking.io import atomic_write_bytes, atomic_write_json, check_distinct, check_writable
-from tracking.studies.common import scenario_by_name
+from tracking.studies.scenario_input import scenario_by_name
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

@@ -14,8 +14,8 @@ import numpy as np
 
 from measurement.rss import simo_fim, simo_mle
 from tracking.errors import TrackingError
+from tracking.methods.information import measurement_information
 from tracking.methods.rss import SimoObservation
-from tracking.metrics.pcrlb import measurement_information
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ def rss_measurement_information(obs: SimoObservation, X_true, observed, exact: b
 
     J_z = Hᵀ diag(w) H with H = ∂f/∂x (position columns), w_n = 1/σ_n² (+ ½ slope²/σ_n⁴ if ``exact``), σ_n² at
     the true power; photodiodes not observed at a step (``observed`` False) add nothing
-    (:func:`tracking.metrics.pcrlb.measurement_information`).
+    (:func:`tracking.methods.information.measurement_information`).
 
     Parameters
     ----------

@@ -12,7 +12,7 @@ Composed quantity of follower k: the leader's TX1 in follower k's ego frame, Q_k
 * the estimate Q̂_k from the filters' estimates, its covariance Σ_k = Σ_i J_ki P_i J_kiᵀ (J at the estimates, P_i
   the filter's marginal covariance of (x11, y11, ψ) of link i);
 * the truth Q_k from the links' truths (for a scenario truth this is the road-frame geometry,
-  :attr:`scenarios.chain.ChainScenario.leader_tx1`);
+  ``leader_tx1`` of :class:`scenarios.chain.ChainScenario`);
 * the composed bound B_k = Σ_i J_ki B_i J_kiᵀ, J at the truth and B_i the (x11, y11, ψ) block of link i's PCRLB.
   The links are independent (their own measurement noise, their own process models), so the joint information of
   all links' states is block-diagonal, its inverse is the block-diagonal of the links' bounds, and the bound of the
@@ -35,10 +35,11 @@ from tracking.methods.spec import MethodSpec
 from tracking.metrics.consistency import anees, chi2_interval
 from tracking.models.pose_composition import compose_chain, composed_covariance
 from tracking.models.vehicle import IPSI, IX, IY
-from tracking.studies.common import scenario_by_name, seed_sequence
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
-from tracking.studies.shared import StudyShared, prepare_study
+from tracking.studies.scenario_input import scenario_by_name
+from tracking.studies.seeds import seed_sequence
+from tracking.studies.study_setup import StudyShared, prepare_study
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
 
 LINK_SEED_CHILD = 1000
@@ -82,7 +83,7 @@ def link_seed(ss: np.random.SeedSequence, i: int) -> np.random.SeedSequence:
 
 def prepare_chain(config: StudyConfig, cache: VarianceCache | None = None,
                   registry: Mapping[str, MethodSpec] = METHODS) -> tuple[StudyShared, ...]:
-    """The seed-independent work of every link (:func:`tracking.studies.shared.prepare_study`), links 1 … N − 1."""
+    """The seed-independent work of every link (:func:`tracking.studies.study_setup.prepare_study`), links 1 … N − 1."""
     return tuple(prepare_study(link_config(config, i), cache, registry) for i in range(1, n_vehicles(config)))
 
 
@@ -262,7 +263,7 @@ class ChainMonteCarlo:
     rmse_composed_t, sqrt_pcrlb_composed_t : (K, n) [m]
         Per step, over the runs: √(mean_m |Q̂_k − Q_k|²) and √(mean_m tr B_k).
     sqrt_pcrlb_translation_t : (K, n) [m]
-        √(mean_m tr) of :attr:`ChainResult.bound_translation`.
+        √(mean_m tr) of ``ChainResult.bound_translation``.
     rmse_t : (K, n) [m]
         The links' own 2-D RMSE per step.
     diverged : (K,) int

@@ -35,7 +35,7 @@ class ChainGrowth:
     rmse_composed, sqrt_pcrlb_composed : (K,)
     sqrt_pcrlb_translation : (K,)
         The composed bound with every link's ψ row and column of its PCRLB set to 0
-        (:attr:`tracking.studies.chain.ChainResult.bound_translation`).
+        (``bound_translation`` of :class:`tracking.studies.chain.ChainResult`).
     rmse_link, anees : (K,)
         Each link's own 2-D RMSE; the composed ANEES (dof 2).
     exponent, exponent_translation : float

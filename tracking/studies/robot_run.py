@@ -18,13 +18,8 @@ Nearly-constant velocity, continuous white-noise acceleration (Bar-Shalom et al.
 with Σ = diag(q_h, q_h[, q_z]) [m²/s³] (isotropic horizontally: the robot turns; the blocks are
 :func:`tracking.models.vehicle.cwna_block`). :class:`RobotProcessModel`.
 
-The shared filter adapter (:mod:`tracking.filters.adapter`) is written for a 6-entry state
-(``tracking.models.vehicle.NX``). The
-3-D state has 6 entries; the 2-D state is *padded* to 6 with two inert entries (F = 1, Q = 0, prior variance 1, not
-observed): the EKF on the padded state is exactly the 4-state EKF (the inert block never couples), and the UKF on
-the padded state is exactly the 4-state UKF with κ_eff = κ + 2 (with α = 1: the four inert sigma points map to
-h(x̄), which is what the central point of a 4-state set with λ = 2 carries; W₀ᶜ = 2 + 1/3 in both). Checked against
-bare filterpy in ``tests/tracking/test_robot_tracker.py``. Results are reported on the physical state.
+The filters take the state as it is (4 or 6 entries; :mod:`tracking.models.robot`). Results are reported on the
+physical state.
 
 Measurement and noise
 ---------------------
@@ -35,7 +30,7 @@ How the filter and the bound treat the state-dependent variance
 ---------------------------------------------------------------
 * **Measurements** are drawn with σ_n² at the *true* power f_n(l_R).
 * **The filter** plugs in the *predicted* power: R_k = diag σ_n²(f_n(x̂_k⁻)) at its own prior x̂_k⁻ = F x̂_{k−1}
-  (+ u_k). :func:`tracking.filters.adapter.run_filter` takes R for the whole sequence up front, so this is computed as a
+  (+ u_k). :func:`tracking.filters.loop.run_filters` takes R for the whole sequence up front, so this is computed as a
   fixed point (:func:`filter_with_predicted_noise`): pass 1 uses the signal-independent σ_T² part only (no state
   needed, nothing from the truth), every further pass uses the priors of the previous one, until the R used equals
   σ²(f(x̂⁻)) of the run's own priors to ``rtol`` = 1e-9 (relative). Pass 2 changes R by <= 9.1e-4 (the RSN share),
@@ -57,9 +52,10 @@ largest s ≤ 1 for which x̄ ± 4 σ_δ(t) (σ_δ(t)² = q_h t³/3, the deviati
 e.g. the loop, or short windows). Nothing is rejected or reflected (that would break the match); a drawn truth that
 still reaches a wall is counted in the notes. Default q_h = q_z = 1e-5 m²/s³ (velocity wander 3 mm/s per √s:
 4 σ_δ = 0.10 m after 12 s, 0.21 m after 20 s).
-``truth="scenario"``: the scenario's analytic path, with the rule of :func:`tracking.studies.run.scenario_process`:
-q_h = max(a_h,peak² τ, 0.01), q_z = max(a_z,peak² τ, 0.01) [m²/s³], τ = 1 s, a_peak the largest horizontal /
-vertical acceleration (finite differences of the analytic velocity). ``robot``: a_peak = 0.785 m/s²
+``truth="scenario"``: the scenario's analytic path, with the rule of
+:func:`tracking.studies.vehicle_process.scenario_process`: q_h = max(a_h,peak² τ, 0.01), q_z = max(a_z,peak² τ, 0.01)
+[m²/s³], τ = 1 s, a_peak the largest horizontal / vertical acceleration (finite differences of the analytic
+velocity). ``robot``: a_peak = 0.785 m/s²
 (raised-cosine ramps), q_h = 0.617; ``robot-loop``: q_h = 0.025; ``robot-3d``: q_h = 0.025, q_z = 0.01.
 
 Configuration mapping (:class:`tracking.studies.run.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
@@ -91,15 +87,14 @@ import numpy as np
 
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
-from tracking.methods.rss import ROBOT_METHOD, ConstantNoise, RobotNoise, SimoObservation, robot_noise, robot_receiver
+from tracking.filters.chi2 import chi2_ppf
+from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_noise, robot_receiver
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
-from tracking.metrics.chi2 import chi2_ppf
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
-from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
-from tracking.studies.config import RunResult
 from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.results import RobotRunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_truth import (
     WALL_SIGMAS,
@@ -108,6 +103,8 @@ from tracking.studies.robot_truth import (
     scenario_process_robot,
     scenario_state,
 )
+from tracking.studies.scenario_input import scenario_by_name, scenario_window
+from tracking.studies.seeds import child_generator, seed_sequence
 
 INITIALISATIONS = ("mle", "prior")
 
@@ -120,62 +117,6 @@ somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's an
 
 # ---------------------------------------------------------------------------------------------------------------
 # noise
-
-
-@dataclass(frozen=True)
-class RobotRunResult(RunResult):
-    """A tracked robot run: :class:`tracking.studies.run.RunResult` (tracked point = the receiver, l_R) plus the
-    robot's extras. State arrays (``x_true``, ``x_est``, ``P_est``, ``pcrlb``) are on the physical state
-    [x, y, vx, vy] or [x, y, z, vx, vy, vz]; ``z``, ``R``, ``residual`` are per photodiode [W, W²] (``z``
-    NaN: outside the FOV at the truth; ``R`` NaN: not used by the filter, i.e. that or outside the FOV at its prior);
-    ``received_power`` and ``snr`` are (n, N) (true f_n [W]; f_n² / σ_n², linear); ``bias`` is 0 (the noise
-    is zero-mean by construction) or NaN where not observed; ``valid`` is True where every photodiode sees the
-    LED at the truth.
-
-    Extra attributes
-    ----------------
-    tracked_point : str
-        ``"receiver"``.
-    state_names : tuple[str, ...]
-    known_height : bool
-    error_z, sigma_z, sqrt_crlb_z, sqrt_pcrlb_z : (n,) or None [m]
-        The height (3-D runs only).
-    R_true : (n, N) [W²]
-        σ_n² at the true power (the draws' variance); ``R`` is the filter's, at its predicted power.
-    sqrt_crlb_variance_only, sqrt_pcrlb_variance_only : (n, k) [m]
-        √ of the bounds without the ½ tr(C⁻¹∂C C⁻¹∂C) term (k = 2 or 3 position axes).
-    variance_term_ratio : (n,)
-        max over photodiodes of ½ slope² / σ_n²: the relative weight the variance term adds.
-    r_passes : int
-        Passes of the predicted-state R fixed point; ``r_mismatch`` its final relative mismatch.
-    matched_scale : float
-        Scale s of the matched mean path towards the room centre (1 for scenario truth).
-    pd_offsets, pd_normals : (N, 3)
-    led, room : (3,) [m]
-    noise_model : RobotNoise or ConstantNoise
-        The model ``config.noise`` selected: ``"signal-dependent"`` (002 eq. 5, default) or ``"constant"``
-        (001 Chapter 4's σ²).
-    """
-
-    tracked_point: str
-    state_names: tuple
-    known_height: bool
-    error_z: np.ndarray | None
-    sigma_z: np.ndarray | None
-    sqrt_crlb_z: np.ndarray | None
-    sqrt_pcrlb_z: np.ndarray | None
-    R_true: np.ndarray
-    sqrt_crlb_variance_only: np.ndarray
-    sqrt_pcrlb_variance_only: np.ndarray
-    variance_term_ratio: np.ndarray
-    r_passes: int
-    r_mismatch: float
-    matched_scale: float
-    pd_offsets: np.ndarray
-    pd_normals: np.ndarray
-    led: np.ndarray
-    room: np.ndarray
-    noise_model: RobotNoise | ConstantNoise
 
 
 @dataclass(frozen=True)
@@ -234,7 +175,7 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
 
     Parameters
     ----------
-    config : tracking.study.StudyConfig
+    config : tracking.studies.config.StudyConfig
         ``scenario`` in ``scenarios.ROBOT_SCENARIOS``, ``method == "rss"``; the field mapping of the module
         docstring.
     seed : int or numpy.random.SeedSequence, optional
@@ -449,13 +390,13 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
     sigma = np.sqrt(np.diagonal(P_est, axis1=1, axis2=2)[:, :dim])
     with np.errstate(divide="ignore", invalid="ignore"):
         snr = np.where(visible, f_true**2 / R_true, 0.0)
-    three = dim == 3
     wall = time.perf_counter() - t_start
+    axes = ("x", "y", "z")[:dim]
     return RobotRunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,
-        x_est=x_est, P_est=P_est, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, error_x=err[:, 0], error_y=err[:, 1],
-        sigma_x=sigma[:, 0], sigma_y=sigma[:, 1], sqrt_crlb_x=crlb_axes[:, 0], sqrt_crlb_y=crlb_axes[:, 1],
-        sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1], pcrlb=pc, z=z, R=pr.R,
+        x_est=x_est, P_est=P_est, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=axes, error=err[:, :dim],
+        sigma=sigma, sqrt_crlb=crlb_axes, sqrt_pcrlb=sp, pcrlb=pc, z=z,
+        R=pr.R * config.r_scale if config.r_scale != 1.0 else pr.R, sigma_w2=R_true_obs,
         bias=np.where(visible, 0.0, np.nan), residual=fr.innovation, residual_var=fr.innovation_var,
         observation_names=obs.observation_names, angular=obs.angular, valid=valid, reason=reason,
         received_power=f_true, snr=snr, member_snr=(snr,), updated=fr.updated, gated=fr.gated,
@@ -463,11 +404,9 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall,
-        tracked_point="receiver", state_names=process.state_names, known_height=known,
-        error_z=err[:, 2] if three else None, sigma_z=sigma[:, 2] if three else None,
-        sqrt_crlb_z=crlb_axes[:, 2] if three else None, sqrt_pcrlb_z=sp[:, 2] if three else None,
-        R_true=R_true_obs, sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
+        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, x0=prep.x_hat0.copy(),
+        state_names=process.state_names, tracked_point="receiver", known_height=known,
+        sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
         variance_term_ratio=ratio, r_passes=pr.passes, r_mismatch=pr.mismatch, matched_scale=scale,
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
         room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),

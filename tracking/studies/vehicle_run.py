@@ -34,7 +34,7 @@ Pipeline of a run
    so that this stays below their resolution (``tests/tracking/test_consistency_checks.py``).
 3. **Measurement**: one draw ``procedure.sample(link, params, rng, n_draws=1)`` at the truth geometry with the
    run's own generator; NaN at invalid steps.
-4. **Filter** (:func:`tracking.filters.adapter.run_filter`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
+4. **Filter** (:func:`tracking.filters.loop.run_filters`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
    P₀ = diag(``initial_sigma``²).
 5. **Bounds and consistency**: NEES against the truth; the snapshot CRLB of (x11, y11) at each step from the same
    step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.metrics.pcrlb`) with J_z on
@@ -61,8 +61,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -70,8 +71,8 @@ from measurement.link import link_geometry, wrap_angle
 from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
+from tracking.filters.loop import run_filters
 from tracking.filters.loose import run_loose_filter
-from tracking.filters.run import run_filter
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.selection import is_alias, is_selection
@@ -80,9 +81,11 @@ from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
 from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
-from tracking.studies.common import child_generator, seed_sequence
-from tracking.studies.config import RunResult, StudyConfig
+from tracking.studies.axes import VEHICLE_AXES
+from tracking.studies.config import StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.results import RunResult
+from tracking.studies.seeds import child_generator, seed_sequence
 from tracking.studies.selection import MemberSelection, select_members
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
@@ -152,11 +155,29 @@ def check_setup(config: StudyConfig, setup: VehicleSetup) -> None:
     if not isinstance(setup, VehicleSetup):
         raise TrackingError(f"shared must hold the set-up of a vehicle study, got {type(setup).__name__}")
     if dataclasses.replace(config, seed=setup.config.seed) != setup.config:
-        raise TrackingError("shared was prepared for another configuration (tracking.studies.shared.prepare_study "
+        raise TrackingError("shared was prepared for another configuration (tracking.studies.study_setup.prepare_study "
                             "of this config gives the right one)")
 
 
-def _matched_measurement(config, setup, ss, link, cache, meas_rng):
+class RunMeasurement(NamedTuple):
+    """What a matched truth's measurement gives a run (:func:`_matched_measurement`), observations in the method's
+    order: σ_w² (n, m), z (n, m), the bias of the K draws, per-observation and per-step validity and the reasons,
+    the true G (n, m), every member's SNR, the first member's received power, and the observations' correlations
+    (n, m, m) or None."""
+
+    R: np.ndarray
+    z: np.ndarray
+    bias: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    truth: np.ndarray
+    member_snr: list
+    power: np.ndarray
+    correlations: np.ndarray | None
+
+
+def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasurement:
     """Variances, validity and the measurement of a matched truth (per run: its truth has its own geometry)."""
     obs, params = setup.obs, setup.params
     R_parts, bias_parts, z_parts, truth_parts, obs_parts, reasons = [], [], [], [], [], []
@@ -190,11 +211,11 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng):
         member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
         if power is None:
             power = sv.received_power if on_run_link else proc.received_power(link, params)
-    R, bias, valid_obs, valid, reason = stack_members(R_parts, bias_parts, obs_parts, reasons)
-    z = np.concatenate(z_parts, axis=1)
-    correlations = observation_correlations(setup.procedures, link, params, obs.slices, R.shape)
-    return (R, z, bias, valid_obs, valid, reason, np.concatenate(truth_parts, axis=1), member_snr, power,
-            correlations)
+    st = stack_members(R_parts, bias_parts, obs_parts, reasons)
+    correlations = observation_correlations(setup.procedures, link, params, obs.slices, st.R.shape)
+    return RunMeasurement(R=st.R, z=np.concatenate(z_parts, axis=1), bias=st.bias, valid_obs=st.valid_obs,
+                          valid=st.valid, reason=st.reason, truth=np.concatenate(truth_parts, axis=1),
+                          member_snr=member_snr, power=power, correlations=correlations)
 
 
 def _scenario_measurement_draw(config, setup, meas_rng):
@@ -218,7 +239,7 @@ def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | Non
     Parameters and errors as :func:`prepare_vehicle_run`.
     """
     prep = prepare_vehicle_run(config, seed, cache, registry, shared)
-    return finish_vehicle_run(prep, *filter_prepared(prep))
+    return finish_vehicle_run(prep, *filter_prepared([prep], per_state=True)[0])
 
 
 def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
@@ -236,7 +257,7 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     cache : VarianceCache, optional
         Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
     registry : mapping
-        Method registry (default :data:`tracking.methods.registry.BUILTIN_METHODS`).
+        Method registry (default :data:`tracking.methods.registry.METHODS`).
     shared : VehicleSetup, optional
         The set-up of ``config`` (:func:`tracking.studies.vehicle_setup.prepare_vehicle`), computed once for every
         run of a study; None: computed here. The numbers are the same either way.
@@ -324,28 +345,43 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         selection=selection)
 
 
-def filter_prepared(prep: PreparedVehicleRun):
-    """The filter of one prepared run: (FilterRun, residual, residual variance) (loose or tight coupling)."""
-    config = prep.config
+def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
+    """The filter of prepared runs of one study, all of them through one call of the one loop
+    (:func:`tracking.filters.loop.run_filters`; loose coupling: its per-step fixes, run by run): per run
+    (FilterRun, residual, residual variance). ``per_state``: single-state linearisations (one tracked run; a Monte
+    Carlo chunk leaves it False, :func:`~tracking.filters.loop.run_filters`)."""
+    first = preps[0]
+    config = first.config
     if config.coupling == "loose":
-        fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
-                              prep.R_filter, prep.inputs)
-        prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); NIS "
-                          "is the fixes' (dof = len(P)); per-observation residuals are not available")
-        return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
-    delayed = prep.setup.delayed
+        out = []
+        for prep in preps:
+            fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
+                                  prep.R_filter, prep.inputs)
+            prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
+                              "NIS is the fixes' (dof = len(P)); per-observation residuals are not available")
+            out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
+        return out
+
+    def stack(name):
+        arrays = [getattr(p, name) for p in preps]
+        return None if arrays[0] is None else np.stack(arrays)
+
+    delayed = first.setup.delayed
     if delayed is None:
-        fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
-                        prep.inputs, initiator=prep.initiator, correlations=prep.correlations)
-        return fr, fr.innovation, fr.innovation_var
+        frs = run_filters(first.obs, first.process, config.filter_config(), stack("x_hat0"), stack("P0"),
+                          stack("z"), stack("R_filter"), stack("inputs"), None,
+                          [p.initiator for p in preps], stack("correlations"), per_state)
+        return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
     # AoA1: the delayed-state (stochastic cloning) filter; NEES, bounds and metrics on the current state
-    x_aug0, P_aug0 = delayed.prior(prep.x_hat0, prep.P0)
-    fr = run_filter(DelayedObservation(prep.obs, delayed), delayed, config.filter_config(), x_aug0, P_aug0, prep.z,
-                    prep.R_filter, delayed.augment_input(prep.inputs),
-                    initiator=None if prep.initiator is None else DelayedInitiator(prep.initiator, NX),
-                    correlations=prep.correlations)
-    fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])
-    return fr, fr.innovation, fr.innovation_var
+    priors = [delayed.prior(p.x_hat0, p.P0) for p in preps]
+    inputs = [delayed.augment_input(p.inputs) for p in preps]
+    frs = run_filters(DelayedObservation(first.obs, delayed), delayed, config.filter_config(),
+                      np.stack([x for x, _ in priors]), np.stack([P for _, P in priors]), stack("z"),
+                      stack("R_filter"), None if inputs[0] is None else np.stack(inputs), None,
+                      [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
+                      stack("correlations"), per_state)
+    frs = [replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX]) for fr in frs]
+    return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
 
 
 def bounds_key(prep: PreparedVehicleRun) -> bytes:
@@ -426,11 +462,9 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
     wall = time.perf_counter() - prep.t_start
     return RunResult(
         config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
-        x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis,
-        nis_dof=fr.nis_dof, error_x=err[:, IX], error_y=err[:, IY],
-        sigma_x=np.sqrt(fr.P[:, IX, IX]), sigma_y=np.sqrt(fr.P[:, IY, IY]),
-        sqrt_crlb_x=crlb_xy[:, 0], sqrt_crlb_y=crlb_xy[:, 1], sqrt_pcrlb_x=sp[:, 0], sqrt_pcrlb_y=sp[:, 1],
-        pcrlb=pc, z=z, R=R, bias=prep.bias, residual=residual, residual_var=residual_var,
+        x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=VEHICLE_AXES,
+        error=err[:, [IX, IY]], sigma=np.sqrt(fr.P[:, [IX, IY], [IX, IY]]), sqrt_crlb=crlb_xy, sqrt_pcrlb=sp,
+        pcrlb=pc, z=z, R=prep.R_filter, sigma_w2=R, bias=prep.bias, residual=residual, residual_var=residual_var,
         observation_names=obs.observation_names, angular=obs.angular.copy(), valid=prep.valid, reason=prep.reason,
         received_power=prep.power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
         n_invalid=prep.n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
@@ -438,5 +472,6 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, valid_obs=valid_obs, used=fr.used,
-        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier, selection=prep.selection)
+        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, x0=prep.x_hat0.copy(),
+        valid_obs=valid_obs, used=fr.used, reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier,
+        selection=prep.selection)

@@ -1,7 +1,7 @@
 """What a vehicle run computes before it draws anything: :func:`prepare_vehicle` (config) → :class:`VehicleSetup`.
 
 Everything here is a deterministic function of the configuration (never of the run's seed), so a Monte Carlo study
-computes it once and hands the same immutable object to every run (:mod:`tracking.studies.shared`); a single run
+computes it once and hands the same immutable object to every run (:mod:`tracking.studies.study_setup`); a single run
 computes it for itself. Both are the same code (:func:`tracking.studies.vehicle_run.run_vehicle_study` always runs
 from a setup), so a run's numbers do not depend on whether its setup was shared.
 
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,8 +38,9 @@ from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
 from tracking.models.delayed import DelayedStateProcess
 from tracking.models.vehicle import IX, IY, NX, ProcessModel, state_from_scenario
-from tracking.studies.common import method_entropy, scenario_by_name, scenario_window
 from tracking.studies.config import StudyConfig, procedure_options, r_correction_factor
+from tracking.studies.scenario_input import scenario_by_name, scenario_window
+from tracking.studies.seeds import method_entropy
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_process, scenario_process
@@ -186,16 +188,26 @@ class VehicleSetup:
         return int(self.t.shape[0])
 
 
-def stack_members(R_parts, bias_parts, obs_parts, reasons):
+class StackedMembers(NamedTuple):
+    """The members' σ_w², biases and validity stacked in the method's observation order (:func:`stack_members`)."""
+
+    R: np.ndarray
+    bias: np.ndarray
+    valid_obs: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+
+
+def stack_members(R_parts, bias_parts, obs_parts, reasons) -> StackedMembers:
     """The members' σ_w², biases and validity masks stacked in the method's observation order, with the step's
-    validity (every observation valid) and its reasons joined by "; " → (R, bias, valid_obs, valid, reason)."""
+    validity (every observation valid) and its reasons joined by "; "."""
     R = np.concatenate(R_parts, axis=1)
     bias = np.concatenate(bias_parts, axis=1)
     valid_obs = np.concatenate(obs_parts, axis=1)
     reason = reasons[0]
     for r in reasons[1:]:
         reason = np.where(reason == "", r, np.where(r == "", reason, np.char.add(np.char.add(reason, "; "), r)))
-    return R, bias, valid_obs, valid_obs.all(axis=1), reason
+    return StackedMembers(R, bias, valid_obs, valid_obs.all(axis=1), reason)
 
 
 def observation_correlations(procedures, link, params, slices, shape):

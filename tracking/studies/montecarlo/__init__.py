@@ -35,10 +35,10 @@ records, the chunk size),
 
 Shared work and chunks
 ----------------------
-What every run of the study computes alike (:mod:`tracking.studies.shared`: for a scenario truth the sampled
+What every run of the study computes alike (:mod:`tracking.studies.study_setup`: for a scenario truth the sampled
 variances σ_w², validity, snapshot CRLB, J_z and PCRLB on the truth; for every truth the scenario window, models
-and procedures) is prepared once per study by :func:`tracking.studies.shared.prepare_study` and passed to every run.
-Serially it goes through one :class:`~tracking.studies.variances.VarianceCache` (and, with ``out_dir`` on this
+and procedures) is prepared once per study by :func:`tracking.studies.study_setup.prepare_study` and passed to every
+run. Serially it goes through one :class:`~tracking.studies.variances.VarianceCache` (and, with ``out_dir`` on this
 machine, its disk cache ``out_dir/variances/``, so a resumed study does not draw the variances again). On Dask it is
 prepared in this process and scattered to every worker once (``Client.scatter(..., broadcast=True)``); the runs are
 submitted in chunks of :func:`~tracking.studies.montecarlo.tasks.chunk_size` runs per task
@@ -85,10 +85,10 @@ from tracking.studies.montecarlo.aggregate import CONFIDENCE, EFFICIENCY_CONFIDE
 from tracking.studies.montecarlo.identity import HASH_EXCLUDED, config_hash, config_identity, shares_variances
 from tracking.studies.montecarlo.records import RunRecord
 from tracking.studies.montecarlo.resources import check_study_size, memory_limit
-from tracking.studies.montecarlo.result import MonteCarloResult
 from tracking.studies.montecarlo.runner import run_monte_carlo
 from tracking.studies.montecarlo.store import FORMAT_VERSION, MANIFEST, RUN_FILE, VARIANCE_DIR, check_out_dir
 from tracking.studies.montecarlo.tasks import child_seed, chunk_size, compute_chunk, compute_run
+from tracking.studies.results import MonteCarloResult
 
 __all__ = ["CONFIDENCE", "EFFICIENCY_CONFIDENCE", "FORMAT_VERSION", "HASH_EXCLUDED", "MANIFEST", "RUN_FILE",
            "VARIANCE_DIR", "Aggregates", "MonteCarloResult", "RunRecord", "aggregate_runs", "check_out_dir",

@@ -25,13 +25,13 @@ import numpy as np
 
 import scenarios
 from tracking.errors import TrackingError
-from tracking.studies.montecarlo.records import ARRAYS, OPTIONAL_ARRAYS
+from tracking.studies.montecarlo.records import RECORD_COLUMNS
 from tracking.studies.montecarlo.tasks import CHUNK_RUNS, MAX_CHUNK
 
 MEMORY_FRACTION = 0.5
 """Fraction of the machine's memory (:func:`machine_memory`) a study may plan to use."""
 
-RECORD_ARRAYS = len(ARRAYS) + len(OPTIONAL_ARRAYS)
+RECORD_ARRAYS = RECORD_COLUMNS
 """Per-step arrays of a record, counted as float64 (an upper bound: ``valid`` is bool, optional ones may be absent)."""
 
 AGGREGATE_COPIES = 8
@@ -41,7 +41,7 @@ PER_RUN_OVERHEAD = 4096
 """Bytes of Python objects per record (dataclass, array headers, notes, dict entry)."""
 
 CHUNK_BYTES_PER_STEP = 2048
-"""Peak bytes per run and step of a chunk on the batched path (measured with tracemalloc on chunks of 16 and 64
+"""Peak bytes per run and step of a chunk of runs filtered together (measured with tracemalloc on chunks of 16 and 64
 runs: 1.1 kB for ``platoon``, 1.9 kB for ``robot-loop``), counted for one chunk: the serial ``chunk_runs``
 (:data:`CHUNK_RUNS` by default), :data:`MAX_CHUNK` on Dask."""
 

@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from tracking.methods.registry import get_method
 from tracking.studies.chain_growth import chain_growth
 from tracking.studies.method_comparison import common_window, compare_methods
-from tracking.views.figures.common import CM, FigureResult, attach_caption, fmt
+from tracking.views.figures.rendering import CM, FigureResult, attach_caption, fmt
 
 RUNS = {False: 5, True: 1}
 TRIALS = {False: 100, True: 20}

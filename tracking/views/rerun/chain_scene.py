@@ -23,7 +23,7 @@ from scenarios.registry import parameters
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, check_writable
 from tracking.models.vehicle import IX, IY
-from tracking.studies.common import scenario_by_name
+from tracking.studies.scenario_input import scenario_by_name
 from tracking.views.rerun.columns import (
     send_points2d,
     send_scalars,

@@ -1,5 +1,5 @@
-"""The seed-independent work of a study done once (tracking.studies.shared): a run with the shared object is bit for
-bit the run without it, the shared object is immutable and refuses another configuration, and the Monte Carlo
+"""The seed-independent work of a study done once (tracking.studies.study_setup): a run with the shared object is
+bit for bit the run without it, the shared object is immutable and refuses another configuration, and the Monte Carlo
 chunks (tracking.studies.montecarlo.tasks) cut the runs without changing a number."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from tracking.studies.montecarlo.tasks import (
     compute_run,
 )
 from tracking.studies.run import run_study
-from tracking.studies.shared import prepare_study
+from tracking.studies.study_setup import prepare_study
 from tracking.studies.variances import VarianceCache
 
 BASE = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.5, trials=20)
@@ -81,9 +81,9 @@ def test_shared_arrays_are_read_only_and_runs_get_their_own():
         with pytest.raises(ValueError):
             a.flat[0] = a.flat[0]
     r = run_study(BASE, 0, shared=shared)
-    for a in (r.R, r.bias, r.valid, r.reason, r.x_true, r.pcrlb, r.P0, r.t):
+    for a in (r.sigma_w2, r.bias, r.valid, r.reason, r.x_true, r.pcrlb, r.P0, r.t):
         assert a.flags.writeable
-    assert not np.shares_memory(r.R, m.R) and not np.shares_memory(r.pcrlb, m.pcrlb)
+    assert not np.shares_memory(r.sigma_w2, m.R) and not np.shares_memory(r.pcrlb, m.pcrlb)
 
 
 def test_shared_of_a_scenario_study_holds_its_bounds():
@@ -134,19 +134,18 @@ def test_chunks_partition_indices_in_order(size):
     assert all(len(p) == size for p in parts[:-1]) and 1 <= len(parts[-1]) <= size
 
 
-@pytest.mark.parametrize("path", ["batched", "filterpy"])
 @pytest.mark.parametrize("name", ["scenario-rtof-ekf", "matched-truth-ukf", "robot"])
-def test_compute_chunk_equals_run_by_run(name, path):
+def test_compute_chunk_equals_run_by_run(name):
     config = CONFIGS[name]
     idx = [4, 1, 6]
     seeds = [child_seed(9, i) for i in idx]
     cache = VarianceCache()
-    recs = compute_chunk(config, seeds, idx, cache, None, path)        # prepares the shared work itself
+    recs = compute_chunk(config, seeds, idx, cache, None)              # prepares the shared work itself
     assert [r.index for r in recs] == idx
     shared = prepare_study(config, VarianceCache())
     for rec, ss, i in zip(recs, seeds, idx):
-        assert rec.arrays_equal(compute_run(config, ss, i, VarianceCache(), path=path))
-        assert rec.arrays_equal(compute_chunk(config, [ss], [i], VarianceCache(), shared, path)[0])
+        assert rec.arrays_equal(compute_run(config, ss, i, VarianceCache()))          # a chunk of one, bit for bit
+        assert rec.arrays_equal(compute_chunk(config, [ss], [i], VarianceCache(), shared)[0])
     draws = [r.variance_computations for r in recs]
     assert draws == ([1, 0, 0] if name.startswith("scenario") else [0, 0, 0] if name == "robot" else [1, 1, 1])
     with pytest.raises(ValueError, match="same length"):
