@@ -1,9 +1,10 @@
 """What each scenario's parameters mean: unit, valid range and a one-line description (:func:`describe`).
 
-The builders (:mod:`scenarios.highway`, :mod:`scenarios.indoor`) validate their arguments; the declarations here say
-the same thing to a user before a call (``vlp-track scenario NAME --params``, ``--set NAME=VALUE``). Every builder
-parameter is declared (a test checks it), with its kind: ``float``, ``bool``, ``float or none`` (None: the
-builder's own rule), or ``object`` (a Python value, e.g. a receiver layout: not settable from a command line).
+The builders (:mod:`scenarios.highway`, :mod:`scenarios.chain`, :mod:`scenarios.indoor`) validate their
+arguments; the declarations here say the same thing to a user before a call (``vlp-track scenario NAME --params``,
+``--set NAME=VALUE``). Every builder parameter is declared (a test checks it), with its kind: ``float``, ``bool``,
+``float or none`` (None: the builder's own rule), or ``object`` (a Python value, e.g. a receiver layout: not
+settable from a command line).
 """
 
 from __future__ import annotations
@@ -113,6 +114,18 @@ DECLARATIONS: dict[str, dict[str, Declaration]] = {
                     "steer_amplitude": Declaration("rad", "(0, max_steer], or none (from lateral_acceleration)",
                                                    "steering amplitude", "float or none"),
                     "lead_in": Declaration("s", ">= 0", "manoeuvre start before t = 0")},
+    "platoon-chain": {**_COMMON_VEHICLE,
+                      "n_vehicles": Declaration("", "a whole number in [2, 10]", "vehicles in the platoon (N)"),
+                      "link": Declaration("", "a whole number in [0, n_vehicles - 1]",
+                                          "0: the whole chain; i: link i alone (follower i tracking vehicle i - 1)"),
+                      "ego_speed": Declaration("m/s", "> 0", "constant speed of the tail vehicle (27.78 = 100 km/h)"),
+                      "gap_start": Declaration("m", "> 0", "gap of link 1 at t = 0"),
+                      "gap_end": Declaration("m", "> 0 (every vehicle must keep a positive speed)",
+                                             "gap of link 1 at t = T"),
+                      "gap_step": Declaration("m", "finite, every link's gap > 0",
+                                              "added to both gaps of each link further back"),
+                      "lateral_offset": Declaration("m", "finite", "lateral offset of each vehicle's centre line "
+                                                                   "from the one behind it (positive left)")},
     "robot": {**_COMMON_ROBOT,
               "ramp": Declaration("s", "> 0, duration > 2 ramp", "acceleration / deceleration time")},
     "robot-loop": dict(_COMMON_ROBOT),

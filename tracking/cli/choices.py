@@ -1,15 +1,16 @@
 """What the subcommands share: one choice check, the method check against the registry, and the help texts of
 ``--scenario``, ``--method``, ``--filter`` listed from the registries (so a registered filter or method is named)."""
 
-from scenarios.registry import ROBOT_SCENARIOS, VEHICLE_SCENARIOS
+from scenarios.registry import CHAIN_SCENARIOS, ROBOT_SCENARIOS, VEHICLE_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import check_scenario, fusion_members, method_names, method_specs
+from tracking.methods.selection import ALL_VEHICLE_METHODS, is_alias
 
 
 def scenario_help(robot: bool = True) -> str:
     """``--scenario``'s help: the registered scenarios by platform."""
-    text = f"one of {', '.join(VEHICLE_SCENARIOS)} (vehicles)"
+    text = f"one of {', '.join(VEHICLE_SCENARIOS + CHAIN_SCENARIOS)} (vehicles)"
     return text + (f" or {', '.join(ROBOT_SCENARIOS)} (robot)" if robot else "")
 
 
@@ -17,7 +18,9 @@ def method_help(robot: bool = True, fusion: bool = True) -> str:
     """``--method``'s help: the registered methods by platform."""
     text = f"one of {', '.join(method_names('vehicle'))}"
     if fusion:
-        text += ", or a fusion of them joined by '+' (e.g. rtof+aoa2)"
+        text += (", or a fusion of them joined by '+' (e.g. rtof+aoa2), all (every valid observation of "
+                 f"{'+'.join(ALL_VEHICLE_METHODS)} fused) or best (per step the valid method with the smallest "
+                 "snapshot bound)")
     return text + (f"; the robot: {', '.join(method_names('robot'))}" if robot else "")
 
 
@@ -44,6 +47,12 @@ def check_method(method: str, scenario: str, robot: bool, allow_invalid: bool) -
     scenario's methods; a method outside its assumptions (000 Section IV) is refused with the reason unless
     ``allow_invalid``.
     """
+    if is_alias(method):
+        alias = method.strip().lower()
+        if robot:
+            raise TrackingError(f"--method {alias} combines the vehicle methods of 000; --scenario {scenario} is a "
+                                "robot scenario: use rss")
+        return alias
     members = fusion_members(method)
     valid = method_names()
     for m in members:

@@ -42,6 +42,7 @@ import time
 import numpy as np
 
 import scenarios
+from tracking.cli.chain import mc_chain
 from tracking.cli.choices import check_method, choice, filter_help, method_help, scenario_help
 from tracking.cli.options import (
     HelpFormatter,
@@ -140,7 +141,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def build_config(args):
     """Validate every option before any work; returns the StudyConfig. Raises TrackingError."""
 
-    valid_scenarios = tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.ROBOT_SCENARIOS)
+    valid_scenarios = (tuple(scenarios.VEHICLE_SCENARIOS) + tuple(scenarios.CHAIN_SCENARIOS)
+                       + tuple(scenarios.ROBOT_SCENARIOS))
     scenario = choice("--scenario", args.scenario, valid_scenarios)
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
@@ -250,6 +252,8 @@ def _hard_link_into(target: str, store: str) -> bool:
 def run(args) -> int:
 
     config = build_config(args)
+    if config.scenario in scenarios.CHAIN_SCENARIOS:
+        return mc_chain(args, config)
     t0 = time.perf_counter()
     result = run_monte_carlo(config, args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                              out_dir=args.out, progress=not args.no_progress,

@@ -23,6 +23,9 @@ refused (as ``signal-dependent`` / ``constant`` are for vehicles); ``--trials`` 
 (its noise models are analytic) and are ignored with a note. A 3-D run adds
 ``rmse_z``, ``mean_sigma_z``, ``mean_sqrt_crlb_z``, ``mean_sqrt_pcrlb_z`` to the table and the JSON.
 
+``--scenario platoon-chain``: one row per follower, JSON ``chain`` and ``links`` (:mod:`tracking.cli.chain`);
+``--method best`` adds ``method_steps`` and ``method_choice`` (:mod:`tracking.studies.selection`).
+
 The NEES and NIS lines compare the time averages with χ²(Σ dof)/n at 95 % (exact for the NIS of a consistent
 filter; too narrow for the NEES, whose errors are correlated in time) and give the fraction of steps inside the
 per-step 95 % interval (:func:`consistency`).
@@ -47,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from scenarios.highway import RATE_HZ
+from tracking.cli.chain import run_chain_command
 from tracking.cli.choices import check_method, choice, filter_help, method_help, scenario_help
 from tracking.cli.clock import process_start_time
 from tracking.cli.options import (
@@ -69,8 +73,9 @@ from tracking.studies.run import run_study
 from tracking.views.rerun import write_recording
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
+CHAIN_SCENARIOS = ("platoon-chain",)
 ROBOT_SCENARIOS = ("robot", "robot-loop", "robot-3d")
-SCENARIOS = VEHICLE_SCENARIOS + ROBOT_SCENARIOS
+SCENARIOS = VEHICLE_SCENARIOS + CHAIN_SCENARIOS + ROBOT_SCENARIOS
 """Scenario names accepted by ``--scenario`` (``robot-3d``: unknown receiver height, a 3-D state)."""
 
 TRUTHS = ("scenario", "matched")
@@ -192,10 +197,13 @@ def run(args) -> int:
     started = process_start_time()
     startup = max(time.time() - started, 0.0)   # interpreter, imports, argument parsing: what the user waited for first
     s = validate(args)
+    if s["scenario"] in CHAIN_SCENARIOS:
+        return run_chain_command(study_config(args, s), args.json, s["rrd"], args.n_sigma,
+                                 spawn_viewer if args.spawn else None)
     recorder = start_recorder(args, s)
     t0 = time.perf_counter()
     try:
-        result = _run_study(args, s)
+        result = run_study(study_config(args, s))
     except BaseException:
         if recorder is not None:
             recorder.abort()
@@ -292,17 +300,17 @@ def _start_time(text: str):
     return value
 
 
-def _run_study(args, s):
-    config = StudyConfig(scenario=s["scenario"], method=s["method"], noise=s["noise"], filter=s["filter"],
-                         truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
-                         # outside the method's assumptions no step may be valid: study the bias from t = 0
-                         start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
-                         coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
-                         dropout=args.dropout,
-                         outliers=args.outliers, outlier_sigma=args.outlier_sigma,
-                         allow_invalid=args.allow_invalid, seed=args.seed, scenario_overrides=s["overrides"],
-                         q_long=args.q_long, q_lat=args.q_lat, q_yaw=args.q_yaw)
-    return run_study(config)
+def study_config(args, s) -> StudyConfig:
+    """The StudyConfig of the validated settings ``s``."""
+    return StudyConfig(scenario=s["scenario"], method=s["method"], noise=s["noise"], filter=s["filter"],
+                       truth=s["truth"], trials=s["trials"], path=s["path"], duration=args.duration,
+                       # outside the method's assumptions no step may be valid: study the bias from t = 0
+                       start=0.0 if (args.allow_invalid and args.start == "valid") else args.start,
+                       coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
+                       dropout=args.dropout,
+                       outliers=args.outliers, outlier_sigma=args.outlier_sigma,
+                       allow_invalid=args.allow_invalid, seed=args.seed, scenario_overrides=s["overrides"],
+                       q_long=args.q_long, q_lat=args.q_lat, q_yaw=args.q_yaw)
 
 
 def _quote(path: str) -> str:

@@ -102,6 +102,8 @@ class RunResult(AxisViews):
         The track was (re)initiated from the position fix (:mod:`tracking.filters.initiation`).
     dropped, outlier : (n, m) bool or None
         Injected dropouts and outliers (:mod:`tracking.studies.faults`).
+    selection : MemberSelection or None
+        ``method="best"``: the member used per step (:mod:`tracking.studies.selection`); ``sqrt_crlb`` is its bound.
     """
 
     config: object
@@ -158,6 +160,7 @@ class RunResult(AxisViews):
     reinitialised: np.ndarray | None = field(default=None, kw_only=True)
     dropped: np.ndarray | None = field(default=None, kw_only=True)
     outlier: np.ndarray | None = field(default=None, kw_only=True)
+    selection: object = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:
@@ -217,6 +220,8 @@ class RunResult(AxisViews):
             "divergence_reason": self.divergence_reason, "wall_time_s": self.wall_time,
             "real_time_factor": self.real_time_factor,
         })
+        if self.selection is not None:          # --method best (tracking.studies.selection.MemberSelection)
+            out.update(method_steps=self.selection.steps(), method_choice=self.selection.labels())
         return out
 
     def to_xarray(self):
