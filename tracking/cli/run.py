@@ -52,6 +52,7 @@ from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
 from tracking.cli.recorder import ForkedRecorder, can_fork
 from tracking.errors import TrackingError
+from tracking.filters.imm import mode_labels
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
@@ -434,6 +435,9 @@ def summary_json(result, cons: dict, run_wall: float, rec_info=None, clock: dict
     out["run_wall_time_s"] = run_wall
     out["recording_wall_time_s"] = rec_info.wall_time if rec_info is not None else None
     out["notes"] = list(result.notes)
+    if getattr(result, "mode_probability", None) is not None:     # a filter with modes (imm)
+        out["mode_probability"] = result.mode_probability
+        out["mode_names"] = list(mode_labels(result.config.filter_config(), result.mode_probability.shape[1]))
     missing = [k for k in JSON_KEYS if k not in out]
     if missing:
         raise TrackingError(f"internal: the run's summary lacks the JSON keys {missing}")

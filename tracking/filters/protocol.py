@@ -28,6 +28,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from tracking.errors import TrackingError
+from tracking.filters.imm import ImmConfig
 from tracking.filters.registry import filter_names
 
 
@@ -68,6 +69,9 @@ class FilterConfig:
         :class:`tracking.filters.numerics.DivergenceMonitor`).
     eig_floor : float
         Relative eigenvalue floor of the covariance repair (> 0).
+    imm : ImmConfig
+        Modes, transition matrix and mode filter of the ``imm`` filter (:class:`tracking.filters.imm.ImmConfig`;
+        read by no other filter).
     """
 
     kind: str = "ekf"
@@ -79,6 +83,7 @@ class FilterConfig:
     divergence_probability: float = 1e-6
     eig_floor: float = 1e-12
     divergence_gated_run: int = 20
+    imm: ImmConfig = ImmConfig()
 
     def __post_init__(self) -> None:
         if self.kind not in filter_names():
@@ -99,6 +104,11 @@ class FilterConfig:
             raise TrackingError(f"divergence_gated_run must be an integer >= 1, got {self.divergence_gated_run!r}")
         if not (math.isfinite(self.eig_floor) and self.eig_floor > 0):
             raise TrackingError(f"eig_floor must be finite and > 0, got {self.eig_floor!r}")
+        if not isinstance(self.imm, ImmConfig):
+            raise TrackingError(f"imm must be an ImmConfig, got {type(self.imm).__name__}")
+        if self.imm.mode_filter not in filter_names():
+            raise TrackingError(f"imm.mode_filter must be one of {', '.join(n for n in filter_names() if n != 'imm')}, "
+                                f"got {self.imm.mode_filter!r}")
 
 
 
@@ -138,6 +148,9 @@ class FilterRun:
         The track was (re)initiated at this step (:mod:`tracking.filters.run`, the initiator hook).
     used : (n, m) bool or None
         Observations that entered an accepted update (or a re-initialisation).
+    mode_probability : (n, r) or None
+        The filter's ``mode_probability`` after each step, for a filter that has one (the IMM,
+        :mod:`tracking.filters.imm`); NaN where the filter stopped.
     """
 
     x: np.ndarray
@@ -157,6 +170,7 @@ class FilterRun:
     wall_time: float
     reinitialised: np.ndarray | None = None
     used: np.ndarray | None = None
+    mode_probability: np.ndarray | None = None
 
     @property
     def n_reinitialised(self) -> int:
@@ -172,18 +186,20 @@ class FilterRun:
 
 
 def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped, div_step,
-                 reason, fallbacks, clips, wall) -> FilterRun:
+                 reason, fallbacks, clips, wall, mode_probability=None) -> FilterRun:
     """A filtered sequence's :class:`FilterRun` after the end-of-loop checks shared by every filter loop
     (:func:`tracking.filters.run.run_filter`, :func:`tracking.filters.batched_run.run_filter_batched`): a
     non-finite state stops the run there, a stopped run is NaN from that step and diverged, eigenvalue clipping of
-    the UKF's square root declares divergence, and a re-initialised step has no NIS dof. ``xs`` and ``Ps`` are
-    modified in place."""
+    the UKF's square root declares divergence, and a re-initialised step has no NIS dof. ``xs``, ``Ps`` and
+    ``mode_probability`` ((n, r) or None) are modified in place."""
     finite = np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))
     if stopped < 0 and not finite.all():
         stopped = int(np.argmin(finite))
         reason = f"non-finite state or covariance from step {stopped}"
     if stopped >= 0:
         xs[stopped:], Ps[stopped:] = np.nan, np.nan
+        if mode_probability is not None:
+            mode_probability[stopped:] = np.nan
         div_step = stopped if div_step < 0 else min(div_step, stopped)
     if clips and div_step < 0:
         div_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
@@ -193,4 +209,4 @@ def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, rei
         x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
         gated=gated, not_pd=not_pd, cholesky_fallbacks=fallbacks, eigen_clips=clips,
         diverged=div_step >= 0, divergence_step=div_step, divergence_reason=reason, wall_time=wall,
-        reinitialised=reinit, used=updated[:, None] & usable)
+        reinitialised=reinit, used=updated[:, None] & usable, mode_probability=mode_probability)

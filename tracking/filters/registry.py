@@ -2,8 +2,9 @@
 
 ``register_filter(name, factory)`` adds a filter (``factory(obs, process, config, x0, P0)`` returns an object with
 filterpy's names, :mod:`tracking.filters.protocol`); ``get_filter(name)`` returns the factory; ``filter_names()``
-lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`) and the iterated
-EKF on filterpy's EKF (:mod:`tracking.filters.iterated`). A package can add
+lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`), the iterated
+EKF on filterpy's EKF (:mod:`tracking.filters.iterated`) and the interacting multiple model ``imm``
+(:mod:`tracking.filters.imm`), whose modes are registered filters looked up here. A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
 
@@ -24,6 +25,7 @@ from importlib.metadata import entry_points
 from tracking.errors import TrackingError
 from tracking.filters.batched import BatchedEKF, BatchedUKF
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.imm import imm_factory
 from tracking.filters.iterated import IteratedEKF
 
 ENTRY_POINT_GROUP = "vlp_track.filters"
@@ -98,6 +100,9 @@ def get_filter(name: str) -> FilterFactory:
 def filter_names() -> tuple[str, ...]:
     """Names of the registered filters, built-ins first."""
     return FILTERS.names()
+
+
+FILTERS.register("imm", imm_factory(get_filter))
 
 
 BATCHED_FILTERS: dict = {FilterpyEKF: BatchedEKF, FilterpyUKF: BatchedUKF}

@@ -96,6 +96,9 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
         if correlations.shape != (n, m, m):
             raise TrackingError(f"correlations must have shape ({n}, {m}, {m}), got {correlations.shape}")
     filt = get_filter(config.kind)(obs, process, config, x0, P0)
+    # a filter with mode probabilities (the IMM) has them recorded after every step
+    modes = getattr(filt, "mode_probability", None)
+    mode_p = None if modes is None else np.full((n, np.size(modes)), np.nan)
     gate = gate_thresholds(config.gate_probability, m)
     R_full = np.zeros((m, m))
     usable = np.isfinite(z) & np.isfinite(variances) & (variances > 0)
@@ -138,6 +141,8 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
                     ask = forced = False
                     started = tentative = True
                     xs[k], Ps[k] = filt.x, filt.P
+                    if mode_p is not None:
+                        mode_p[k] = filt.mode_probability
                     continue
                 ask = forced
             if attempt[k]:
@@ -207,7 +212,9 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
             break
         xs[k] = filt.x
         Ps[k] = filt.P
+        if mode_p is not None:
+            mode_p[k] = filt.mode_probability
     wall = time.perf_counter() - t0
     return finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped,
                         divergence_step, reason, int(getattr(filt, "cholesky_fallbacks", 0)),
-                        int(getattr(filt, "eigen_clips", 0)), wall)
+                        int(getattr(filt, "eigen_clips", 0)), wall, mode_p)

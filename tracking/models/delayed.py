@@ -122,6 +122,16 @@ class DelayedStateProcess:
         return self._Q.copy()
 
     @property
+    def angular_state(self) -> np.ndarray | None:
+        """Which entries of x_aug are angles, (nx,) bool: the base model's ``angular_state`` and the same entries
+        of every clone (None when the base model has none)."""
+        base = getattr(self.base, "angular_state", None)
+        if base is None:
+            return None
+        base = np.asarray(base, dtype=bool)
+        return np.concatenate([base] + [base[list(self.clone)]] * self.lag)
+
+    @property
     def selection(self) -> np.ndarray:
         """S, (c, n)."""
         return self._S.copy()

@@ -128,6 +128,12 @@ class ProcessModel:
         return self._Q.copy()
 
     @property
+    def angular_state(self) -> np.ndarray:
+        """Which state entries are angles, (6,) bool (:data:`ANGULAR_STATE`: ψ), for filters that average states
+        (:mod:`tracking.filters.imm`)."""
+        return ANGULAR_STATE.copy()
+
+    @property
     def accel_psd(self) -> np.ndarray:
         """Σ_a = q_lat n nᵀ + q_long u uᵀ, (2, 2) [m²/s³] (module docstring)."""
         n = np.array([math.cos(self.ref_heading), math.sin(self.ref_heading)])

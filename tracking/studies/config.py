@@ -343,6 +343,9 @@ class RunResult:
         The track was (re)initiated from the position fix (:mod:`tracking.filters.initiation`).
     dropped, outlier : (n, m) bool or None
         Injected dropouts and outliers (:mod:`tracking.studies.faults`).
+    mode_probability : (n, r) or None
+        Mode probabilities after each step of a filter with modes (``imm``: columns in the order of
+        :attr:`tracking.filters.imm.ImmConfig.mode_names`); None for the other filters.
     """
 
     config: StudyConfig
@@ -399,6 +402,7 @@ class RunResult:
     reinitialised: np.ndarray | None = field(default=None, kw_only=True)
     dropped: np.ndarray | None = field(default=None, kw_only=True)
     outlier: np.ndarray | None = field(default=None, kw_only=True)
+    mode_probability: np.ndarray | None = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:

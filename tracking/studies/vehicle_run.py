@@ -425,4 +425,4 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, valid_obs=valid_obs, used=fr.used,
-        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier)
+        reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier, mode_probability=fr.mode_probability)

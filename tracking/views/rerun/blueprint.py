@@ -66,6 +66,8 @@ def run_blueprint(result, trails=(), n_sigma: float = DEFAULT_N_SIGMA, confidenc
               for ax, _ in series_axes(result)]
     bounds += [_series_view("/series/nees", f"NEES, χ²({nx}) {pct} bounds"),
                _series_view("/series/nis", f"NIS, χ²(n_z) {pct} bounds")]
+    if getattr(result, "mode_probability", None) is not None:
+        bounds.append(_series_view("/filter/mode_probability", "mode probabilities (IMM)"))
     residuals = [_series_view(f"/series/residual/{entity_name(o)}", f"residual {o} vs ±σ_w")
                  for o in result.observation_names]
     right = rrb.Tabs(

@@ -116,6 +116,7 @@ ENTITY_TABLE: tuple[EntityDoc, ...] = (
     EntityDoc("/series/events/reinitialised", "Scalars (SeriesPoints)",
               "1 where the track was (re)initiated from the two-step position fix"),
     EntityDoc("/log/tracking", "TextLog", "each track (re)initiation and the detected divergence"),
+    EntityDoc("/filter/mode_probability/{mode}", "Scalars", "IMM: probability of mode {mode} after each step"),
     EntityDoc("/room", "ViewCoordinates (static)", "robot room frame, z up (001 Ch. 4, origin at the floor centre) "
               "[m]"),
     EntityDoc("/room/box, /room/led", "Boxes3D, Points3D (static)", "room walls, the LED"),

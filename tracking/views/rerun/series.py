@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tracking.filters.imm import mode_labels
 from tracking.methods.registry import scenario_platform
 from tracking.metrics.consistency import chi2_interval, per_step_interval
 from tracking.views.rerun.columns import send_scalars, style_lines, style_points, time_column
@@ -64,6 +65,7 @@ def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None
         style_points(rec, "series/nis/gated", "gated (rejected) update", COLORS["gated"])
         send_scalars(rec, "series/nis/gated", t, result.nis, keep=gated)
     log_events(rec, result)
+    log_mode_probability(rec, result)
 
     for j, name in enumerate(result.observation_names):
         base = f"series/residual/{entity_name(name)}"
@@ -72,6 +74,24 @@ def log_time_series(rec, result, confidence: float = DEFAULT_CONFIDENCE) -> None
         style_lines(rec, f"{base}/sigma_w", ["+σ_w", "−σ_w"], [COLORS["sigma_w"]] * 2)
         send_scalars(rec, f"{base}/value", t, np.asarray(result.residual, dtype=float)[:, j])
         send_scalars(rec, f"{base}/sigma_w", t, np.stack([sw, -sw], axis=1))
+
+
+def mode_entities(result) -> list[tuple[str, str]]:
+    """(entity path, mode name) of the run's mode probabilities (``filter/mode_probability/{mode}``); empty for a
+    filter without modes."""
+    mp = getattr(result, "mode_probability", None)
+    if mp is None:
+        return []
+    names = mode_labels(result.config.filter_config(), int(np.shape(mp)[1]))
+    return [(f"filter/mode_probability/{entity_name(name)}", name) for name in names]
+
+
+def log_mode_probability(rec, result) -> None:
+    """One scalar series per mode of a filter with modes (the IMM): its probability after each step."""
+    t = np.asarray(result.t, dtype=float)
+    for j, (path, name) in enumerate(mode_entities(result)):
+        style_lines(rec, path, [f"P({name})"], [_LINK_COLORS[j % len(_LINK_COLORS)]], [1.5])
+        send_scalars(rec, path, t, np.asarray(result.mode_probability, dtype=float)[:, j])
 
 
 def log_events(rec, result) -> None:
