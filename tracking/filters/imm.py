@@ -50,9 +50,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
+
+LOG_2PI = math.log(2.0 * math.pi)
 
 DEFAULT_MODE_NAMES = ("quiet", "manoeuvre")
 
@@ -167,34 +170,46 @@ def state_angles(process, nx: int) -> np.ndarray:
     return a
 
 
-def moment_match(X, P, w, angular, ref: int):
-    """Mean and covariance of the Gaussian mixture Σ_i w_i N(X_i, P_i), angles about X_ref (module docstring).
+def mix(X, P, W, angular, ref: int):
+    """Moment-matched mixtures of r Gaussians N(X_i, P_i): column j of the weights W (r, q) gives mixture j,
+    x_j = X_ref + Σ_i W_ij wrap(X_i − X_ref) and P_j = Σ_i W_ij [P_i + (X_i − x_j)(X_i − x_j)ᵀ] (module
+    docstring; one reference for all columns: the modes lie within π of each other).
 
-    X (r, n), P (r, n, n), w (r,) summing to 1, angular (n,) bool. Returns (x (n,), P (n, n)).
+    X (r, n), P (r, n, n), W (r, q) with columns summing to 1, angular: integer indices of the angle entries.
+    Returns (x (q, n), P (q, n, n)).
     """
+    r, n = X.shape
     D = X - X[ref]
-    if angular.any():
+    if angular.size:
         D[:, angular] = wrap_angle(D[:, angular])
-    dbar = w @ D
-    x = X[ref] + dbar
-    E = D - dbar
-    return x, np.einsum("i,ijk->jk", w, P) + (E.T * w) @ E
+    Wt = W.T
+    dbar = Wt @ D                                                      # (q, n)
+    second = P + D[:, :, None] * D[:, None, :]                         # P_i + d_i d_iᵀ
+    Pm = (Wt @ second.reshape(r, n * n)).reshape(-1, n, n) - dbar[:, :, None] * dbar[:, None, :]
+    return X[ref] + dbar, Pm
+
+
+def moment_match(X, P, w, angular, ref: int):
+    """The one mixture Σ_i w_i N(X_i, P_i) of :func:`mix`: (x (n,), P (n, n))."""
+    x, Pm = mix(X, P, np.asarray(w, dtype=float)[:, None], np.flatnonzero(np.asarray(angular, dtype=bool))
+                if np.asarray(angular).dtype == bool else np.asarray(angular), ref)
+    return x[0], Pm[0]
 
 
 def mixture_innovation(Y, S, w):
     """Moment-matched innovation (y, S) of Σ_j w_j N(Y_j, S_j) (module docstring)."""
     y = w @ Y
     E = Y - y
-    return y, np.einsum("i,ijk->jk", w, S) + (E.T * w) @ E
+    return y, (w[:, None, None] * S).sum(axis=0) + (E.T * w) @ E
 
 
 def log_likelihood(y, S, SI=None) -> float:
-    """log N(y; 0, S) [log of 1/unit^m]."""
-    sign, logdet = np.linalg.slogdet(S)
-    if sign <= 0:
+    """log N(y; 0, S) [log of 1/unit^m] (−inf if S is not positive definite); ``SI`` = S⁻¹ when the filter has it."""
+    L, info = dpotrf(S, lower=1, clean=0)
+    if info != 0:
         return -math.inf
-    SI = np.linalg.inv(S) if SI is None else SI
-    return -0.5 * (float(y @ SI @ y) + logdet + y.shape[0] * math.log(2.0 * math.pi))
+    nis = float(y @ (np.linalg.inv(S) if SI is None else SI) @ y)
+    return -0.5 * nis - float(np.log(np.diagonal(L)).sum()) - 0.5 * y.shape[0] * LOG_2PI
 
 
 class InteractingMultipleModel:
@@ -217,7 +232,7 @@ class InteractingMultipleModel:
         dt = float(process.dt)
         nx = F.shape[0]
         self.mode_names = imm.mode_names
-        self.angular = state_angles(process, nx)
+        self.angular = np.flatnonzero(state_angles(process, nx))
         self.transition = imm.transition_matrix(dt)
         self.initial_probability = imm.initial(dt)
         self.filters = [mode_factory(obs, ModeProcess(F=F, Q=s * Q, dt=dt), config, x0, P0) for s in imm.q_scales]
@@ -236,8 +251,11 @@ class InteractingMultipleModel:
         return X, P
 
     def _combine(self):
+        if len(self.filters) == 1:
+            return self.filters[0].x, self.filters[0].P
         X, P = self._stack()
-        return moment_match(X, P, self.mu, self.angular, int(np.argmax(self.mu)))
+        x, Pm = mix(X, P, self.mu[:, None], self.angular, int(self.mu.argmax()))
+        return x[0], Pm[0]
 
     @property
     def x(self) -> np.ndarray:
@@ -301,15 +319,16 @@ class InteractingMultipleModel:
         self._restoring = False
         T, mu = self.transition, self.mu
         cbar = T.T @ mu
-        X, P = self._stack()
         if len(self.filters) > 1:
             # μ_i|j: column j mixes mode j's prior; a mode of zero predicted probability keeps its own state
+            X, P = self._stack()
             W = T * mu[:, None]
             live = cbar > 0
             W[:, live] /= cbar[live]
+            X0, P0 = mix(X, P, W, self.angular, int(mu.argmax()))
             for j, f in enumerate(self.filters):
                 if live[j]:
-                    f.x, f.P = moment_match(X, P, W[:, j], self.angular, int(np.argmax(W[:, j])))
+                    f.x, f.P = X0[j].copy(), P0[j].copy()
         for f in self.filters:
             f.predict(u)
         self.mu = cbar / cbar.sum()
