@@ -21,6 +21,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.vehicle_run import prepare_vehicle_run
 
 ONE_MODE = dict(mode_names=("only",), q_scales=(1.0,), sojourn_s=(1.0,))
+TWO_MODES = dict(mode_names=("quiet", "manoeuvre"), q_scales=(1e-4, 1.0), sojourn_s=(4.0, 1.0))
 
 
 class PositionObservation:
@@ -77,7 +78,7 @@ def test_mixing_wraps_angles():
     assert abs(x[IPSI] - math.pi) < 1e-12                        # plain addition would give 0
     assert Pm[IPSI, IPSI] == pytest.approx(1e-4 + eps**2)       # the spread of ±ε about π, not of ±(π − ε)
     # the same inside the filter: two modes at ±(π − ε), mixed half and half, predict ψ ≈ π
-    imm = imm_filter(ProcessModel(), ImmConfig(transition=((0.5, 0.5), (0.5, 0.5))), X[0], P[0])
+    imm = imm_filter(ProcessModel(), ImmConfig(**TWO_MODES, transition=((0.5, 0.5), (0.5, 0.5))), X[0], P[0])
     imm.filters[1].x = X[1].copy()
     imm.mu = np.array([0.5, 0.5])
     imm.predict()
@@ -102,7 +103,7 @@ def synthetic_manoeuvre(rng, dt=0.005, n=1200, start=500, stop=700, accel=8.0, s
 def test_mode_probabilities_sum_to_one_and_follow_a_manoeuvre(rng):
     truth, z, var = synthetic_manoeuvre(rng)
     process = ProcessModel(q_long=64.0, q_lat=64.0, q_yaw=1e-4)     # a_peak² τ with τ = 1 s
-    imm = FilterConfig(kind="imm", imm=ImmConfig(q_scales=(1e-4, 1.0)))
+    imm = FilterConfig(kind="imm", imm=ImmConfig(**TWO_MODES))
     fr = run_filter(PositionObservation(), process, imm, truth[0], np.diag([1e-4, 1e-4, 1e-2, 1e-2, 1e-4, 1e-4]), z,
                     var)
     mp = fr.mode_probability
@@ -140,7 +141,7 @@ def test_restoring_the_prior_restores_every_mode_and_reinitiation_resets_them():
 
 
 def test_transition_matrix_and_initial_probabilities_follow_the_sojourn_times():
-    c = ImmConfig(sojourn_s=(4.0, 1.0))
+    c = ImmConfig(**TWO_MODES)
     T = c.transition_matrix(0.005)
     np.testing.assert_allclose(T.sum(axis=1), 1.0)
     np.testing.assert_allclose(np.diag(T), np.exp(-0.005 / np.array([4.0, 1.0])))
@@ -150,8 +151,8 @@ def test_transition_matrix_and_initial_probabilities_follow_the_sojourn_times():
 
 
 @pytest.mark.parametrize("bad, match", [
-    (dict(q_scales=(1.0,)), "q_scales"), (dict(sojourn_s=(1.0, -1.0)), "sojourn_s"),
-    (dict(transition=((0.5, 0.6), (0.5, 0.5))), "transition"), (dict(initial_probability=(0.3, 0.3)), "initial"),
+    (dict(q_scales=(1.0,)), "q_scales"), (dict(sojourn_s=(1.0, 1.0, -1.0)), "sojourn_s"),
+    (dict(transition=((0.5, 0.6, 0.0),) * 3), "transition"), (dict(initial_probability=(0.3, 0.3, 0.3)), "initial"),
     (dict(mode_names=("a", "a")), "mode_names"), (dict(mode_filter="imm"), "mode_filter")])
 def test_bad_settings_are_refused(bad, match):
     with pytest.raises(TrackingError, match=match):
@@ -169,9 +170,9 @@ def test_run_json_and_recording_carry_the_mode_probabilities(tmp_path, monkeypat
     assert cli.main(["run", "--scenario", "lane-change", "--method", "aoa2", "--filter", "imm", "--duration", "0.2",
                      "--trials", "20", "--json", str(out), "--rrd", str(rrd)]) == 0
     doc = json.loads(out.read_text())
-    assert doc["mode_names"] == ["quiet", "manoeuvre"]
+    assert doc["mode_names"] == list(ImmConfig().mode_names) == ["quiet", "moderate", "manoeuvre"]
     mp = np.array(doc["mode_probability"], dtype=float)
-    assert mp.shape == (doc["n_steps"], 2)
+    assert mp.shape == (doc["n_steps"], 3)
     np.testing.assert_allclose(mp.sum(axis=1), 1.0, atol=1e-12)
     from rerun.chunk import RrdReader
     store = RrdReader(str(rrd)).store()

@@ -57,17 +57,23 @@ from tracking.errors import TrackingError
 
 LOG_2PI = math.log(2.0 * math.pi)
 
-DEFAULT_MODE_NAMES = ("quiet", "manoeuvre")
+DEFAULT_MODE_NAMES = ("quiet", "moderate", "manoeuvre")
 
-DEFAULT_Q_SCALES = (0.01, 1.0)
-"""Q_j / Q. The manoeuvre mode is the study's own Q (the scenario tuning covers the peak relative acceleration,
-:mod:`tracking.studies.vehicle_process`); the quiet mode's 1 % is a tenth of that acceleration's standard deviation
-(√0.01), what a straight road or a steady gap leaves."""
+DEFAULT_Q_SCALES = (1e-4, 0.1, 1.0)
+"""Q_j / Q, a ladder of relative acceleration levels. The manoeuvre mode is the study's own Q: the scenario tuning
+covers the *peak* relative acceleration, q = a_peak² τ (:mod:`tracking.studies.vehicle_process`). The moderate mode
+(0.1: an acceleration of √0.1 ≈ 30 % of the peak) is the typical level of a smooth manoeuvre, whose acceleration
+is mostly well below its peak (``platoon``'s sinusoidal bump, the ego frame's rotation in ``lane-change``). The
+quiet mode (1e-4: 1 % of the peak) is a nearly constant relative velocity: a steady gap on a straight road, where
+any larger Q makes the filter claim more velocity uncertainty than it has (``join``). Two modes of scales 0.01 and 1
+leave a smooth manoeuvre between them: the quiet mode, fed by mixing, follows it with a lag while claiming 10 % of
+the peak (measured: ``lane-change`` ANEES 11.8 with (0.01, 1); docs/TRACKERS.md)."""
 
-DEFAULT_SOJOURN_S = (4.0, 1.0)
-"""Mean sojourn times [s]: a manoeuvre lasts about τ = 1 s, the time scale of the scenario Q tuning (the 2 s steer of
-``lane-change``, half a period of ``platoon``'s bump); a quiet stretch several seconds (000 Section IV's runs are
-2 to 6 s)."""
+DEFAULT_SOJOURN_S = (10.0, 2.0, 1.0)
+"""Mean sojourn times [s]: quiet stretches of highway driving between lane or speed changes last ten seconds and
+more; a smooth manoeuvre (the 2 s steer of ``lane-change``) about 2 s; a peak of acceleration about τ = 1 s, the
+time scale of the scenario Q tuning. Long quiet sojourns also limit what mixing leaks from the wider modes into the
+quiet one (p_ij μ_i / c̄_j per step), which otherwise acts as extra process noise of the quiet mode."""
 
 
 @dataclass(frozen=True)
