@@ -14,7 +14,8 @@ inside their intervals, step counts and wall times, and how the measurements arr
 observation valid), ``updated_steps`` (at least one observation used), ``partial_steps`` (updated with a strict
 subset), ``reinitialised`` (track (re)initiations from the position fix), ``injected_dropouts`` and
 ``injected_outliers`` (observations, ``--dropout P``, ``--outliers P``, ``--outlier-sigma S``) and ``gated``
-(updates rejected by the χ² gate).
+(updates rejected by the χ² gate). A filter with modes (``--filter imm``) adds ``mode_probability`` (per step, one
+probability per mode) and ``mode_names``.
 
 Robot scenarios (``robot``, ``robot-loop``; ``robot-3d`` with an unknown receiver height and a 3-D state) run the
 SIMO RSS tracker of :mod:`tracking.studies.robot` (``--method rss``, the default there); its ``--noise`` is
@@ -94,7 +95,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="vehicles: channel condition of 000 Table I, low or high (default: low); robot: "
                         "signal-dependent (002 eq. 5 with signal shot noise, default) or constant (001 Chapter 4's "
                         "sigma^2 per photodiode)")
-    p.add_argument("--filter", default="ekf", metavar="F", help="ekf or ukf, from filterpy (default: ekf)")
+    p.add_argument("--filter", default="ekf", metavar="F",
+                   help="ekf or ukf (filterpy), iekf, imm (interacting multiple model) or a registered filter "
+                        "(default: ekf)")
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model "
                         "(default: scenario)")

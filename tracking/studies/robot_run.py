@@ -472,4 +472,4 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
         room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),
         used=pr.used & fr.updated[:, None], reinitialised=fr.reinitialised, dropped=faults.dropped,
-        outlier=faults.outlier)
+        outlier=faults.outlier, mode_probability=fr.mode_probability)
