@@ -23,9 +23,9 @@ from tracking.studies.vehicle_run import prepare_vehicle_run
 
 REPEATS = 3
 MAX_RATIO_PER_MODE = 4.0
-"""IMM / EKF cost per run, per mode. Measured 2.2 (platoon/rtof, 1201 steps) and 3.7 (lane-change/aoa2, where an EKF
-step costs 95 µs): the mixing, likelihoods and combination are some 40 numpy calls on 6 × 6 matrices per step,
-about 0.7 ms, comparable with the mode filters' own updates."""
+"""IMM / EKF cost per run, per mode. Measured 2.2 and 2.6 (platoon/rtof, 1201 steps), 3.7 and 2.4 (lane-change/aoa2)
+in two runs on a shared machine: the mixing, likelihoods and combination are some 40 numpy calls on 6 × 6 matrices
+per step, comparable with the mode filters' own updates."""
 
 
 def filtered(prep, kind):
