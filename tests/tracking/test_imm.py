@@ -185,3 +185,19 @@ def test_run_json_and_recording_carry_the_mode_probabilities(tmp_path, monkeypat
     assert cli.main(["run", "--scenario", "lane-change", "--method", "aoa2", "--duration", "0.2", "--trials", "20",
                      "--json", str(ekf), "--no-rrd"]) == 0
     assert "mode_probability" not in json.loads(ekf.read_text())
+
+
+def test_a_gated_update_leaves_the_modes_as_a_missing_measurement(rng):
+    truth, z, var = synthetic_manoeuvre(rng, n=400, start=150, stop=250)
+    process = ProcessModel(q_long=64.0, q_lat=64.0, q_yaw=1e-4)
+    config = FilterConfig(kind="imm", imm=ImmConfig(**TWO_MODES))
+    P0 = np.diag([1e-4, 1e-4, 1e-2, 1e-2, 1e-4, 1e-4])
+    outlier, missing = z.copy(), z.copy()
+    outlier[200] += 5.0                                              # 250 σ: rejected by the χ² gate
+    missing[200] = np.nan
+    gated = run_filter(PositionObservation(), process, config, truth[0], P0, outlier, var)
+    skipped = run_filter(PositionObservation(), process, config, truth[0], P0, missing, var)
+    assert gated.gated[200] and gated.n_gated == 1
+    np.testing.assert_array_equal(gated.x, skipped.x)
+    np.testing.assert_array_equal(gated.P, skipped.P)
+    np.testing.assert_array_equal(gated.mode_probability, skipped.mode_probability)
