@@ -20,6 +20,7 @@ import pytest
 from scenarios.registry import get
 from tracking import cli
 from tracking.cli import run as run_cmd
+from tracking.cli import run_summary
 from tracking.methods.registry import check_scenario
 from tracking.studies.vehicle_run import valid_windows
 
@@ -200,7 +201,7 @@ def test_spawn_without_a_display_warns_and_keeps_the_run(tmp_path, capsys, monke
 
 
 def test_json_keys_are_exactly_documented():
-    assert run_cmd.JSON_KEYS == KEYS
+    assert run_summary.JSON_KEYS == KEYS
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -151,7 +151,15 @@ def check(method, scenario, noise, kind, runs, duration, n_checks):
             f"[{e.lower:.3f}, {e.upper:.3f}]")
 
 
-KINDS = filter_names()
+REFERENCE_TRACKERS = {
+    "imm": "its modes scale the process noise by 1e-4, 0.1 and 1, so on a matched truth drawn with Q itself the "
+           "mixture claims less uncertainty than the truth has: it is judged on the scenarios' truth "
+           "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
+    "pf": "judged in tests/tracking/test_particle_consistency.py; at 500 particles a run costs 13-20 EKF runs, "
+          "beyond this grid's budget",
+}
+"""Registered trackers that are not Kalman filters of the matched model, each with why it is not in this grid."""
+KINDS = tuple(k for k in filter_names() if k not in REFERENCE_TRACKERS)
 DEFAULT_GRID = combos(SINGLE)
 FULL_GRID = combos(SINGLE + FUSIONS, ("low", "high"))
 DEFAULT = dict(runs=20, duration=1.0, n_checks=2 * len(KINDS) * len(DEFAULT_GRID))

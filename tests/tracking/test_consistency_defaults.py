@@ -30,7 +30,15 @@ SEED = 20261217                         # fixed before any result of this grid w
 CONFIDENCE = 0.95
 SCENARIOS = ("platoon", "join", "lane-change")
 METHODS = method_names("vehicle") + ("rtof+aoa2", "rtof+aoa1", "aoa2+aoa1", "pdoa+rtof")
-KINDS = filter_names()
+REFERENCE_TRACKERS = {
+    "imm": "its modes scale the process noise by 1e-4, 0.1 and 1, so on a matched truth drawn with Q itself the "
+           "mixture claims less uncertainty than the truth has: it is judged on the scenarios' truth "
+           "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
+    "pf": "judged in tests/tracking/test_particle_consistency.py; at 500 particles a run costs 13-20 EKF runs, "
+          "beyond this grid's budget",
+}
+"""Registered trackers that are not Kalman filters of the matched model, each with why it is not in this grid."""
+KINDS = tuple(k for k in filter_names() if k not in REFERENCE_TRACKERS)
 KNOWN_INCONSISTENT = {
     ("aoa1", "platoon", "ekf"): "ANEES 14.34 (EKF)",
     ("aoa1", "platoon", "ukf"): "ANEES 9.23 (UKF)",

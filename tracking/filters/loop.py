@@ -231,6 +231,9 @@ class FilterLoop:
         self.why_nis = (f"NIS persistently excessive: its sum over the last {config.divergence_window} accepted "
                         f"updates exceeds the {1 - config.divergence_probability:.6g} quantile of chi2(sum dof)")
         self.why_gated = f"{config.divergence_gated_run} consecutive updates rejected by the chi2 gate"
+        # a filter with modes (the IMM) has its mode probabilities recorded after every step
+        modes = getattr(filt, "mode_probability", None)
+        self.mode_p = None if modes is None else np.full((B, n, np.shape(modes)[1]), np.nan)
 
     def run(self) -> list[FilterRun]:
         filt, seq = self.filt, self.seq
@@ -249,12 +252,15 @@ class FilterLoop:
                 self.step(k)
             self.xs[:, k] = filt.x
             self.Ps[:, k] = filt.P
+            if self.mode_p is not None:
+                self.mode_p[:, k] = filt.mode_probability
         wall = (time.perf_counter() - t0) / max(self.B, 1)
         fallbacks, clips = filt.cholesky_fallbacks, filt.eigen_clips
         return [finished_run(self.xs[b], self.Ps[b], self.innov[b], self.innov_var[b], self.nis[b], self.dof[b],
                              self.updated[b], self.gated[b], self.not_pd[b], self.reinit[b], self.usable[b],
                              int(self.stopped[b]), int(self.div_step[b]), self.reasons[b], int(fallbacks[b]),
-                             int(clips[b]), wall) for b in range(self.B)]
+                             int(clips[b]), wall, None if self.mode_p is None else self.mode_p[b])
+                for b in range(self.B)]
 
     def step(self, k: int) -> None:
         """Step k's initiations and updates of the live runs, grouped by their masks of usable observations."""

@@ -7,8 +7,11 @@ A user registers a factory ``(obs, process, config, x0, P0)`` returning an objec
 (``x`` (B, nx), ``P`` (B, nx, nx), ``predict(rows, u)``, ``update(rows, z, R, cols, offsets)``,
 ``set_state(rows, x, P)``), calling each object as the per-run loop always did: ``update(z, R=R)`` with every
 observation, ``update(z, R=R, mask=mask, offset=offset)`` with some, ``offset=`` only when the method observes an
-earlier instant. The stacks mirror the objects' states after every call; an update is computed by the object,
-read, and undone until the loop applies it (so the gate's rejection restores the object's own prior).
+earlier instant. The stacks mirror the objects' states after every call. An update is computed by the object and
+read; the stack keeps showing the prior until the loop applies the update (:meth:`PerRunStack.set_state` with the
+object's own posterior keeps the object as the update left it: a filter with hidden state, such as the IMM's modes
+and their probabilities, is not reset by an assignment of what it already holds), and an update the loop does not
+apply (the gate's rejection) is undone by assigning the prior back before the object's next call.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ class PerRunStack:
         self.x = np.array([np.asarray(f.x, dtype=float).reshape(self.nx) for f in self.filters])
         self.P = np.array([np.asarray(f.P, dtype=float) for f in self.filters])
         self.si = None                                       # whether the filters keep SI = S⁻¹
+        self.pending: dict[int, tuple] = {}                  # run → (prior x, prior P, posterior x, posterior P)
 
     @property
     def cholesky_fallbacks(self) -> np.ndarray:
@@ -56,16 +60,39 @@ class PerRunStack:
         f = self.filters[b]
         self.x[b], self.P[b] = np.reshape(f.x, self.nx), f.P
 
+    def settle(self) -> None:
+        """Undo the updates the loop did not apply: the objects get their priors back (module docstring)."""
+        for b, (x0, P0, _, _) in self.pending.items():
+            f = self.filters[b]
+            f.x, f.P = x0.copy(), P0.copy()
+            self.mirror(b)
+        self.pending.clear()
+
     def set_state(self, rows, x: np.ndarray, P: np.ndarray) -> None:
-        """Assign x, P through the objects' names (the gate's restored prior, a re-initiation)."""
+        """Assign x, P through the objects' names (an accepted update, a repaired covariance, a re-initiation); an
+        object that already holds exactly that state from its own update keeps it untouched."""
         rows = as_index(rows, self.B)
         for i, b in enumerate(rows.tolist()):
             f = self.filters[b]
+            held = self.pending.pop(b, None)
+            if held is not None and np.array_equal(held[2], x[i]) and np.array_equal(held[3], P[i]):
+                self.mirror(b)
+                continue
             f.x, f.P = x[i].copy(), P[i].copy()
             self.mirror(b)
+        self.settle()
+
+    @property
+    def mode_probability(self) -> np.ndarray | None:
+        """(B, r): each object's ``mode_probability`` (the IMM's), None when the objects have none."""
+        self.settle()
+        if getattr(self.filters[0], "mode_probability", None) is None:
+            return None
+        return np.array([np.asarray(f.mode_probability, dtype=float) for f in self.filters])
 
     def predict(self, rows, u=None) -> dict:
         """``predict(u)`` of each run ``rows``; {row position: exception} of those that raised."""
+        self.settle()
         failed = {}
         for i, b in enumerate(as_index(rows, self.B).tolist()):
             try:
@@ -107,5 +134,5 @@ class PerRunStack:
                 failed[i] = exc
                 continue
             x_new[i], P_new[i] = np.reshape(f.x, self.nx), f.P
-            f.x, f.P = self.x[b].copy(), self.P[b].copy()
+            self.pending[b] = (self.x[b].copy(), self.P[b].copy(), x_new[i].copy(), P_new[i].copy())
         return Update(y, S, SI, x_new, P_new, failed)

@@ -104,6 +104,9 @@ class RunResult(AxisViews):
         Injected dropouts and outliers (:mod:`tracking.studies.faults`).
     selection : MemberSelection or None
         ``method="best"``: the member used per step (:mod:`tracking.studies.selection`); ``sqrt_crlb`` is its bound.
+    mode_probability : (n, r) or None
+        Mode probabilities after each step of a filter with modes (``imm``: columns in the order of
+        :attr:`tracking.filters.imm.ImmConfig.mode_names`); None for the other filters.
     """
 
     config: object
@@ -161,6 +164,7 @@ class RunResult(AxisViews):
     dropped: np.ndarray | None = field(default=None, kw_only=True)
     outlier: np.ndarray | None = field(default=None, kw_only=True)
     selection: object = field(default=None, kw_only=True)
+    mode_probability: np.ndarray | None = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:

@@ -474,4 +474,4 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, x0=prep.x_hat0.copy(),
         valid_obs=valid_obs, used=fr.used, reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier,
-        selection=prep.selection)
+        selection=prep.selection, mode_probability=fr.mode_probability)

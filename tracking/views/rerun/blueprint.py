@@ -68,6 +68,8 @@ def run_blueprint(result, trails=(), n_sigma: float = DEFAULT_N_SIGMA, confidenc
                _series_view("/series/nis", f"NIS, χ²(n_z) {pct} bounds")]
     if getattr(result, "selection", None) is not None:
         bounds.append(_series_view("/series/method", "best: the member used (switches in the Validity log)"))
+    if getattr(result, "mode_probability", None) is not None:
+        bounds.append(_series_view("/filter/mode_probability", "mode probabilities (IMM)"))
     residuals = [_series_view(f"/series/residual/{entity_name(o)}", f"residual {o} vs ±σ_w")
                  for o in result.observation_names]
     right = rrb.Tabs(
