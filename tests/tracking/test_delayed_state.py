@@ -249,9 +249,12 @@ def test_procedure_baseline_pairs_the_instants(rng):
 def test_baseline_configuration():
     assert baseline_steps(0.1, 0.005) == 20
     assert baseline_steps(0.005, 0.005) == 1
-    for bad in (0.0, -0.005, 0.007, float("nan"), True):
-        with pytest.raises(TrackingError, match="aoa1_dt must be a positive multiple of the step 0.005 s"):
+    # not a positive number at all: StudyConfig's field check names it first
+    for bad in (0.0, -0.005, float("nan"), True):
+        with pytest.raises(TrackingError, match=r"aoa1_dt must be a (finite )?(number|positive)"):
             StudyConfig(method="aoa1", scenario="join", aoa1_dt=bad)
+    with pytest.raises(TrackingError, match="aoa1_dt must be a positive multiple of the step 0.005 s"):
+        StudyConfig(method="aoa1", scenario="join", aoa1_dt=0.007)
     assert StudyConfig(method="aoa1", scenario="join", aoa1_dt=0.05).aoa1_lag == 10
 
 

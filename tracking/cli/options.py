@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import textwrap
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.registry import parse_overrides
@@ -139,3 +140,7 @@ class HelpFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action):
         return help_text(action)
+
+    def _split_lines(self, text, width):
+        # names like "platoon-chain" or a user's "my-user-filter" stay whole: no break at their hyphens
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
