@@ -134,3 +134,21 @@ def test_the_cli_refuses_with_exit_2_and_one_line(registered, capsys, tmp_path, 
     err = captured.err.strip().splitlines()
     assert len(err) == 1 and re.search(match, err[0]), err
     assert list(tmp_path.iterdir()) == []
+
+
+class DelayedOnly(FilterpyEKF):
+    """A filter written for the delayed-state process: it reads the clones the synthetic problem has not."""
+
+    def __init__(self, obs, process, config, x0, P0):
+        self.lag = int(process.lag)
+        super().__init__(obs, process, config, x0, P0)
+
+
+def test_a_filter_needing_the_studys_own_models_is_checked_by_its_signature_only():
+    register_filter("delayed-only", DelayedOnly)
+    try:
+        probe_filter("delayed-only", needs_mask="method aoa1")          # no refusal: the synthetic process lacks lag
+        r = run_study(StudyConfig(scenario="join", method="aoa1", filter="delayed-only", duration=0.1), seed=0)
+        assert r.n_steps > 0 and not r.diverged
+    finally:
+        unregister_filter("delayed-only")

@@ -105,6 +105,9 @@ def probe_filter(name: str, *, needs_mask: str = "", needs_offset: str = "", con
                  ) -> None:
     """Refuse filter ``name`` before any run if it does not follow the protocol (module docstring).
 
+    A factory that raises ``AttributeError`` on the synthetic problem reads something of the study's own models
+    (the delayed-state process's clones, say) and is checked by its signature only.
+
     Parameters
     ----------
     name : str
@@ -138,6 +141,10 @@ def probe_filter(name: str, *, needs_mask: str = "", needs_offset: str = "", con
                                       f"{getattr(factory, '__name__', 'it')}{sig} cannot ({exc})") from None
     try:
         filt = factory(obs, process, config, x0.copy(), P0.copy())
+    except AttributeError:
+        # the filter reads something of the study's own models that the synthetic problem has not (a filter written
+        # for the delayed-state process reads its clones): only its signature can be checked before the run
+        return
     except Exception as exc:        # a user's factory: its own error becomes the one-line refusal
         raise FilterProtocolError(f"filter {name!r}: factory{FACTORY_SIGNATURE} failed on the protocol probe: "
                                   f"{type(exc).__name__}: {exc}") from None
