@@ -40,9 +40,10 @@ import numpy as np
 
 import scenarios
 from tracking.cli.common import check_method, choice
-from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options
+from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
+from tracking.filters.protocol import DEFAULT_PARTICLES, PARTICLES_RANGE
 from tracking.filters.registry import FILTER_PATHS, filter_names
 from tracking.io import atomic_write_json, check_writable
 from tracking.methods.registry import method_names
@@ -90,6 +91,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="batched (default): the runs of a chunk filtered together, numpy over the run axis, equal "
                         "to the per-run filter to 1e-9 (built-in ekf / ukf on the vehicle methods; other filters "
                         "and the robot run per run); filterpy: each run through the registered filterpy filter")
+    p.add_argument("--particles", type=int_range(*PARTICLES_RANGE), default=DEFAULT_PARTICLES, metavar="N",
+                   help=f"particles of --filter pf, in [{PARTICLES_RANGE[0]}, {PARTICLES_RANGE[1]}] (ignored by the "
+                        "other filters)")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
                    help="seconds to wait for --scheduler to answer")
     p.add_argument("--dashboard", default=None, metavar="ADDR",
@@ -178,7 +182,7 @@ def build_config(args):
                        path=path, start=args.start, duration=args.duration, allow_invalid=args.allow_invalid,
                        seed=args.seed, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
                        dropout=args.dropout,
-                       outliers=args.outliers, outlier_sigma=args.outlier_sigma)
+                       outliers=args.outliers, outlier_sigma=args.outlier_sigma, particles=args.particles)
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")
     return config

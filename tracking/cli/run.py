@@ -52,6 +52,7 @@ from tracking.cli.common import check_method, choice
 from tracking.cli.options import add_aoa1_dt_option, add_qrx_option, add_tracking_options, int_range
 from tracking.cli.recorder import ForkedRecorder, can_fork
 from tracking.errors import TrackingError
+from tracking.filters.protocol import DEFAULT_PARTICLES, PARTICLES_RANGE
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names
@@ -125,6 +126,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_qrx_option(p)
     add_aoa1_dt_option(p)
     add_tracking_options(p)
+    p.add_argument("--particles", type=int_range(*PARTICLES_RANGE), default=DEFAULT_PARTICLES, metavar="N",
+                   help=f"particles of --filter pf, in [{PARTICLES_RANGE[0]}, {PARTICLES_RANGE[1]}] (default: "
+                        f"{DEFAULT_PARTICLES}; ignored by the other filters)")
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")
@@ -292,7 +296,7 @@ def _run_study(args, s):
                          coupling=args.coupling, r_scale=args.r_scale, qrx=args.qrx, aoa1_dt=args.aoa1_dt,
                          dropout=args.dropout,
                          outliers=args.outliers, outlier_sigma=args.outlier_sigma,
-                         allow_invalid=args.allow_invalid, seed=args.seed)
+                         allow_invalid=args.allow_invalid, seed=args.seed, particles=args.particles)
     return run_study(config)
 
 

@@ -30,6 +30,13 @@ import numpy as np
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 
+DEFAULT_PARTICLES = 1000
+"""Particles of ``pf`` by default (docs/TRACKERS.md: the consistency studies at this N)."""
+
+PARTICLES_RANGE = (50, 1_000_000)
+"""Valid particle counts: below 50 the cloud's covariance in 9 dimensions is noise; above 10⁶ one step's arrays
+exceed ~100 MB."""
+
 
 @runtime_checkable
 class Filter(Protocol):
@@ -68,6 +75,12 @@ class FilterConfig:
         :class:`tracking.filters.numerics.DivergenceMonitor`).
     eig_floor : float
         Relative eigenvalue floor of the covariance repair (> 0).
+    particles : int
+        N, particles of the particle filter ``pf`` (:data:`PARTICLES_RANGE`; default :data:`DEFAULT_PARTICLES`);
+        unused by the Kalman filters.
+    seed : int, numpy.random.SeedSequence or None
+        Seed of a filter's own generator (the particle filter's): a run passes its filter child
+        (:func:`tracking.studies.common.filter_seed`); None: 0. Unused by deterministic filters.
     """
 
     kind: str = "ekf"
@@ -79,6 +92,8 @@ class FilterConfig:
     divergence_probability: float = 1e-6
     eig_floor: float = 1e-12
     divergence_gated_run: int = 20
+    particles: int = DEFAULT_PARTICLES
+    seed: object = None
 
     def __post_init__(self) -> None:
         if self.kind not in filter_names():
@@ -99,6 +114,13 @@ class FilterConfig:
             raise TrackingError(f"divergence_gated_run must be an integer >= 1, got {self.divergence_gated_run!r}")
         if not (math.isfinite(self.eig_floor) and self.eig_floor > 0):
             raise TrackingError(f"eig_floor must be finite and > 0, got {self.eig_floor!r}")
+        lo, hi = PARTICLES_RANGE
+        if (isinstance(self.particles, bool) or not isinstance(self.particles, (int, np.integer))
+                or not lo <= self.particles <= hi):
+            raise TrackingError(f"particles must be an integer in [{lo}, {hi}], got {self.particles!r}")
+        if not (self.seed is None or isinstance(self.seed, np.random.SeedSequence)
+                or (isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool) and self.seed >= 0)):
+            raise TrackingError(f"seed must be None, an integer >= 0 or a numpy.random.SeedSequence, got {self.seed!r}")
 
 
 

@@ -3,7 +3,8 @@
 ``register_filter(name, factory)`` adds a filter (``factory(obs, process, config, x0, P0)`` returns an object with
 filterpy's names, :mod:`tracking.filters.protocol`); ``get_filter(name)`` returns the factory; ``filter_names()``
 lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`) and the iterated
-EKF on filterpy's EKF (:mod:`tracking.filters.iterated`). A package can add
+EKF on filterpy's EKF (:mod:`tracking.filters.iterated`) and the resample-move particle filter ``pf``
+(:mod:`tracking.filters.particle`). A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
 
@@ -25,6 +26,7 @@ from tracking.errors import TrackingError
 from tracking.filters.batched import BatchedEKF, BatchedUKF
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
 from tracking.filters.iterated import IteratedEKF
+from tracking.filters.particle import ParticleFilter
 
 ENTRY_POINT_GROUP = "vlp_track.filters"
 
@@ -75,7 +77,7 @@ class FilterRegistry:
         return tuple(self._factories)
 
 
-FILTERS = FilterRegistry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF})
+FILTERS = FilterRegistry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF, "pf": ParticleFilter})
 """The process's filter registry (built-ins first, then registrations in order)."""
 
 

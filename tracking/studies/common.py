@@ -32,6 +32,17 @@ def child_generator(ss: np.random.SeedSequence, i: int) -> np.random.Generator:
                                                         pool_size=ss.pool_size))
 
 
+FILTER_CHILD = 5
+"""Child of a run's SeedSequence that seeds its filter's own generator (children 0-2 draw the truth, the initial
+error and the measurements; 4 the injected faults)."""
+
+
+def filter_seed(ss: np.random.SeedSequence) -> np.random.SeedSequence:
+    """The seed of a run's filter (the particle filter's generator): child :data:`FILTER_CHILD` of ``ss``, without
+    mutating it, so that the filter's draws do not depend on how runs are scheduled."""
+    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (FILTER_CHILD,), pool_size=ss.pool_size)
+
+
 def method_entropy(base: int, method: str, extra=()) -> list[int]:
     """Entropy of one method's variance draw: the same for the method alone and inside a fusion."""
     return [int(base), zlib.crc32(method.encode())] + [int(e) for e in extra]

@@ -15,7 +15,7 @@ import numpy as np
 from measurement.presets import NOISE_CONDITIONS
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.errors import TrackingError
-from tracking.filters.protocol import FilterConfig
+from tracking.filters.protocol import DEFAULT_PARTICLES, FilterConfig
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import method_specs
 from tracking.methods.rss import ROBOT_NOISE_MODELS
@@ -158,6 +158,8 @@ class StudyConfig:
         AoA1's baseline Δt between its two instants (000 eq. 12-13), a positive multiple of the scenario's step
         (default :data:`DEFAULT_AOA1_DT`); the tracker then holds Δt / step clones of the earlier state
         (:mod:`tracking.models.delayed`).
+    particles : int
+        N of the particle filter ``pf`` (:data:`tracking.filters.protocol.PARTICLES_RANGE`); unused by the others.
     reinitiate : bool
         Track (re)initiation from the two-step position fix at the start, after a gap that makes the prior useless,
         and after a divergence (:mod:`tracking.filters.initiation`; default True).
@@ -198,6 +200,7 @@ class StudyConfig:
     outlier_sigma: float = 20.0
     reinitiate: bool = True
     aoa1_dt: float = DEFAULT_AOA1_DT
+    particles: int = DEFAULT_PARTICLES
 
     def __post_init__(self) -> None:
         baseline_steps(self.aoa1_dt, DEFAULT_DT, "aoa1_dt")
@@ -258,6 +261,7 @@ class StudyConfig:
         if isinstance(self.scenario_overrides, Mapping):
             object.__setattr__(self, "scenario_overrides", tuple(sorted(self.scenario_overrides.items())))
         FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta, ukf_kappa=self.ukf_kappa,
+                     particles=self.particles,
                      gate_probability=self.gate_probability, divergence_window=self.divergence_window)
 
     @property
@@ -269,10 +273,11 @@ class StudyConfig:
         """Options of ``spec``'s procedure from this config (:func:`procedure_options`)."""
         return procedure_options(spec, self.qrx, self.aoa1_lag)
 
-    def filter_config(self) -> FilterConfig:
+    def filter_config(self, seed=None) -> FilterConfig:
+        """The filter's settings; ``seed``: the run's filter seed (a filter's own generator, :class:`FilterConfig`)."""
         return FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta,
                             ukf_kappa=self.ukf_kappa, gate_probability=self.gate_probability,
-                            divergence_window=self.divergence_window)
+                            divergence_window=self.divergence_window, particles=self.particles, seed=seed)
 
     def with_(self, **changes) -> StudyConfig:
         """A copy with some fields changed (validated again)."""

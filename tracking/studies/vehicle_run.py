@@ -79,7 +79,7 @@ from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
 from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
-from tracking.studies.common import child_generator, seed_sequence
+from tracking.studies.common import child_generator, filter_seed, seed_sequence
 from tracking.studies.config import RunResult, StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
@@ -323,13 +323,13 @@ def filter_prepared(prep: PreparedVehicleRun):
         return fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)
     delayed = prep.setup.delayed
     if delayed is None:
-        fr = run_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z, prep.R_filter,
-                        prep.inputs, initiator=prep.initiator, correlations=prep.correlations)
+        fr = run_filter(prep.obs, prep.process, config.filter_config(filter_seed(prep.ss)), prep.x_hat0, prep.P0,
+                        prep.z, prep.R_filter, prep.inputs, initiator=prep.initiator, correlations=prep.correlations)
         return fr, fr.innovation, fr.innovation_var
     # AoA1: the delayed-state (stochastic cloning) filter; NEES, bounds and metrics on the current state
     x_aug0, P_aug0 = delayed.prior(prep.x_hat0, prep.P0)
-    fr = run_filter(DelayedObservation(prep.obs, delayed), delayed, config.filter_config(), x_aug0, P_aug0, prep.z,
-                    prep.R_filter, delayed.augment_input(prep.inputs),
+    fr = run_filter(DelayedObservation(prep.obs, delayed), delayed, config.filter_config(filter_seed(prep.ss)),
+                    x_aug0, P_aug0, prep.z, prep.R_filter, delayed.augment_input(prep.inputs),
                     initiator=None if prep.initiator is None else DelayedInitiator(prep.initiator, NX),
                     correlations=prep.correlations)
     fr = replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])
