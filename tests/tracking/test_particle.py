@@ -145,3 +145,35 @@ def test_singular_prior_and_helpers():
 def test_particles_validated(value):
     with pytest.raises(TrackingError, match=r"particles must be an integer in \[50, 1000000\]"):
         FilterConfig(kind="pf", particles=value)
+
+
+def test_unobserved_static_state_keeps_its_variance():
+    """A state without process noise that no observation sees keeps its prior variance exactly (Stein's regression
+    moments give it zero information whatever the sample), and a weakly observed one follows the Kalman filter over
+    a long run: the plain sample covariance of a resample-move cloud lost 46 % of σ here after 400 steps."""
+    dt = 0.1
+    F = np.eye(4)
+    F[0, 1] = dt
+    Q = np.zeros((4, 4))
+    Q[:2, :2] = 0.5 * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    H = np.array([[1.0, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 0.0]])     # position + offset precisely, offset coarsely
+    R = np.diag([1e-4, 1.0])
+    rng = np.random.default_rng(0)
+    x, P0, zs = np.array([0.0, 1.0, 0.3, 0.0]), np.eye(4), []
+    for k in range(200):
+        if k:
+            x = F @ x
+            x[:2] += rng.multivariate_normal(np.zeros(2), Q[:2, :2])
+        zs.append(H @ x + rng.multivariate_normal(np.zeros(2), R))
+    x_kf, P_kf = kalman(F, Q, H, R, np.zeros(4), P0, zs)
+    f = ParticleFilter(LinearObservation(H), Process(F, Q), FilterConfig(kind="pf", particles=300, seed=1),
+                       np.zeros(4), P0)
+    for k, z in enumerate(zs):
+        if k:
+            f.predict()
+        f.update(z, R=R)
+    # to the rounding of the forward differences of log ℓ (|log ℓ| ε_mach / step ~ 1e-7 per step)
+    assert f.P[3, 3] == pytest.approx(1.0, abs=1e-5)
+    sd = np.sqrt(np.diagonal(P_kf))
+    np.testing.assert_allclose(np.sqrt(np.diagonal(f.P)), sd, rtol=0.01)
+    assert np.all(np.abs(f.x - x_kf) < 0.05 * sd)

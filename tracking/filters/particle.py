@@ -19,14 +19,12 @@ update(z, R)
     ``y``, ``S``: the predicted measurement's mean and covariance under the prior draws, plus R, so NIS, the χ² gate
     and the recordings read the same names as for the Kalman filters.
 moments
-    Two estimators of the posterior mean and covariance in u: the weighted sample moments, whose Monte Carlo error is
-    proportional to the *posterior* spread, and Stein's identities for a N(0, I) prior, E[u] = E[∇ log ℓ],
-    Cov = I + E[∇ log ℓ (u − ū)ᵀ], whose error is proportional to the *information* (zero along a direction the
-    likelihood does not see). Each eigen-direction of the sample covariance takes the estimator with the smaller
-    error (:func:`blended_moments`). Why: a direction without information and without process noise keeps its
-    variance from step to step; re-estimating it from N particles at every step makes it a random walk (relative
-    step √(2/N)) with a downward bias from resampling, which collapsed a bootstrap and a plain resample-move filter
-    (σ 0.5-0.7 of the EKF's after 300 steps in ``join``).
+    From the posterior particles and ∇ log ℓ at each (forward differences in u), by Stein's identities for the
+    N(0, I) prior (:func:`regression_moments`): consistent, exact on a linear-Gaussian model whatever the sample,
+    and exactly the prior's along a direction the likelihood does not see. Why: a direction without information
+    and without process noise keeps its variance from step to step; re-estimating it from N particles at every step
+    makes it a random walk (relative step √(2/N)) that resampling biases down, which collapsed a bootstrap and a
+    plain resample-move filter (σ 0.5-0.7 of the EKF's after 300 steps in ``join``).
 ``x``, ``P``
     The Gaussian's mean and covariance (plain attributes): the loop's gate restores the prior and an initiator starts
     a track by assigning them, and the next update draws from the assigned Gaussian. ``X`` holds the last posterior
@@ -168,7 +166,7 @@ class ParticleFilter:
             V = U.copy()
             V[:, j] += GRADIENT_STEP
             g[:, j] = (loglik(V) - ll) / GRADIENT_STEP
-        mean_u, C_u = blended_moments(U, w, g)
+        mean_u, C_u = regression_moments(U, w, g, GRADIENT_STEP)
         if not (np.all(np.isfinite(mean_u)) and np.all(np.isfinite(C_u))):
             raise TrackingError(f"particle update gave a non-finite posterior (rank of the prior {r} of {self.nx})")
         self.x = m + A @ mean_u
@@ -203,27 +201,35 @@ def innovation_moments(Z, z0, z, R, angular) -> tuple[np.ndarray, np.ndarray]:
     return y, 0.5 * (S + S.T)
 
 
-def blended_moments(U, w, g) -> tuple[np.ndarray, np.ndarray]:
-    """Posterior mean and covariance in the whitened prior coordinates from two estimators (module docstring).
+def regression_moments(U, w, g, step: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and covariance in the whitened prior coordinates (prior N(0, I)) from posterior samples uᵢ
+    (weights wᵢ) and the gradients gᵢ = ∇ log ℓ(uᵢ), by Stein's identities (module docstring).
 
-    Sample: ū_s = Σ wᵢ uᵢ, C_s = Σ wᵢ (uᵢ − ū_s)(uᵢ − ū_s)ᵀ / (1 − Σ wᵢ²). Stein (prior N(0, I), gᵢ = ∇ log ℓ(uᵢ)):
-    E[u] = E[g], Cov = I + E[g (u − ū)ᵀ]. In the eigenbasis V of C_s (eigenvalues λ), direction j takes the Stein
-    estimate with weight αⱼ = λⱼ² / (λⱼ² + (1 − λⱼ)²) (λ clipped to [0, 1]) and the sample one with 1 − αⱼ:
-    C' = b bᵀ ∘ Λ + a aᵀ ∘ Vᵀ C_g V (a = √α, b = √(1 − α)), eigenvalues floored at 1e-12 of the largest.
+    With ū_s, C_s the weighted sample mean and covariance, M = Σ wᵢ gᵢ (uᵢ − ū_s)ᵀ and ḡ = Σ wᵢ gᵢ::
+
+        J = −sym(M C_s⁻¹),   C = (I + J)⁻¹,   ū = C (ḡ + J ū_s).
+
+    ``step`` > 0: g are forward differences with that step, whose error on the quadratic part of log ℓ is the
+    constant −(step/2) diag J; it cancels in M and is added back to ḡ.
+
+    Stein's identities for the exact posterior π ∝ ℓ N(0, I) give E_π[g] = ū and Cov_π = I + E_π[g (u − ū)ᵀ], so
+    with the exact moments J = C⁻¹ − I and both formulas return them: the estimator is consistent. Its Monte Carlo
+    error is what the regression of g on u leaves: on a linear-Gaussian model g = b − J u exactly, so M C_s⁻¹ = −J
+    and ḡ + J ū_s = b for *any* sample, and C, ū are the Kalman filter's to rounding. A direction the likelihood does
+    not see has g = 0 along it, so J is exactly zero there and its variance is the prior's — where the plain sample
+    covariance would re-estimate it from N particles at every step, a random walk that resampling biases down (a
+    plain resample-move filter: σ 0.5-0.7 of the EKF's after 300 steps of ``join``, 0.54 of the Kalman filter's after
+    400 steps of a linear model with an unobserved static state at N = 500).
     """
+    r = U.shape[1]
     mean_s = w @ U
     d = U - mean_s
     C_s = (d.T * w) @ d / max(1.0 - float(w @ w), np.finfo(float).eps)
-    mean_g = w @ g
     M = (g.T * w) @ d
-    C_g = np.eye(U.shape[1]) + 0.5 * (M + M.T)
-    lam, V = np.linalg.eigh(0.5 * (C_s + C_s.T))
-    lc = np.clip(lam, 0.0, 1.0)
-    alpha = lc**2 / (lc**2 + (1.0 - lc)**2)
-    a, b = np.sqrt(alpha), np.sqrt(1.0 - alpha)
-    C = np.outer(b, b) * np.diag(lam) + np.outer(a, a) * (V.T @ C_g @ V)
-    mean = (1.0 - alpha) * (V.T @ mean_s) + alpha * (V.T @ mean_g)
-    mu, W = np.linalg.eigh(0.5 * (C + C.T))
-    mu = np.maximum(mu, 1e-12 * max(float(mu[-1]), np.finfo(float).tiny))
-    C = V @ ((W * mu) @ W.T) @ V.T
-    return V @ mean, 0.5 * (C + C.T)
+    G = np.linalg.solve(C_s, M.T).T                   # M C_s⁻¹
+    J = -0.5 * (G + G.T)
+    lam, V = np.linalg.eigh(np.eye(r) + J)
+    lam = np.maximum(lam, 1e-12 * max(float(lam[-1]), 1.0))
+    C = (V / lam) @ V.T
+    mean = C @ (w @ g + 0.5 * step * np.diagonal(J) + J @ mean_s)
+    return mean, 0.5 * (C + C.T)
