@@ -19,7 +19,8 @@ update(z, R)
     ``y``, ``S``: the predicted measurement's mean and covariance under the prior draws, plus R, so NIS, the χ² gate
     and the recordings read the same names as for the Kalman filters.
 moments
-    From the posterior particles and ∇ log ℓ at each (forward differences in u), by Stein's identities for the
+    From the posterior particles and ∇ log ℓ at each (the observation's ``h_and_jacobian_batch`` where it has one,
+    else forward differences in u), by Stein's identities for the
     N(0, I) prior (:func:`regression_moments`): consistent, exact on a linear-Gaussian model whatever the sample,
     and exactly the prior's along a direction the likelihood does not see. Why: a direction without information
     and without process noise keeps its variance from step to step; re-estimating it from N particles at every step
@@ -161,12 +162,21 @@ class ParticleFilter:
                 log_w = np.full(self.n, -np.log(self.n))
                 ll = loglik(U)
         w = normalised(log_w)
-        g = np.empty_like(U)
-        for j in range(r):                           # forward differences of log ℓ in the whitened coordinates
-            V = U.copy()
-            V[:, j] += GRADIENT_STEP
-            g[:, j] = (loglik(V) - ll) / GRADIENT_STEP
-        mean_u, C_u = regression_moments(U, w, g, GRADIENT_STEP)
+        jacobian = getattr(self.obs, "h_and_jacobian_batch", None)
+        if jacobian is not None:                     # ∇_u log ℓ = Aᵀ Hᵀ R⁻¹ (z − h), H at each particle
+            X = m + U @ AT
+            hX, HX = jacobian(X, None if offset is None else np.broadcast_to(offset, X.shape))
+            if mask is not None:
+                hX, HX = hX[:, mask], HX[:, mask]
+            e = residual(hX) @ L_inv_T @ L_inv_T.T
+            g, step = np.einsum("nm,nmx->nx", e, HX) @ A, 0.0
+        else:
+            g, step = np.empty_like(U), GRADIENT_STEP
+            for j in range(r):                       # forward differences of log ℓ in the whitened coordinates
+                V = U.copy()
+                V[:, j] += GRADIENT_STEP
+                g[:, j] = (loglik(V) - ll) / GRADIENT_STEP
+        mean_u, C_u = regression_moments(U, w, g, step)
         if not (np.all(np.isfinite(mean_u)) and np.all(np.isfinite(C_u))):
             raise TrackingError(f"particle update gave a non-finite posterior (rank of the prior {r} of {self.nx})")
         self.x = m + A @ mean_u

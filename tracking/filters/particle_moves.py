@@ -13,17 +13,14 @@ Del Moral, Doucet & Jasra 2006): reweighting by ℓ^{φ_j − φ_{j−1}} is exa
 in several steps instead of one that leaves a single particle.
 
 Resampling (:func:`systematic_resample`) leaves the weighted law unchanged in expectation but duplicates particles;
-states without process noise (a matched AoA1 or RToF model: x11, vx, ψ, ω) would never spread again and the cloud
-collapses onto a few values. The move (:func:`metropolis_move`) restores diversity: a Gaussian random walk
-x' = x + s L ε (L Lᵀ the resampled cloud's covariance, s = 2.38/√r for its rank r, Roberts & Rosenthal 2001), accepted
-with probability min(1, ℓ^φ(x') p̂(x') / ℓ^φ(x) p̂(x)). The symmetric proposal makes the kernel leave
-π̂_φ ∝ ℓ^φ p̂ invariant, where p̂ = N(m⁻, P⁻) is the Gaussian with the predicted cloud's mean and covariance (the exact
-prior density of a cloud is a sum of deltas along the states without process noise and cannot be evaluated). π̂_φ
-equals π_φ when the predicted cloud is Gaussian; otherwise the move pulls the cloud towards the posterior of the
-Gaussian-approximated prior and exact likelihood, which keeps the likelihood's nonlinearity (no linearisation
-anywhere). P⁻ is singular where the model makes some states exact functions of others (the delayed-state clones,
-:mod:`tracking.models.delayed`): p̂ is then the density on the affine span m⁻ + range(P⁻), in which the cloud and every
-proposal lie (:func:`covariance_factor`).
+the move (:func:`metropolis_move`) restores diversity: a Gaussian random walk x' = x + s L ε (L Lᵀ the resampled
+cloud's covariance, s = 2.38/√r for its rank r, Roberts & Rosenthal 2001), accepted with probability
+min(1, π_φ(x') / π_φ(x)). The proposal is symmetric, so the kernel satisfies detailed balance for π_φ and leaves it
+invariant; the weights stay equal. In :mod:`tracking.filters.particle` the prior π₀ is the Gaussian N(x⁻, P⁻) of the
+prediction (its density is exact, not an approximation of a cloud) in whitened coordinates, so π_φ ∝ ℓ^φ N(0, I).
+P⁻ is singular where the model makes some states exact functions of others (the delayed-state clones,
+:mod:`tracking.models.delayed`): the density is then the one on the affine span x⁻ + range(P⁻), in which the cloud
+and every proposal lie (:func:`covariance_factor`).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ import numpy as np
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 
-DEFAULT_PARTICLES = 1000
+DEFAULT_PARTICLES = 500
 """Particles of ``pf`` by default (docs/TRACKERS.md: the consistency studies at this N)."""
 
 PARTICLES_RANGE = (50, 1_000_000)
