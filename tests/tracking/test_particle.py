@@ -177,3 +177,37 @@ def test_unobserved_static_state_keeps_its_variance():
     sd = np.sqrt(np.diagonal(P_kf))
     np.testing.assert_allclose(np.sqrt(np.diagonal(f.P)), sd, rtol=0.01)
     assert np.all(np.abs(f.x - x_kf) < 0.05 * sd)
+
+
+class RangeFromOrigin:
+    name = "range"
+    n_obs = 1
+    angular = np.array([False])
+    any_angular = False
+
+    def h_batch(self, X, offset=None):
+        return np.hypot(X[:, 0], X[:, 1])[:, None]
+
+
+def test_gaussian_state_recounts_a_curved_ridge():
+    """The limitation of a Gaussian state whatever its update (docs/TRACKERS.md): a static 2-D state, prior σ 0.1 m
+    at 5 m, observed by its range (σ 1 mm) every step. The exact posterior is the prior on the arc: the tangential
+    coordinate keeps its prior spread. Each exact update of the Gaussian prior sees the arc's curvature
+    (sagitta 0.1²/(2·5) = 1 mm) as information, and the re-projection forgets it was used. Measured at M = 40, steps
+    10-50: 58 % of the NEES above the χ²(2) 95 % point (5 % for a consistent filter), per-run ANEES median 8.5,
+    mean 60. Here M = 8, steps 10-50: more than 15 % above it (a binomial(320, 0.05) exceeds 15 % with probability
+    < 1e-9)."""
+    class Static:
+        F, Q, dt = np.eye(2), np.zeros((2, 2)), 1.0
+    rng = np.random.default_rng(0)
+    P0, m0, sig = np.diag([0.01, 0.01]), np.array([0.0, 5.0]), 1e-3
+    nees = []
+    for i in range(8):
+        truth = m0 + rng.multivariate_normal(np.zeros(2), P0)
+        f = ParticleFilter(RangeFromOrigin(), Static(), FilterConfig(kind="pf", particles=200, seed=i), m0, P0)
+        for k in range(50):
+            f.update(np.array([np.hypot(*truth) + sig * rng.standard_normal()]), R=np.array([[sig**2]]))
+            if k >= 10:
+                e = f.x - truth
+                nees.append(e @ np.linalg.solve(f.P, e))
+    assert np.mean(np.array(nees) > 5.991) > 0.15

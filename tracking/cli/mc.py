@@ -75,7 +75,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--method", required=True, metavar="M",
                    help=f"one of {', '.join(method_names('vehicle'))} or a fusion joined by '+' (e.g. rtof+aoa2); "
                         "rss for the robot")
-    p.add_argument("--filter", required=True, metavar="F", help="ekf or ukf (filterpy)")
+    p.add_argument("--filter", required=True, metavar="F",
+                   help="ekf, ukf, iekf (filterpy-based Kalman filters), pf (particle filter, --particles) or a "
+                        "registered filter")
     p.add_argument("--runs", required=True, type=int, metavar="R", help="number of Monte Carlo runs M (>= 1)")
     p.add_argument("--noise", default=None, metavar="N",
                    help="vehicles: channel condition of 000 Table I, low or high (default low); robot: "

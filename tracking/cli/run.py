@@ -94,7 +94,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="vehicles: channel condition of 000 Table I, low or high (default: low); robot: "
                         "signal-dependent (002 eq. 5 with signal shot noise, default) or constant (001 Chapter 4's "
                         "sigma^2 per photodiode)")
-    p.add_argument("--filter", default="ekf", metavar="F", help="ekf or ukf, from filterpy (default: ekf)")
+    p.add_argument("--filter", default="ekf", metavar="F",
+                   help="ekf, ukf, iekf (filterpy-based Kalman filters), pf (particle filter, --particles) or a "
+                        "registered filter (default: ekf)")
     p.add_argument("--truth", default="scenario", metavar="T",
                    help="scenario: the Ackermann ground truth; matched: drawn from the filter's process model "
                         "(default: scenario)")
