@@ -94,7 +94,7 @@ class ParticleFilter:
         self.obs = obs
         self.angular = np.asarray(obs.angular, dtype=bool)
         self.n = int(config.particles)
-        self.rng = np.random.default_rng(config.seed)
+        self.rng = np.random.default_rng(0 if config.seed is None else config.seed)
         self.moves = MH_MOVES
         self.acceptance = np.nan
         self.ess = float(self.n)

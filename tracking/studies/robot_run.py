@@ -97,7 +97,7 @@ from tracking.metrics.chi2 import chi2_ppf
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
-from tracking.studies.common import child_generator, scenario_by_name, scenario_window, seed_sequence
+from tracking.studies.common import child_generator, filter_seed, scenario_by_name, scenario_window, seed_sequence
 from tracking.studies.config import RunResult
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.robot_filter import filter_with_predicted_noise
@@ -223,8 +223,8 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
     :func:`prepare_robot_run`.
     """
     prep = prepare_robot_run(config, seed, cache, registry, window_s=window_s, noise=noise, initialise=initialise)
-    pr = filter_with_predicted_noise(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0,
-                                     prep.z_filter, prep.inputs, r_scale=config.r_scale)
+    pr = filter_with_predicted_noise(prep.obs, prep.process, config.filter_config(filter_seed(prep.ss)), prep.x_hat0,
+                                     prep.P0, prep.z_filter, prep.inputs, r_scale=config.r_scale)
     return finish_robot_run(prep, pr)
 
 
