@@ -69,18 +69,35 @@ def pf_error(n, seed, steps=5):
     return np.abs(f.x - x_kf) / sd, np.abs(f.P - P_kf) / np.outer(sd, sd)
 
 
-def test_linear_gaussian_converges_to_the_kalman_filter():
-    """On a linear-Gaussian model the posterior is the Kalman filter's; the PF's Monte Carlo error in the mean is
-    ~σ/√N_eff (N_eff ≥ N/2 by the tempering rule), and shrinks as N grows. Tolerance: 5 σ/√(N/2) per entry over
-    seeds (a 5-sigma bound on a mean of |N(0, σ²/N_eff)|), and the error at 16 N at most half that at N."""
-    errs = {}
+def test_linear_gaussian_is_the_kalman_filter_for_any_n():
+    """On a linear-Gaussian model the posterior is the Kalman filter's. The sample moments of N particles would
+    carry a Monte Carlo error ~σ/√N_eff; the regression moments (Stein's identities, g linear in u) carry none:
+    M C_s⁻¹ = −J and ḡ + J ū_s = b for any sample, so N = 250 and N = 4000 agree with the Kalman filter to the
+    rounding of the forward differences of log ℓ (measured: 4e-11 σ and σ²)."""
     for n in (250, 4000):
-        dx = np.array([pf_error(n, s)[0] for s in range(6)])
-        dP = np.array([pf_error(n, s)[1] for s in range(6)])
-        assert dx.max() < 5.0 / np.sqrt(n / 2), (n, dx.max())
-        assert dP.max() < 5.0 * np.sqrt(2.0) / np.sqrt(n / 2), (n, dP.max())
-        errs[n] = np.sqrt(np.mean(dx**2))
-    assert errs[4000] < 0.5 * errs[250]
+        for seed in range(3):
+            dx, dP = pf_error(n, seed)
+            assert dx.max() < 1e-8 and dP.max() < 1e-8, (n, seed, dx.max(), dP.max())
+
+
+def test_sample_moments_would_carry_monte_carlo_error():
+    """What the regression removes: the weighted sample moments of the same posterior particles differ from the
+    Kalman filter's by ~1/√N_eff, and shrink with N (16 × N: about 4 ×)."""
+    process, obs = constant_velocity()
+    R = np.array([[0.01]])
+    x0, P0 = np.array([0.0, 1.0]), np.diag([1.0, 0.5])
+    z = np.array([0.05])
+    x_kf, P_kf = kalman(process.F, process.Q, obs.H, R, x0, P0, [z])
+    err = {}
+    for n in (250, 4000):
+        d = []
+        for seed in range(6):
+            f = ParticleFilter(obs, process, FilterConfig(kind="pf", particles=n, seed=seed), x0, P0)
+            f.update(z, R=R)
+            d.append((f.X.mean(axis=0) - x_kf) / np.sqrt(np.diagonal(P_kf)))
+        err[n] = np.sqrt(np.mean(np.square(d)))
+        assert err[n] < 5.0 / np.sqrt(n / 2)           # 5 σ of the mean of N_eff ≥ N/2 equally weighted draws
+    assert err[4000] < 0.5 * err[250]
 
 
 def test_protocol_shapes_and_gate_restore():

@@ -110,8 +110,8 @@ class ParticleFilter:
         self.P = 0.5 * (P + P.T)
 
     def update(self, z, R=None, mask=None, offset=None) -> None:
-        """The tempered resample-move update and the blended moments (module docstring), z and R restricted to
-        ``mask``."""
+        """The tempered resample-move update and the regression moments (module docstring), z and R restricted to
+        ``mask``; ``offset`` is the observation's known previous-state offset (AoA1)."""
         z = np.asarray(z, dtype=float)
         R = np.asarray(R, dtype=float)
         angular = self.angular if mask is None else self.angular[mask]
@@ -215,7 +215,7 @@ def regression_moments(U, w, g, step: float = 0.0) -> tuple[np.ndarray, np.ndarr
     """Posterior mean and covariance in the whitened prior coordinates (prior N(0, I)) from posterior samples uᵢ
     (weights wᵢ) and the gradients gᵢ = ∇ log ℓ(uᵢ), by Stein's identities (module docstring).
 
-    With ū_s, C_s the weighted sample mean and covariance, M = Σ wᵢ gᵢ (uᵢ − ū_s)ᵀ and ḡ = Σ wᵢ gᵢ::
+    With ū_s = Σ wᵢ uᵢ, C_s = Σ wᵢ (uᵢ − ū_s)(uᵢ − ū_s)ᵀ, M = Σ wᵢ gᵢ (uᵢ − ū_s)ᵀ and ḡ = Σ wᵢ gᵢ::
 
         J = −sym(M C_s⁻¹),   C = (I + J)⁻¹,   ū = C (ḡ + J ū_s).
 
@@ -234,7 +234,7 @@ def regression_moments(U, w, g, step: float = 0.0) -> tuple[np.ndarray, np.ndarr
     r = U.shape[1]
     mean_s = w @ U
     d = U - mean_s
-    C_s = (d.T * w) @ d / max(1.0 - float(w @ w), np.finfo(float).eps)
+    C_s = (d.T * w) @ d                                # the same weighting as M, so that M C_s⁻¹ = −J exactly
     M = (g.T * w) @ d
     G = np.linalg.solve(C_s, M.T).T                   # M C_s⁻¹
     J = -0.5 * (G + G.T)
