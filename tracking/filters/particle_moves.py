@@ -66,7 +66,9 @@ def normalised(log_w: np.ndarray) -> np.ndarray:
 
 def next_exponent(log_w: np.ndarray, loglik: np.ndarray, phi: float, ess_fraction: float) -> float:
     """The next tempering exponent φ' ∈ (φ, 1]: 1 if the weights w ℓ^{1−φ} keep ESS ≥ ``ess_fraction`` N, else the
-    φ' at which the ESS equals it (bisection on the increment, 50 halvings: to rounding)."""
+    largest φ' found with ESS ≥ that by 12 halvings of the increment (to 2.4e-4 of it: any φ' is exact importance
+    sampling, so the precision only decides how close the ESS comes to its target; each halving is one pass over
+    the weights)."""
     n = log_w.shape[0]
     target = ess_fraction * n
 
@@ -76,7 +78,7 @@ def next_exponent(log_w: np.ndarray, loglik: np.ndarray, phi: float, ess_fractio
     if ess(1.0 - phi) >= target:
         return 1.0
     lo, hi = 0.0, 1.0 - phi
-    for _ in range(50):
+    for _ in range(12):
         mid = 0.5 * (lo + hi)
         if ess(mid) >= target:
             lo = mid
