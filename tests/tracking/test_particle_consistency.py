@@ -6,7 +6,7 @@ what it gives for AoA1 alone (docs/TRACKERS.md). Measured with ``vlp-track mc ..
 study                        EKF    UKF    pf
 ==========================  =====  =====  ======
 ``platoon`` / RToF           5.85    —     5.84
-``join`` / AoA1              7.89   7.45  10.99
+``join`` / AoA1              7.89   7.45  11.13
 ``platoon`` / AoA1          14.3    9.2   46.5
 ==========================  =====  =====  ======
 
@@ -56,10 +56,10 @@ def test_rtof_platoon_pf_consistent_and_efficient():
 
 
 @pytest.mark.study
-@pytest.mark.parametrize("scenario,measured", [("join", 10.99), ("platoon", 46.5)])
+@pytest.mark.parametrize("scenario,measured", [("join", 11.13), ("platoon", 46.5)])
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="measured at seed 0, M = 30, 500 particles: ANEES 10.99 (join) and 46.5 (platoon) against "
-                          "[4.82, 7.30]; the Gaussian re-projection (module docstring)")
+                   reason="measured at seed 0, M = 30, 500 particles: ANEES 11.13 (join; 10.12 at seed 1) and 46.5 "
+                          "(platoon) against [4.82, 7.30]; the Gaussian re-projection (module docstring)")
 def test_aoa1_alone_pf_consistent(scenario, measured):
     config = StudyConfig(scenario=scenario, method="aoa1", filter="pf", truth="matched")
     a, _ = time_averaged_anees(config, runs=30)
