@@ -66,25 +66,29 @@ def normalised(log_w: np.ndarray) -> np.ndarray:
 
 def next_exponent(log_w: np.ndarray, loglik: np.ndarray, phi: float, ess_fraction: float) -> float:
     """The next tempering exponent φ' ∈ (φ, 1]: 1 if the weights w ℓ^{1−φ} keep ESS ≥ ``ess_fraction`` N, else the
-    largest φ' found with ESS ≥ that by 12 halvings of the increment (to 2.4e-4 of it: any φ' is exact importance
-    sampling, so the precision only decides how close the ESS comes to its target; each halving is one pass over
-    the weights)."""
+    largest increment found with ESS ≥ that by 24 bisections of log δ over [1e-16 (1 − φ), 1 − φ] (to a factor
+    exp(36.8 / 2²⁴) ≈ 1 + 2e-6: the increment needed by a very wide prior is many orders of magnitude below 1, so
+    the search is on its logarithm; any φ' is exact importance sampling, the precision only decides how close the
+    ESS comes to its target)."""
     n = log_w.shape[0]
     target = ess_fraction * n
 
     def ess(delta):
         return effective_sample_size(normalised(log_w + delta * loglik))
 
-    if ess(1.0 - phi) >= target:
+    span = 1.0 - phi
+    if ess(span) >= target:
         return 1.0
-    lo, hi = 0.0, 1.0 - phi
-    for _ in range(12):
+    lo, hi = np.log(1e-16 * span), np.log(span)
+    if ess(np.exp(lo)) < target:
+        return phi + np.exp(lo)
+    for _ in range(24):
         mid = 0.5 * (lo + hi)
-        if ess(mid) >= target:
+        if ess(np.exp(mid)) >= target:
             lo = mid
         else:
             hi = mid
-    return phi + max(lo, np.finfo(float).eps * max(phi, 1.0))
+    return phi + float(np.exp(lo))
 
 
 def covariance_factor(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
