@@ -5,7 +5,7 @@ what it gives for AoA1 alone (docs/TRACKERS.md). Measured with ``vlp-track mc ..
 ==========================  =====  =====  ======
 study                        EKF    UKF    pf
 ==========================  =====  =====  ======
-``platoon`` / RToF           5.85    —     5.84
+``platoon`` / RToF           5.85    —     5.85
 ``join`` / AoA1              7.89   7.45  11.13
 ``platoon`` / AoA1          14.3    9.2   46.5
 ==========================  =====  =====  ======
@@ -44,7 +44,7 @@ def test_run_is_reproducible_from_its_seed():
 
 @pytest.mark.slow
 def test_rtof_platoon_pf_consistent_and_efficient():
-    """RToF in ``platoon``, M = 10 (the M = 30 study: ANEES 5.84, RMSE / √PCRLB 0.93 / 1.03)."""
+    """RToF in ``platoon``, M = 10 (the M = 30 study: ANEES 5.85, RMSE / √PCRLB 0.93 / 1.03)."""
     config = StudyConfig(scenario="platoon", method="rtof", filter="pf", truth="matched", duration=2.0)
     a, out = time_averaged_anees(config, runs=10)
     lo, hi = a.final_interval.lower, a.final_interval.upper
