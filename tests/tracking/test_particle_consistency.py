@@ -7,10 +7,10 @@ study                        EKF    UKF    pf
 ==========================  =====  =====  ======
 ``platoon`` / RToF           5.85    —     5.85
 ``join`` / AoA1              7.89   7.45  11.13
-``platoon`` / AoA1          14.3    9.2   46.5
+``platoon`` / AoA1          14.3    9.2   45.5
 ==========================  =====  =====  ======
 
-For AoA1 the particle filter's errors are at the PCRLB (RMSE / √PCRLB 0.96 / 1.01 in ``join``, 1.04 / 0.91 in
+For AoA1 the particle filter's errors are at the PCRLB (RMSE / √PCRLB 0.96 / 1.01 in ``join``, 1.04 / 0.90 in
 ``platoon``) and its covariance is too small: the filter's state is a Gaussian whose update moments are computed
 exactly from the particles, and re-projecting onto a Gaussian at every step counts the curvature of the
 likelihood's ridge along the (weakly) unobservable direction again at each step. The number of particles does not
@@ -56,9 +56,9 @@ def test_rtof_platoon_pf_consistent_and_efficient():
 
 
 @pytest.mark.study
-@pytest.mark.parametrize("scenario,measured", [("join", 11.13), ("platoon", 46.5)])
+@pytest.mark.parametrize("scenario,measured", [("join", 11.13), ("platoon", 45.5)])
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="measured at seed 0, M = 30, 500 particles: ANEES 11.13 (join; 10.12 at seed 1) and 46.5 "
+                   reason="measured at seed 0, M = 30, 500 particles: ANEES 11.13 (join; 10.12 at seed 1) and 45.5 "
                           "(platoon) against [4.82, 7.30]; the Gaussian re-projection (module docstring)")
 def test_aoa1_alone_pf_consistent(scenario, measured):
     config = StudyConfig(scenario=scenario, method="aoa1", filter="pf", truth="matched")
@@ -69,7 +69,7 @@ def test_aoa1_alone_pf_consistent(scenario, measured):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="AoA1 alone in the centred platoon: ANEES 46.5 at M = 30 (module docstring); far outside "
+                   reason="AoA1 alone in the centred platoon: ANEES 45.5 at M = 30 (module docstring); far outside "
                           "the M = 5 interval as well")
 def test_aoa1_platoon_pf_short():
     """AoA1 alone in ``platoon`` over its first 3 s, M = 5 (minutes at most)."""
