@@ -50,8 +50,18 @@ TRACKED_AXES = ("x", "y", "z")
 CONFIDENCE = DEFAULT_FAMILY_CONFIDENCE
 """Default family-wise confidence."""
 
-__all__ = ["ConsistencyReport", "Statistic", "assert_consistent", "consistency_check", "consistency_report",
-           "matched_runs"]
+REFERENCE_TRACKERS = {
+    "imm": "its quiet modes (Q scaled by 1e-4 and 0.1) claim less uncertainty than a truth drawn with Q itself: on "
+           "platoon/RToF (20 matched runs of 1 s) the family-wise check passes (ANEES at the last step 6.60 in "
+           "[4.24, 8.11], ANIS 4.10 in [3.89, 4.11]) but the time-averaged ANEES is 8.28, above [4.58, 7.61], with "
+           "59.5 % of the steps inside their per-step interval; it is judged on the scenarios' truth "
+           "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
+}
+"""Registered trackers that the matched-truth consistency grids of the Kalman filters leave out, each with its
+measured reason (``tests/tracking/test_consistency_checks.py``, ``test_consistency_defaults.py``)."""
+
+__all__ = ["REFERENCE_TRACKERS", "ConsistencyReport", "Statistic", "assert_consistent", "consistency_check",
+           "consistency_report", "matched_runs"]
 
 
 def consistency_report(results, confidence: float = CONFIDENCE,

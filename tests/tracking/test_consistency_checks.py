@@ -50,6 +50,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_run import valid_windows
+from tracking.testing import REFERENCE_TRACKERS
 
 ENTROPY = 20261214                     # the suite's seed (tests/conftest.py), fixed before any result was seen
 CONFIDENCE = 0.95
@@ -151,16 +152,6 @@ def check(method, scenario, noise, kind, runs, duration, n_checks):
             f"[{e.lower:.3f}, {e.upper:.3f}]")
 
 
-REFERENCE_TRACKERS = {
-    "imm": "its quiet modes (Q scaled by 1e-4 and 0.1) claim less uncertainty than a truth drawn with Q itself: "
-           "on platoon/RToF (20 matched runs of 1 s) the family-wise check passes (ANEES at the last step 6.60 in "
-           "[4.24, 8.11], ANIS 4.10 in [3.89, 4.11]) but the time-averaged ANEES is 8.28, above [4.58, 7.61], with "
-           "59.5 % of the steps inside their per-step interval; it is judged on the scenarios' truth "
-           "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
-    "pf": "judged in tests/tracking/test_particle_consistency.py; at 500 particles a run costs 13-20 EKF runs, "
-          "beyond this grid's budget",
-}
-"""Registered reference trackers left out of this grid, each with its reason."""
 KINDS = tuple(k for k in filter_names() if k not in REFERENCE_TRACKERS)
 DEFAULT_GRID = combos(SINGLE)
 FULL_GRID = combos(SINGLE + FUSIONS, ("low", "high"))

@@ -24,22 +24,13 @@ from tracking.methods.registry import check_scenario, method_names
 from tracking.metrics.consistency import chi2_interval
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
+from tracking.testing import REFERENCE_TRACKERS
 
 RUNS = 30
 SEED = 20261217                         # fixed before any result of this grid was seen
 CONFIDENCE = 0.95
 SCENARIOS = ("platoon", "join", "lane-change")
 METHODS = method_names("vehicle") + ("rtof+aoa2", "rtof+aoa1", "aoa2+aoa1", "pdoa+rtof")
-REFERENCE_TRACKERS = {
-    "imm": "its quiet modes (Q scaled by 1e-4 and 0.1) claim less uncertainty than a truth drawn with Q itself: "
-           "on platoon/RToF (20 matched runs of 1 s) the family-wise check passes (ANEES at the last step 6.60 in "
-           "[4.24, 8.11], ANIS 4.10 in [3.89, 4.11]) but the time-averaged ANEES is 8.28, above [4.58, 7.61], with "
-           "59.5 % of the steps inside their per-step interval; it is judged on the scenarios' truth "
-           "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
-    "pf": "judged in tests/tracking/test_particle_consistency.py; at 500 particles a run costs 13-20 EKF runs, "
-          "beyond this grid's budget",
-}
-"""Registered reference trackers left out of this grid, each with its reason."""
 KINDS = tuple(k for k in filter_names() if k not in REFERENCE_TRACKERS)
 KNOWN_INCONSISTENT = {
     ("aoa1", "platoon", "ekf"): "ANEES 14.34 (EKF)",
