@@ -34,6 +34,9 @@ PUBLIC_API = {
     "filter_names": "tracking.filters.registry",
     "FilterConfig": "tracking.filters.protocol",
     "assert_consistent": "tracking.testing",
+    "read_measurements": "tracking.studies.measurement_table",
+    "write_measurements": "tracking.studies.measurement_table",
+    "MeasurementTable": "tracking.studies.measurement_table",
 }
 """Public name → the module that defines it."""
 
