@@ -24,9 +24,9 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .errors import ScenarioError, require_finite, require_positive, require_range
-from .highway import EGO_SPEED, RATE_HZ
-from .kinematics import time_base
+from .errors import ScenarioError, require_finite, require_positive
+from .highway import EGO_SPEED, RATE_HZ, vehicle_bodies
+from .kinematics import OnTimeBase, time_base
 from .profiles import Constant, RaisedCosineBump
 from .vehicles import (
     FOV_DEG,
@@ -62,7 +62,7 @@ def rx1_from_tx1(rx_body: VehicleBody, tx_body: VehicleBody) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class ChainScenario:
+class ChainScenario(OnTimeBase):
     """Ground truth of a platoon chain (module docstring). Arrays are time-major and read-only.
 
     Attributes
@@ -94,14 +94,6 @@ class ChainScenario:
     @property
     def n_vehicles(self) -> int:
         return int(self.poses.shape[0])
-
-    @property
-    def n_steps(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1] - self.t[0])
 
     def summary(self) -> dict:
         """Duration, steps and each link's summary (for the CLI)."""
@@ -144,14 +136,7 @@ def platoon_chain(*, n_vehicles: int = 4, link: int = 0, rate_hz: float = RATE_H
     if not (_whole(link) and 0 <= link <= n_vehicles - 1):
         raise ScenarioError(f"link must be an integer in [0, {n_vehicles - 1}] (0: the whole chain), got {link!r}")
     link = int(link)
-    L = require_positive("L", L)
-    D = require_positive("D", D)
-    max_steer = math.radians(require_range("max_steer_deg", max_steer_deg, 0.0, 90.0, open_lo=True, open_hi=True))
-    common = dict(length=require_positive("vehicle_length", vehicle_length),
-                  wheelbase=require_positive("wheelbase", wheelbase),
-                  rear_overhang=require_positive("rear_overhang", rear_overhang, allow_zero=True),
-                  max_steer=max_steer)
-    rx_body, tx_body = VehicleBody(light_separation=L, **common), VehicleBody(light_separation=D, **common)
+    rx_body, tx_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
     t = time_base(rate_hz, duration)
     ego_speed = require_positive("ego_speed", ego_speed)
     gap_start = require_positive("gap_start", gap_start)

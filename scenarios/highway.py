@@ -67,7 +67,8 @@ RATE_HZ = 200.0
 """Estimation rate of 000 Section IV [Hz]."""
 
 
-def _bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg) -> tuple[VehicleBody, VehicleBody]:
+def vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg) -> tuple[VehicleBody, VehicleBody]:
+    """The receiving and transmitting car bodies of the driving scenarios, each parameter checked by name."""
     L = require_positive("L", L)
     D = require_positive("D", D)
     max_steer = math.radians(require_range("max_steer_deg", max_steer_deg, 0.0, 90.0, open_lo=True, open_hi=True))
@@ -127,7 +128,7 @@ def platoon(*, rate_hz: float = RATE_HZ, duration: float = 6.0, ego_speed: float
     -------
     VehicleScenario
     """
-    ego_body, target_body = _bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
+    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
     t = time_base(rate_hz, duration)
     ego_speed = require_positive("ego_speed", ego_speed)
     gap_start = require_positive("gap_start", gap_start)
@@ -177,7 +178,7 @@ def join(*, rate_hz: float = RATE_HZ, duration: float = 2.0, ego_speed: float = 
     min_distance
         As in :func:`platoon`.
     """
-    ego_body, target_body = _bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
+    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
     t = time_base(rate_hz, duration)
     ego_speed = require_positive("ego_speed", ego_speed)
     gap_start = require_positive("gap_start", gap_start)
@@ -244,7 +245,7 @@ def lane_change(*, rate_hz: float = RATE_HZ, duration: float = 1.0, ego_speed: f
     min_distance
         As in :func:`platoon`.
     """
-    ego_body, target_body = _bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
+    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
     t = time_base(rate_hz, duration)
     ego_speed = require_positive("ego_speed", ego_speed)
     target_speed = require_positive("target_speed", target_speed)
