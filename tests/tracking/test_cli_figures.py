@@ -1,8 +1,8 @@
 """``vlp-track figures``: every figure written as a valid, non-trivial PNG with captions.md / index.json; bad output
 paths and names fail before any work (exit 2, one stderr line, nothing written); missing methods are skipped.
 
-The CLI runs in a subprocess (``python -m tracking.cli``), as users run it; the ``--quick`` run is made once per
-module and shared.
+The CLI runs in a subprocess (``python -m tracking.cli``), as users run it; the ``--quick`` run of every figure is
+made once per module and shared, in the slow stage (about 30 s; the default run renders a named subset).
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ def quick_run(tmp_path_factory):
     return proc, out, js
 
 
+@pytest.mark.slow
 def test_quick_run_writes_every_figure(quick_run):
     proc, out, js = quick_run
     assert proc.returncode == 0, proc.stderr
@@ -57,6 +58,7 @@ def test_quick_run_writes_every_figure(quick_run):
         assert f"wrote {path}" in proc.stdout
 
 
+@pytest.mark.slow
 def test_captions_and_index_list_each_figure(quick_run):
     proc, out, js = quick_run
     md = (out / "captions.md").read_text()

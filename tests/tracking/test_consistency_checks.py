@@ -211,6 +211,7 @@ def test_trials_rule():
     assert trials_for(50, 600, 8) > trials_for(20, 200, 4)
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="AoA1 with the lens QRX of 000 ref. [9] is not yet consistent (AOA1_QRX)")
 def test_aoa1_with_the_lens_is_not_yet_consistent():
     """The default-grid check of aoa1/platoon/EKF with the lens QRX (measured ANEES 12.98 at the last step against

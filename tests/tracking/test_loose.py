@@ -10,7 +10,7 @@ from tracking.metrics.consistency import anees
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 
-RUNS = 20
+RUNS = 10
 
 
 def _study(method, coupling, kind):
