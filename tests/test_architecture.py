@@ -14,7 +14,8 @@ PACKAGES = ("measurement", "scenarios", "tracking")
 MAX_LINES = 500
 
 LAZY_ALLOWED = ("rerun", "matplotlib", "dask", "distributed", "tqdm", "psutil", "fcntl", "optiland", "rayoptics",
-                "xarray", "pyarrow", "shlex", "inspect", "subprocess", "shutil", "resource", "signal")
+                "xarray", "pyarrow", "yaml", "jsonschema", "shlex", "inspect", "subprocess", "shutil", "resource",
+                "signal")
 """Top-level names a function may import locally: heavy or optional libraries (and a few stdlib modules used only
 on one rare path)."""
 

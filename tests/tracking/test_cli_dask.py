@@ -24,6 +24,7 @@ from tracking.errors import ClusterError, TrackingError  # noqa: E402
 from tracking.studies.config import StudyConfig  # noqa: E402
 from tracking.studies.montecarlo import run_monte_carlo  # noqa: E402
 from tracking.studies.montecarlo import runner as mc_runner  # noqa: E402
+from tracking.studies.montecarlo.dask_settings import check_dask_environment  # noqa: E402
 
 TINY_MC = ["mc", "--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "2", "--duration", "0.2",
            "--trials", "4", "--no-progress"]
@@ -116,15 +117,41 @@ def test_a_malformed_dask_setting_is_one_line_naming_it(dask_environment, capsys
     assert time.monotonic() - t0 < 30
 
 
-@pytest.mark.slow
-def test_a_malformed_worker_setting_is_one_line_naming_it(tmp_path):
-    # read by the worker processes, which fail to start; distributed gives up on them only after its own
-    # start-up timeouts (256 s in one run on the shared 2-core machine)
+def test_a_malformed_worker_setting_is_one_line_naming_it_before_any_cluster_starts(tmp_path):
+    # read only by the worker processes: without the schema check they fail to start, and distributed gives up on
+    # them after its own start-up timeouts (83 s, 256 s in one run on the shared 2-core machine); now refused first
     env = {**os.environ, "RERUN_ANALYTICS": "off", "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET": "x"}
-    proc = subprocess.run([sys.executable, "-m", "tracking.cli", *TINY_MC, "--workers", "1"], cwd=tmp_path,
-                          env=env, capture_output=True, text=True, timeout=600)
+    code = ("import sys, distributed\n"
+            "class Refused:\n"
+            "    def __init__(self, *a, **k): raise SystemExit('a local cluster was started')\n"
+            "distributed.LocalCluster = Refused\n"
+            "from tracking import cli\n"
+            f"sys.exit(cli.main({[*TINY_MC, '--workers', '1']!r}))\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
     assert proc.returncode == 2, proc.stderr
-    assert "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET='x'" in one_line(proc.stderr)
+    line = one_line(proc.stderr)
+    assert "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET='x'" in line
+    assert "distributed.worker.memory.target" in line
+
+
+@pytest.mark.parametrize("name,value,accepted", [
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.5", True),
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "False", True),
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "1.5", False),
+    ("DASK_DISTRIBUTED__WORKER__DAEMON", "maybe", False),
+    ("DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES", "-3", False),
+    ("DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES", "3", True),
+    ("DASK_DISTRIBUTED__WORKER__MEMORY", '{"target": "x"}', False),
+    ("DASK_NOT_A_DASK_SETTING", "[1,2", True),          # no schema describes it: dask ignores it, so do we
+])
+def test_dask_settings_are_checked_against_dasks_schemas(name, value, accepted):
+    pytest.importorskip("jsonschema")
+    if accepted:
+        check_dask_environment({name: value})
+    else:
+        with pytest.raises(TrackingError, match=f"{name}={value!r}"):
+            check_dask_environment({name: value})
 
 
 def test_a_cluster_failing_mid_study_is_one_line_with_what_was_saved(tmp_path, monkeypatch, capsys):

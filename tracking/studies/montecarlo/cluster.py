@@ -27,6 +27,7 @@ import multiprocessing
 import os
 
 from tracking.errors import ClusterError, TrackingError
+from tracking.studies.montecarlo.dask_settings import check_dask_environment
 
 LOOPBACK = "127.0.0.1"
 """Host every socket of the local cluster listens on."""
@@ -187,11 +188,13 @@ def dask_client(workers: int | None, scheduler: str | None, timeout: float, dash
     """``(client, description, processes)`` of an existing scheduler or of a new local cluster (module docstring).
 
     An existing scheduler must complete a Dask handshake within ``timeout`` s (:func:`probe_scheduler`) and have
-    a worker within another ``timeout`` s; a malformed ``DASK_*`` setting is one TrackingError naming it."""
+    a worker within another ``timeout`` s; a malformed ``DASK_*`` setting is one TrackingError naming it, before any
+    cluster starts where its schema rejects it (:mod:`tracking.studies.montecarlo.dask_settings`)."""
     try:
         distributed = _distributed()
     except SETUP_ERRORS as exc:
         raise _setup_error(exc, "dask[distributed] cannot be imported") from None
+    check_dask_environment()             # a malformed worker setting: refused now, not after the workers time out
     if scheduler is not None:
         try:
             client = _connect(distributed.Client, scheduler, timeout)
