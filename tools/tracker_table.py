@@ -22,11 +22,12 @@ from dataclasses import dataclass, replace
 
 from tracking import StudyConfig, filter_names, get_filter, run_monte_carlo
 
-DEFAULT_CELLS = (("platoon", "rtof"), ("platoon", "aoa2"), ("join", "aoa2"), ("join", "aoa1"),
-                 ("lane-change", "rtof"), ("lane-change", "aoa2"), ("lane-change", "rtof+aoa2"))
+DEFAULT_CELLS = (("lane-change", "aoa2"), ("lane-change", "rtof"), ("lane-change", "rtof+aoa2"), ("join", "aoa2"),
+                 ("join", "aoa1"), ("platoon", "aoa2"), ("platoon", "rtof"))
 """(scenario, method) of the table: every method of the matched table above it in docs/SECTION_IV.md that is
 valid in its scenario, minus ``rtof+aoa2`` in ``platoon`` (its 1201 steps would double the time of the whole
-table for a fusion the lane change already shows)."""
+table for a fusion the lane change already shows); the shortest first, so that a time-boxed run that is stopped
+has printed the most rows."""
 
 TRUTHS = ("matched", "scenario")
 STUDY_SEED = 20261214
@@ -109,9 +110,10 @@ def tracker_row(scenario: str, method: str, truth: str, filter: str, runs: int =
 
 
 def tracker_rows(cells=DEFAULT_CELLS, filters=None, truths=TRUTHS, runs: int = RUNS, seed: int = STUDY_SEED,
-                 log=None) -> list[TrackerRow]:
+                 log=None, on_rows=None) -> list[TrackerRow]:
     """Every row of the table: for each cell, each truth, each filter (default: every registered filter,
-    ``tracking.filter_names()``, so one registered later appears without an edit here)."""
+    ``tracking.filter_names()``, so one registered later appears without an edit here). ``on_rows`` receives
+    each (cell, truth) block of rows as soon as it is measured."""
     filters = filter_names() if filters is None else tuple(filters)
     if not filters or not cells or not truths:
         raise ValueError(f"cells, filters and truths must each name at least one, got {len(cells)} cells, "
@@ -127,7 +129,10 @@ def tracker_rows(cells=DEFAULT_CELLS, filters=None, truths=TRUTHS, runs: int = R
             _, first = timed_study(study_config(scenario, method, truth, filters[0]), runs, seed)
             block = [tracker_row(scenario, method, truth, name, runs, seed) for name in filters]
             sampling = max(0.0, first / runs - block[0].seconds_per_run)
-            rows += [replace(r, sampling_seconds_per_run=sampling) for r in block]
+            block = [replace(r, sampling_seconds_per_run=sampling) for r in block]
+            rows += block
+            if on_rows is not None:
+                on_rows(block)
             if log is not None:
                 log(f"{scenario} {method} {truth}: " + ", ".join(f"{r.filter} {1e3 * r.seconds_per_run:.0f}"
                                                                  for r in block)
@@ -149,11 +154,14 @@ def _ratio(value: float, interval) -> str:
     return f"**{value:.3g}**" if not lo <= value <= hi else f"{value:.3g}"
 
 
-def markdown_table(rows) -> str:
-    """The rows as a Markdown table; a statistic above its interval is bold, below it italic."""
-    lines = ["| method / scenario | truth | filter | steps | ANEES (last step) | ANEES (time mean) | ANIS | "
-             "RMSE/√PCRLB x11, y11 [range] | diverged | ms / run | σ_w² ms / run |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+TABLE_HEADER = ("| method / scenario | truth | filter | steps | ANEES (last step) | ANEES (time mean) | ANIS | "
+                "RMSE/√PCRLB x11, y11 [range] | diverged | ms / run | σ_w² ms / run |\n"
+                "|---|---|---|---|---|---|---|---|---|---|---|")
+
+
+def markdown_rows(rows) -> list[str]:
+    """One Markdown table line per row; a statistic above its interval is bold, below it italic."""
+    lines = []
     for r in rows:
         lo, hi = r.ratio_range
         lines.append(
@@ -162,7 +170,12 @@ def markdown_table(rows) -> str:
             f"{_verdict(r.anis, r.anis_interval)} | {_ratio(r.ratio_x, r.ratio_range)}, "
             f"{_ratio(r.ratio_y, r.ratio_range)} [{lo:.3g}, {hi:.3g}] | {r.diverged} | "
             f"{1e3 * r.seconds_per_run:.3g} | {1e3 * r.sampling_seconds_per_run:.3g} |")
-    return "\n".join(lines)
+    return lines
+
+
+def markdown_table(rows) -> str:
+    """The rows as a Markdown table (:data:`TABLE_HEADER`, :func:`markdown_rows`)."""
+    return "\n".join([TABLE_HEADER, *markdown_rows(rows)])
 
 
 def parse_cells(text: str) -> tuple:
@@ -193,12 +206,19 @@ def main(argv=None) -> int:
         filters = None if args.filters is None else tuple(f.strip() for f in args.filters.split(","))
         truths = tuple(t.strip() for t in args.truths.split(","))
         start = time.perf_counter()
+        printed = []
+
+        def emit(block):
+            if not printed:             # the header comes with the first rows: bad input prints nothing on stdout
+                print(TABLE_HEADER)
+            printed.extend(block)
+            print("\n".join(markdown_rows(block)), flush=True)
+
         rows = tracker_rows(cells, filters, truths, args.runs, args.seed,
-                            log=lambda line: print(line, file=sys.stderr, flush=True))
+                            log=lambda line: print(line, file=sys.stderr, flush=True), on_rows=emit)
     except ValueError as exc:
         print(f"tools/tracker_table.py: error: {exc}", file=sys.stderr)
         return 2
-    print(markdown_table(rows))
     print(f"\n{len(rows)} rows, M = {args.runs}, seed {args.seed}, {time.perf_counter() - start:.0f} s")
     return 0
 
