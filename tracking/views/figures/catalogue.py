@@ -26,6 +26,8 @@ name                          reproduces
                               and the member best uses at each step (join, lane-change)
 ``chain-growth``              not in the seeds: composed error and bound against the follower index of a
                               platoon chain
+``trackers-lane-change``      not in the seeds: every registered tracker on the same lane-change runs (AoA2,
+                              scenario truth): error, ±σ and ±√PCRLB over time, the IMM's mode probabilities
 ============================  =========================================================================
 
 ``quick=True`` uses fewer trials, grid points, Monte Carlo draws and runs (the figures keep their layout); the
@@ -48,6 +50,7 @@ from tracking.views.figures import rss_ranging, simo_rss
 from tracking.views.figures.aoa1_baseline import aoa1_baseline_figure
 from tracking.views.figures.method_choice import chain_growth_figure, method_choice_figure
 from tracking.views.figures.rendering import FigureUnavailableError, png_bytes
+from tracking.views.figures.trackers import tracker_comparison_figure
 from tracking.views.figures.tracking import method_tracking_figure
 from tracking.views.figures.vehicle import scenario_bounds_figure
 
@@ -101,6 +104,7 @@ FIGURES: dict[str, Callable] = {
     "methods-join": lambda quick: [method_choice_figure("join", quick=quick)],
     "methods-lane-change": lambda quick: [method_choice_figure("lane-change", quick=quick)],
     "chain-growth": lambda quick: [chain_growth_figure(quick=quick)],
+    "trackers-lane-change": lambda quick: [tracker_comparison_figure("lane-change", "aoa2", quick=quick)],
 }
 """Figure name → builder(quick) returning a list of :class:`FigureResult`; it raises
 :class:`FigureUnavailableError` when the figure cannot be made in this installation (skipped with the reason)."""
