@@ -55,8 +55,8 @@ def test_marks_follow_the_intervals():
     assert "**" not in inside and "*" not in inside.replace("RMSE", "")
     above = tt.markdown_table([_row(anees_final=8.0, ratio_y=1.6)]).splitlines()[2]
     assert "**8** [4.82, 7.3]" in above and "1, **1.6** [0.6, 1.5]" in above
-    below = tt.markdown_table([_row(anis=3.5)]).splitlines()[2]
-    assert "*3.5* [3.94, 4.06]" in below and "**" not in below
+    below = tt.markdown_table([_row(anis=3.5, ratio_x=0.5)]).splitlines()[2]
+    assert "*3.5* [3.94, 4.06]" in below and "*0.5*, 1 [0.6, 1.5]" in below and "**" not in below
     assert below.endswith("| 50 | 100 |")                        # ms per run, σ_w² ms per run
 
 

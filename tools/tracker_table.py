@@ -151,7 +151,11 @@ def _verdict(value: float, interval) -> str:
 
 def _ratio(value: float, interval) -> str:
     lo, hi = interval
-    return f"**{value:.3g}**" if not lo <= value <= hi else f"{value:.3g}"
+    if value > hi:
+        return f"**{value:.3g}**"
+    if value < lo:
+        return f"*{value:.3g}*"
+    return f"{value:.3g}"
 
 
 TABLE_HEADER = ("| method / scenario | truth | filter | steps | ANEES (last step) | ANEES (time mean) | ANIS | "

@@ -27,6 +27,8 @@ from tracking.views.figures.rendering import CM, FigureResult, attach_caption, f
 RUNS = {False: 30, True: 3}
 TRIALS = {False: 100, True: 20}
 AXES = ("x11", "y11")
+SWITCHES_SHOWN = 6
+"""Changes of the most probable mode named in the caption (the rest counted)."""
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 
@@ -63,9 +65,11 @@ def _tracker_panel(ax, t, tr, axis: int, color: str) -> None:
     e = CM * tr["error"][:, :, axis]
     sigma = CM * _rms(tr["sigma"][:, :, axis])
     bound = CM * _rms(tr["sqrt_pcrlb"][:, :, axis])
-    ax.fill_between(t, -sigma, sigma, color=color, alpha=0.25, lw=0, label="±σ (filter, RMS over runs)")
     for k, run in enumerate(e):
-        ax.plot(t, run, color=color, lw=0.5, alpha=0.5, label="error of each run" if k == 0 else None)
+        ax.plot(t, run, color=color, lw=0.4, alpha=0.3, label="error of each run" if k == 0 else None)
+    # σ drawn over the runs' errors, whose spread it should match
+    ax.plot(t, sigma, color=color, lw=1.6, label="±σ (filter, RMS over runs)")
+    ax.plot(t, -sigma, color=color, lw=1.6)
     ax.plot(t, CM * _rms(tr["error"][:, :, axis]), color="k", lw=1.2, label="RMSE")
     ax.plot(t, bound, color="k", lw=1.0, ls="--", label="±√PCRLB")
     ax.plot(t, -bound, color="k", lw=1.0, ls="--")
@@ -148,10 +152,13 @@ def tracker_comparison_figure(scenario: str = "lane-change", method: str = "aoa2
     for name in moded:
         mu = np.nanmean(tracks[name]["mode_probability"], axis=0)
         names = tracks[name]["mode_names"]
-        peak = int(np.nanargmax(mu[:, -1]))
+        top = np.argmax(np.nan_to_num(mu, nan=-1.0), axis=1)
+        starts = np.flatnonzero(np.r_[True, top[1:] != top[:-1]])
         modes.append(f"{name.upper()} spends on average " + ", ".join(
             f"{fmt(m, 2)} in {n}" for n, m in zip(names, np.nanmean(mu, axis=0), strict=True))
-            + f"; its {names[-1]} mode peaks at {fmt(mu[peak, -1], 2)} at t = {t[peak]:.2f} s")
+            + "; its most probable mode (mean over the runs) is " + ", then ".join(
+                f"{names[top[i]]} from t = {t[i]:.3f} s" for i in starts[:SWITCHES_SHOWN])
+            + (f" ({starts.size - 1} changes in all)" if starts.size > SWITCHES_SHOWN else ""))
     caption = (
         "Not in the seeds: the trackers on the same runs. "
         f"Set-up: scenario '{scenario}' (000 Section IV; the lane change is 000 Fig. 6, Scenario 3: the target "
