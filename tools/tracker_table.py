@@ -25,9 +25,9 @@ from tracking import StudyConfig, filter_names, get_filter, run_monte_carlo
 DEFAULT_CELLS = (("lane-change", "aoa2"), ("lane-change", "rtof"), ("lane-change", "rtof+aoa2"), ("join", "aoa2"),
                  ("join", "aoa1"), ("platoon", "aoa2"), ("platoon", "rtof"))
 """(scenario, method) of the table: every method of the matched table above it in docs/SECTION_IV.md that is
-valid in its scenario, minus ``rtof+aoa2`` in ``platoon`` (its 1201 steps would double the time of the whole
-table for a fusion the lane change already shows); the shortest first, so that a time-boxed run that is stopped
-has printed the most rows."""
+valid in its scenario, minus ``rtof+aoa2`` in ``platoon`` (its 1201 steps would add about a quarter to the time of
+the whole table, for a fusion the lane change already shows); the shortest first, so that a time-boxed run that
+is stopped has printed the most rows."""
 
 TRUTHS = ("matched", "scenario")
 STUDY_SEED = 20261214
