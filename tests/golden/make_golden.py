@@ -68,7 +68,7 @@ VOLATILE = ("wall_time_s", "run_wall_time_s", "recording_wall_time_s", "compute_
             "throughput_runs_per_s", "rrd", "out", "config_hash")
 """Keys whose values depend on the machine or the output path, not on the numbers."""
 
-ADDED_KEYS = ("consistent", "verdicts", "family_confidence", "per_statistic_confidence")
+ADDED_KEYS = ("consistent", "verdicts", "family_confidence", "per_statistic_confidence", "whiteness")
 """Keys added to the documents after they were recorded: compared where a recorded document holds them, and
 otherwise not an unexpected key."""
 

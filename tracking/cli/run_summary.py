@@ -9,6 +9,7 @@ from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.filters.imm import mode_labels
 from tracking.metrics.consistency import per_step_interval, time_averaged
+from tracking.metrics.whiteness import whiteness_test
 
 CONFIDENCE = 0.95
 """Two-sided confidence of the NEES / NIS intervals in the summary and the recording."""
@@ -30,7 +31,10 @@ def consistency(result, confidence: float = CONFIDENCE) -> dict:
 
 
     nx = int(np.asarray(result.x_est).shape[1])
-    out = {"confidence": confidence}
+    out = {"confidence": confidence, "whiteness": None}
+    if getattr(result, "whitened", None) is not None and np.isfinite(result.whitened).any():
+        # truth-free, as the NIS: normalised autocorrelation of the whitened innovations (Bar-Shalom §5.4.2)
+        out["whiteness"] = whiteness_test(result.whitened, confidence=confidence)
     for name, values, dofs in (("nees", result.nees, np.full(np.shape(result.nees), nx)),
                                ("nis", result.nis, np.asarray(result.nis_dof))):
         v = np.asarray(values, dtype=float)
@@ -84,6 +88,12 @@ def summary_table(result, cons: dict, run_wall: float, rec_info=None, clock: dic
         lines.append(f"{head:<14}{d['mean']:8.3f}   {f'[{lo:.3f}, {hi:.3f}]{mark}':<30} "
                      f"{100 * d['fraction_inside']:.1f} % of {d['steps']}")
     lines.append("* too narrow for one run (estimation errors are correlated in time): read the per-step column")
+    w = cons.get("whiteness")
+    if w is not None:
+        rho = ", ".join("n/a" if not np.isfinite(r) else f"{r:+.3f}" for r in w.rho)
+        bound = ", ".join("n/a" if not np.isfinite(b) else f"{b:.3f}" for b in w.family_half_width)
+        lines.append(f"{'whiteness':<14}rho(lag {', '.join(str(v) for v in w.lags)}) = {rho}; |rho| <= {bound} "
+                     f"({pct} over the lags): {'white' if w.white else 'NOT white'}")
     lines.append("")
     diverged = (f"yes, at step {s['divergence_step']} ({s['divergence_reason']})" if s["diverged"] else "no")
     lines.append(f"steps       invalid {s['invalid_steps']}, predict-only (dropped) {s['predict_only_steps']}, "
@@ -146,6 +156,7 @@ def summary_json(result, cons: dict, run_wall: float, rec_info=None, clock: dict
     for name in ("nees", "nis"):
         out[f"{name}_interval"] = cons[name]["interval"]
         out[f"{name}_fraction_inside"] = cons[name]["fraction_inside"]
+    out["whiteness"] = None if cons.get("whiteness") is None else cons["whiteness"].summary()
     out["run_wall_time_s"] = run_wall
     out["recording_wall_time_s"] = rec_info.wall_time if rec_info is not None else None
     out["notes"] = list(result.notes)

@@ -209,6 +209,9 @@ class FilterLoop:
         self.Ps = np.full((B, n, nx, nx), np.nan)
         self.innov = np.full((B, n, m), np.nan)
         self.innov_var = np.full((B, n, m), np.nan)
+        # the full S (not only its diagonal): the whiteness test whitens ν_k with S_k's Cholesky factor afterwards,
+        # once per run, which costs less than a factorisation per step here
+        self.innov_cov = np.full((B, n, m, m), np.nan)
         self.nis = np.full((B, n), np.nan)
         self.updated = np.zeros((B, n), dtype=bool)
         self.gated = np.zeros((B, n), dtype=bool)
@@ -259,7 +262,8 @@ class FilterLoop:
         return [finished_run(self.xs[b], self.Ps[b], self.innov[b], self.innov_var[b], self.nis[b], self.dof[b],
                              self.updated[b], self.gated[b], self.not_pd[b], self.reinit[b], self.usable[b],
                              int(self.stopped[b]), int(self.div_step[b]), self.reasons[b], int(fallbacks[b]),
-                             int(clips[b]), wall, None if self.mode_p is None else self.mode_p[b])
+                             int(clips[b]), wall, None if self.mode_p is None else self.mode_p[b],
+                             self.innov_cov[b])
                 for b in range(self.B)]
 
     def step(self, k: int) -> None:
@@ -331,9 +335,11 @@ class FilterLoop:
         if cols is None:
             self.innov[rows, k] = y
             self.innov_var[rows, k] = diag
+            self.innov_cov[rows, k] = S
         else:
             self.innov[rows[:, None], k, cols[None, :]] = y
             self.innov_var[rows[:, None], k, cols[None, :]] = diag
+            self.innov_cov[rows[:, None, None], k, cols[None, :, None], cols[None, None, :]] = S
         self.nis[rows, k] = value
         acc = value <= self.gate[q]                         # also rejects a NaN NIS
         every = np.count_nonzero(acc) == acc.size

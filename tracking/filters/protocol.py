@@ -152,6 +152,9 @@ class FilterRun:
     mode_probability : (n, r) or None
         The filter's ``mode_probability`` after each step, for a filter that has one (the IMM,
         :mod:`tracking.filters.imm`); NaN where the filter stopped.
+    innovation_cov : (n, m, m) or None
+        S, the innovation covariance over the observations of each attempted update (NaN elsewhere): what the
+        whiteness test needs to whiten ``innovation`` (:mod:`tracking.metrics.whiteness`).
     """
 
     x: np.ndarray
@@ -172,6 +175,7 @@ class FilterRun:
     reinitialised: np.ndarray | None = None
     used: np.ndarray | None = None
     mode_probability: np.ndarray | None = None
+    innovation_cov: np.ndarray | None = None
 
     @property
     def n_reinitialised(self) -> int:
@@ -187,7 +191,7 @@ class FilterRun:
 
 
 def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped, div_step,
-                 reason, fallbacks, clips, wall, mode_probability=None) -> FilterRun:
+                 reason, fallbacks, clips, wall, mode_probability=None, innovation_cov=None) -> FilterRun:
     """A filtered sequence's :class:`FilterRun` after the end-of-loop checks shared by every filter loop
     (:func:`tracking.filters.loop.run_filters`): a
     non-finite state stops the run there, a stopped run is NaN from that step and diverged, eigenvalue clipping of
@@ -210,4 +214,5 @@ def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, rei
         x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
         gated=gated, not_pd=not_pd, cholesky_fallbacks=fallbacks, eigen_clips=clips,
         diverged=div_step >= 0, divergence_step=div_step, divergence_reason=reason, wall_time=wall,
-        reinitialised=reinit, used=updated[:, None] & usable, mode_probability=mode_probability)
+        reinitialised=reinit, used=updated[:, None] & usable, mode_probability=mode_probability,
+        innovation_cov=innovation_cov)

@@ -77,6 +77,14 @@ class Whiteness:
                 "half_width": floats(self.half_width), "family_half_width": floats(self.family_half_width),
                 "confidence": self.confidence, "white": self.white}
 
+    def summary(self) -> dict:
+        """The ``whiteness`` entry of ``vlp-track run`` / ``track`` / ``mc --json``: ``lags``, ``rho``, ``bound``
+        (the family-wise half width z_{1−α/(2 n_lags)} / √n_l of each lag), ``pairs``, ``confidence`` and
+        ``passed`` (:attr:`white`)."""
+        d = self.as_dict()
+        return {"lags": d["lags"], "rho": d["rho"], "bound": d["family_half_width"], "pairs": d["pairs"],
+                "confidence": self.confidence, "passed": self.white}
+
 
 def _normal_quantile(p: float) -> float:
     return float(np.sqrt(2.0) * erfinv(2.0 * p - 1.0))
@@ -129,6 +137,14 @@ def whitened_innovations(innovation, S, used) -> np.ndarray:
     return flat_out.reshape(nu.shape)
 
 
+def filter_whitened(fr) -> np.ndarray | None:
+    """The whitened innovations (n, m) of a filtered sequence (:class:`tracking.filters.protocol.FilterRun`: its
+    ``innovation``, ``innovation_cov`` and ``used``), or None where the filter kept no S (loose coupling)."""
+    if getattr(fr, "innovation_cov", None) is None or fr.used is None:
+        return None
+    return whitened_innovations(fr.innovation, fr.innovation_cov, fr.used)
+
+
 def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
     """The whiteness test of the innovations of one run (n, m) or of runs stacked on a leading axis (module
     docstring; Bar-Shalom et al. 2001 §5.4.2).
@@ -143,13 +159,20 @@ def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) 
     confidence : float
         1 − α of the per-lag intervals, in (0, 1).
     """
+    return whiteness_test(whitened_innovations(innovation, S, used), lags, confidence)
+
+
+def whiteness_test(e, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
+    """The whiteness test of whitened innovations e_k (:func:`whitened_innovations`; NaN where an observation was
+    not used), of one run (n, m) or of runs stacked on a leading axis (B, n, m); ``lags`` and ``confidence`` as in
+    :func:`whiteness`."""
     confidence = float(confidence)
     if not 0.0 < confidence < 1.0:
         raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
     lags = tuple(int(v) for v in lags)
     if not lags or min(lags) < 1:
         raise TrackingError(f"lags must be integers >= 1, got {lags!r}")
-    e = whitened_innovations(innovation, S, used)
+    e = np.asarray(e, dtype=float)
     if e.ndim == 2:
         e = e[None]
     mask = np.isfinite(e)

@@ -107,6 +107,9 @@ class RunResult(AxisViews):
     mode_probability : (n, r) or None
         Mode probabilities after each step of a filter with modes (``imm``: columns in the order of
         :attr:`tracking.filters.imm.ImmConfig.mode_names`); None for the other filters.
+    whitened : (n, m) or None
+        Whitened innovations e_k = L_k⁻¹ ν_k, S_k = L_k L_kᵀ, of the accepted updates (NaN elsewhere), the input of
+        the truth-free whiteness test (:func:`tracking.metrics.whiteness.whiteness_test`); None: not kept.
     """
 
     config: object
@@ -165,6 +168,7 @@ class RunResult(AxisViews):
     outlier: np.ndarray | None = field(default=None, kw_only=True)
     selection: object = field(default=None, kw_only=True)
     mode_probability: np.ndarray | None = field(default=None, kw_only=True)
+    whitened: np.ndarray | None = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:

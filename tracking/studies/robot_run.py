@@ -92,6 +92,7 @@ from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robo
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
+from tracking.metrics.whiteness import filter_whitened
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.results import RobotRunResult
@@ -411,4 +412,4 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
         room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),
         used=pr.used & fr.updated[:, None], reinitialised=fr.reinitialised, dropped=faults.dropped,
-        outlier=faults.outlier, mode_probability=fr.mode_probability)
+        outlier=faults.outlier, mode_probability=fr.mode_probability, whitened=filter_whitened(fr))

@@ -80,6 +80,7 @@ from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
+from tracking.metrics.whiteness import filter_whitened
 from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
 from tracking.studies.axes import VEHICLE_AXES
 from tracking.studies.config import StudyConfig
@@ -474,4 +475,4 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, x0=prep.x_hat0.copy(),
         valid_obs=valid_obs, used=fr.used, reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier,
-        selection=prep.selection, mode_probability=fr.mode_probability)
+        selection=prep.selection, mode_probability=fr.mode_probability, whitened=filter_whitened(fr))
