@@ -37,6 +37,7 @@ PUBLIC_API = {
     "read_measurements": "tracking.studies.measurement_table",
     "write_measurements": "tracking.studies.measurement_table",
     "MeasurementTable": "tracking.studies.measurement_table",
+    "track": "tracking.studies.track",
 }
 """Public name → the module that defines it."""
 

@@ -64,8 +64,8 @@ __all__ = ["REFERENCE_TRACKERS", "ConsistencyReport", "Statistic", "assert_consi
            "consistency_report", "matched_runs"]
 
 
-def consistency_report(results, confidence: float = CONFIDENCE,
-                       allow_scenario_truth: bool = False) -> ConsistencyReport:
+def consistency_report(results, confidence: float = CONFIDENCE, allow_scenario_truth: bool = False,
+                       whiteness: bool = False) -> ConsistencyReport:
     """The statistics of :func:`assert_consistent` without asserting (module docstring).
 
     Parameters
@@ -77,6 +77,12 @@ def consistency_report(results, confidence: float = CONFIDENCE,
     allow_scenario_truth : bool
         Accept runs whose truth is not drawn from the filter's model (``truth="scenario"``); their statistics have
         no χ² distribution, so the default refuses them.
+    whiteness : bool
+        Add the whiteness test of the innovations to the family (always, for runs without truth).
+
+    Runs without truth (``tracking.track`` on a table without truth columns: no finite NEES) are tested on what
+    needs none, the time-averaged ANIS and the whiteness of the innovations; the report lists the ANEES and the
+    RMSE as not tested. Their statistics test the filter's model against the measurements, whatever produced them.
     """
     results = list(results)
     c = check_confidence(confidence)
@@ -87,8 +93,9 @@ def consistency_report(results, confidence: float = CONFIDENCE,
     for i, r in enumerate(results[1:], 1):
         if np.shape(r.t) != t.shape or not np.array_equal(np.asarray(r.t), t):
             raise TrackingError(f"results[{i}] has another time base than results[0]: not one study")
+    has_truth = any(np.isfinite(np.asarray(r.nees, dtype=float)).any() for r in results)
     truth = getattr(getattr(first, "config", None), "truth", "matched")
-    if truth != "matched" and not allow_scenario_truth:
+    if has_truth and truth != "matched" and not allow_scenario_truth:
         raise TrackingError(f"results come from truth={truth!r}: consistency intervals hold for a matched study "
                             "(truth='matched', drawn from the filter's own model); pass allow_scenario_truth=True "
                             "to compute them anyway")
@@ -97,29 +104,37 @@ def consistency_report(results, confidence: float = CONFIDENCE,
     def stack(name):
         return np.stack([np.asarray(getattr(r, name), dtype=float) for r in results])
 
-    report = family_report(stack("nees"), int(np.shape(first.x_est)[1]), stack("nis"), stack("nis_dof"),
-                           {ax: stack(f"error_{ax}") for ax in axes},
+    whitened = None
+    if not has_truth or whiteness:
+        if any(getattr(r, "whitened", None) is None for r in results):
+            raise TrackingError("results carry no whitened innovations (RunResult.whitened is None): the whiteness "
+                                "test cannot be applied")
+        whitened = stack("whitened")
+    report = family_report(stack("nees") if has_truth else None, int(np.shape(first.x_est)[1]), stack("nis"),
+                           stack("nis_dof"), {ax: stack(f"error_{ax}") for ax in axes},
                            {ax: stack(f"sqrt_pcrlb_{ax}") ** 2 for ax in axes},
                            diverged=[i for i, r in enumerate(results) if bool(getattr(r, "diverged", False))],
-                           confidence=c)
+                           confidence=c, whitened=whitened)
     for s in report.statistics:
         if not np.isfinite(s.value):
             raise TrackingError(f"{s.name} is not finite ({s.value!r}): no run produced it")
     return report
 
 
-def assert_consistent(results, confidence: float = CONFIDENCE, allow_scenario_truth: bool = False) -> ConsistencyReport:
-    """Assert that the runs of a matched study are consistent (module docstring); return the report.
+def assert_consistent(results, confidence: float = CONFIDENCE, allow_scenario_truth: bool = False,
+                      whiteness: bool = False) -> ConsistencyReport:
+    """Assert that the runs of a matched study are consistent (module docstring); return the report. Runs without
+    truth are tested on the ANIS and the whiteness of their innovations (:func:`consistency_report`).
 
     Raises
     ------
     AssertionError
-        Naming each statistic (ANEES at the last step, time-averaged ANIS, RMSE/√PCRLB per axis) outside its
-        interval, and the diverged runs.
+        Naming each statistic (ANEES at the last step, time-averaged ANIS, RMSE/√PCRLB per axis, whiteness)
+        outside its interval, and the diverged runs.
     TrackingError
         Bad input (fewer than 2 runs, different time bases, a scenario truth, no PCRLB).
     """
-    report = consistency_report(results, confidence, allow_scenario_truth)
+    report = consistency_report(results, confidence, allow_scenario_truth, whiteness)
     if not report.passed:
         raise AssertionError("filter not consistent: " + "; ".join(report.failures()) + f"\n{report}")
     return report

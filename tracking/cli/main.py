@@ -1,4 +1,4 @@
-"""The ``vlp-track`` command line: ``scenario``, ``bounds``, ``run``, ``mc``, ``figures``.
+"""The ``vlp-track`` command line: ``scenario``, ``bounds``, ``run``, ``track``, ``mc``, ``figures``.
 
 Every error caused by bad input (a ``ValueError``) is one line on stderr and exit status 2; an output that cannot
 be written (full disk, file size limit, full stdout) is one line and exit status 1; a reader of stdout that went
@@ -37,6 +37,7 @@ COMMANDS = {
     "scenario": "ground truth and per-step geometry of a scenario",
     "bounds": "per-step sqrt(CRLB) of the tracked position over a scenario (000 Figs. 4-6; the robot: 001)",
     "run": "one tracked run: summary table, rerun recording",
+    "track": "a tracker on a measurement table (CSV or Parquet): summary table, recording, NIS and whiteness",
     "mc": "Monte Carlo consistency study (serial or Dask), resumable",
     "figures": "every reproduced seed figure and the tracking figures",
 }

@@ -21,8 +21,10 @@ the per-step arrays ``t``, ``nees``, ``nis``, ``rmse_x_t``, ``sqrt_pcrlb_x_t``; 
 intervals, the y arrays, efficiency ratios, timing, ...) from
 :meth:`tracking.studies.montecarlo.MonteCarloResult.summary`, among them the family-wise consistency check of
 :func:`tracking.testing.assert_consistent` (:mod:`tracking.metrics.family`): ``consistent`` (bool), ``verdicts``
-({statistic: {value, interval, inside}}), ``family_confidence``, ``per_statistic_confidence``. The printed table
-shows the same check; ``--check`` exits 3 when it fails (the study ran and its files are written).
+({statistic: {value, interval, inside}}), ``family_confidence``, ``per_statistic_confidence``; and
+``whiteness`` (lags, rho, bound, pairs, confidence, passed: the truth-free whiteness test of the innovations of all
+runs, :mod:`tracking.metrics.whiteness`, reported beside the check). The printed table shows the same check;
+``--check`` exits 3 when it fails (the study ran and its files are written).
 
 Bad input — an unknown scenario, method, filter, noise or truth name (the valid ones are listed), ``--runs`` < 1,
 ``--workers`` < 1, both ``--workers`` and ``--scheduler``, an unwritable ``--out`` or ``--json``, a ``--out`` that
@@ -341,6 +343,12 @@ def summary_text(result, wall: float) -> str:
         ci = a.anis_accepted_interval
         lines.append(f"{'  accepted only':<16}{a.anis_accepted:9.3f}   {f'[{ci.lower:.3f}, {ci.upper:.3f}] +':<22}"
                      f"{_verdict(a.anis_accepted, ci.lower, ci.upper):<24}")
+    w = a.whiteness
+    if w is not None:
+        rho = ", ".join("n/a" if not np.isfinite(v) else f"{v:+.4f}" for v in w.rho)
+        bound = ", ".join("n/a" if not np.isfinite(v) else f"{v:.4f}" for v in w.family_half_width)
+        lines.append(f"{'whiteness':<16}rho(lag {', '.join(map(str, w.lags))}) = {rho}; |rho| <= {bound}: "
+                     f"{'white' if w.white else 'NOT white'} (innovations of all runs; not part of the check)")
     lines.append(f"* time-averaged ANEES against the M-run interval of one step (M = {a.anees_runs_used}), "
                  "conservative for the time average; not part of the check")
     if gated_any:

@@ -24,6 +24,10 @@ refused (as ``signal-dependent`` / ``constant`` are for vehicles); ``--trials`` 
 (its noise models are analytic) and are ignored with a note. A 3-D run adds
 ``rmse_z``, ``mean_sigma_z``, ``mean_sqrt_crlb_z``, ``mean_sqrt_pcrlb_z`` to the table and the JSON.
 
+``--measurements-out FILE`` (``.csv``, or ``.parquet`` with pyarrow) writes the run's measurements as a table, with
+everything its filter started from, so that ``vlp-track track`` reproduces the run (:mod:`tracking.studies.track`,
+docs/MEASUREMENTS.md); vehicle scenarios only.
+
 ``--scenario platoon-chain``: one row per follower, JSON ``chain`` and ``links`` (:mod:`tracking.cli.chain`);
 ``--method best`` adds ``method_steps`` and ``method_choice`` (:mod:`tracking.studies.selection`).
 
@@ -40,6 +44,7 @@ status 2; files are written atomically, so no partial file is left behind.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
 import os
 import shutil
@@ -68,7 +73,9 @@ from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.studies.config import StudyConfig, noise_choices
+from tracking.studies.measurement_table import write_measurements
 from tracking.studies.run import run_study
+from tracking.studies.track import ROBOT_REFUSAL, run_with_table
 from tracking.views.rerun import write_recording
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
@@ -124,6 +131,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true",
                    help="also open the native rerun viewer on the recording (a warning where no display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
+    p.add_argument("--measurements-out", default=None, metavar="FILE",
+                   help="write the run's measurements as a table (FILE.csv, or FILE.parquet with pyarrow): t, each "
+                        "observation and its variance, the truth, and what the filter started from; vlp-track "
+                        "track --measurements FILE reproduces the run (vehicle scenarios)")
     add_qrx_option(p)
     add_aoa1_dt_option(p)
     add_tracking_options(p)
@@ -177,7 +188,10 @@ def validate(args) -> dict:
         check_writable(args.rrd if args.rrd is not None else DEFAULT_RRD, "--rrd")
     if args.json is not None:
         check_writable(args.json, "--json")
-        check_distinct({"--rrd": rrd, "--json": args.json})
+    table_out = getattr(args, "measurements_out", None)
+    if table_out is not None:
+        check_table_output(table_out, scenario, robot)
+    check_distinct({"--rrd": rrd, "--json": args.json, "--measurements-out": table_out})
     return dict(scenario=scenario, method=method, noise=noise, filter=filt, truth=truth, path=path, rrd=rrd,
                 robot=robot, trials=100 if args.trials is None else args.trials, ignored=tuple(ignored),
                 overrides=scenario_overrides(scenario, args.set))
@@ -194,8 +208,12 @@ def run(args) -> int:
                                  spawn_viewer if args.spawn else None)
     recorder = start_recorder(args, s)
     t0 = time.perf_counter()
+    table = None
     try:
-        result = run_study(study_config(args, s))
+        if getattr(args, "measurements_out", None) is None:
+            result = run_study(study_config(args, s))
+        else:
+            result, table = run_with_table(study_config(args, s))
     except BaseException:
         if recorder is not None:
             recorder.abort()
@@ -219,11 +237,27 @@ def run(args) -> int:
     if args.json is not None:
         atomic_write_json(args.json, summary_json(result, cons, run_wall, rec_info, clock))
         print(f"wrote {args.json}")
+    if table is not None:
+        print(f"wrote {write_measurements(table, args.measurements_out)} (vlp-track track --measurements FILE "
+              f"--method {s['method']} reproduces this run)")
     if args.spawn and rec_info is not None:
         warning = spawn_viewer(rec_info.path)
         if warning:
             print(f"vlp-track run: warning: {warning}", file=sys.stderr)
     return 0
+
+
+def check_table_output(path, scenario: str, robot: bool) -> None:
+    """``--measurements-out``: a writable path whose format can be written, of a scenario a table can hold."""
+    if robot:
+        raise TrackingError(f"--measurements-out: scenario {scenario!r}: {ROBOT_REFUSAL}")
+    if scenario in CHAIN_SCENARIOS:
+        raise TrackingError(f"--measurements-out: scenario {scenario!r} is several tracked links, not one run: "
+                            f"a table holds one run (use a pair scenario: platoon, join, lane-change)")
+    check_writable(path, "--measurements-out")
+    if Path(path).suffix.lower() == ".parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise TrackingError(f"--measurements-out {str(path)!r}: Parquet needs pyarrow (pip install pyarrow); or "
+                            f"write FILE.csv")
 
 
 def start_recorder(args, s: dict):

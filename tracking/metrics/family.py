@@ -22,6 +22,7 @@ import numpy as np
 
 from tracking.errors import TrackingError
 from tracking.metrics.consistency import anees, anis, efficiency
+from tracking.metrics.whiteness import DEFAULT_LAGS, whiteness_test
 
 DEFAULT_FAMILY_CONFIDENCE = 0.95
 """Family-wise confidence of the check when none is given."""
@@ -65,6 +66,8 @@ class ConsistencyReport:
         1 − (1 − confidence)/k.
     diverged : tuple[int, ...]
         Indices of runs that reported divergence.
+    untested : tuple[str, ...]
+        Statistics that could not be tested, each with the reason (runs without truth: the ANEES and RMSE).
     """
 
     statistics: tuple
@@ -72,6 +75,7 @@ class ConsistencyReport:
     confidence: float
     per_statistic_confidence: float
     diverged: tuple
+    untested: tuple = ()
 
     @property
     def passed(self) -> bool:
@@ -91,7 +95,8 @@ class ConsistencyReport:
         head = (f"consistency over {self.runs} runs, family-wise confidence {self.confidence:g} "
                 f"(each statistic at {self.per_statistic_confidence:.4g}):")
         return "\n".join([head] + ["  " + s.line() for s in self.statistics]
-                         + ([f"  diverged runs: {list(self.diverged)}"] if self.diverged else []))
+                         + ([f"  diverged runs: {list(self.diverged)}"] if self.diverged else [])
+                         + [f"  not tested: {u}" for u in self.untested])
 
 
 def check_confidence(confidence) -> float:
@@ -111,13 +116,15 @@ def per_statistic_confidence(confidence: float, k: int) -> float:
 
 
 def family_report(nees_runs, nx: int, nis_runs, dof_runs, errors: dict, pcrlb: dict, diverged=(),
-                  confidence: float = DEFAULT_FAMILY_CONFIDENCE) -> ConsistencyReport:
+                  confidence: float = DEFAULT_FAMILY_CONFIDENCE, whitened=None,
+                  lags=DEFAULT_LAGS) -> ConsistencyReport:
     """The family-wise check of M runs (module docstring).
 
     Parameters
     ----------
-    nees_runs : (M, n)
-        NEES per run and step (NaN where the filter stopped).
+    nees_runs : (M, n) or None
+        NEES per run and step (NaN where the filter stopped); None: runs without truth, whose ANEES and RMSE are
+        reported as not tested (``errors`` is then ignored).
     nx : int
         State dimension n_x (the NEES dof).
     nis_runs, dof_runs : (M, n)
@@ -128,6 +135,11 @@ def family_report(nees_runs, nx: int, nis_runs, dof_runs, errors: dict, pcrlb: d
         Indices of runs that reported divergence.
     confidence : float
         Family-wise confidence in (0, 1).
+    whitened : (M, n, m), optional
+        Whitened innovations of the runs (:attr:`tracking.studies.results.RunResult.whitened`): adds the
+        whiteness test (:mod:`tracking.metrics.whiteness`, Bar-Shalom et al. 2001 §5.4.2) as one statistic,
+        max over ``lags`` of |ρ̄(l)| √n_l, inside [0, z] with z the normal quantile at the statistic's confidence
+        shared by the lags (Bonferroni).
 
     Returns
     -------
@@ -139,17 +151,19 @@ def family_report(nees_runs, nx: int, nis_runs, dof_runs, errors: dict, pcrlb: d
     TrackingError
         A confidence outside (0, 1), or an axis without any finite PCRLB (nothing to test RMSE against).
     """
-    axes = [ax for ax in ("x", "y", "z") if ax in errors]
-    k = 2 + len(axes)
+    truth = nees_runs is not None
+    axes = [ax for ax in ("x", "y", "z") if ax in errors] if truth else []
+    k = 1 + int(truth) + len(axes) + int(whitened is not None)
     each = per_statistic_confidence(confidence, k)
-    nees_runs = np.asarray(nees_runs, dtype=float)
-    M = int(nees_runs.shape[0])
+    M = int(np.shape(nis_runs)[0])
     nan = float("nan")
     stats = []
+    untested = () if truth else ("ANEES at the last step (no truth)", "RMSE/sqrt(PCRLB) (no truth)")
     try:
-        a = anees(nees_runs, int(nx), each)
-        stats.append(Statistic("ANEES at the last step", float(a.final), a.final_interval.lower,
-                               a.final_interval.upper))
+        if truth:
+            a = anees(np.asarray(nees_runs, dtype=float), int(nx), each)
+            stats.append(Statistic("ANEES at the last step", float(a.final), a.final_interval.lower,
+                                   a.final_interval.upper))
     except TrackingError:           # no finite NEES in any run
         stats.append(Statistic("ANEES at the last step", nan, nan, nan))
     try:
@@ -164,5 +178,14 @@ def family_report(nees_runs, nx: int, nis_runs, dof_runs, errors: dict, pcrlb: d
             raise TrackingError("results carry no PCRLB (compute_pcrlb=False): RMSE/sqrt(PCRLB) cannot be tested")
         e = efficiency(np.asarray(errors[ax], dtype=float), bound, each)
         stats.append(Statistic(f"RMSE/sqrt(PCRLB) of {ax}", float(e.ratio), e.lower, e.upper))
+    if whitened is not None:
+        w = whiteness_test(whitened, lags, each)
+        ok = np.isfinite(w.rho)
+        # |ρ̄(l)| / (z / √n_l) · z: one number against the shared quantile z, whatever n_l of each lag
+        z = float(w.family_half_width[ok][0] * np.sqrt(w.pairs[ok][0])) if ok.any() else nan
+        value = float(np.max(np.abs(w.rho[ok]) * np.sqrt(w.pairs[ok]))) if ok.any() else nan
+        stats.append(Statistic(f"whiteness max|rho|*sqrt(n) over lags {', '.join(map(str, w.lags))}", value,
+                               0.0, z))
     return ConsistencyReport(statistics=tuple(stats), runs=M, confidence=check_confidence(confidence),
-                             per_statistic_confidence=each, diverged=tuple(int(i) for i in diverged))
+                             per_statistic_confidence=each, diverged=tuple(int(i) for i in diverged),
+                             untested=untested)

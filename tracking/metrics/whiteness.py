@@ -31,7 +31,7 @@ DEFAULT_LAGS = (1, 2, 5, 10)
 """Lags [steps] tested by default: the step after, and a few further (200 Hz: 5 ms to 50 ms)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Whiteness:
     """The whiteness test of one run or a stack of runs (module docstring).
 
@@ -57,6 +57,16 @@ class Whiteness:
     half_width: np.ndarray
     family_half_width: np.ndarray
     confidence: float
+
+    def __eq__(self, other) -> bool:
+        # arrays compared bit for bit (NaN where no pair qualified equals NaN): two studies' tests are one test
+        if not isinstance(other, Whiteness):
+            return NotImplemented
+        return (self.lags == other.lags and self.confidence == other.confidence
+                and all(np.array_equal(getattr(self, k), getattr(other, k), equal_nan=True)
+                        for k in ("rho", "pairs", "half_width", "family_half_width")))
+
+    __hash__ = None
 
     @property
     def inside(self) -> np.ndarray:
@@ -162,22 +172,23 @@ def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) 
     return whiteness_test(whitened_innovations(innovation, S, used), lags, confidence)
 
 
-def whiteness_test(e, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
-    """The whiteness test of whitened innovations e_k (:func:`whitened_innovations`; NaN where an observation was
-    not used), of one run (n, m) or of runs stacked on a leading axis (B, n, m); ``lags`` and ``confidence`` as in
-    :func:`whiteness`."""
-    confidence = float(confidence)
-    if not 0.0 < confidence < 1.0:
-        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
+def _check_lags(lags) -> tuple[int, ...]:
     lags = tuple(int(v) for v in lags)
     if not lags or min(lags) < 1:
         raise TrackingError(f"lags must be integers >= 1, got {lags!r}")
+    return lags
+
+
+def lag_sums(e, lags=DEFAULT_LAGS) -> np.ndarray:
+    """Per lag l: (Σ e_kᵀ e_{k+l}, Σ |e_k|², Σ |e_{k+l}|², n_l) over the qualifying pairs of steps (module
+    docstring) of one run (n, m) or of runs stacked (B, n, m); (n_lags, 4). Sums of several studies' runs add up, so
+    a Monte Carlo study keeps four numbers per lag and run (:func:`whiteness_from_sums`)."""
+    lags = _check_lags(lags)
     e = np.asarray(e, dtype=float)
     if e.ndim == 2:
         e = e[None]
     mask = np.isfinite(e)
-    rho = np.full(len(lags), np.nan)
-    pairs = np.zeros(len(lags), dtype=int)
+    out = np.zeros((len(lags), 4))
     for i, lag in enumerate(lags):
         if lag >= e.shape[1]:
             continue
@@ -185,14 +196,31 @@ def whiteness_test(e, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
         # only steps whose used observations are the same at both ends: component j pairs with component j
         same = np.all(mask[:, :-lag] == mask[:, lag:], axis=2) & mask[:, :-lag].any(axis=2)
         both = same[..., None] & mask[:, :-lag]
-        n = int(both.sum())
-        if n == 0:
-            continue
         a0, b0 = np.where(both, a, 0.0), np.where(both, b, 0.0)
-        rho[i] = float(np.sum(a0 * b0) / np.sqrt(np.sum(a0**2) * np.sum(b0**2)))
-        pairs[i] = n
+        out[i] = (np.sum(a0 * b0), np.sum(a0**2), np.sum(b0**2), both.sum())
+    return out
+
+
+def whiteness_from_sums(sums, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
+    """The test of :func:`whiteness_test` from the :func:`lag_sums` of the runs (added up)."""
+    confidence = float(confidence)
+    if not 0.0 < confidence < 1.0:
+        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
+    lags = _check_lags(lags)
+    sums = np.asarray(sums, dtype=float)
+    if sums.shape != (len(lags), 4):
+        raise TrackingError(f"sums must have shape ({len(lags)}, 4) for lags {lags}, got {sums.shape}")
+    pairs = sums[:, 3].astype(int)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(pairs > 0, sums[:, 0] / np.sqrt(sums[:, 1] * sums[:, 2]), np.nan)
+        root = np.where(pairs > 0, np.sqrt(np.maximum(pairs, 1)), np.nan)
     z = _normal_quantile(0.5 + confidence / 2.0)
     zf = _normal_quantile(1.0 - (1.0 - confidence) / (2.0 * len(lags)))
-    with np.errstate(divide="ignore"):
-        root = np.where(pairs > 0, np.sqrt(np.maximum(pairs, 1)), np.nan)
     return Whiteness(lags, rho, pairs, z / root, zf / root, confidence)
+
+
+def whiteness_test(e, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
+    """The whiteness test of whitened innovations e_k (:func:`whitened_innovations`; NaN where an observation was
+    not used), of one run (n, m) or of runs stacked on a leading axis (B, n, m); ``lags`` and ``confidence`` as in
+    :func:`whiteness`."""
+    return whiteness_from_sums(lag_sums(e, lags), lags, confidence)

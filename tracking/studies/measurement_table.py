@@ -10,7 +10,9 @@ One row per step; the columns, in this order:
 * optionally ``cov[A|B]``: the covariance of observations A and B [SI], where they are correlated (AoA1's α and
   d_tr, 000 eq. 11);
 * optionally ``true_STATE``: the true state (``true_x11``, ``true_y11``, ...) when it is known (a simulated run),
-  for NEES and errors; without it only the truth-free checks apply (NIS, whiteness).
+  for NEES and errors; without it only the truth-free checks apply (NIS, whiteness);
+* optionally ``u_STATE``: the known input u_k of the process model's prediction (x_k = F x_{k−1} + u_k, row 0
+  unused), written by a matched-truth run whose filter applied the scenario's manoeuvre.
 
 CSV: header lines ``# key: value`` (``value`` JSON) before the column names, ``#`` comments ignored. Parquet: the
 same columns, the header keys in the schema metadata (needs pyarrow). The keys: ``format`` (1), ``method``, and
@@ -64,6 +66,8 @@ class MeasurementTable:
         Off-diagonal covariances of correlated pairs.
     truth : dict of str -> (n,) ndarray
         True state components by state name (empty if unknown).
+    inputs : dict of str -> (n,) ndarray
+        Known process inputs u_k by state name (empty: none).
     metadata : dict
         Header keys (``method``, ``L``, ``D``, ``rate_hz``, ...).
     """
@@ -75,6 +79,7 @@ class MeasurementTable:
     covariance: dict = field(default_factory=dict)
     truth: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
+    inputs: dict = field(default_factory=dict)
 
     @property
     def n_steps(self) -> int:
@@ -102,6 +107,8 @@ class MeasurementTable:
             out[f"cov[{a}|{b}]"] = c
         for name, values in self.truth.items():
             out[f"true_{name}"] = values
+        for name, values in self.inputs.items():
+            out[f"u_{name}"] = values
         return out
 
 
@@ -295,8 +302,15 @@ def read_measurements(path, names=None) -> MeasurementTable:
             cov[(a, b)] = np.where(measured[:, names.index(a)] & measured[:, names.index(b)],
                                    np.nan_to_num(col[c]), 0.0)
     truth = {c[5:]: col[c] for c in cols if c.startswith("true_")}
+    inputs = {c[2:]: np.nan_to_num(col[c]) for c in cols if c.startswith("u_")}
+    for c in (c for c in cols if c.startswith("u_")):
+        bad = np.flatnonzero(~np.isfinite(col[c][1:]))
+        if bad.size:
+            raise MeasurementFileError(f"{path}: column {c!r}, {where(int(bad[0]) + 1)}: a known input must be "
+                                       f"finite (row 1 is unused)")
     table = MeasurementTable(t=t, names=tuple(names), z=np.where(measured, z, np.nan), variance=var,
-                             covariance=cov, truth=truth, metadata={k: v for k, v in meta.items() if k != "format"})
+                             covariance=cov, truth=truth, metadata={k: v for k, v in meta.items() if k != "format"},
+                             inputs=inputs)
     if cov:
         R = table.R
         for r in np.flatnonzero(measured.any(axis=1)):

@@ -456,6 +456,7 @@ class MonteCarloResult:
         out["verdicts"] = None if check is None else check.verdicts()
         out["family_confidence"] = None if check is None else check.confidence
         out["per_statistic_confidence"] = None if check is None else check.per_statistic_confidence
+        out["whiteness"] = None if a.whiteness is None else a.whiteness.summary()
         if a.rmse_z_t is not None:
             out.update({"rmse_z": a.rmse_z, "sqrt_pcrlb_z": a.sqrt_pcrlb_z, "rmse_z_t": a.rmse_z_t,
                         "sqrt_pcrlb_z_t": a.sqrt_pcrlb_z_t, "efficiency_z": eff(a.efficiency_z)})

@@ -11,6 +11,7 @@ from tracking.errors import TrackingError
 from tracking.filters.protocol import FilterConfig
 from tracking.metrics.consistency import ChiSquareInterval, accepted_anis, anees, anis, chi2_interval, efficiency
 from tracking.metrics.family import ConsistencyReport, family_report
+from tracking.metrics.whiteness import Whiteness, whiteness_from_sums
 
 CONFIDENCE = 0.95
 """Default two-sided confidence of the χ² intervals."""
@@ -72,6 +73,9 @@ class Aggregates:
     consistency : ConsistencyReport or None
         The family-wise check at ``confidence`` (:func:`tracking.metrics.family.family_report`, the test of
         :func:`tracking.testing.assert_consistent`); None when the runs carry no PCRLB.
+    whiteness : Whiteness or None
+        The whiteness test of the innovations of all runs together at ``confidence``
+        (:func:`tracking.metrics.whiteness.whiteness_from_sums`; needs no truth); None if a run kept no sums.
     """
 
     runs: int
@@ -114,6 +118,7 @@ class Aggregates:
     sqrt_pcrlb_z: float | None = None
     efficiency_z: object = None
     consistency: ConsistencyReport | None = None
+    whiteness: Whiteness | None = None
 
 
 def _rms_over_runs(values: np.ndarray) -> np.ndarray:
@@ -208,6 +213,9 @@ def aggregate_runs(records, confidence: float = CONFIDENCE,
     except TrackingError:       # no PCRLB (compute_pcrlb=False): nothing to test the RMSE against
         family = None
     z = axes.get("z")
+    # truth-free, beside the family-wise check (which it does not join, so the verdicts stay those of the truth)
+    sums = [r.whiteness_sums for r in records if r.whiteness_sums]
+    white = whiteness_from_sums(np.sum(sums, axis=0), confidence=confidence) if len(sums) == M else None
     return Aggregates(
         runs=M, nx=nx, t=t.copy(), nees=a_vals[0], nees_lower=a_vals[1], nees_upper=a_vals[2],
         nis=b_vals[0], nis_lower=b_vals[1], nis_upper=b_vals[2],
@@ -221,5 +229,5 @@ def aggregate_runs(records, confidence: float = CONFIDENCE,
         confidence=float(confidence),
         rmse_z_t=None if z is None else z[0], sqrt_pcrlb_z_t=None if z is None else z[1],
         rmse_z=None if z is None else z[2], sqrt_pcrlb_z=None if z is None else z[3],
-        efficiency_z=None if z is None else z[4], consistency=family)
+        efficiency_z=None if z is None else z[4], consistency=family, whiteness=white)
 

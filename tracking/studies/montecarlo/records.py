@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracking.io import content_checksum
+from tracking.metrics.whiteness import lag_sums
 from tracking.studies.axes import AXIS_ARRAYS, POSITION_AXES, AxisViews
 
 STEP_ARRAYS = ("t", "nees", "nis", "nis_dof", "valid", "gated")
@@ -25,8 +26,9 @@ RECORD_COLUMNS = len(STEP_ARRAYS) + len(AXIS_ARRAYS) * len(POSITION_AXES)
 """Per-step numbers a record holds at the most (a 3-D robot run)."""
 
 SCALARS = ("index", "nx", "axis_names", "diverged", "divergence_step", "divergence_reason", "n_invalid",
-           "n_predict_only", "n_gated", "wall_time", "variance_computations", "notes", "worker")
-"""Scalar fields of a record, stored as one JSON string in the run file."""
+           "n_predict_only", "n_gated", "wall_time", "variance_computations", "notes", "worker", "whiteness_sums")
+"""Scalar fields of a record, stored as one JSON string in the run file (``whiteness_sums`` may be absent: a run
+file written before it was kept)."""
 
 
 class InvalidRunFileError(ValueError):
@@ -75,6 +77,8 @@ class RunRecord(AxisViews):
     notes : tuple[str, ...]
     worker : str
         ``host:pid`` of the process that computed the run.
+    whiteness_sums : tuple of (Σ e_kᵀe_{k+l}, Σ|e_k|², Σ|e_{k+l}|², n_l) per default lag
+        :func:`tracking.metrics.whiteness.lag_sums` of the run's whitened innovations (empty: not kept).
 
     The per-axis names ``error_x``, ..., ``sqrt_pcrlb_z`` are views of the axis arrays (:class:`AxisViews`).
     """
@@ -102,6 +106,7 @@ class RunRecord(AxisViews):
     variance_computations: int = 0
     notes: tuple = ()
     worker: str = ""
+    whiteness_sums: tuple = ()
 
     @classmethod
     def from_result(cls, index: int, result, variance_computations: int = 0) -> RunRecord:
@@ -119,7 +124,9 @@ class RunRecord(AxisViews):
                    n_invalid=int(result.n_invalid), n_predict_only=int(result.n_predict_only),
                    n_gated=int(result.n_gated), wall_time=float(result.wall_time),
                    variance_computations=int(variance_computations), notes=tuple(str(s) for s in result.notes),
-                   worker=f"{socket.gethostname()}:{os.getpid()}")
+                   worker=f"{socket.gethostname()}:{os.getpid()}",
+                   whiteness_sums=() if getattr(result, "whitened", None) is None else
+                   tuple(tuple(float(v) for v in row) for row in lag_sums(result.whitened)))
 
     def to_npz_bytes(self, meta: dict) -> bytes:
         """The ``.npz`` file of this record, with ``meta`` (the study's hash, seed, index) as a JSON string."""
@@ -127,7 +134,8 @@ class RunRecord(AxisViews):
                    "divergence_step": self.divergence_step, "divergence_reason": self.divergence_reason,
                    "n_invalid": self.n_invalid, "n_predict_only": self.n_predict_only, "n_gated": self.n_gated,
                    "wall_time": self.wall_time, "variance_computations": self.variance_computations,
-                   "notes": list(self.notes), "worker": self.worker}
+                   "notes": list(self.notes), "worker": self.worker,
+                   "whiteness_sums": [list(row) for row in self.whiteness_sums]}
         arrays = {name: getattr(self, name) for name in ARRAYS}
         scalars_text = json.dumps(scalars)
         meta = {**meta, "checksum": _checksum(meta, scalars_text, arrays)}
@@ -170,6 +178,8 @@ class RunRecord(AxisViews):
             raise
         except Exception as exc:        # noqa: BLE001 - untrusted bytes: any failure of the readers is a bad file
             raise InvalidRunFileError(f"{type(exc).__name__}: {exc}") from None
+        if isinstance(s, dict):
+            s.setdefault("whiteness_sums", [])
         if not isinstance(meta, dict) or not isinstance(s, dict) or set(s) != set(SCALARS):
             raise InvalidRunFileError("meta / scalars entries are not the fields of a run record")
         if not isinstance(s["notes"], list) or not all(isinstance(n, str) for n in s["notes"]):
@@ -181,6 +191,11 @@ class RunRecord(AxisViews):
         stored = meta.pop("checksum", None)
         if stored != _checksum(meta, s_text, arrays):
             raise InvalidRunFileError(f"checksum {stored!r} does not match the content")
+        sums = s["whiteness_sums"]
+        if not (isinstance(sums, list) and all(isinstance(row, list) and len(row) == 4 and
+                                               all(isinstance(v, (int, float)) for v in row) for row in sums)):
+            raise InvalidRunFileError("scalars: whiteness_sums is not a list of 4 numbers per lag")
+        s["whiteness_sums"] = tuple(tuple(float(v) for v in row) for row in sums)
         s["notes"] = tuple(s["notes"])
         s["axis_names"] = tuple(axes)
         try:
