@@ -126,24 +126,34 @@ def whitened_innovations(innovation, S, used) -> np.ndarray:
     out = np.full(nu.shape, np.nan)
     flat_nu, flat_S, flat_u, flat_out = (a.reshape((-1,) + a.shape[-k:]) for a, k in
                                          ((nu, 1), (S, 2), (used, 1), (out, 1)))
-    # group the steps by their mask, so each group is one batched Cholesky solve
-    keys = np.packbits(flat_u, axis=1)
-    for key in np.unique(keys, axis=0):
-        rows = np.all(keys == key, axis=1)
-        sel = flat_u[rows][0]
+    # group the steps by their mask, so each group is one batched Cholesky factorisation; a mask is one integer
+    # (np.unique over rows of a 2-D array costs more than the whitening itself)
+    m = flat_u.shape[1]
+    keys = (flat_u.astype(np.int64) @ (np.int64(1) << np.arange(m, dtype=np.int64)) if m <= 62 else
+            np.unique(np.packbits(flat_u, axis=1), axis=0, return_inverse=True)[1].ravel())
+    for key in np.unique(keys).tolist():
+        rows = np.flatnonzero(keys == key)
+        sel = flat_u[rows[0]]
         if not sel.any():
             continue
-        v = flat_nu[rows][:, sel]
-        Ssub = flat_S[rows][:, sel][:, :, sel]
+        every = bool(sel.all())
+        v = flat_nu[rows] if every else flat_nu[rows][:, sel]
+        Ssub = flat_S[rows] if every else flat_S[rows][:, sel][:, :, sel]
         good = np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(Ssub), axis=(1, 2))
-        idx = np.flatnonzero(rows)[good]
-        if idx.size == 0:
+        if not good.all():
+            rows, v, Ssub = rows[good], v[good], Ssub[good]
+        if rows.size == 0:
             continue
-        L = np.linalg.cholesky(Ssub[good])
-        e = np.linalg.solve(L, v[good][..., None])[..., 0]
-        block = flat_out[idx]
-        block[:, sel] = e
-        flat_out[idx] = block
+        L = np.linalg.cholesky(Ssub)
+        e = np.empty_like(v)
+        for j in range(v.shape[1]):          # forward substitution L e = ν, vectorised over the steps
+            e[:, j] = (v[:, j] - np.einsum("ni,ni->n", L[:, j, :j], e[:, :j])) / L[:, j, j]
+        if every:
+            flat_out[rows] = e
+        else:
+            block = flat_out[rows]
+            block[:, sel] = e
+            flat_out[rows] = block
     return flat_out.reshape(nu.shape)
 
 
