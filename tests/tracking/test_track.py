@@ -166,3 +166,22 @@ def test_whiteness_catches_a_filter_with_q_too_small(matched_tables):
     assert not w.white and w.rho[0] > 0        # the estimate lags the truth: positively correlated innovations
     with pytest.raises(AssertionError, match="whiteness"):
         assert_consistent(broken)
+
+
+def test_mc_pools_the_whiteness_of_its_runs(tmp_path):
+    from tracking import run_monte_carlo
+    from tracking.studies.montecarlo.records import RunRecord
+
+    config = StudyConfig(method="rtof", truth="matched", duration=0.5)
+    study = run_monte_carlo(config, 3, seed=4, progress=False, cache=VarianceCache())
+    runs = [run_study(config, seed=s, cache=VarianceCache()) for s in np.random.SeedSequence(4).spawn(3)]
+    direct = whiteness_test(np.stack([r.whitened for r in runs]))
+    pooled = study.summary()["whiteness"]
+    assert pooled["rho"] == pytest.approx(direct.rho.tolist(), rel=1e-9) and pooled["pairs"] == direct.pairs.tolist()
+    assert pooled["passed"] == direct.white
+    # a run file keeps the sums; one written before them still loads (without: no pooled whiteness)
+    rec = study.records[0]
+    back, _ = RunRecord.from_npz_bytes(rec.to_npz_bytes({"index": 0}))
+    assert back.whiteness_sums == rec.whiteness_sums and len(rec.whiteness_sums) == 4
+    old, _ = RunRecord.from_npz_bytes(dataclasses.replace(rec, whiteness_sums=()).to_npz_bytes({"index": 0}))
+    assert old.whiteness_sums == ()
