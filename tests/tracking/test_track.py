@@ -20,7 +20,7 @@ KEYS = ("rmse_x", "rmse_y", "nees_mean", "nis_mean", "mean_sigma_x", "mean_sigma
 
 def close(a: dict, b: dict, keys=KEYS, rtol=1e-9) -> None:
     for k in keys:
-        assert a[k] == pytest.approx(b[k], rel=rtol, abs=0), k
+        assert a[k] == pytest.approx(b[k], rel=rtol, abs=0, nan_ok=True), k
 
 
 @pytest.mark.parametrize("settings", [
@@ -37,6 +37,10 @@ def test_track_reproduces_the_run(settings, tmp_path):
     back = track(write_measurements(table, tmp_path / "m.csv"), config.method)
     close(result.summary(), back.summary())
     np.testing.assert_allclose(back.x_est, result.x_est, rtol=1e-9, atol=1e-12)
+    if not config.dropout:          # a dropout removes an observation from the table, not from the run's bounds
+        # AoA1's snapshot FIM has condition numbers up to 1e10: its CRLB reproduces to ~1e-10 (measured 3e-10)
+        close(result.summary(), back.summary(), [f"mean_sqrt_{b}_{a}" for b in ("crlb", "pcrlb") for a in "xy"],
+              rtol=1e-7)
     assert back.n_gated == result.n_gated and back.n_updated == result.n_updated
 
 

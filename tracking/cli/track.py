@@ -5,8 +5,8 @@ for example one written by ``vlp-track run --measurements-out FILE``; on such a 
 are the run's to rounding (:mod:`tracking.studies.track`). ``--method`` names the method whose observations the
 file holds (it must match the file's ``method``); ``--filter`` defaults to the run's filter, else ``ekf``.
 
-Without truth columns the table prints NaN (``n/a``) for RMSE and NEES and only the truth-free checks apply: the
-NIS against its χ² interval and the whiteness test of the innovations (JSON ``whiteness``: lags, rho, bound,
+Without truth columns the table prints NaN (``n/a``) for RMSE, NEES and the bounds, and only the truth-free checks
+apply: the NIS against its χ² interval and the whiteness test of the innovations (JSON ``whiteness``: lags, rho, bound,
 pairs, passed). The JSON keys are ``vlp-track run``'s. A file that cannot be used — missing, a missing column, a
 value that is not a number, time going backwards, a step off the file's rate, a variance ≤ 0 — is one line on
 stderr naming the file, the column and the row, and exit status 2; so is a robot method (its R is re-evaluated at
@@ -99,7 +99,7 @@ def run(args) -> int:
         rec_info = recorder.finish(result)
     elif s["rrd"] is not None:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)     # the bounds' series are all NaN: nothing to warn
+            warnings.simplefilter("ignore", RuntimeWarning)     # no truth: all-NaN bounds, nothing to warn of
             rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     cons = consistency(result, CONFIDENCE)
     clock = wall_split(startup, max(time.time() - started, startup), run_wall, result, rec_info,

@@ -16,9 +16,12 @@ diag(initial_sigma²); without ``x0`` the track starts from the two-step positio
 :class:`tracking.filters.initiation.FixInitiator`; the process noise of :class:`tracking.models.vehicle.ProcessModel`
 unless ``q_long`` / ``q_lat`` / ``q_yaw`` are given).
 
-Without truth columns the result's truth, errors and NEES are NaN, and only the truth-free checks apply: the NIS
-against its χ² interval and the whiteness of the innovations (:mod:`tracking.metrics.whiteness`). The bounds (√CRLB,
-√PCRLB) need the procedures' geometry, not in a table: they are NaN.
+With truth columns the bounds are computed as a run computes them, on the observations the table measured: the
+snapshot √CRLB of (x11, y11) from each step's σ_w² = variance / ``r_factor`` (000 eq. 15-17) and the PCRLB with J_z
+on the truth (:mod:`tracking.metrics.pcrlb`); a run's own bounds also count an observation its injected dropout
+removed, so there they may differ. Without truth columns the result's truth, errors, NEES and bounds are NaN, and
+only the truth-free checks apply: the NIS against its χ² interval and the whiteness of the innovations
+(:mod:`tracking.metrics.whiteness`).
 
 Vehicle methods only. The robot's SIMO RSS tracker re-evaluates its R at the filter's own predicted power at every
 step (:mod:`tracking.studies.robot_filter`), so its R is not a property of the measurements and cannot be a column:
@@ -42,6 +45,7 @@ from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.selection import is_alias
 from tracking.methods.spec import MethodSpec
+from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.whiteness import filter_whitened
 from tracking.models.delayed import DelayedStateProcess
@@ -51,6 +55,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.filter_check import check_study_filter
 from tracking.studies.measurement_table import MeasurementFileError, MeasurementTable, read_measurements
 from tracking.studies.results import RunResult
+from tracking.studies.snapshot import snapshot_bound
 from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_run import (
     DIVERGENCE_SIGMA_FACTOR,
@@ -59,6 +64,7 @@ from tracking.studies.vehicle_run import (
     finish_vehicle_run,
     prepare_vehicle_run,
 )
+from tracking.studies.vehicle_setup import pcrlb_on_truth
 
 __all__ = ["ROBOT_REFUSAL", "measurement_table", "run_with_table", "track"]
 
@@ -250,8 +256,7 @@ def track(measurements, method: str, filter: str | None = None,
                 rho = np.where(np.isfinite(z[:, i]) & np.isfinite(z[:, j]), c / (sd[:, i] * sd[:, j]), 0.0)
             correlations[:, i, j] = correlations[:, j, i] = rho
     fc = config.filter_config()
-    notes = ["tracked from a measurement table: the bounds (sqrt CRLB, sqrt PCRLB) need the procedures' geometry "
-             "and are not computed"]
+    notes = []
     if config.coupling == "loose":
         fr = run_loose_filter(obs, process, fc, x0, P0, z, R, inputs)
         residual = residual_var = np.full_like(z, np.nan)
@@ -261,7 +266,7 @@ def track(measurements, method: str, filter: str | None = None,
                      if config.reinitiate else None)
         fr = _filter(obs, process, config, fc, x0, P0, z, R, inputs, initiator, correlations)
         residual, residual_var = fr.innovation, fr.innovation_var
-    return _result(table, config, obs, process, fr, residual, residual_var, x0, P0, notes, t_start)
+    return _result(table, config, obs, process, fr, residual, residual_var, x0, P0, notes, t_start, correlations)
 
 
 def _filter(obs, process, config, fc, x0, P0, z, R, inputs, initiator, correlations):
@@ -284,7 +289,26 @@ def _filter(obs, process, config, fc, x0, P0, z, R, inputs, initiator, correlati
     return dataclasses.replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])
 
 
-def _result(table, config, obs, process, fr, residual, residual_var, x0, P0, notes, t_start) -> RunResult:
+def _bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations):
+    """√CRLB of (x11, y11) (n, 2) from each step's σ_w² at the truth (000 eq. 15-17), and the PCRLB with J_z on the
+    truth (None, NaN without truth): the bounds of a run, over the observations the table measured."""
+    n = table.n_steps
+    valid_obs = np.isfinite(table.z)
+    lag = config.aoa1_lag
+    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, lag), sigma_w2[:, sl])
+               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
+    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
+    if not config.compute_pcrlb:
+        return crlb_xy, None, np.full((n, 2), np.nan)
+    delayed = None
+    if any(spec.previous_instant for spec in obs.specs):
+        delayed = DelayedStateProcess(process, lag, next(spec.clone for spec in obs.specs if spec.previous_instant))
+    pc, sp = pcrlb_on_truth(obs, X_true, sigma_w2, valid_obs, process, P0, delayed, correlations)
+    return crlb_xy, pc, sp
+
+
+def _result(table, config, obs, process, fr, residual, residual_var, x0, P0, notes, t_start,
+            correlations=None) -> RunResult:
     n, m = table.z.shape
     have_truth = all(s in table.truth for s in STATE_NAMES)
     if table.truth and not have_truth:
@@ -298,18 +322,23 @@ def _result(table, config, obs, process, fr, residual, residual_var, x0, P0, not
         X_true = np.full((n, NX), np.nan)
         nees = np.full(n, np.nan)
         err = np.full((n, 2), np.nan)
+        notes.append("no truth in the table: errors, NEES and the bounds (sqrt CRLB, sqrt PCRLB) need it; the "
+                     "truth-free checks (NIS, whiteness) apply")
+    r_factor = float(table.metadata.get("r_factor", 1.0))
+    sigma_w2 = table.variance / r_factor
+    nan2 = np.full((n, 2), np.nan)
+    crlb_xy, pc, sp = (_bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations) if have_truth
+                       else (nan2, None, nan2.copy()))
     valid_obs = np.isfinite(table.z)
     valid = valid_obs.any(axis=1) if is_alias(config.method) else valid_obs.all(axis=1)
     reason = np.where(valid, "", "not measured")
-    r_factor = float(table.metadata.get("r_factor", 1.0))
     reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
-    nan2 = np.full((n, 2), np.nan)
     power = np.full((n, 2, 2), np.nan)
     return RunResult(
         config=config, seed_entropy=config.seed, seed_spawn_key=(), t=table.t, x_true=X_true, x_est=fr.x,
         P_est=fr.P, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=VEHICLE_AXES, error=err,
-        sigma=np.sqrt(fr.P[:, [IX, IY], [IX, IY]]), sqrt_crlb=nan2, sqrt_pcrlb=nan2.copy(), pcrlb=None, z=table.z,
-        R=table.variance, sigma_w2=table.variance / r_factor, bias=np.full((n, m), np.nan), residual=residual,
+        sigma=np.sqrt(fr.P[:, [IX, IY], [IX, IY]]), sqrt_crlb=crlb_xy, sqrt_pcrlb=sp, pcrlb=pc, z=table.z,
+        R=table.variance, sigma_w2=sigma_w2, bias=np.full((n, m), np.nan), residual=residual,
         residual_var=residual_var, observation_names=tuple(table.names), angular=np.asarray(obs.angular).copy(),
         valid=valid, reason=reason, received_power=power, snr=power.copy(), member_snr=(power,),
         updated=fr.updated, gated=fr.gated, n_invalid=int(np.count_nonzero(~valid)),
