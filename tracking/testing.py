@@ -56,6 +56,9 @@ REFERENCE_TRACKERS = {
            "[4.24, 8.11], ANIS 4.10 in [3.89, 4.11]) but the time-averaged ANEES is 8.28, above [4.58, 7.61], with "
            "59.5 % of the steps inside their per-step interval; it is judged on the scenarios' truth "
            "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
+    "pf": "judged on its own in tests/tracking/test_particle_consistency.py (platoon/RToF matched, 30 runs; "
+          "docs/TRACKERS.md): its filter step costs tens of EKF steps (one platoon/RToF run at the default 500 "
+          "particles: 2.6 s of filter against 0.08 s for the EKF), beyond these grids' budget",
 }
 """Registered trackers that the matched-truth consistency grids of the Kalman filters leave out, each with its
 measured reason (``tests/tracking/test_consistency_checks.py``, ``test_consistency_defaults.py``)."""

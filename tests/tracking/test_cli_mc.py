@@ -67,7 +67,7 @@ def _bad(tmp_path):
     return [
         (["--scenario", "highway"], "--scenario must be one of"),
         (["--method", "tdoa"], "unknown method 'tdoa'"),
-        (["--filter", "pf"], "--filter must be one of ekf, ukf"),
+        (["--filter", "kalman"], "--filter must be one of ekf, ukf, iekf, pf"),
         (["--noise", "medium"], "--noise must be one of low, high"),
         (["--truth", "random"], "--truth must be one of scenario, matched"),
         (["--runs", "0"], "--runs must be >= 1, got 0"),

@@ -213,7 +213,7 @@ BAD = [
     (["--method", "lidar"], ["pdoa", "rtof", "aoa2", "aoa1", "rss"]),
     (["--method", "rtof+lidar"], ["pdoa", "rtof", "aoa2", "aoa1"]),
     (["--method", "rtof+rtof"], ["distinct"]),
-    (["--filter", "pf"], ["ekf", "ukf"]),
+    (["--filter", "kalman"], ["ekf", "ukf", "pf"]),
     (["--noise", "medium"], ["low", "high"]),
     (["--truth", "oracle"], ["scenario", "matched"]),
     (["--scenario", "join", "--method", "pdoa"], ["parallel", "--allow-invalid"]),

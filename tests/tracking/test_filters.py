@@ -267,7 +267,7 @@ def test_gate_thresholds():
 
 def test_bad_configuration():
     with pytest.raises(TrackingError, match="filter must be one of"):
-        FilterConfig(kind="pf")
+        FilterConfig(kind="no-such-filter")
     with pytest.raises(TrackingError, match="gate_probability"):
         FilterConfig(gate_probability=1.0)
     with pytest.raises(TrackingError, match="ukf_alpha"):

@@ -200,7 +200,7 @@ def test_method_outside_its_assumptions_is_refused_or_reported():
 
 
 @pytest.mark.parametrize("field,value,match", [("noise", "medium", "noise must be one of"),
-                                               ("filter", "pf", "filter must be one of"),
+                                               ("filter", "kalman", "filter must be one of"),
                                                ("truth", "mixed", "truth must be one of"),
                                                ("trials", 1, "trials"), ("method", "rtof+", "non-empty"),
                                                ("initial_sigma", (1, 2), "initial_sigma"),

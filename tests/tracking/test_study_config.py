@@ -59,6 +59,7 @@ TABLE = {
     "outliers": ([*NOT_A_NUMBER, -0.1, 1.1], [(np.float32(0.5), 0.5)]),
     "outlier_sigma": ([*NOT_A_NUMBER, 0.0, -3.0], [(np.int64(5), 5.0)]),
     "reinitiate": (NOT_A_FLAG, [(np.bool_(False), False)]),
+    "particles": ([*NOT_AN_INTEGER, 49, 1_000_001], [(np.int64(250), 250), (50, 50)]),
     "aoa1_dt": ([*NOT_A_NUMBER, 0.0, -0.005, 0.007],
                 [(np.float64(0.1), 0.1), (np.float32(0.015), float(np.float32(0.015)))]),
 }

@@ -27,8 +27,9 @@ def method_help(robot: bool = True, fusion: bool = True) -> str:
 def filter_help() -> str:
     """``--filter``'s help: every registered filter (built-ins and users'), the ones with a batched form marked."""
     names = filter_names()
-    return (f"a registered filter: {', '.join(names)} (ekf, ukf: filterpy's; iekf: the iterated EKF; others "
-            "registered with tracking.register_filter or the entry point group vlp_track.filters)")
+    return (f"a registered filter: {', '.join(names)} (ekf, ukf: filterpy's; iekf: the iterated EKF; pf: the "
+            "particle filter, --particles; imm: the interacting multiple model; others registered with "
+            "tracking.register_filter or the entry point group vlp_track.filters)")
 
 
 def choice(option: str, value, valid) -> str:

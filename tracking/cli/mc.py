@@ -47,6 +47,7 @@ from tracking.cli.choices import check_method, choice, filter_help, method_help,
 from tracking.cli.options import (
     HelpFormatter,
     add_aoa1_dt_option,
+    add_particles_option,
     add_process_noise_options,
     add_qrx_option,
     add_set_option,
@@ -123,6 +124,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_qrx_option(p)
     add_aoa1_dt_option(p)
     add_tracking_options(p)
+    add_particles_option(p)
     add_process_noise_options(p)
     add_set_option(p)
     p.add_argument("--allow-invalid", action="store_true",
@@ -200,7 +202,7 @@ def build_config(args):
                        dropout=args.dropout,
                        outliers=args.outliers, outlier_sigma=args.outlier_sigma,
                        scenario_overrides=scenario_overrides(scenario, args.set), q_long=args.q_long,
-                       q_lat=args.q_lat, q_yaw=args.q_yaw)
+                       q_lat=args.q_lat, q_yaw=args.q_yaw, particles=args.particles)
     check_study_size(config, args.runs, dask=args.workers is not None or args.scheduler is not None,
                      option="--runs")
     return config

@@ -14,6 +14,7 @@ import textwrap
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.registry import parse_overrides
+from tracking.filters.protocol import DEFAULT_PARTICLES, PARTICLES_RANGE
 from tracking.studies.config import DEFAULT_AOA1_DT
 from tracking.studies.scenario_input import scenario_by_name
 
@@ -93,6 +94,14 @@ def add_tracking_options(p) -> None:
                    help="each kept observation is replaced by an outlier with probability P (default 0)")
     p.add_argument("--outlier-sigma", type=float, default=20.0, metavar="S",
                    help="outlier size in units of the observation's sigma_w (default 20)")
+
+
+def add_particles_option(p) -> None:
+    """``--particles N``: the particle filter's N (``run``, ``mc``)."""
+    lo, hi = PARTICLES_RANGE
+    p.add_argument("--particles", type=int_range(lo, hi), default=DEFAULT_PARTICLES, metavar="N",
+                   help=f"particles of --filter pf, an integer in [{lo}, {hi}] (default: {DEFAULT_PARTICLES}, "
+                        "consistent on platoon/rtof matched; docs/TRACKERS.md); ignored by the other filters")
 
 
 def add_set_option(p) -> None:

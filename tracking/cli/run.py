@@ -55,6 +55,7 @@ from tracking.cli.clock import process_start_time
 from tracking.cli.options import (
     HelpFormatter,
     add_aoa1_dt_option,
+    add_particles_option,
     add_process_noise_options,
     add_qrx_option,
     add_set_option,
@@ -127,6 +128,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_qrx_option(p)
     add_aoa1_dt_option(p)
     add_tracking_options(p)
+    add_particles_option(p)
     add_process_noise_options(p)
     add_set_option(p)
     p.add_argument("--allow-invalid", action="store_true",
@@ -302,7 +304,8 @@ def study_config(args, s) -> StudyConfig:
                        dropout=args.dropout,
                        outliers=args.outliers, outlier_sigma=args.outlier_sigma,
                        allow_invalid=args.allow_invalid, seed=args.seed, scenario_overrides=s["overrides"],
-                       q_long=args.q_long, q_lat=args.q_lat, q_yaw=args.q_yaw)
+                       q_long=args.q_long, q_lat=args.q_lat, q_yaw=args.q_yaw,
+                       particles=args.particles)
 
 
 def _quote(path: str) -> str:

@@ -152,6 +152,8 @@ def summary_json(result, cons: dict, run_wall: float, rec_info=None, clock: dict
     if getattr(result, "mode_probability", None) is not None:     # a filter with modes (imm)
         out["mode_probability"] = result.mode_probability
         out["mode_names"] = list(mode_labels(result.config.filter_config(), result.mode_probability.shape[1]))
+    if getattr(result, "particles", None) is not None:            # a particle filter: its N (the cloud is recorded)
+        out["particles"] = result.config.particles
     missing = [k for k in JSON_KEYS if k not in out]
     if missing:
         raise TrackingError(f"internal: the run's summary lacks the JSON keys {missing}")

@@ -95,7 +95,7 @@ def check_sequences(obs, nx: int, z, variances, inputs, offsets, correlations) -
 
 
 def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
-               initiator=None, correlations=None) -> FilterRun:
+               initiator=None, correlations=None, seed=None) -> FilterRun:
     """One run through the one loop (a stack of one): the arguments of :func:`run_filters` without the run axis.
 
     Parameters
@@ -106,6 +106,8 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
     inputs, offsets : (n, nx), optional
     initiator : callable, optional
     correlations : (n, m, m), optional
+    seed : int or numpy.random.SeedSequence, optional
+        The run's seed of a filter with its own generator (``seeds`` of :func:`run_filters`).
     """
     def one(a):
         return None if a is None else np.asarray(a, dtype=float)[None]
@@ -116,11 +118,11 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
         raise TrackingError(f"z and variances must have shape (n, {m}) for method {obs.name!r}, got {z.shape} and "
                             f"{np.shape(variances)}")
     return run_filters(obs, process, config, one(x0), one(P0), z[None], one(variances), one(inputs), one(offsets),
-                       [initiator], one(correlations), per_state=True)[0]
+                       [initiator], one(correlations), per_state=True, seeds=None if seed is None else [seed])[0]
 
 
 def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
-                initiators=None, correlations=None, per_state: bool = False) -> list[FilterRun]:
+                initiators=None, correlations=None, per_state: bool = False, seeds=None) -> list[FilterRun]:
     """Filter B measurement sequences together (module docstring): update at step 0, then predict + update.
 
     Parameters
@@ -152,7 +154,14 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
         Linearise with the observation function's single-state ``h_and_jacobian`` per run instead of its stacked
         ``h_and_jacobian_batch`` (:class:`PerState`): the faster call for a stack of one (a single tracked run).
         The two agree to rounding (≈ 1e-14), not bit for bit, so a Monte Carlo study, whose runs must not depend on
-        the chunk they are computed in, leaves it False for every chunk, a chunk of one included.
+        the chunk they are computed in, leaves it False for every chunk, a chunk of one included. A filter whose
+        class sets ``stacked_observation`` (the particle filter: its particles are a stack) keeps the stacked
+        calls; a filter with a ``particle_cloud()`` has it recorded after every step (``FilterRun.particles``)
+        only here, for the recording of a single tracked run.
+    seeds : sequence of B seeds (int or numpy.random.SeedSequence), optional
+        Each run's seed, given to a filter whose class sets ``takes_seeds`` (the particle filter's per-run
+        generators; the studies pass each run's filter child, :func:`tracking.studies.seeds.filter_seed`, so a
+        run's numbers do not depend on its chunk); the deterministic filters take none.
 
     Returns
     -------
@@ -171,8 +180,16 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
         initiators = [None] * B
     if len(initiators) != B:
         raise TrackingError(f"initiators must hold one hook (or None) per run ({B}), got {len(initiators)}")
-    filt = stack_factory(config.kind)(PerState(obs) if per_state else obs, process, config, x0, P0)
-    return FilterLoop(filt, obs, config, seq, list(initiators)).run()
+    cls = stack_factory(config.kind)
+    stacked = getattr(cls, "stacked_observation", False)
+    args = (PerState(obs) if per_state and not stacked else obs, process, config, x0, P0)
+    if getattr(cls, "takes_seeds", False):
+        if seeds is not None and len(seeds) != B:
+            raise TrackingError(f"seeds must hold one seed per run ({B}), got {len(seeds)}")
+        filt = cls(*args, seeds=seeds)
+    else:
+        filt = cls(*args)
+    return FilterLoop(filt, obs, config, seq, list(initiators), cloud=per_state).run()
 
 
 class PerState:
@@ -192,7 +209,7 @@ class PerState:
 class FilterLoop:
     """The state and outputs of one :func:`run_filters` call, and its step."""
 
-    def __init__(self, filt, obs, config: FilterConfig, seq: Sequences, initiators: list) -> None:
+    def __init__(self, filt, obs, config: FilterConfig, seq: Sequences, initiators: list, cloud: bool = False) -> None:
         self.filt, self.config, self.seq, self.initiators = filt, config, seq, initiators
         z, variances = seq.z, seq.variances
         B, n, m = z.shape
@@ -234,6 +251,10 @@ class FilterLoop:
         # a filter with modes (the IMM) has its mode probabilities recorded after every step
         modes = getattr(filt, "mode_probability", None)
         self.mode_p = None if modes is None else np.full((B, n, np.shape(modes)[1]), np.nan)
+        # a particle filter's thinned cloud, for a single tracked run's recording only (run_filters' per_state)
+        self.cloud = None
+        if cloud and hasattr(filt, "particle_cloud"):
+            self.cloud = np.full((B, n) + filt.particle_cloud().shape[1:], np.nan)
 
     def run(self) -> list[FilterRun]:
         filt, seq = self.filt, self.seq
@@ -254,12 +275,15 @@ class FilterLoop:
             self.Ps[:, k] = filt.P
             if self.mode_p is not None:
                 self.mode_p[:, k] = filt.mode_probability
+            if self.cloud is not None:
+                self.cloud[:, k] = filt.particle_cloud()
         wall = (time.perf_counter() - t0) / max(self.B, 1)
         fallbacks, clips = filt.cholesky_fallbacks, filt.eigen_clips
         return [finished_run(self.xs[b], self.Ps[b], self.innov[b], self.innov_var[b], self.nis[b], self.dof[b],
                              self.updated[b], self.gated[b], self.not_pd[b], self.reinit[b], self.usable[b],
                              int(self.stopped[b]), int(self.div_step[b]), self.reasons[b], int(fallbacks[b]),
-                             int(clips[b]), wall, None if self.mode_p is None else self.mode_p[b])
+                             int(clips[b]), wall, None if self.mode_p is None else self.mode_p[b],
+                             None if self.cloud is None else self.cloud[b])
                 for b in range(self.B)]
 
     def step(self, k: int) -> None:

@@ -31,6 +31,13 @@ from tracking.errors import TrackingError
 from tracking.filters.imm import ImmConfig
 from tracking.filters.registry import filter_names
 
+DEFAULT_PARTICLES = 500
+"""Particles of ``pf`` by default (docs/TRACKERS.md: consistent on platoon / RToF matched at this N, ≤ 20× an EKF)."""
+
+PARTICLES_RANGE = (50, 1_000_000)
+"""Valid particle counts: below 50 the cloud's covariance in 9 dimensions is noise; above 10⁶ one run's step
+arrays exceed ~100 MB."""
+
 
 @runtime_checkable
 class Filter(Protocol):
@@ -73,6 +80,10 @@ class FilterConfig:
     imm : ImmConfig
         Modes, transition matrix and mode filter of the ``imm`` filter (:class:`tracking.filters.imm.ImmConfig`;
         read by no other filter).
+    particles : int
+        N, particles of the particle filter ``pf`` (:data:`PARTICLES_RANGE`, default :data:`DEFAULT_PARTICLES`);
+        read by no other filter. Its generators are seeded per run (``seeds`` of
+        :func:`tracking.filters.loop.run_filters`), not here: a configuration is shared by the runs of a study.
     """
 
     kind: str = "ekf"
@@ -85,6 +96,7 @@ class FilterConfig:
     eig_floor: float = 1e-12
     divergence_gated_run: int = 20
     imm: ImmConfig = ImmConfig()
+    particles: int = DEFAULT_PARTICLES
 
     def __post_init__(self) -> None:
         if self.kind not in filter_names():
@@ -105,6 +117,10 @@ class FilterConfig:
             raise TrackingError(f"divergence_gated_run must be an integer >= 1, got {self.divergence_gated_run!r}")
         if not (math.isfinite(self.eig_floor) and self.eig_floor > 0):
             raise TrackingError(f"eig_floor must be finite and > 0, got {self.eig_floor!r}")
+        lo, hi = PARTICLES_RANGE
+        if (isinstance(self.particles, bool) or not isinstance(self.particles, (int, np.integer))
+                or not lo <= self.particles <= hi):
+            raise TrackingError(f"particles must be an integer in [{lo}, {hi}], got {self.particles!r}")
         if not isinstance(self.imm, ImmConfig):
             raise TrackingError(f"imm must be an ImmConfig, got {type(self.imm).__name__}")
         if self.imm.mode_filter not in filter_names():
@@ -152,6 +168,9 @@ class FilterRun:
     mode_probability : (n, r) or None
         The filter's ``mode_probability`` after each step, for a filter that has one (the IMM,
         :mod:`tracking.filters.imm`); NaN where the filter stopped.
+    particles : (n, k, nx) or None
+        A thinned particle cloud after each step, for a filter that has one (``pf``) in a single tracked run
+        (``run_filters(..., per_state=True)``; a Monte Carlo chunk keeps none); NaN where the filter stopped.
     """
 
     x: np.ndarray
@@ -172,6 +191,7 @@ class FilterRun:
     reinitialised: np.ndarray | None = None
     used: np.ndarray | None = None
     mode_probability: np.ndarray | None = None
+    particles: np.ndarray | None = None
 
     @property
     def n_reinitialised(self) -> int:
@@ -187,12 +207,12 @@ class FilterRun:
 
 
 def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, reinit, usable, stopped, div_step,
-                 reason, fallbacks, clips, wall, mode_probability=None) -> FilterRun:
+                 reason, fallbacks, clips, wall, mode_probability=None, particles=None) -> FilterRun:
     """A filtered sequence's :class:`FilterRun` after the end-of-loop checks shared by every filter loop
     (:func:`tracking.filters.loop.run_filters`): a
     non-finite state stops the run there, a stopped run is NaN from that step and diverged, eigenvalue clipping of
     the UKF's square root declares divergence, and a re-initialised step has no NIS dof. ``xs``, ``Ps`` and
-    ``mode_probability`` ((n, r) or None) are modified in place."""
+    ``mode_probability`` ((n, r) or None) and ``particles`` ((n, k, nx) or None) are modified in place."""
     finite = np.isfinite(xs).all(axis=1) & np.isfinite(Ps).all(axis=(1, 2))
     if stopped < 0 and not finite.all():
         stopped = int(np.argmin(finite))
@@ -201,6 +221,8 @@ def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, rei
         xs[stopped:], Ps[stopped:] = np.nan, np.nan
         if mode_probability is not None:
             mode_probability[stopped:] = np.nan
+        if particles is not None:
+            particles[stopped:] = np.nan
         div_step = stopped if div_step < 0 else min(div_step, stopped)
     if clips and div_step < 0:
         div_step, reason = 0, "UKF sigma-point square root needed eigenvalue clipping (P not PD)"
@@ -210,4 +232,5 @@ def finished_run(xs, Ps, innov, innov_var, nis, dof, updated, gated, not_pd, rei
         x=xs, P=Ps, innovation=innov, innovation_var=innov_var, nis=nis, nis_dof=dof, updated=updated,
         gated=gated, not_pd=not_pd, cholesky_fallbacks=fallbacks, eigen_clips=clips,
         diverged=div_step >= 0, divergence_step=div_step, divergence_reason=reason, wall_time=wall,
-        reinitialised=reinit, used=updated[:, None] & usable, mode_probability=mode_probability)
+        reinitialised=reinit, used=updated[:, None] & usable, mode_probability=mode_probability,
+        particles=particles)

@@ -3,7 +3,8 @@
 ``register_filter(name, factory)`` adds a filter (``factory(obs, process, config, x0, P0)`` returns an object with
 filterpy's names, :mod:`tracking.filters.protocol`); ``get_filter(name)`` returns the factory; ``filter_names()``
 lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`), the iterated
-EKF on filterpy's EKF (:mod:`tracking.filters.iterated`) and the interacting multiple model ``imm``
+EKF on filterpy's EKF (:mod:`tracking.filters.iterated`), the particle filter ``pf``
+(:mod:`tracking.filters.particle`) and the interacting multiple model ``imm``
 (:mod:`tracking.filters.imm`), whose modes are registered filters looked up here. A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
@@ -26,6 +27,7 @@ from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
 from tracking.filters.imm import imm_factory
 from tracking.filters.iterated import IteratedEKF
 from tracking.filters.kalman import StackEKF, StackIEKF, StackUKF
+from tracking.filters.particle import ParticleFilter, StackParticleFilter
 from tracking.filters.per_run import PerRunStack
 from tracking.registry import Registry
 
@@ -61,7 +63,7 @@ def filter_registry(builtins: Mapping[str, FilterFactory]) -> Registry:
     return Registry("filter", ENTRY_POINT_GROUP, builtins, check_filter, adopt_filter)
 
 
-FILTERS = filter_registry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF})
+FILTERS = filter_registry({"ekf": FilterpyEKF, "ukf": FilterpyUKF, "iekf": IteratedEKF, "pf": ParticleFilter})
 """The process's filter registry (built-ins first, then registrations in order)."""
 
 
@@ -89,7 +91,8 @@ def filter_names() -> tuple[str, ...]:
 FILTERS.register("imm", imm_factory(get_filter))
 
 
-STACK_FILTERS: dict = {FilterpyEKF: StackEKF, FilterpyUKF: StackUKF, IteratedEKF: StackIEKF}
+STACK_FILTERS: dict = {FilterpyEKF: StackEKF, FilterpyUKF: StackUKF, IteratedEKF: StackIEKF,
+                       ParticleFilter: StackParticleFilter}
 """Per-run factory → the same filter on stacks, ``cls(obs, process, config, x0 (B, nx), P0 (B, nx, nx))``."""
 
 

@@ -32,6 +32,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.results import RunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise_batched
 from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
+from tracking.studies.seeds import filter_seed
 from tracking.studies.study_setup import StudyShared
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
 from tracking.studies.vehicle_run import (
@@ -96,7 +97,8 @@ def robot_together(preps: Sequence) -> list[RunResult]:
     inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
     prs = filter_with_predicted_noise_batched(first.obs, first.process, config.filter_config(),
                                               np.stack([p.x_hat0 for p in preps]), np.stack([p.P0 for p in preps]),
-                                              np.stack([p.z_filter for p in preps]), inputs, r_scale=config.r_scale)
+                                              np.stack([p.z_filter for p in preps]), inputs, r_scale=config.r_scale,
+                                              seeds=[filter_seed(p.ss) for p in preps])
     return [finish_robot_run(p, pr) for p, pr in zip(preps, prs)]
 
 

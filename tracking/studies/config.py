@@ -14,7 +14,7 @@ import scenarios
 from measurement.presets import NOISE_CONDITIONS
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from tracking.errors import TrackingError
-from tracking.filters.protocol import FilterConfig
+from tracking.filters.protocol import DEFAULT_PARTICLES, PARTICLES_RANGE, FilterConfig
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import method_specs
 from tracking.methods.rss import ROBOT_NOISE_MODELS
@@ -161,6 +161,9 @@ class StudyConfig:
     reinitiate : bool
         Track (re)initiation from the two-step position fix at the start, after a gap that makes the prior useless,
         and after a divergence (:mod:`tracking.filters.initiation`; default True).
+    particles : int
+        N of the particle filter ``pf``, in :data:`tracking.filters.protocol.PARTICLES_RANGE` (default
+        :data:`~tracking.filters.protocol.DEFAULT_PARTICLES`); read by no other filter.
     """
 
     scenario: str = "platoon"
@@ -198,6 +201,7 @@ class StudyConfig:
     outlier_sigma: float = 20.0
     reinitiate: bool = True
     aoa1_dt: float = DEFAULT_AOA1_DT
+    particles: int = DEFAULT_PARTICLES
 
     def __post_init__(self) -> None:
         # every field's type and range, named in the message (tracking.studies.config_checks)
@@ -242,6 +246,7 @@ class StudyConfig:
         put("scenario_overrides", checks.scenario_overrides(self.scenario_overrides))
         put("cache_dir", checks.path_text("cache_dir", self.cache_dir))
         put("seed", checks.integer("seed", self.seed, 0))
+        put("particles", checks.integer("particles", self.particles, *PARTICLES_RANGE))
         put("coupling", checks.choice("coupling", self.coupling, COUPLINGS))
         put("r_scale", checks.number("r_scale", self.r_scale, 0.0, lo_open=True))
         put("qrx", checks.choice("qrx", self.qrx, QRX_DESIGNS))
@@ -250,8 +255,7 @@ class StudyConfig:
         put("outlier_sigma", checks.number("outlier_sigma", self.outlier_sigma, 0.0, lo_open=True, unit="(sigma_w)"))
         for name in ("matched_input", "allow_invalid", "compute_pcrlb", "r_correction", "reinitiate"):
             put(name, checks.flag(name, getattr(self, name)))
-        FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta, ukf_kappa=self.ukf_kappa,
-                     gate_probability=self.gate_probability, divergence_window=self.divergence_window)
+        self.filter_config()
 
     @property
     def aoa1_lag(self) -> int:
@@ -265,7 +269,7 @@ class StudyConfig:
     def filter_config(self) -> FilterConfig:
         return FilterConfig(kind=self.filter, ukf_alpha=self.ukf_alpha, ukf_beta=self.ukf_beta,
                             ukf_kappa=self.ukf_kappa, gate_probability=self.gate_probability,
-                            divergence_window=self.divergence_window)
+                            divergence_window=self.divergence_window, particles=self.particles)
 
     def with_(self, **changes) -> StudyConfig:
         """A copy with some fields changed (validated again)."""

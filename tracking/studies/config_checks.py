@@ -68,10 +68,12 @@ def optional_number(name: str, value, lo: float | None = None, hi: float | None 
     return number(name, value, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit, or_none=True)
 
 
-def integer(name: str, value, lo: int) -> int:
-    """``value`` as an int if it is an integer (Python or numpy, not a bool, not a float) >= ``lo``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < lo:
-        _refuse(name, f"an integer >= {lo}", value)
+def integer(name: str, value, lo: int, hi: int | None = None) -> int:
+    """``value`` as an int if it is an integer (Python or numpy, not a bool, not a float) >= ``lo`` (and <= ``hi``
+    if given)."""
+    if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < lo
+            or (hi is not None and value > hi)):
+        _refuse(name, f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]", value)
     return int(value)
 
 

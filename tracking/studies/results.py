@@ -107,6 +107,9 @@ class RunResult(AxisViews):
     mode_probability : (n, r) or None
         Mode probabilities after each step of a filter with modes (``imm``: columns in the order of
         :attr:`tracking.filters.imm.ImmConfig.mode_names`); None for the other filters.
+    particles : (n, k, nx) or None
+        A thinned particle cloud of the state after each step (``pf`` in a single tracked run, for its recording;
+        None in Monte Carlo runs and for the other filters).
     """
 
     config: object
@@ -165,6 +168,7 @@ class RunResult(AxisViews):
     outlier: np.ndarray | None = field(default=None, kw_only=True)
     selection: object = field(default=None, kw_only=True)
     mode_probability: np.ndarray | None = field(default=None, kw_only=True)
+    particles: np.ndarray | None = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:

@@ -45,7 +45,7 @@ def predicted_states(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndar
 
 def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
                                 inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
-                                r_scale: float = 1.0) -> PredictedNoiseRun:
+                                r_scale: float = 1.0, seed=None) -> PredictedNoiseRun:
     """A registered filter (:func:`tracking.filters.loop.run_filter`) with R_k = diag σ_n²(f_n(x̂_k⁻)) at the
     filter's own priors.
 
@@ -69,6 +69,8 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
         Known input u_k of the process (row 0 unused).
     r_scale : float
         The filter's R is ``r_scale`` × σ_n² (a mistuned filter; the fixed point is on σ_n²).
+    seed : int or numpy.random.SeedSequence, optional
+        The run's filter seed (a filter with its own generator: ``pf``); every pass starts from it.
     """
     z = np.asarray(z, dtype=float)
     observed = np.isfinite(z)
@@ -78,7 +80,7 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
     mismatch, passes, converged = math.inf, 0, False
     for passes in range(1, int(max_passes) + 1):
         R_filter = R * r_scale if r_scale != 1.0 else R
-        fr = run_filter(obs, process, fconfig, x0, P0, np.where(used, z, np.nan), R_filter, inputs)
+        fr = run_filter(obs, process, fconfig, x0, P0, np.where(used, z, np.nan), R_filter, inputs, seed=seed)
         prior = predicted_states(process, fr.x, x0, inputs)
         good = np.all(np.isfinite(prior), axis=1)
         R_new = R.copy()
@@ -100,7 +102,7 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
 
 def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
                                         inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
-                                        r_scale: float = 1.0) -> list[PredictedNoiseRun]:
+                                        r_scale: float = 1.0, seeds=None) -> list[PredictedNoiseRun]:
     """:func:`filter_with_predicted_noise` for B runs at once: each pass filters the runs whose fixed point has not
     converged together (:func:`tracking.filters.loop.run_filters`), and each run follows its own
     sequence of passes, the one of the per-run function.
@@ -111,6 +113,8 @@ def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProc
     P0 : (B, nx, nx)
     z : (B, n, N) [W]
     inputs : (B, n, nx), optional
+    seeds : sequence of B seeds, optional
+        The runs' filter seeds (:func:`filter_with_predicted_noise`'s ``seed``).
     """
     z = np.asarray(z, dtype=float)
     x0 = np.asarray(x0, dtype=float)
@@ -128,7 +132,8 @@ def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProc
     for p in range(1, int(max_passes) + 1):
         R_filter = R[todo] * r_scale if r_scale != 1.0 else R[todo]
         frs = run_filters(obs, process, fconfig, x0[todo], P0[todo], np.where(used[todo], z[todo], np.nan),
-                        R_filter, None if inputs is None else inputs[todo])
+                        R_filter, None if inputs is None else inputs[todo],
+                        seeds=None if seeds is None else [seeds[b] for b in todo.tolist()])
         keep = []
         for b, fr in zip(todo.tolist(), frs):
             runs[b], passes[b] = fr, p

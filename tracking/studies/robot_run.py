@@ -104,7 +104,7 @@ from tracking.studies.robot_truth import (
     scenario_state,
 )
 from tracking.studies.scenario_input import scenario_by_name, scenario_window
-from tracking.studies.seeds import child_generator, seed_sequence
+from tracking.studies.seeds import child_generator, filter_seed, seed_sequence
 
 INITIALISATIONS = ("mle", "prior")
 
@@ -165,7 +165,7 @@ def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: f
     """
     prep = prepare_robot_run(config, seed, cache, registry, window_s=window_s, noise=noise, initialise=initialise)
     pr = filter_with_predicted_noise(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0,
-                                     prep.z_filter, prep.inputs, r_scale=config.r_scale)
+                                     prep.z_filter, prep.inputs, r_scale=config.r_scale, seed=filter_seed(prep.ss))
     return finish_robot_run(prep, pr)
 
 
@@ -411,4 +411,5 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
         room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),
         used=pr.used & fr.updated[:, None], reinitialised=fr.reinitialised, dropped=faults.dropped,
-        outlier=faults.outlier, mode_probability=fr.mode_probability)
+        outlier=faults.outlier, mode_probability=fr.mode_probability,
+        particles=fr.particles)

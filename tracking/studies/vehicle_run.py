@@ -85,7 +85,7 @@ from tracking.studies.axes import VEHICLE_AXES
 from tracking.studies.config import StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.results import RunResult
-from tracking.studies.seeds import child_generator, seed_sequence
+from tracking.studies.seeds import child_generator, filter_seed, seed_sequence
 from tracking.studies.selection import MemberSelection, select_members
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
@@ -367,10 +367,11 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
         return None if arrays[0] is None else np.stack(arrays)
 
     delayed = first.setup.delayed
+    seeds = [filter_seed(p.ss) for p in preps]            # a filter's own generators (pf): the run's own child
     if delayed is None:
         frs = run_filters(first.obs, first.process, config.filter_config(), stack("x_hat0"), stack("P0"),
                           stack("z"), stack("R_filter"), stack("inputs"), None,
-                          [p.initiator for p in preps], stack("correlations"), per_state)
+                          [p.initiator for p in preps], stack("correlations"), per_state, seeds)
         return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
     # AoA1: the delayed-state (stochastic cloning) filter; NEES, bounds and metrics on the current state
     priors = [delayed.prior(p.x_hat0, p.P0) for p in preps]
@@ -379,8 +380,9 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
                       np.stack([x for x, _ in priors]), np.stack([P for _, P in priors]), stack("z"),
                       stack("R_filter"), None if inputs[0] is None else np.stack(inputs), None,
                       [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
-                      stack("correlations"), per_state)
-    frs = [replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX]) for fr in frs]
+                      stack("correlations"), per_state, seeds)
+    frs = [replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX],
+                   particles=None if fr.particles is None else fr.particles[:, :, :NX]) for fr in frs]
     return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
 
 
@@ -474,4 +476,4 @@ def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bou
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, x0=prep.x_hat0.copy(),
         valid_obs=valid_obs, used=fr.used, reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier,
-        selection=prep.selection, mode_probability=fr.mode_probability)
+        selection=prep.selection, mode_probability=fr.mode_probability, particles=fr.particles)

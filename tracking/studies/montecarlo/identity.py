@@ -13,10 +13,16 @@ from tracking.methods.registry import scenario_platform
 HASH_EXCLUDED = ("cache_dir", "seed")
 """StudyConfig fields that change no number of a run here (the runner always passes the run's seed)."""
 
+FILTER_FIELDS = {"particles": ("pf",)}
+"""StudyConfig fields read only by some filters: left out of the identity of a study with another filter (its
+numbers do not depend on them, and a study stored before the field existed stays resumable)."""
+
 
 def config_identity(config) -> dict:
-    """The JSON form of ``config`` that identifies a study's numbers (every field but :data:`HASH_EXCLUDED`)."""
-    d = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name not in HASH_EXCLUDED}
+    """The JSON form of ``config`` that identifies a study's numbers (every field but :data:`HASH_EXCLUDED`, and
+    :data:`FILTER_FIELDS` unless the study's filter reads them)."""
+    d = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name not in HASH_EXCLUDED
+         and getattr(config, "filter", None) in FILTER_FIELDS.get(f.name, (getattr(config, "filter", None),))}
     # through JSON text so that a stored and a fresh identity compare equal (tuples become lists, ...)
     return json.loads(json.dumps(to_jsonable(d), sort_keys=True, allow_nan=False))
 

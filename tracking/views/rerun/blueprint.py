@@ -49,17 +49,18 @@ def run_blueprint(result, trails=(), n_sigma: float = DEFAULT_N_SIGMA, confidenc
     point = point_name(result)
     pct = f"{100 * confidence:g} %"
     overrides = {f"/{p}": _trail() for p in trails}
+    cloud = ", particle cloud" if getattr(result, "particles", None) is not None else ""
     if scenario_platform(result.config.scenario) == "robot":
         spatial = rrb.Vertical(
-            rrb.Spatial3DView(origin="/room", name=f"Room (3-D) [m] ({n_sigma:g}σ ellipsoids)",
+            rrb.Spatial3DView(origin="/room", name=f"Room (3-D) [m] ({n_sigma:g}σ ellipsoids{cloud})",
                               overrides={k: v for k, v in overrides.items() if k.startswith("/room")}),
-            _flipped_view("/error", f"{point} error plane (estimate − truth) [m]", overrides),
+            _flipped_view("/error", f"{point} error plane (estimate − truth{cloud}) [m]", overrides),
             row_shares=[3, 2])
     else:
         spatial = rrb.Vertical(
-            _flipped_view("/world", f"Top view, ego frame [m] ({n_sigma:g}σ ellipses)", overrides),
+            _flipped_view("/world", f"Top view, ego frame [m] ({n_sigma:g}σ ellipses{cloud})", overrides),
             _flipped_view("/road", "Road frame [m]", overrides),
-            _flipped_view("/error", f"{point} error plane (estimate − truth) [m]", overrides),
+            _flipped_view("/error", f"{point} error plane (estimate − truth{cloud}) [m]", overrides),
             row_shares=[3, 1, 2])
     nx = int(np.asarray(result.x_est).shape[1])
     bounds = [_series_view(f"/series/{ax}", f"{ax} of {point}: error, ±σ, ±√CRLB, ±√PCRLB [m]")

@@ -52,6 +52,7 @@ COLORS = {
     "event_gated": (214, 39, 40),
     "event_reinitialised": (44, 160, 44),
     "led": (255, 200, 0),
+    "particles": (188, 128, 189),
     "photodiode": (31, 119, 180),
     "room": (150, 150, 150),
 }
@@ -117,6 +118,9 @@ ENTITY_TABLE: tuple[EntityDoc, ...] = (
               "1 where the track was (re)initiated from the two-step position fix"),
     EntityDoc("/log/tracking", "TextLog", "each track (re)initiation and the detected divergence"),
     EntityDoc("/filter/mode_probability/{mode}", "Scalars", "IMM: probability of mode {mode} after each step"),
+    EntityDoc("/world/estimate/particles, /room/estimate/particles", "Points2D, Points3D",
+              "pf: a thinned particle cloud (100 particles) of the tracked point after each step"),
+    EntityDoc("/error/particles", "Points2D", "pf: the same particles' errors (particle − truth) in the error plane"),
     EntityDoc("/room", "ViewCoordinates (static)", "robot room frame, z up (001 Ch. 4, origin at the floor centre) "
               "[m]"),
     EntityDoc("/room/box, /room/led", "Boxes3D, Points3D (static)", "room walls, the LED"),

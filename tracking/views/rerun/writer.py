@@ -17,6 +17,7 @@ from tracking.studies.scenario_input import scenario_by_name
 from tracking.views.rerun.blueprint import run_blueprint
 from tracking.views.rerun.entities import APP_ID, DEFAULT_CONFIDENCE, DEFAULT_N_SIGMA, trail_paths
 from tracking.views.rerun.geometry import check_n_sigma
+from tracking.views.rerun.particle_cloud import log_particle_cloud
 from tracking.views.rerun.robot_room import log_robot_run
 from tracking.views.rerun.selection_series import log_selection
 from tracking.views.rerun.series import log_power_snr, log_time_series
@@ -72,6 +73,7 @@ def log_run(rec, result, scenario=None, n_sigma: float = DEFAULT_N_SIGMA, confid
         trails = log_robot_run(rec, result, scn, n_sigma, robot_geometry)
     else:
         trails = log_vehicle_scene(rec, result, scn, n_sigma)
+    log_particle_cloud(rec, result, scn)
     log_time_series(rec, result, confidence)
     log_power_snr(rec, result)
     log_selection(rec, result)
