@@ -33,8 +33,9 @@ RANK_TOLERANCE = 1e-10
 """Eigenvalues of the correlation matrix below this (relative to the largest) are the exactly-determined
 directions of a covariance (the delayed-state clones)."""
 
-BISECTIONS = 24
-"""Bisections of log δ in :func:`next_exponent` (to a factor exp(36.8 / 2²⁴) ≈ 1 + 2e-6 of the increment)."""
+BISECTIONS = 16
+"""Bisections of log δ in :func:`next_exponent` (to a factor exp(36.8 / 2¹⁶) ≈ 1 + 6e-4 of the increment: any
+increment is exact importance sampling, the precision only sets how close the ESS comes to its target)."""
 
 
 def systematic_resample(weights: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
@@ -77,8 +78,7 @@ def next_exponent(log_w: np.ndarray, loglik: np.ndarray, phi: np.ndarray, ess_fr
     """The next tempering exponent φ' ∈ (φ, 1] per run: 1 where the weights w ℓ^{1−φ} keep ESS ≥ ``ess_fraction``
     N, else the largest increment found with ESS ≥ that by :data:`BISECTIONS` bisections of log δ over
     [1e-16 (1 − φ), 1 − φ] (the increment a very wide prior needs is many orders of magnitude below 1, so the search
-    is on its logarithm; any φ' is exact importance sampling, the precision only decides how close the ESS comes to
-    its target).
+    is on its logarithm), run by run on the runs whose full increment falls short.
 
     Parameters
     ----------
@@ -87,20 +87,22 @@ def next_exponent(log_w: np.ndarray, loglik: np.ndarray, phi: np.ndarray, ess_fr
     """
     target = ess_fraction * log_w.shape[1]
 
-    def ess(delta):
-        return effective_sample_size(normalised(log_w + delta[:, None] * loglik))
+    def ess(lw, ll, delta):
+        return effective_sample_size(normalised(lw + delta[:, None] * ll))
 
     span = 1.0 - phi
     out = np.ones_like(phi)
-    todo = ess(span) < target
-    if not todo.any():
+    todo = np.flatnonzero(ess(log_w, loglik, span) < target)
+    if not todo.size:
         return out
+    lw, ll, span = log_w[todo], loglik[todo], span[todo]     # the search on the runs that need it only
     lo, hi = np.log(1e-16 * span), np.log(span)
     for _ in range(BISECTIONS):                  # lo stays at the floor where even the floor's ESS is below target
         mid = 0.5 * (lo + hi)
-        ok = ess(np.exp(mid)) >= target
+        ok = ess(lw, ll, np.exp(mid)) >= target
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-    return np.where(todo, phi + np.exp(lo), out)
+    out[todo] = phi[todo] + np.exp(lo)
+    return out
 
 
 def covariance_factor(P: np.ndarray) -> np.ndarray:
