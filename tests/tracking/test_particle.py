@@ -26,6 +26,7 @@ from tracking.studies.run import run_study
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from test_filters import LINEAR, P0, X0, kalman_reference, linear_problem  # noqa: E402
+from test_recording import entities, table_patterns  # noqa: E402
 
 
 def test_resampler_equals_filterpys_on_one_run_and_is_run_by_run(rng):
@@ -178,3 +179,6 @@ def test_cli_run_pf_writes_the_particle_cloud(tmp_path):
         rows = [p for ch in chunks for p in ch.to_record_batch().column("Points2D:positions").to_pylist()]
         assert rows and all(len(p) == 100 for p in rows), entity
         assert len(rows) == n_steps
+    pats = table_patterns()
+    logged = {e for e in entities(reader_cls(str(rrd))) if not e.startswith("/__")}
+    assert not [e for e in logged if not any(p.match(e) for p in pats)]
