@@ -182,3 +182,21 @@ def test_cli_run_pf_writes_the_particle_cloud(tmp_path):
     pats = table_patterns()
     logged = {e for e in entities(reader_cls(str(rrd))) if not e.startswith("/__")}
     assert not [e for e in logged if not any(p.match(e) for p in pats)]
+
+
+def test_per_run_factory_is_a_stack_of_one(rng):
+    """``get_filter("pf")`` builds one run's filter with filterpy's names; its steps are the stacked filter's."""
+    process, obs, X, z, var = linear_problem(rng, n=5)
+    config = FilterConfig(kind="pf", particles=50)
+    one = get_filter("pf")(obs, process, config, X0, P0, seed=9)
+    stack = StackParticleFilter(obs, process, config, X0[None], P0[None], seeds=[9])
+    for k in range(5):
+        if k:
+            one.predict()
+            stack.predict(slice(None))
+        keep = np.array([True, False, True])                # z and R restricted to the mask, as the protocol
+        one.update(z[k][keep], R=np.diag(var[k][keep]), mask=keep)
+        up = stack.update(slice(None), z[k][None, [0, 2]], var[k][None, [0, 2]], np.array([0, 2]))
+        stack.set_state(slice(None), up.x, up.P)
+        assert np.array_equal(one.x, stack.x[0]) and np.array_equal(one.P, stack.P[0])
+        assert one.y.shape == (2,) and one.S.shape == (2, 2) and np.allclose(one.SI @ one.S, np.eye(2))
