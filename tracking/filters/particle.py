@@ -72,6 +72,10 @@ RESAMPLE_FRACTION = 0.5
 MH_MOVES = 5
 """Metropolis-Hastings steps after each resampling."""
 
+MAX_STAGES = 60
+"""Tempering increments per update at most; the last takes the rest of the exponent at once (a prior so wrong
+that 60 increments at ESS = N/2 do not reach φ = 1 would otherwise advance by the search's floor, 1e-16)."""
+
 GRADIENT_STEP = 1e-6
 """Forward-difference step of ∇ log ℓ in the whitened prior coordinates (prior standard deviations)."""
 
@@ -240,6 +244,7 @@ class StackParticleFilter:
         active = np.arange(r)
         while active.size:
             new = next_exponent(log_w[active], ll[active], phi[active], ESS_FRACTION)
+            new[stages[active] >= MAX_STAGES - 1] = 1.0
             log_w[active] += (new - phi[active])[:, None] * ll[active]
             phi[active] = new
             stages[active] += 1
