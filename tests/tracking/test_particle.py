@@ -21,6 +21,7 @@ from tracking.filters.registry import get_filter, stack_factory
 from tracking.methods.observation import observation_function
 from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
 from tracking.studies.config import StudyConfig
+from tracking.studies.montecarlo.identity import config_identity
 from tracking.studies.montecarlo.runner import run_monte_carlo
 from tracking.studies.run import run_study
 
@@ -200,3 +201,11 @@ def test_per_run_factory_is_a_stack_of_one(rng):
         stack.set_state(slice(None), up.x, up.P)
         assert np.array_equal(one.x, stack.x[0]) and np.array_equal(one.P, stack.P[0])
         assert one.y.shape == (2,) and one.S.shape == (2, 2) and np.allclose(one.SI @ one.S, np.eye(2))
+
+
+def test_particles_identify_only_a_pf_study():
+    """``particles`` changes no number of another filter's study: it is left out of that study's identity (a store
+    written before the field existed stays resumable), and it is in a pf study's."""
+    assert "particles" not in config_identity(StudyConfig(filter="ekf", particles=100))
+    assert config_identity(StudyConfig(filter="pf", particles=100))["particles"] == 100
+    assert config_identity(StudyConfig(filter="pf", particles=100)) != config_identity(StudyConfig(filter="pf"))
