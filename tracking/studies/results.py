@@ -110,6 +110,9 @@ class RunResult(AxisViews):
     whitened : (n, m) or None
         Whitened innovations e_k = L_k⁻¹ ν_k, S_k = L_k L_kᵀ, of the accepted updates (NaN elsewhere), the input of
         the truth-free whiteness test (:func:`tracking.metrics.whiteness.whiteness_test`); None: not kept.
+    particles : (n, k, nx) or None
+        A thinned particle cloud of the state after each step (``pf`` in a single tracked run, for its recording;
+        None in Monte Carlo runs and for the other filters).
     """
 
     config: object
@@ -169,6 +172,7 @@ class RunResult(AxisViews):
     selection: object = field(default=None, kw_only=True)
     mode_probability: np.ndarray | None = field(default=None, kw_only=True)
     whitened: np.ndarray | None = field(default=None, kw_only=True)
+    particles: np.ndarray | None = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:
