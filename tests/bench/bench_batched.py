@@ -1,6 +1,6 @@
 """Marginal cost of one Monte Carlo run on the batched path against a bare filterpy EKF loop (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_batched.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_batched.py --benchmark-only -n 0 -s``.
 
 * **ours**: runs of the default study (``StudyConfig()``: ``platoon``, RToF, EKF, 1201 steps at 200 Hz, PCRLB and
   snapshot bounds included) through :func:`tracking.studies.montecarlo.tasks.compute_chunk` on the batched path —

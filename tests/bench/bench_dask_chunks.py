@@ -1,7 +1,7 @@
 """Two local Dask workers against serial, whole study wall clock (cluster start and shutdown included), at two study
 sizes (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_dask_chunks.py --benchmark-only -p no:randomly -s``.
+Run: ``pytest tests/bench/bench_dask_chunks.py --benchmark-only -n 0 -p no:randomly -s``.
 
 A study = ``runs`` full ``platoon`` runs (6 s at 200 Hz, RToF, EKF, fast path, PCRLB included), scenario truth, in
 this process (imports done). Serial: :func:`tracking.studies.montecarlo.run_monte_carlo` with no workers. Dask:

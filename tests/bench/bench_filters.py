@@ -1,6 +1,6 @@
 """Per-step cost of the EKF / UKF adapter (tracking.filters) against bare filterpy (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_filters.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_filters.py --benchmark-only -n 0 -s``.
 
 Both sides filter the same 1000-step measurement sequence of one method with the same h / H functions (the
 method's fast kernels): bare filterpy is its ``predict`` / ``update`` called in a loop (EKF: ``update(z,

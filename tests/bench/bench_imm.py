@@ -1,6 +1,6 @@
 """Cost of one IMM run against one EKF run on the same measurements (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_imm.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_imm.py --benchmark-only -n 0 -s``.
 
 Both filter one prepared scenario-truth run (:func:`tracking.studies.vehicle_run.prepare_vehicle_run`: the same
 measurements, R, prior and track initiator) through :func:`tracking.filters.loop.run_filter`, the IMM with its

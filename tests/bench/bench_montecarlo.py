@@ -1,7 +1,7 @@
 """Monte Carlo throughput (tracking.studies.montecarlo.run_monte_carlo): serial, 1 and 2 local Dask workers
 (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_montecarlo.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_montecarlo.py --benchmark-only -n 0 -s``.
 
 A study = ``RUNS`` full ``platoon`` runs (6 s at 200 Hz, RToF, EKF, fast path, PCRLB included). Throughput = runs
 computed per second of compute wall time (:attr:`MonteCarloResult.throughput`: from the first task to the last

@@ -1,6 +1,6 @@
 """Cost of the particle filter ``pf`` per run-step against the EKF on the same measurements (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_particle.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_particle.py --benchmark-only -n 0 -s``.
 
 One prepared matched-truth platoon/RToF study (:func:`tracking.studies.vehicle_run.prepare_vehicle_run`: the same
 measurements, R, priors and track initiators), ``STEPS`` steps, filtered through the one loop

@@ -1,6 +1,6 @@
 """Benchmarks of the PDoA, AoA2 and AoA1 procedures (pytest-benchmark; skipped by the default run).
 
-Run: ``pytest tests/bench/bench_procedures_aoa_pdoa.py --benchmark-only``.
+Run: ``pytest tests/bench/bench_procedures_aoa_pdoa.py --benchmark-only -n 0``.
 
 * ``test_cost_per_window_ratio``: cost of one 5 ms window on each path, in one run. The fast path is timed by
   pytest-benchmark on a scenario-sized batch (1000 steps × 100 draws, vectorised as the procedures run it); the

@@ -1,4 +1,4 @@
-"""Benchmarks of the RToF procedure (run with ``pytest tests/bench/bench_procedures_rtof.py --benchmark-only``).
+"""Benchmarks of the RToF procedure (run with ``pytest tests/bench/bench_procedures_rtof.py --benchmark-only -n 0``).
 
 * Cost per window (one 5 ms window = one measured [d11, d12, d21, d22]) of the fast path against the waveform path,
   as a ratio measured in one run: the fast path must be ≥ 1000× cheaper.

@@ -1,6 +1,6 @@
 """Cost of the rerun recording against the run it records (pytest-benchmark), measured as a ratio in one run.
 
-Run: ``pytest tests/bench/bench_recording.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_recording.py --benchmark-only -n 0 -s``.
 
 For each case the run (tracking.studies.run.run_study, variances cached as in a Monte Carlo study, and also uncached as
 in a fresh ``vlp-track run``) and the in-memory recording of it (tracking.views.rerun.writer.recording_bytes: logging,

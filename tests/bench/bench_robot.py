@@ -1,6 +1,6 @@
 """Robot SIMO RSS tracker (tracking.studies.robot_run): per-step filter cost and the real-time factor of a full run.
 
-Run: ``pytest tests/bench/bench_robot.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_robot.py --benchmark-only -n 0 -s``.
 
 * ``test_kernel_cost``: one h + H evaluation (12 photodiodes) by the filters' kernel against the validated
   ``measurement.rss.simo_rss`` + ``simo_rss_jacobian`` pair.

@@ -1,6 +1,6 @@
 """Per-run cost of a Monte Carlo run with and without the study's shared work (tracking.studies.study_setup).
 
-Run: ``pytest tests/bench/bench_shared.py --benchmark-only -p no:randomly -s``.
+Run: ``pytest tests/bench/bench_shared.py --benchmark-only -n 0 -p no:randomly -s``.
 
 A run = one full ``platoon`` run (6 s at 200 Hz, RToF, EKF, fast path, PCRLB included) computed by
 :func:`tracking.studies.montecarlo.tasks.compute_chunk` with the variances already in the memo, as every run of a

@@ -1,6 +1,6 @@
 """Start-up cost of the command line, as a ratio to ``python -c "import numpy"`` measured in the same run.
 
-Run: ``python -m pytest tests/bench/bench_startup.py --benchmark-only -p no:randomly -s``.
+Run: ``python -m pytest tests/bench/bench_startup.py --benchmark-only -n 0 -p no:randomly -s``.
 
 Each command runs in a fresh subprocess (interpreter start-up and imports included, what a user waits for);
 the figure is the best wall time of ``REPEATS`` alternating runs (a shared machine only ever slows a run down).

@@ -1,6 +1,6 @@
 """Real-time factor of a whole tracked run (tracking.studies.run.run_study) on one core (pytest-benchmark).
 
-Run: ``pytest tests/bench/bench_study.py --benchmark-only -s``.
+Run: ``pytest tests/bench/bench_study.py --benchmark-only -n 0 -s``.
 
 A run = the scenario's geometry, one measurement draw per step from the procedure's fast path with the variances
 already cached (the first call fills the cache), the filter at every step, NEES, the snapshot CRLB and the PCRLB.
