@@ -12,6 +12,7 @@ import pytest
 from tracking import StudyConfig, assert_consistent, read_measurements, run_study, track, write_measurements
 from tracking.cli import main
 from tracking.metrics.whiteness import whiteness_test
+from tracking.studies.measurement_table import MeasurementFileError
 from tracking.studies.track import run_with_table
 from tracking.studies.variances import VarianceCache
 
@@ -189,3 +190,14 @@ def test_mc_pools_the_whiteness_of_its_runs(tmp_path):
     assert back.whiteness_sums == rec.whiteness_sums and len(rec.whiteness_sums) == 4
     old, _ = RunRecord.from_npz_bytes(dataclasses.replace(rec, whiteness_sums=()).to_npz_bytes({"index": 0}))
     assert old.whiteness_sums == ()
+
+
+@pytest.mark.parametrize("path, words", [("/dev/null", "is not a regular file"), ("{tmp}", "is not a regular file"),
+                                         ("{tmp}/absent.csv", "no such file")])
+def test_a_measurements_path_that_is_not_a_file_is_one_line(tmp_path, capsys, path, words):
+    path = path.format(tmp=tmp_path)
+    assert main(["track", "--measurements", path, "--method", "rtof", "--no-rrd"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err and path in err
+    with pytest.raises(MeasurementFileError, match=words):
+        read_measurements(path)

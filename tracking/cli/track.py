@@ -64,8 +64,10 @@ def validate(args) -> dict:
     """Check the options before any work; returns the settings. Raises TrackingError."""
     if args.filter is not None:
         choice("--filter", args.filter, filter_names())
-    if not Path(args.measurements).is_file():
-        raise TrackingError(f"--measurements {args.measurements!r}: no such file")
+    path = Path(args.measurements)
+    if not path.is_file():
+        what = "is not a regular file" if path.exists() else "no such file"
+        raise TrackingError(f"--measurements {args.measurements!r}: {what}")
     if not (math.isfinite(args.n_sigma) and args.n_sigma > 0):
         raise TrackingError(f"--n-sigma must be finite and > 0, got {args.n_sigma}")
     if args.no_rrd and args.rrd is not None:

@@ -240,6 +240,8 @@ def read_measurements(path, names=None) -> MeasurementTable:
     path = Path(path)
     if not path.exists():
         raise MeasurementFileError(f"{path}: no such file")
+    if not path.is_file():
+        raise MeasurementFileError(f"{path}: is not a regular file (a table is a .csv or .parquet file)")
     if path.suffix.lower() == ".parquet":
         meta, cols, data = _read_parquet(path)
         first_line = None
