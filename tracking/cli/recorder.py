@@ -30,12 +30,16 @@ import pickle
 import signal
 import sys
 import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
+from tracking.cli.run_summary import CONFIDENCE
 from tracking.errors import TrackingError
 from tracking.views.rerun import RecordingInfo, write_recording
 
-__all__ = ["ForkedRecorder", "can_fork", "idle_cpus"]
+__all__ = ["ForkedRecorder", "Recorded", "can_fork", "idle_cpus", "recorded", "start_recorder"]
 
 STOP_TIMEOUT = 10.0
 """Seconds a terminated parent waits for the recording process to clean up before it kills it."""
@@ -196,3 +200,50 @@ class ForkedRecorder:
             time.sleep(0.01)
         os.kill(self.pid, signal.SIGKILL)
         os.waitpid(self.pid, 0)
+
+
+def start_recorder(args, s: dict):
+    """A :class:`ForkedRecorder` importing rerun alongside the study, when the console script asked for it
+    (``args.fork_recording``), a recording is wanted (``s["rrd"]``) and a fork is possible; else None (in-process)."""
+    if s["rrd"] is None or not getattr(args, "fork_recording", False) or not can_fork():
+        return None
+    try:
+        return ForkedRecorder(s["rrd"], args.n_sigma, CONFIDENCE)
+    except OSError:
+        return None
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """What :func:`recorded` gives back: the command's result, its wall time [s] (the computation alone), the
+    recording's info (None without one) and whether a forked child wrote it (its rerun import overlapped the run)."""
+
+    result: object
+    run_wall: float
+    recording: RecordingInfo | None
+    forked: bool
+
+
+def recorded(args, s: dict, compute: Callable[[], object], without_truth: bool = False) -> Recorded:
+    """Run ``compute()`` (a :class:`~tracking.studies.results.RunResult`) and write its recording to ``s["rrd"]``:
+    through a forked recorder started before it (:func:`start_recorder`), aborted if ``compute`` raises, else
+    in-process after it. ``without_truth``: a run may have no truth (``vlp-track track``), whose all-NaN bounds are
+    not worth numpy's warnings."""
+    recorder = start_recorder(args, s)
+    t0 = time.perf_counter()
+    try:
+        result = compute()
+    except BaseException:
+        if recorder is not None:
+            recorder.abort()
+        raise
+    run_wall = time.perf_counter() - t0
+    info = None
+    if recorder is not None:
+        info = recorder.finish(result)
+    elif s["rrd"] is not None:
+        with warnings.catch_warnings():
+            if without_truth:
+                warnings.simplefilter("ignore", RuntimeWarning)
+            info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
+    return Recorded(result, run_wall, info, recorder is not None)

@@ -68,7 +68,7 @@ from tracking.cli.options import (
     int_range,
     scenario_overrides,
 )
-from tracking.cli.recorder import ForkedRecorder, can_fork
+from tracking.cli.recorder import recorded
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -77,7 +77,6 @@ from tracking.studies.config import StudyConfig, noise_choices
 from tracking.studies.measurement_table import write_measurements
 from tracking.studies.run import run_study
 from tracking.studies.track import ROBOT_REFUSAL, run_with_table
-from tracking.views.rerun import write_recording
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 CHAIN_SCENARIOS = ("platoon-chain",)
@@ -208,27 +207,19 @@ def run(args) -> int:
     if s["scenario"] in CHAIN_SCENARIOS:
         return run_chain_command(study_config(args, s), args.json, s["rrd"], args.n_sigma,
                                  spawn_viewer if args.spawn else None)
-    recorder = start_recorder(args, s)
-    t0 = time.perf_counter()
     table = None
-    try:
+
+    def compute():
+        nonlocal table
         if getattr(args, "measurements_out", None) is None:
-            result = run_study(study_config(args, s))
-        else:
-            result, table = run_with_table(study_config(args, s))
-    except BaseException:
-        if recorder is not None:
-            recorder.abort()
-        raise
-    run_wall = time.perf_counter() - t0
-    rec_info = None
-    if recorder is not None:
-        rec_info = recorder.finish(result)
-    elif s["rrd"] is not None:
-        rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
+            return run_study(study_config(args, s))
+        result, table = run_with_table(study_config(args, s))
+        return result
+    done = recorded(args, s, compute)
+    result, run_wall, rec_info = done.result, done.run_wall, done.recording
     cons = consistency(result, CONFIDENCE)
     clock = wall_split(startup, max(time.time() - started, startup), run_wall, result, rec_info,
-                       overlapped=recorder is not None)
+                       overlapped=done.forked)
     print(summary_table(result, cons, run_wall, rec_info, clock))
     for opt in s["ignored"]:
         print(f"note: {opt} does not apply to the robot (its noise models are analytic): ignored")
@@ -260,17 +251,6 @@ def check_table_output(path, scenario: str, robot: bool) -> None:
     if Path(path).suffix.lower() == ".parquet" and importlib.util.find_spec("pyarrow") is None:
         raise TrackingError(f"--measurements-out {str(path)!r}: Parquet needs pyarrow (pip install pyarrow); or "
                             f"write FILE.csv")
-
-
-def start_recorder(args, s: dict):
-    """A :class:`tracking.cli.recorder.ForkedRecorder` importing rerun alongside the study, when the console script
-    asked for it (``args.fork_recording``), a recording is wanted and a fork is possible; else None (in-process)."""
-    if s["rrd"] is None or not getattr(args, "fork_recording", False) or not can_fork():
-        return None
-    try:
-        return ForkedRecorder(s["rrd"], args.n_sigma, CONFIDENCE)
-    except OSError:
-        return None
 
 
 def wall_split(startup: float, total: float, run_wall: float, result, rec_info=None, overlapped: bool = False

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +24,13 @@ import numpy as np
 from tracking.cli.choices import choice, filter_help, method_help
 from tracking.cli.clock import process_start_time
 from tracking.cli.options import HelpFormatter
-from tracking.cli.run import spawn_viewer, start_recorder, wall_split
+from tracking.cli.recorder import recorded
+from tracking.cli.run import spawn_viewer, wall_split
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_writable
 from tracking.studies.track import track
-from tracking.views.rerun import write_recording
 
 DEFAULT_RRD = "vlp-track-track.rrd"
 
@@ -87,25 +86,11 @@ def run(args) -> int:
     started = process_start_time()
     startup = max(time.time() - started, 0.0)
     s = validate(args)
-    recorder = start_recorder(args, s)
-    t0 = time.perf_counter()
-    try:
-        result = track(args.measurements, args.method, args.filter)
-    except BaseException:
-        if recorder is not None:
-            recorder.abort()
-        raise
-    run_wall = time.perf_counter() - t0
-    rec_info = None
-    if recorder is not None:
-        rec_info = recorder.finish(result)
-    elif s["rrd"] is not None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)     # no truth: all-NaN bounds, nothing to warn of
-            rec_info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
+    done = recorded(args, s, lambda: track(args.measurements, args.method, args.filter), without_truth=True)
+    result, run_wall, rec_info = done.result, done.run_wall, done.recording
     cons = consistency(result, CONFIDENCE)
     clock = wall_split(startup, max(time.time() - started, startup), run_wall, result, rec_info,
-                       overlapped=recorder is not None)
+                       overlapped=done.forked)
     table = summary_table(result, cons, run_wall, rec_info, clock).split("\n")
     c = result.config
     truth = "truth in the file" if np.isfinite(result.nees).any() else "no truth: the truth-free checks only"
