@@ -56,6 +56,9 @@ REFERENCE_TRACKERS = {
            "[4.24, 8.11], ANIS 4.10 in [3.89, 4.11]) but the time-averaged ANEES is 8.28, above [4.58, 7.61], with "
            "59.5 % of the steps inside their per-step interval; it is judged on the scenarios' truth "
            "(docs/TRACKERS.md, tests/tracking/test_imm.py)",
+    "gsf": "a bank of its component filter (ekf by default), run per run at several component filters' cost; where "
+           "the bank collapses it is that filter, so the grid would test the EKF again at the GSF's cost. It is "
+           "measured on AoA1, the case it is for (docs/TRACKERS.md, tests/tracking/test_gaussian_sum.py)",
 }
 """Registered trackers that the matched-truth consistency grids of the Kalman filters leave out, each with its
 measured reason (``tests/tracking/test_consistency_checks.py``, ``test_consistency_defaults.py``)."""

@@ -13,8 +13,9 @@ import pytest
 from tracking import cli
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
-from tracking.filters.imm import ImmConfig, moment_match
+from tracking.filters.imm import ImmConfig
 from tracking.filters.loop import run_filter
+from tracking.filters.mixture import moment_match
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import get_filter, register_filter, unregister_filter
 from tracking.models.vehicle import IPSI, NX, ProcessModel

@@ -28,6 +28,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from tracking.errors import TrackingError
+from tracking.filters.gaussian_sum import GsfConfig
 from tracking.filters.imm import ImmConfig
 from tracking.filters.registry import filter_names
 
@@ -73,6 +74,9 @@ class FilterConfig:
     imm : ImmConfig
         Modes, transition matrix and mode filter of the ``imm`` filter (:class:`tracking.filters.imm.ImmConfig`;
         read by no other filter).
+    gsf : GsfConfig
+        Components of the ``gsf`` filter (:class:`tracking.filters.gaussian_sum.GsfConfig`; read by no other
+        filter).
     """
 
     kind: str = "ekf"
@@ -85,6 +89,7 @@ class FilterConfig:
     eig_floor: float = 1e-12
     divergence_gated_run: int = 20
     imm: ImmConfig = ImmConfig()
+    gsf: GsfConfig = GsfConfig()
 
     def __post_init__(self) -> None:
         if self.kind not in filter_names():
@@ -110,6 +115,11 @@ class FilterConfig:
         if self.imm.mode_filter not in filter_names():
             raise TrackingError(f"imm.mode_filter must be one of {', '.join(n for n in filter_names() if n != 'imm')}, "
                                 f"got {self.imm.mode_filter!r}")
+        if not isinstance(self.gsf, GsfConfig):
+            raise TrackingError(f"gsf must be a GsfConfig, got {type(self.gsf).__name__}")
+        if self.gsf.component_filter not in filter_names():
+            valid = ", ".join(n for n in filter_names() if n != "gsf")
+            raise TrackingError(f"gsf.component_filter must be one of {valid}, got {self.gsf.component_filter!r}")
 
 
 

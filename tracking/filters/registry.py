@@ -4,7 +4,8 @@
 filterpy's names, :mod:`tracking.filters.protocol`); ``get_filter(name)`` returns the factory; ``filter_names()``
 lists them. The built-ins are filterpy's EKF and UKF (:mod:`tracking.filters.filterpy_adapter`), the iterated
 EKF on filterpy's EKF (:mod:`tracking.filters.iterated`) and the interacting multiple model ``imm``
-(:mod:`tracking.filters.imm`), whose modes are registered filters looked up here. A package can add
+(:mod:`tracking.filters.imm`) and the Gaussian-sum filter ``gsf`` (:mod:`tracking.filters.gaussian_sum`), whose
+modes and components are registered filters looked up here. A package can add
 filters without editing this one through the entry point group ``vlp_track.filters`` (each entry point loads a
 callable ``register(register_filter)`` or a ``(name, factory)`` pair), read on the first lookup.
 
@@ -23,6 +24,7 @@ from functools import partial
 
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.gaussian_sum import gsf_factory
 from tracking.filters.imm import imm_factory
 from tracking.filters.iterated import IteratedEKF
 from tracking.filters.kalman import StackEKF, StackIEKF, StackUKF
@@ -87,6 +89,7 @@ def filter_names() -> tuple[str, ...]:
 
 
 FILTERS.register("imm", imm_factory(get_filter))
+FILTERS.register("gsf", gsf_factory(get_filter))
 
 
 STACK_FILTERS: dict = {FilterpyEKF: StackEKF, FilterpyUKF: StackUKF, IteratedEKF: StackIEKF}
