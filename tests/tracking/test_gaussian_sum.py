@@ -11,7 +11,7 @@ import pytest
 
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
-from tracking.filters.gaussian_sum import GsfConfig, split_direction
+from tracking.filters.gaussian_sum import GsfConfig, given_direction, split_direction
 from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import get_filter, register_filter, unregister_filter
@@ -119,6 +119,21 @@ def test_split_lies_along_the_unobserved_direction():
     assert g[IPSI] ** 2 == pytest.approx(PRIOR_P[IPSI, IPSI], rel=1e-9)     # one prior σ along ψ
 
 
+def test_a_given_direction_extends_to_the_clones_by_regression(rng):
+    # a 6-state prior with 3 clones, correlated as a delayed state's: the split is ∝ d on the state, one σ long,
+    # and its clone part is the regression E[clones | state moved along d]
+    A = rng.standard_normal((9, 9))
+    P = A @ A.T + 9 * np.eye(9)
+    d = np.array([0.0, -1.6, 0.0, 0.0, 1.0, 0.0])
+    g = given_direction(P, d)
+    np.testing.assert_allclose(g[:6] / g[4], d, atol=1e-12)
+    a = np.linalg.solve(P[:6, :6], g[:6])
+    np.testing.assert_allclose(g[6:], P[6:, :6] @ a, rtol=1e-12)
+    assert float(g[:6] @ a) == pytest.approx(1.0, rel=1e-12)          # one prior σ along the split
+    with pytest.raises(TrackingError, match="direction"):
+        given_direction(P[:4, :4], d)
+
+
 def test_split_and_update_keep_moments_and_normalised_weights(rng):
     f = gsf_filter(RangeObservation(), PRIOR_X, PRIOR_P, n_components=7, merge_distance=0.0, prune_weight=0.0)
     f.predict()
@@ -172,7 +187,7 @@ def test_gate_restores_the_bank_and_reinitiation_collapses_it(rng):
 
 @pytest.mark.parametrize("field, value", [("n_components", 0), ("component_sigma", 1.0), ("span", -1.0),
                                           ("prune_weight", 1.0), ("merge_distance", math.nan),
-                                          ("component_filter", "gsf")])
+                                          ("component_filter", "gsf"), ("direction", (0.0, 0.0))])
 def test_bad_settings_name_the_parameter(field, value):
     with pytest.raises(TrackingError, match=field):
         GsfConfig(**{field: value})

@@ -94,6 +94,10 @@ class GsfConfig:
         >= 0: components closer than this Mahalanobis distance are merged (0: never).
     component_filter : str
         The registered filter of every component (``"ekf"``, ``"ukf"``, ``"iekf"``; not ``"gsf"``).
+    direction : tuple of float, optional
+        A state-space direction d of the split instead of the least informed one: its k entries are the first k
+        state entries (a delayed state's current state; the rest follow by the prior's regression,
+        :func:`given_direction`), e.g. the centred platoon's range-heading direction (0, −D, 0, 0, 1, 0).
     """
 
     n_components: int = DEFAULT_N_COMPONENTS
@@ -102,6 +106,7 @@ class GsfConfig:
     prune_weight: float = DEFAULT_PRUNE_WEIGHT
     merge_distance: float = DEFAULT_MERGE_DISTANCE
     component_filter: str = "ekf"
+    direction: tuple | None = None
 
     def __post_init__(self) -> None:
         n = self.n_components
@@ -118,6 +123,11 @@ class GsfConfig:
         if not isinstance(self.component_filter, str) or self.component_filter == "gsf":
             raise TrackingError(f"component_filter must name a registered filter other than 'gsf', got "
                                 f"{self.component_filter!r}")
+        if self.direction is not None:
+            d = np.asarray(self.direction, dtype=float)
+            if d.ndim != 1 or d.size < 1 or not np.all(np.isfinite(d)) or not np.any(d):
+                raise TrackingError(f"direction must be a non-zero finite vector or None, got {self.direction!r}")
+            object.__setattr__(self, "direction", tuple(float(v) for v in d))
 
     def nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """(u (n,), w (n,)): the split's nodes in prior standard deviations and their weights (module docstring)."""
@@ -141,6 +151,18 @@ def split_direction(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
     info = G.T @ np.linalg.solve(S, G)
     _, m = np.linalg.eigh(0.5 * (info + info.T))
     return P @ (T @ m[:, 0])
+
+
+def given_direction(P: np.ndarray, d) -> np.ndarray:
+    """g = P a with aᵀ P a = 1 along a given direction d of the first k = len(d) state entries: a = [P_kk⁻¹ d; 0],
+    so that g's first k entries are ∝ d and the others (a delayed state's clones) are their regression on them."""
+    d = np.asarray(d, dtype=float)
+    k = d.size
+    if k > P.shape[0]:
+        raise TrackingError(f"direction has {k} entries, more than the state's {P.shape[0]}")
+    a = np.zeros(P.shape[0])
+    a[:k] = np.linalg.lstsq(P[:k, :k], d, rcond=None)[0]
+    return P @ a / math.sqrt(float(a @ P @ a))
 
 
 def mahalanobis2(d: np.ndarray, C: np.ndarray) -> float:
@@ -243,14 +265,17 @@ class GaussianSumFilter:
     # --- the bank ---------------------------------------------------------------------------------------------
 
     def split(self, R, mask=None, offset=None) -> None:
-        """Replace the one component N(x, P) by the split bank (module docstring) with the direction the next
-        update (R, ``mask``, ``offset`` as for :meth:`update`) informs least; :meth:`update` calls it when a split is
-        pending."""
+        """Replace the one component N(x, P) by the split bank (module docstring) along ``GsfConfig.direction``, or
+        along the direction the next update (R, ``mask``, ``offset`` as for :meth:`update`) informs least;
+        :meth:`update` calls it when a split is pending."""
         x, P = np.array(self._x, dtype=float), np.array(self._P, dtype=float)
-        H = self.obs.h_and_jacobian(x, offset)[1]
-        if mask is not None:
-            H = H[np.asarray(mask, dtype=bool)]
-        g = split_direction(P, H, np.asarray(R, dtype=float))
+        if self.gsf.direction is None:
+            H = self.obs.h_and_jacobian(x, offset)[1]
+            if mask is not None:
+                H = H[np.asarray(mask, dtype=bool)]
+            g = split_direction(P, H, np.asarray(R, dtype=float))
+        else:
+            g = given_direction(P, self.gsf.direction)
         u, w = self.gsf.nodes()
         Pi = P - (1.0 - self.gsf.component_sigma ** 2) * np.outer(g, g)
         Pi = 0.5 * (Pi + Pi.T)
