@@ -120,7 +120,8 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
 
 
 def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
-                initiators=None, correlations=None, per_state: bool = False) -> list[FilterRun]:
+                initiators=None, correlations=None, per_state: bool = False,
+                keep: int | None = None) -> list[FilterRun]:
     """Filter B measurement sequences together (module docstring): update at step 0, then predict + update.
 
     Parameters
@@ -153,6 +154,10 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
         ``h_and_jacobian_batch`` (:class:`PerState`): the faster call for a stack of one (a single tracked run).
         The two agree to rounding (≈ 1e-14), not bit for bit, so a Monte Carlo study, whose runs must not depend on
         the chunk they are computed in, leaves it False for every chunk, a chunk of one included.
+    keep : int, optional
+        Record only the first ``keep`` state components (x[:keep], P[:keep, :keep]) per step; None: all. A
+        delayed-state filter keeps its current state: its clones are what the filter needs, not what a run
+        reports, and recording them costs (B, n, nx, nx) memory (AoA1 at a 100 ms baseline: nx = 126).
 
     Returns
     -------
@@ -172,7 +177,9 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
     if len(initiators) != B:
         raise TrackingError(f"initiators must hold one hook (or None) per run ({B}), got {len(initiators)}")
     filt = stack_factory(config.kind)(PerState(obs) if per_state else obs, process, config, x0, P0)
-    return FilterLoop(filt, obs, config, seq, list(initiators)).run()
+    if keep is not None and not 1 <= int(keep) <= nx:
+        raise TrackingError(f"keep must lie in 1..{nx} (the state dimension), got {keep!r}")
+    return FilterLoop(filt, obs, config, seq, list(initiators), nx if keep is None else int(keep)).run()
 
 
 class PerState:
@@ -192,11 +199,11 @@ class PerState:
 class FilterLoop:
     """The state and outputs of one :func:`run_filters` call, and its step."""
 
-    def __init__(self, filt, obs, config: FilterConfig, seq: Sequences, initiators: list) -> None:
+    def __init__(self, filt, obs, config: FilterConfig, seq: Sequences, initiators: list, keep: int) -> None:
         self.filt, self.config, self.seq, self.initiators = filt, config, seq, initiators
         z, variances = seq.z, seq.variances
         B, n, m = z.shape
-        nx = filt.x.shape[1]
+        nx = self.keep = keep
         self.B, self.n, self.m = B, n, m
         self.arange = np.arange(B)
         self.gate = gate_thresholds(config.gate_probability, m)
@@ -250,8 +257,12 @@ class FilterLoop:
                 self.update_group(ALL, None, k)                  # the common step: no index arrays
             else:
                 self.step(k)
-            self.xs[:, k] = filt.x
-            self.Ps[:, k] = filt.P
+            if self.keep == filt.x.shape[1]:
+                self.xs[:, k] = filt.x
+                self.Ps[:, k] = filt.P
+            else:
+                self.xs[:, k] = filt.x[:, :self.keep]
+                self.Ps[:, k] = filt.P[:, :self.keep, :self.keep]
             if self.mode_p is not None:
                 self.mode_p[:, k] = filt.mode_probability
         wall = (time.perf_counter() - t0) / max(self.B, 1)

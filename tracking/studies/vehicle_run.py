@@ -62,7 +62,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -379,8 +379,7 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
                       np.stack([x for x, _ in priors]), np.stack([P for _, P in priors]), stack("z"),
                       stack("R_filter"), None if inputs[0] is None else np.stack(inputs), None,
                       [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
-                      stack("correlations"), per_state)
-    frs = [replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX]) for fr in frs]
+                      stack("correlations"), per_state, keep=NX)
     return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
 
 
