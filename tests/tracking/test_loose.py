@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from tracking.errors import TrackingError
-from tracking.filters.loose import _WhitenedFix
+from tracking.filters.loose import FixObservation, position_fix_sequence
 from tracking.methods.observation import observation_function
 from tracking.metrics.consistency import anees
+from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 
@@ -40,18 +41,54 @@ def test_loose_matches_tight_where_the_fix_is_efficient(method, kind):
 
 def test_loose_refuses_a_fusion():
     with pytest.raises(TrackingError, match="one method"):
-        _WhitenedFix(observation_function("rtof+aoa2", 1.6, 1.6, 0.005))
+        FixObservation(observation_function("rtof+aoa2", 1.6, 1.6, 0.005))
 
 
-def test_whitened_jacobian_matches_finite_differences(rng):
-    obs = observation_function("aoa2", 1.6, 1.6, 0.005)
-    w = _WhitenedFix(obs)
-    A = rng.normal(size=(4, 4))
-    w.W = A @ A.T + 4 * np.eye(4)
+def test_fix_observation_jacobian_matches_finite_differences():
+    obs = FixObservation(observation_function("aoa2", 1.6, 1.6, 0.005))
     x = np.array([0.3, 8.0, 0.1, 2.0, 0.02, 0.01])
-    h, H = w.h_and_jacobian(x)
+    h, H = obs.h_and_jacobian(x)
     eps = 1e-6
-    num = np.stack([(w.h_and_jacobian(x + eps * e)[0] - w.h_and_jacobian(x - eps * e)[0]) / (2 * eps)
+    num = np.stack([(obs.h_and_jacobian(x + eps * e)[0] - obs.h_and_jacobian(x - eps * e)[0]) / (2 * eps)
                     for e in np.eye(6)], axis=1)
     np.testing.assert_allclose(H, num, rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(w.h_batch(x[None])[0], h)
+    np.testing.assert_allclose(obs.h_batch(x[None])[0], h)
+    hb, Hb = obs.h_and_jacobian_batch(np.stack([x, x + 0.01]))
+    np.testing.assert_allclose(hb[0], h)
+    np.testing.assert_allclose(Hb[0], H)
+
+
+def test_fix_sequence_covariance_and_missing_steps(rng):
+    """The fixes carry the full CRLB as variances and correlations; a step with a missing observation has none
+    (predict-only) and is not counted as a failed fix."""
+    base = observation_function("rtof", 1.6, 1.6, 0.005)
+    obs = FixObservation(base)
+    X = np.tile([0.3, 8.0, 0.0, 1.0, 0.0, 0.0], (5, 1))
+    var = np.full((5, 4), 0.02**2)
+    z = base.h_batch(X) + np.sqrt(var) * rng.standard_normal(var.shape)
+    z[2, 1] = np.nan
+    fixes = position_fix_sequence(obs, z, var, X[0])
+    assert fixes.failed == 0
+    assert np.all(np.isnan(fixes.z[2])) and np.all(np.isnan(fixes.variances[2]))
+    np.testing.assert_array_equal(fixes.correlations[2], np.eye(4))
+    for k in (0, 1, 3, 4):
+        C = fixes.correlations[k] * np.sqrt(np.outer(fixes.variances[k], fixes.variances[k]))
+        np.linalg.cholesky(C)
+        np.testing.assert_allclose(np.diagonal(fixes.correlations[k]), 1.0)
+        assert np.all(np.abs(fixes.z[k] - obs.h_batch(X[:1])[0]) < 0.5)
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+def test_loose_runs_filtered_together_equal_each_alone(kind):
+    """Loose coupling goes through the one loop like every other method: a Monte Carlo chunk's runs, filtered
+    together, equal the same runs filtered one at a time."""
+    cfg = StudyConfig(scenario="platoon", method="rtof", truth="matched", duration=0.5, coupling="loose",
+                      filter=kind, trials=50)
+    seeds = np.random.SeedSequence(5).spawn(3)
+    together = run_studies_batched(cfg, seeds)
+    for seed, r in zip(seeds, together):
+        alone = run_study(cfg, seed)
+        np.testing.assert_allclose(r.x_est, alone.x_est, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(r.nis, alone.nis, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(r.updated, alone.updated)
+        assert np.count_nonzero(r.updated) > 0

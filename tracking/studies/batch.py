@@ -16,7 +16,8 @@ Every filter and method goes through the one loop: a registered per-run filter i
 (:class:`tracking.filters.per_run.PerRunStack`), AoA1's delayed-state filter with its correlated R runs on stacks
 like every other method, and the robot's fixed point over R at the predicted state
 (:mod:`tracking.studies.robot_filter`) runs its passes on the runs not yet converged together. Loose coupling
-computes its per-step fixes run by run (:mod:`tracking.filters.loose`).
+computes each run's per-step position fixes, then filters them through the one loop like any other measurement
+(:mod:`tracking.filters.loose`).
 """
 
 from __future__ import annotations

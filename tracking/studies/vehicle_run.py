@@ -72,7 +72,7 @@ from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
-from tracking.filters.loose import run_loose_filter
+from tracking.filters.loose import FixObservation, position_fix_sequence
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.selection import is_alias, is_selection
@@ -103,8 +103,9 @@ DIVERGENCE_SIGMA_FACTOR = 10.0
 """After a divergence the re-initialisation's prior is widened by this many initial σ
 (:class:`tracking.filters.initiation.FixInitiator`)."""
 
-__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_prepared", "finish_vehicle_run",
-           "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study", "valid_windows"]
+__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_fixes", "filter_prepared",
+           "finish_vehicle_run", "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study",
+           "valid_windows"]
 
 
 @dataclass(frozen=True)
@@ -347,20 +348,13 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
 
 def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
     """The filter of prepared runs of one study, all of them through one call of the one loop
-    (:func:`tracking.filters.loop.run_filters`; loose coupling: its per-step fixes, run by run): per run
+    (:func:`tracking.filters.loop.run_filters`; loose coupling: on their per-step position fixes): per run
     (FilterRun, residual, residual variance). ``per_state``: single-state linearisations (one tracked run; a Monte
     Carlo chunk leaves it False, :func:`~tracking.filters.loop.run_filters`)."""
     first = preps[0]
     config = first.config
     if config.coupling == "loose":
-        out = []
-        for prep in preps:
-            fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
-                                  prep.R_filter, prep.inputs)
-            prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
-                              "NIS is the fixes' (dof = len(P)); per-observation residuals are not available")
-            out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
-        return out
+        return filter_fixes(preps, per_state)
 
     def stack(name):
         arrays = [getattr(p, name) for p in preps]
@@ -381,6 +375,26 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
                       [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
                       stack("correlations"), per_state, keep=NX)
     return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
+
+
+def filter_fixes(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
+    """Loose coupling (:mod:`tracking.filters.loose`): each run's position fixes from its measured G and σ_w²,
+    then all runs' fixes through one call of the one loop. The residuals of G are not available (NaN)."""
+    first = preps[0]
+    fobs = FixObservation(first.obs)
+    fixes = [position_fix_sequence(fobs, p.z, p.R_filter, p.x_hat0) for p in preps]
+    inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
+    frs = run_filters(fobs, first.process, first.config.filter_config(), np.stack([p.x_hat0 for p in preps]),
+                      np.stack([p.P0 for p in preps]), np.stack([f.z for f in fixes]),
+                      np.stack([f.variances for f in fixes]), inputs, None, None,
+                      np.stack([f.correlations for f in fixes]), per_state)
+    out = []
+    for prep, fix, fr in zip(preps, fixes, frs):
+        failed = f"; {fix.failed} steps without a fix (predict-only)" if fix.failed else ""
+        prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
+                          f"NIS is the fixes' (dof = len(P)); per-observation residuals are not available{failed}")
+        out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
+    return out
 
 
 def bounds_key(prep: PreparedVehicleRun) -> bytes:
