@@ -175,15 +175,16 @@ def variance_key(procedure, params, trials: int, seed_entropy, path: str, link) 
 
 
 def sampled_variances(procedure, link, params, rng: np.random.Generator, trials: int, path: str = "fast",
-                      max_elements: int = 4_000_000) -> SampledVariances:
+                      max_elements: int = 4_000_000, validity=None) -> SampledVariances:
     """σ_w² (ddof = 1) and the bias of K = ``trials`` draws per step; NaN at the observations where the procedure
     is invalid (:meth:`measurement.procedures.base.Validity.observation_mask`).
 
     Draws are made in blocks of steps (bounded memory); a block after the first starts one step early and drops
-    that row, so procedures that use the previous step (AoA1) see it.
+    that row, so procedures that use the previous step (AoA1) see it. ``validity``: the procedure's validity on
+    ``link`` when the caller has it already (a matched run needs it for its measurement too), else computed here.
     """
     truth = procedure.truth(link)
-    validity = procedure.validity(link, params)
+    validity = procedure.validity(link, params) if validity is None else validity
     n, m = truth.shape
     var = np.full((n, m), np.nan)
     bias = np.full((n, m), np.nan)
@@ -194,8 +195,12 @@ def sampled_variances(procedure, link, params, rng: np.random.Generator, trials:
         sub = link.select(slice(lo, b))
         draws = procedure.sample(sub, params, rng, int(trials), path=path)[a - lo:]
         err = procedure_residual(procedure, draws, truth[a:b, None, :])
-        var[a:b] = np.var(err, axis=1, ddof=1)
-        bias[a:b] = np.mean(err, axis=1)
+        mean = np.mean(err, axis=1, keepdims=True)
+        bias[a:b] = mean[:, 0]
+        # np.var's own steps (the same sums in the same order), on the mean computed once for the bias too
+        err -= mean
+        np.multiply(err, err, out=err)
+        var[a:b] = np.sum(err, axis=1) / max(int(trials) - 1, 0)
     valid_obs = validity.observation_mask(m)
     with np.errstate(invalid="ignore"):
         degenerate = valid_obs & ~(np.isfinite(var) & (var > 0))
@@ -214,13 +219,14 @@ def sampled_variances(procedure, link, params, rng: np.random.Generator, trials:
 
 
 def cached_variances(procedure, link, params, trials: int, seed_entropy, path: str, cache: VarianceCache,
-                     cache_dir: str | None) -> SampledVariances:
-    """:func:`sampled_variances` through ``cache`` (the variance generator is built from ``seed_entropy``)."""
+                     cache_dir: str | None, validity=None) -> SampledVariances:
+    """:func:`sampled_variances` through ``cache`` (the variance generator is built from ``seed_entropy``;
+    ``validity`` as there)."""
     key = variance_key(procedure, params, trials, seed_entropy, path, link)
     hit = cache.get(key, cache_dir)
     if hit is not None:
         return hit
     rng = np.random.default_rng(np.random.SeedSequence(seed_entropy))
-    value = sampled_variances(procedure, link, params, rng, trials, path)
+    value = sampled_variances(procedure, link, params, rng, trials, path, validity=validity)
     cache.put(key, value, cache_dir)
     return value

@@ -185,13 +185,13 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasure
     member_snr, power = [], None
     for i, (spec, proc) in enumerate(zip(obs.specs, setup.procedures)):
         on_run_link = config.matched_variances == "truth"
+        validity = proc.validity(link, params)
         if on_run_link:
             entropy = [int(e) for e in np.atleast_1d(ss.entropy)] + list(ss.spawn_key) + [3, i]
-            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None)
+            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None, validity)
         else:
             sv = setup.nominal_variances[i]
         m_i = sv.variances.shape[1]
-        validity = proc.validity(link, params)
         member_obs = validity.observation_mask(m_i) & sv.valid_obs
         member_valid = member_obs.all(axis=1)
         member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
