@@ -17,6 +17,7 @@ from tracking.filters.filterpy_adapter import FilterpyEKF
 from tracking.filters.probe import probe_filter
 from tracking.filters.registry import unregister_filter
 from tracking.studies.montecarlo import run_monte_carlo
+from tracking.studies.platforms import Platform
 
 
 class NoMask(FilterpyEKF):
@@ -105,7 +106,8 @@ def test_a_filter_without_mask_runs_a_method_that_never_needs_it(registered):
 def test_run_study_refuses_before_the_run_naming_the_method(registered, monkeypatch, config, why):
     def no_run(*args, **kwargs):
         raise AssertionError("a run started")
-    monkeypatch.setattr("tracking.studies.run.PLATFORM_RUNS", {"vehicle": no_run, "robot": no_run})
+    monkeypatch.setattr("tracking.studies.run.platform_of",
+                        lambda config, registry: Platform("vehicle", no_run, no_run, no_run))
     with pytest.raises(FilterProtocolError, match=f"mask= keyword, which {why} needs"):
         run_study(StudyConfig(filter="no-mask", duration=0.1, **config))
 

@@ -17,7 +17,7 @@ from distributed import LocalCluster
 from scipy.stats import chi2
 
 from tracking.errors import TrackingError
-from tracking.studies import batch
+from tracking.studies import platforms
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import (
     FORMAT_VERSION,
@@ -129,13 +129,13 @@ def test_run_i_uses_child_i_of_one_seed_sequence():
 def counted(monkeypatch):
     """Counts the runs prepared (the chunks look the function up at call time)."""
     calls = []
-    real = batch.prepare_vehicle_run
+    real = platforms.prepare_vehicle_run
 
     def spy(config, seed=None, *args, **kw):
         calls.append(tuple(seed.spawn_key))
         return real(config, seed, *args, **kw)
 
-    monkeypatch.setattr(batch, "prepare_vehicle_run", spy)
+    monkeypatch.setattr(platforms, "prepare_vehicle_run", spy)
     return calls
 
 
@@ -166,7 +166,7 @@ def test_resume_computes_only_missing_runs(tmp_path, counted):
 
 def test_interrupted_study_keeps_finished_runs(tmp_path, monkeypatch):
     d = tmp_path / "study"
-    real = batch.prepare_vehicle_run
+    real = platforms.prepare_vehicle_run
     calls = []
 
     def interrupted(config, seed=None, *args, **kw):
@@ -175,12 +175,12 @@ def test_interrupted_study_keeps_finished_runs(tmp_path, monkeypatch):
         calls.append(seed)
         return real(config, seed, *args, **kw)
 
-    monkeypatch.setattr(batch, "prepare_vehicle_run", interrupted)
+    monkeypatch.setattr(platforms, "prepare_vehicle_run", interrupted)
     with pytest.raises(KeyboardInterrupt):                  # chunks of one run: each is saved as it finishes
         run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False, chunk_runs=1)
     files = sorted(p for p in os.listdir(d) if not p.startswith("variances"))
     assert files == ["run-000000.npz", "run-000001.npz", MANIFEST]       # no partial file either
-    monkeypatch.setattr(batch, "prepare_vehicle_run", real)
+    monkeypatch.setattr(platforms, "prepare_vehicle_run", real)
     resumed = run_monte_carlo(MATCHED, 5, seed=9, out_dir=d, progress=False)
     assert resumed.loaded == (0, 1) and resumed.computed == (2, 3, 4)
     assert_same(resumed, run_monte_carlo(MATCHED, 5, seed=9, progress=False))

@@ -1,8 +1,9 @@
 """One tracked run of any registered method: :func:`run_study` (config, seed) → :class:`RunResult`.
 
-The platform of the configured method (:attr:`tracking.methods.spec.MethodSpec.platform`) chooses the pipeline's
-stages: the vehicles' relative pose (:mod:`tracking.studies.vehicle_run`) or the robot's receiver
-(:mod:`tracking.studies.robot_run`); both use the same models, registered filters, metrics and result type. A run is
+The platform of the configured method (:attr:`tracking.methods.spec.MethodSpec.platform`) supplies the parts of the
+one pipeline that differ (:mod:`tracking.studies.platforms`): the vehicles' relative pose
+(:mod:`tracking.studies.vehicle_run`) or the robot's receiver (:mod:`tracking.studies.robot_run`); both use the same
+models, registered filters, metrics and result type. A run is
 a plain function of (config, seed), so a Monte Carlo runner maps it over ``SeedSequence.spawn`` children, serially or
 on Dask: everything random comes from the seed, and a run's numbers do not depend on which process computes it.
 """
@@ -12,18 +13,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from tracking.errors import TrackingError
-from tracking.methods.registry import METHODS, method_specs
+from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
 from tracking.studies.config import StudyConfig
 from tracking.studies.filter_check import check_study_filter
+from tracking.studies.platforms import platform_of
 from tracking.studies.results import RunResult
-from tracking.studies.robot_run import run_robot_study
 from tracking.studies.study_setup import StudyShared, prepare_study
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
-from tracking.studies.vehicle_run import run_vehicle_study
-
-PLATFORM_RUNS = {"vehicle": run_vehicle_study, "robot": run_robot_study}
-"""Platform → its run function (same signature as :func:`run_study`)."""
 
 __all__ = ["DEFAULT_CACHE", "RunResult", "StudyConfig", "StudyShared", "VarianceCache", "prepare_study", "run_study"]
 
@@ -53,11 +50,11 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     if not isinstance(config, StudyConfig):
         raise TrackingError(f"config must be a tracking.StudyConfig (e.g. StudyConfig(**settings)), got "
                             f"{type(config).__name__} {config!r:.80}")
-    platform = method_specs(config.method, registry)[0].platform
+    platform = platform_of(config, registry)
     check_study_filter(config)          # a filter outside the protocol is refused before the run, in one line
-    if shared is None or shared.setup is None:
-        if shared is not None:
-            shared.check(config)
-        return PLATFORM_RUNS[platform](config, seed, cache, registry)
-    shared.check(config)
-    return PLATFORM_RUNS[platform](config, seed, cache, registry, shared=shared.setup)
+    if shared is not None:
+        shared.check(config)
+    cache = DEFAULT_CACHE if cache is None else cache
+    setup = None if shared is None else shared.setup
+    prep = platform.prepare(config, seed, cache, registry, setup)
+    return platform.filter_and_finish([prep], single=True)[0]

@@ -3,7 +3,7 @@
 A Monte Carlo study runs one configuration with many seeds. Whatever a run computes that does not depend on its
 seed is the same for every run, so the study computes it once and passes the same immutable object to each run
 (``run_study(config, seed, cache=..., shared=...)``; on Dask it is scattered to every worker once). For a vehicle
-method (:mod:`tracking.studies.vehicle_setup`):
+method (:mod:`tracking.studies.vehicle_setup`, the vehicle part of :mod:`tracking.studies.platforms`):
 
 * every truth: the scenario window, the observation function and procedures, the nominal link geometry and state
   path, the process model, the matched model's known input and back-step offsets, the prior and the R factor;
@@ -27,11 +27,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from tracking.errors import TrackingError
-from tracking.methods.registry import METHODS, method_specs
+from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
 from tracking.studies.config import StudyConfig
+from tracking.studies.platforms import platform_of
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
-from tracking.studies.vehicle_setup import VehicleSetup, prepare_vehicle
+from tracking.studies.vehicle_setup import VehicleSetup
 
 
 @dataclass(frozen=True)
@@ -88,9 +89,8 @@ def prepare_study(config: StudyConfig, cache: VarianceCache | None = None,
     if not isinstance(config, StudyConfig):
         raise TrackingError(f"config must be a tracking.studies.config.StudyConfig, got {type(config).__name__}")
     cache = DEFAULT_CACHE if cache is None else cache
-    platform = method_specs(config.method, registry)[0].platform
-    if platform != "vehicle":
-        return StudyShared(config=config, platform=platform, setup=None)
+    platform = platform_of(config, registry)
     misses = cache.misses
-    setup = prepare_vehicle(config, cache, registry)
-    return StudyShared(config=config, platform=platform, setup=setup, variance_computations=cache.misses - misses)
+    setup = platform.setup(config, cache, registry)
+    return StudyShared(config=config, platform=platform.name, setup=setup,
+                       variance_computations=cache.misses - misses)
