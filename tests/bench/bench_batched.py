@@ -67,7 +67,7 @@ def bare_ekf(process, obs, z, var) -> float:
 def chunk_cost(config, cache, runs: int, offset: int) -> float:
     idx = list(range(offset, offset + runs))
     t0 = time.process_time()
-    compute_chunk(config, [child_seed(0, i) for i in idx], idx, cache, path="batched")
+    compute_chunk(config, [child_seed(0, i) for i in idx], idx, cache)
     return time.process_time() - t0
 
 
@@ -75,7 +75,7 @@ def test_batched_marginal_run_vs_bare_filterpy(benchmark):
     config = StudyConfig()
     assert config.duration is None
     cache = VarianceCache()
-    compute_chunk(config, [child_seed(0, 0)], [0], cache, path="batched")          # the study's variances, imports
+    compute_chunk(config, [child_seed(0, 0)], [0], cache)          # the study's variances, imports
     problem = bare_problem()
     bare, marginal = [], []
     for r in range(REPEATS):

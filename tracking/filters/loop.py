@@ -157,7 +157,7 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
     keep : int, optional
         Record only the first ``keep`` state components (x[:keep], P[:keep, :keep]) per step; None: all. A
         delayed-state filter keeps its current state: its clones are what the filter needs, not what a run
-        reports, and recording them costs (B, n, nx, nx) memory (AoA1 at a 100 ms baseline: nx = 126).
+        reports, and recording them costs (B, n, nx, nx) memory (AoA1 at a 100 ms baseline on `join`: nx = 66).
 
     Returns
     -------
