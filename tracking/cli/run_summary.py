@@ -9,6 +9,7 @@ from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.filters.imm import mode_labels
 from tracking.metrics.consistency import per_step_interval, time_averaged
+from tracking.studies.axes import tracked_point
 
 CONFIDENCE = 0.95
 """Two-sided confidence of the NEES / NIS intervals in the summary and the recording."""
@@ -59,7 +60,7 @@ def summary_table(result, cons: dict, run_wall: float, rec_info=None, clock: dic
     c = result.config
     pct = f"{100 * cons['confidence']:g} %"
     robot = c.scenario in ROBOT_SCENARIOS
-    point = getattr(result, "tracked_point", None) or ("receiver" if robot else "TX1")
+    point = tracked_point(c)
     axes = ["x", "y"] + (["z"] if "rmse_z" in s else [])
     setting = f" noise={c.noise}" if robot else f" noise={c.noise} trials={c.trials}"
     lines = [f"vlp-track run: scenario={c.scenario} method={c.method}{setting} filter={c.filter} "

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tracking.methods.registry import scenario_platform
+
 AXIS_ARRAYS = ("error", "sigma", "sqrt_crlb", "sqrt_pcrlb")
 """The per-axis arrays of a run, (n, k) each over ``axis_names``: estimate − truth of the tracked point, the
 filter's σ, the snapshot √CRLB and the √PCRLB [m]."""
@@ -14,6 +16,16 @@ POSITION_AXES = ("x", "y", "z")
 
 VEHICLE_AXES = ("x", "y")
 """Axes of the tracked point of a vehicle run (TX1: x11, y11)."""
+
+TRACKED_POINTS = {"vehicle": "TX1", "robot": "receiver"}
+"""The tracked point of each platform: the target's rear-left light TX1 (x11, y11) for a vehicle, the receiver's
+reference point l_R for the robot."""
+
+
+def tracked_point(config) -> str:
+    """The name of the tracked point of a run or study of ``config`` (its scenario's platform, :data:`TRACKED_POINTS`):
+    the one place the summaries, the recordings and the results take it from."""
+    return TRACKED_POINTS[scenario_platform(config.scenario)]
 
 
 def axis_property(array: str, axis: str) -> property:

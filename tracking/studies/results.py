@@ -16,9 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracking.methods.registry import scenario_platform
 from tracking.models.vehicle import STATE_NAMES
-from tracking.studies.axes import AXIS_ARRAYS, VEHICLE_AXES, AxisViews
+from tracking.studies.axes import AXIS_ARRAYS, VEHICLE_AXES, AxisViews, tracked_point
 
 
 def _xarray():
@@ -373,7 +372,7 @@ class MonteCarloResult:
 
     @property
     def tracked_point(self) -> str:
-        return "receiver" if scenario_platform(self.config.scenario) == "robot" else "TX1"
+        return tracked_point(self.config)
 
     @property
     def consistent(self) -> bool:

@@ -93,6 +93,7 @@ from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bo
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
+from tracking.studies.axes import TRACKED_POINTS
 from tracking.studies.faults import FAULT_CHILD, inject_faults
 from tracking.studies.results import RobotRunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
@@ -405,7 +406,7 @@ def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
         eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
         divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
         filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, x0=prep.x_hat0.copy(),
-        state_names=process.state_names, tracked_point="receiver", known_height=known,
+        state_names=process.state_names, tracked_point=TRACKED_POINTS["robot"], known_height=known,
         sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
         variance_term_ratio=ratio, r_passes=pr.passes, r_mismatch=pr.mismatch, matched_scale=scale,
         pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 # submodule import: works where a tests/scenarios directory makes ``scenarios`` a namespace package
 from tracking.methods.registry import scenario_platform
+from tracking.studies.axes import tracked_point
 
 APP_ID = "vlp-track"
 """Rerun application id of every recording (the viewer groups recordings and blueprints by it)."""
@@ -158,8 +159,7 @@ def series_axes(result) -> list[tuple[str, str]]:
 
 def point_name(result) -> str:
     """The tracked point in legends and view names (``"TX1"``, ``"receiver"`` or the run's ``tracked_point``)."""
-    robot = scenario_platform(result.config.scenario) == "robot"
-    return getattr(result, "tracked_point", None) or ("receiver" if robot else "TX1")
+    return tracked_point(result.config)
 
 
 VEHICLE_TRAILS = ("world/track/tx1_true", "world/track/tx1_estimate", "world/track/tx2_true",
