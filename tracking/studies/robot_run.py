@@ -85,16 +85,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from measurement.rss.simo import SimoReceiver
+from scenarios.indoor import RobotScenario
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.filters.chi2 import chi2_ppf
-from tracking.methods.rss import ROBOT_METHOD, RobotNoise, SimoObservation, robot_noise, robot_receiver
+from tracking.methods.rss import (
+    ROBOT_METHOD,
+    ConstantNoise,
+    RobotNoise,
+    SimoObservation,
+    robot_noise,
+    robot_receiver,
+)
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
 from tracking.studies.axes import TRACKED_POINTS
-from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.config import StudyConfig
+from tracking.studies.faults import FAULT_CHILD, InjectedFaults, inject_faults
 from tracking.studies.results import RobotRunResult
 from tracking.studies.robot_filter import filter_with_predicted_noise
 from tracking.studies.robot_truth import (
@@ -122,39 +132,48 @@ somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's an
 
 @dataclass(frozen=True)
 class PreparedRobotRun:
-    """A robot run up to its filter (:func:`prepare_robot_run`); :func:`finish_robot_run` completes it."""
+    """A robot run up to its filter (:func:`prepare_robot_run`); :func:`finish_robot_run` completes it.
 
-    config: object
-    ss: object
-    t_start: object
-    notes: object
-    t: object
-    n: object
-    known: object
-    dim: object
-    noise: object
-    receiver: object
-    obs: object
-    scn: object
-    X_true: object
-    process: object
-    scale: object
-    L_true: object
-    f_true: object
-    visible: object
-    R_true: object
-    R_true_obs: object
-    z: object
-    faults: object
-    measurement_wall: object
-    valid: object
-    reason: object
-    n_invalid: object
-    P0: object
-    x_hat0: object
-    P0_bound: object
-    z_filter: object
-    inputs: object
+    Arrays are time-major over the window's n steps and the N photodiodes: ``X_true`` (n, nx), ``L_true`` (n, 3)
+    the receiver's reference point, ``f_true`` / ``R_true`` (n, N) the true RSS and its σ_n², ``R_true_obs`` the
+    same at the visible photodiodes (NaN elsewhere), ``visible`` (n, N), ``z`` (n, N) the measurement after the
+    faults, ``z_filter`` what the filter takes (step 0 left out when the snapshot MLE started the track),
+    ``inputs`` (n, nx) the matched truth's known input or None. ``P0`` is the filter's prior covariance,
+    ``P0_bound`` the PCRLB's, ``scale`` the matched path's scale towards the room centre, ``notes`` the run's list
+    of notes.
+    """
+
+    config: StudyConfig
+    ss: np.random.SeedSequence
+    t_start: float
+    notes: list
+    t: np.ndarray
+    n: int
+    known: bool
+    dim: int
+    noise: RobotNoise | ConstantNoise
+    receiver: SimoReceiver
+    obs: SimoObservation
+    scn: RobotScenario
+    X_true: np.ndarray
+    process: RobotProcessModel
+    scale: float
+    L_true: np.ndarray
+    f_true: np.ndarray
+    visible: np.ndarray
+    R_true: np.ndarray
+    R_true_obs: np.ndarray
+    z: np.ndarray
+    faults: InjectedFaults
+    measurement_wall: float
+    valid: np.ndarray
+    reason: np.ndarray
+    n_invalid: int
+    P0: np.ndarray
+    x_hat0: np.ndarray
+    P0_bound: np.ndarray
+    z_filter: np.ndarray
+    inputs: np.ndarray | None
 
 
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
