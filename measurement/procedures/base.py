@@ -112,6 +112,15 @@ class Procedure(Protocol):
         """Per-link electrical SNR of the measurement window, shape (n, 2, 2) (linear, not dB)."""
 
 
+def link_work(procedure, link: LinkGeometry, params: VehicleVLCParams) -> dict:
+    """Keyword arguments that let ``sample``, ``validity``, ``received_power`` and ``snr`` of ``procedure`` on
+    ``link`` share what it computes from the geometry alone: ``{"work": procedure.link_work(link, params)}`` for
+    a procedure with the optional ``link_work`` (RToF: its two-leg budget and validity conditions), ``{}`` for any
+    other. The numbers are the same either way; valid only for calls on this ``link``."""
+    make = getattr(procedure, "link_work", None)
+    return {} if make is None else {"work": make(link, params)}
+
+
 @dataclass(frozen=True)
 class StepMeasurements:
     """Per-step output of a procedure over a scenario (time-major).

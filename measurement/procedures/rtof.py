@@ -187,6 +187,16 @@ def range_from_phase(phase, frequency, processing_delay: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class RToFLinkWork:
+    """What RToF computes from a link geometry alone (:meth:`RToFProcedure.link_work`): the two-leg budget and the
+    per-link validity conditions, shared by its ``sample``, ``validity``, ``received_power`` and ``snr`` on that
+    geometry (:func:`.base.link_work`)."""
+
+    budget: RToFBudget
+    conditions: list
+
+
+@dataclass(frozen=True)
 class RToFProcedure:
     """RToF measurement procedure (Béchadergue et al., 000 refs. [11], [12]); G = [d11, d12, d21, d22], 000 eq. (8).
 
@@ -265,14 +275,21 @@ class RToFProcedure:
         """G = [d11, d12, d21, d22] [m], (n, 4): the TX j → RX i distances (000 eq. 8)."""
         return link.distance.reshape(link.n_steps, 4).copy()
 
-    def received_power(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Mean optical power of the return leg at each ego QRX (sum of cells), (n, 2, 2) [W]."""
-        return self.budget(link, params).return_power
+    def link_work(self, link: LinkGeometry, params: VehicleVLCParams) -> RToFLinkWork:
+        """The budget and validity conditions of ``link``, computed once for every call on it (``work=``)."""
+        b = self.budget(link, params)
+        return RToFLinkWork(b, self.link_validity(link, params, b))
 
-    def snr(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
+    def received_power(self, link: LinkGeometry, params: VehicleVLCParams,
+                       work: RToFLinkWork | None = None) -> np.ndarray:
+        """Mean optical power of the return leg at each ego QRX (sum of cells), (n, 2, 2) [W]. ``work``: this
+        link's :meth:`link_work`, if the caller has it."""
+        return (self.budget(link, params) if work is None else work.budget).return_power
+
+    def snr(self, link: LinkGeometry, params: VehicleVLCParams, work: RToFLinkWork | None = None) -> np.ndarray:
         """Round-trip window SNR, 1/SNR = 1/SNR_fwd + 1/SNR_ret, (n, 2, 2); the counter phase has variance
-        ≈ (T_w / T_gate)/SNR."""
-        return self.budget(link, params).snr
+        ≈ (T_w / T_gate)/SNR. ``work`` as in :meth:`received_power`."""
+        return (self.budget(link, params) if work is None else work.budget).snr
 
     def range_std(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
         """Exact std of d̂_ij (noise and quantisation, first order in the noise), (n, 4) [m]; NaN where not visible."""
@@ -317,28 +334,31 @@ class RToFProcedure:
             conds[-9:] = [(bad, text, obs) for bad, text in conds[-9:]]
         return conds
 
-    def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
-        """Per-step validity with reasons (module docstring)."""
-        return observation_validity(link.n_steps, 4, self.link_validity(link, params))
+    def validity(self, link: LinkGeometry, params: VehicleVLCParams, work: RToFLinkWork | None = None) -> Validity:
+        """Per-step validity with reasons (module docstring); ``work`` as in :meth:`received_power`."""
+        conds = self.link_validity(link, params) if work is None else work.conditions
+        return observation_validity(link.n_steps, 4, conds)
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
-               path: str = "fast", mask_invalid: bool = True) -> np.ndarray:
+               path: str = "fast", mask_invalid: bool = True, work: RToFLinkWork | None = None) -> np.ndarray:
         """Independent draws of [d̂11, d̂12, d̂21, d̂22], shape (n, n_draws, 4) [m]; NaN at invalid steps.
 
         ``path="waveform"`` simulates the noisy IF signals, comparators, D flip-flop, XOR and clock event by event
         (:func:`.phase_counter.count_from_waveform`); ``path="fast"`` draws the count from its exact mean and
         variance (:func:`.phase_counter.sample_counts_fast`). ``mask_invalid=False`` also simulates the links of
         invalid steps that have light on both legs and a comparator SNR within the waveform model's premise (the
-        fast path then ignores the XOR fold).
+        fast path then ignores the XOR fold). ``work``: this link's :meth:`link_work`, if the caller has it (the
+        same draws, without computing the budget again).
         """
         if path not in PATHS:
             raise MeasurementError(f"path must be one of {PATHS}, got {path!r}")
         if not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
             raise MeasurementError(f"n_draws must be an integer >= 1, got {n_draws!r}")
         design = self.design(params)
-        b = self.budget(link, params)
+        if work is None:
+            work = self.link_work(link, params)
+        b, conds = work.budget, work.conditions
         n, D = link.n_steps, int(n_draws)
-        conds = self.link_validity(link, params, b)
         valid_obs = observation_validity(n, 4, conds).valid_obs
         simulate = np.isfinite(b.noise_psd) & (b.jitter <= max(self.max_jitter_rad, 0.1))
         if mask_invalid:

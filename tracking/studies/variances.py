@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from measurement.procedures.base import link_work
 from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_bytes, check_writable_dir, content_checksum
@@ -175,16 +176,19 @@ def variance_key(procedure, params, trials: int, seed_entropy, path: str, link) 
 
 
 def sampled_variances(procedure, link, params, rng: np.random.Generator, trials: int, path: str = "fast",
-                      max_elements: int = 4_000_000, validity=None) -> SampledVariances:
+                      max_elements: int = 4_000_000, validity=None, work: dict | None = None) -> SampledVariances:
     """σ_w² (ddof = 1) and the bias of K = ``trials`` draws per step; NaN at the observations where the procedure
     is invalid (:meth:`measurement.procedures.base.Validity.observation_mask`).
 
     Draws are made in blocks of steps (bounded memory); a block after the first starts one step early and drops
     that row, so procedures that use the previous step (AoA1) see it. ``validity``: the procedure's validity on
-    ``link`` when the caller has it already (a matched run needs it for its measurement too), else computed here.
+    ``link`` when the caller has it already (a matched run needs it for its measurement too), else computed here;
+    ``work``: :func:`measurement.procedures.base.link_work` of ``link`` (what the procedure computes from the
+    geometry alone, shared by its calls; the same numbers), else computed here.
     """
+    work = link_work(procedure, link, params) if work is None else work
     truth = procedure.truth(link)
-    validity = procedure.validity(link, params) if validity is None else validity
+    validity = procedure.validity(link, params, **work) if validity is None else validity
     n, m = truth.shape
     var = np.full((n, m), np.nan)
     bias = np.full((n, m), np.nan)
@@ -192,8 +196,9 @@ def sampled_variances(procedure, link, params, rng: np.random.Generator, trials:
     for a in range(0, n, rows):
         b = min(n, a + rows)
         lo = max(a - 1, 0)
-        sub = link.select(slice(lo, b))
-        draws = procedure.sample(sub, params, rng, int(trials), path=path)[a - lo:]
+        whole = lo == 0 and b == n            # the work is the whole link's: a block of all of it may use it
+        sub = link if whole else link.select(slice(lo, b))
+        draws = procedure.sample(sub, params, rng, int(trials), path=path, **(work if whole else {}))[a - lo:]
         err = procedure_residual(procedure, draws, truth[a:b, None, :])
         mean = np.mean(err, axis=1, keepdims=True)
         bias[a:b] = mean[:, 0]
@@ -215,18 +220,19 @@ def sampled_variances(procedure, link, params, rng: np.random.Generator, trials:
         reason[extra] = np.where(reason[extra] == "", text, reason[extra] + "; " + text)
         reason = reason.astype(str)
     return SampledVariances(var, bias, ~bad_obs.any(axis=1), reason, int(trials),
-                            procedure.received_power(link, params), procedure.snr(link, params), ~bad_obs)
+                            procedure.received_power(link, params, **work), procedure.snr(link, params, **work),
+                            ~bad_obs)
 
 
 def cached_variances(procedure, link, params, trials: int, seed_entropy, path: str, cache: VarianceCache,
-                     cache_dir: str | None, validity=None) -> SampledVariances:
+                     cache_dir: str | None, validity=None, work: dict | None = None) -> SampledVariances:
     """:func:`sampled_variances` through ``cache`` (the variance generator is built from ``seed_entropy``;
-    ``validity`` as there)."""
+    ``validity`` and ``work`` as there)."""
     key = variance_key(procedure, params, trials, seed_entropy, path, link)
     hit = cache.get(key, cache_dir)
     if hit is not None:
         return hit
     rng = np.random.default_rng(np.random.SeedSequence(seed_entropy))
-    value = sampled_variances(procedure, link, params, rng, trials, path, validity=validity)
+    value = sampled_variances(procedure, link, params, rng, trials, path, validity=validity, work=work)
     cache.put(key, value, cache_dir)
     return value

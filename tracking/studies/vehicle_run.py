@@ -68,6 +68,7 @@ from typing import NamedTuple
 import numpy as np
 
 from measurement.link import link_geometry, wrap_angle
+from measurement.procedures.base import link_work
 from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
@@ -185,10 +186,12 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasure
     member_snr, power = [], None
     for i, (spec, proc) in enumerate(zip(obs.specs, setup.procedures)):
         on_run_link = config.matched_variances == "truth"
-        validity = proc.validity(link, params)
+        work = link_work(proc, link, params)        # the link's budget etc., once for all calls on it
+        validity = proc.validity(link, params, **work)
         if on_run_link:
             entropy = [int(e) for e in np.atleast_1d(ss.entropy)] + list(ss.spawn_key) + [3, i]
-            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None, validity)
+            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None, validity,
+                                  work)
         else:
             sv = setup.nominal_variances[i]
         m_i = sv.variances.shape[1]
@@ -196,7 +199,7 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasure
         member_valid = member_obs.all(axis=1)
         member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
                                  validity.reason)
-        draws = proc.sample(link, params, meas_rng, 1, path=config.path)[:, 0, :]
+        draws = proc.sample(link, params, meas_rng, 1, path=config.path, **work)[:, 0, :]
         truth_G = proc.truth(link)
         zi = truth_G + procedure_residual(proc, draws, truth_G)
         ang = np.asarray(proc.angular, dtype=bool)
@@ -209,9 +212,9 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasure
         obs_parts.append(member_obs)
         prefix = f"{spec.name}: " if len(obs.specs) > 1 else ""
         reasons.append(np.where(member_valid, "", np.char.add(prefix, np.asarray(member_reason, dtype=str))))
-        member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
+        member_snr.append(sv.snr if on_run_link else proc.snr(link, params, **work))
         if power is None:
-            power = sv.received_power if on_run_link else proc.received_power(link, params)
+            power = sv.received_power if on_run_link else proc.received_power(link, params, **work)
     st = stack_members(R_parts, bias_parts, obs_parts, reasons)
     correlations = observation_correlations(setup.procedures, link, params, obs.slices, st.R.shape)
     return RunMeasurement(R=st.R, z=np.concatenate(z_parts, axis=1), bias=st.bias, valid_obs=st.valid_obs,
