@@ -11,6 +11,7 @@ import pytest
 
 from tests.tracking.per_run_reference import run_filter as reference_run_filter
 from tracking.cli.main import main
+from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FastSigmaPoints, FilterpyEKF
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.kalman import StackEKF, StackUKF
@@ -277,3 +278,25 @@ def test_pcrlb_batched_equals_the_per_run_recursion(rng):
         np.testing.assert_allclose(got[b].bound, ref.bound, rtol=1e-10, atol=1e-12 * np.abs(ref.bound).max())
         np.testing.assert_allclose(got[b].information, ref.information, rtol=1e-9,
                                    atol=1e-12 * np.abs(ref.information).max())
+
+
+def test_keep_records_only_the_leading_state_and_refuses_a_bad_count(rng):
+    """``run_filters(..., keep=)`` records x[:keep], P[:keep, :keep] of the same filter: equal to the full record
+    sliced, bit for bit (a delayed-state filter keeps its current state this way)."""
+    process = ProcessModel(q_long=0.5, q_lat=0.05, q_yaw=1e-3)
+    obs = observation_function("rtof", 1.6, 1.6, process.dt)
+    x0 = np.array([[0.2, 8.0, 0.1, 1.5, 0.02, 0.0]] * 2)
+    P0 = np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2
+    X = np.tile(x0[0], (30, 1))
+    var = np.full((2, 30, 4), 0.02**2)
+    z = obs.h_batch(X)[None] + np.sqrt(var) * rng.standard_normal(var.shape)
+    config = FilterConfig(kind="ekf")
+    full = run_filters(obs, process, config, x0, P0, z, var)
+    kept = run_filters(obs, process, config, x0, P0, z, var, keep=2)
+    for a, b in zip(full, kept):
+        np.testing.assert_array_equal(a.x[:, :2], b.x)
+        np.testing.assert_array_equal(a.P[:, :2, :2], b.P)
+        np.testing.assert_array_equal(a.nis, b.nis)
+    for bad in (0, 7):
+        with pytest.raises(TrackingError, match="keep must lie in 1..6"):
+            run_filters(obs, process, config, x0, P0, z, var, keep=bad)

@@ -22,7 +22,7 @@ from measurement.link import link_geometry
 from measurement.noise import soner_noise_variance
 from measurement.presets import TABLE_I_HIGH, TABLE_I_LOW
 from measurement.procedures import get_procedure
-from measurement.procedures.base import Procedure, measure
+from measurement.procedures.base import Procedure, link_work, measure
 from measurement.procedures.phase_counter import (
     IFNoise,
     PhaseCounterDesign,
@@ -402,3 +402,26 @@ def test_measure_integration(rng):
     assert np.all((lo < ratio) & (ratio < hi))
     assert np.all(np.abs(out.bias[:2]) < 4 * np.sqrt(expect / 200))
     assert out.received_power.shape == (3, 2, 2) and np.all(out.snr[:2] > 0)
+
+
+@pytest.mark.parametrize("params", PARAMS)
+def test_shared_link_work_changes_no_number(params):
+    """RToF's budget and validity conditions computed once for a link (``work=``) give every call on that link
+    exactly its numbers without them: the draws from the same generator, the validity, the power and the SNR."""
+    proc = RToFProcedure()
+    link = static_link((-1.2, 6.0), 0.05, n=40)
+    kw = link_work(proc, link, params)
+    assert set(kw) == {"work"}
+    for n_draws in (1, 7):
+        a = proc.sample(link, params, np.random.default_rng(3), n_draws)
+        b = proc.sample(link, params, np.random.default_rng(3), n_draws, **kw)
+        np.testing.assert_array_equal(a, b)
+    va, vb = proc.validity(link, params), proc.validity(link, params, **kw)
+    np.testing.assert_array_equal(va.valid_obs, vb.valid_obs)
+    np.testing.assert_array_equal(va.reason, vb.reason)
+    np.testing.assert_array_equal(proc.snr(link, params), proc.snr(link, params, **kw))
+    np.testing.assert_array_equal(proc.received_power(link, params), proc.received_power(link, params, **kw))
+
+
+def test_link_work_of_a_procedure_without_it_is_empty():
+    assert link_work(get_procedure("aoa2"), static_link((0.0, 5.0), 0.0, n=2), TABLE_I_LOW) == {}
