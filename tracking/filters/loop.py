@@ -41,57 +41,19 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg.lapack import dpotrf
 
 from tracking.errors import TrackingError
 from tracking.filters.kalman import ALL, Update, as_index
-from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, psd_to_rounding, repair_covariance
+from tracking.filters.numerics import DivergenceMonitor, gate_thresholds, not_positive_definite, repair_covariance
 from tracking.filters.protocol import FilterConfig, FilterRun, finished_run
 from tracking.filters.registry import stack_factory
+from tracking.filters.sequences import Sequences, check_sequences
 
 FILTER_ERRORS = (ValueError, np.linalg.LinAlgError)
 """What stops a run (scipy's ``inv`` refuses NaN / inf; a kernel refuses a state)."""
-
-
-@dataclass(frozen=True)
-class Sequences:
-    """The checked inputs of :func:`run_filters`: z, variances (B, n, m), inputs, offsets (B, n, nx) or None,
-    correlations (B, n, m, m) or None."""
-
-    z: np.ndarray
-    variances: np.ndarray
-    inputs: np.ndarray | None
-    offsets: np.ndarray | None
-    correlations: np.ndarray | None
-
-
-def check_sequences(obs, nx: int, z, variances, inputs, offsets, correlations) -> Sequences:
-    z = np.asarray(z, dtype=float)
-    variances = np.asarray(variances, dtype=float)
-    m = obs.n_obs
-    if z.ndim != 3 or z.shape[2] != m or variances.shape != z.shape:
-        raise TrackingError(f"z and variances must have shape (B, n, {m}) for method {obs.name!r}, got {z.shape} "
-                            f"and {variances.shape}")
-    B, n = z.shape[:2]
-    if inputs is not None:
-        inputs = np.asarray(inputs, dtype=float)
-        if inputs.shape != (B, n, nx) or not np.all(np.isfinite(inputs[:, 1:])):
-            raise TrackingError(f"inputs must be a finite array of shape ({B}, {n}, {nx}), got shape "
-                                f"{inputs.shape}")
-    if offsets is not None:
-        offsets = np.asarray(offsets, dtype=float)
-        if offsets.shape != (B, n, nx) or not np.all(np.isfinite(offsets)):
-            raise TrackingError(f"offsets must be a finite array of shape ({B}, {n}, {nx}), got shape "
-                                f"{offsets.shape}")
-    if correlations is not None:
-        correlations = np.asarray(correlations, dtype=float)
-        if correlations.shape != (B, n, m, m):
-            raise TrackingError(f"correlations must have shape ({B}, {n}, {m}, {m}), got {correlations.shape}")
-    return Sequences(z, variances, inputs, offsets, correlations)
 
 
 def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
@@ -122,7 +84,8 @@ def run_filter(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=
 
 
 def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs=None, offsets=None,
-                initiators=None, correlations=None, per_state: bool = False, seeds=None) -> list[FilterRun]:
+                initiators=None, correlations=None, per_state: bool = False, seeds=None,
+                keep: int | None = None) -> list[FilterRun]:
     """Filter B measurement sequences together (module docstring): update at step 0, then predict + update.
 
     Parameters
@@ -162,6 +125,11 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
         Each run's seed, given to a filter whose class sets ``takes_seeds`` (the particle filter's per-run
         generators; the studies pass each run's filter child, :func:`tracking.studies.seeds.filter_seed`, so a
         run's numbers do not depend on its chunk); the deterministic filters take none.
+    keep : int, optional
+        Record only the first ``keep`` state components (x[:keep], P[:keep, :keep], and of the particle cloud) per
+        step; None: all. A delayed-state filter keeps its current state: its clones are what the filter needs, not
+        what a run reports, and recording them costs (B, n, nx, nx) memory (AoA1 at a 100 ms baseline on `join`:
+        nx = 66).
 
     Returns
     -------
@@ -180,6 +148,8 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
         initiators = [None] * B
     if len(initiators) != B:
         raise TrackingError(f"initiators must hold one hook (or None) per run ({B}), got {len(initiators)}")
+    if keep is not None and not 1 <= int(keep) <= nx:
+        raise TrackingError(f"keep must lie in 1..{nx} (the state dimension), got {keep!r}")
     cls = stack_factory(config.kind)
     stacked = getattr(cls, "stacked_observation", False)
     args = (PerState(obs) if per_state and not stacked else obs, process, config, x0, P0)
@@ -189,7 +159,8 @@ def run_filters(obs, process, config: FilterConfig, x0, P0, z, variances, inputs
         filt = cls(*args, seeds=seeds)
     else:
         filt = cls(*args)
-    return FilterLoop(filt, obs, config, seq, list(initiators), cloud=per_state).run()
+    return FilterLoop(filt, obs, config, seq, list(initiators), nx if keep is None else int(keep),
+                      cloud=per_state).run()
 
 
 class PerState:
@@ -209,11 +180,12 @@ class PerState:
 class FilterLoop:
     """The state and outputs of one :func:`run_filters` call, and its step."""
 
-    def __init__(self, filt, obs, config: FilterConfig, seq: Sequences, initiators: list, cloud: bool = False) -> None:
+    def __init__(self, filt, obs, config: FilterConfig, seq: Sequences, initiators: list, keep: int,
+                 cloud: bool = False) -> None:
         self.filt, self.config, self.seq, self.initiators = filt, config, seq, initiators
         z, variances = seq.z, seq.variances
         B, n, m = z.shape
-        nx = filt.x.shape[1]
+        nx = self.keep = keep
         self.B, self.n, self.m = B, n, m
         self.arange = np.arange(B)
         self.gate = gate_thresholds(config.gate_probability, m)
@@ -257,7 +229,7 @@ class FilterLoop:
         # a particle filter's thinned cloud, for a single tracked run's recording only (run_filters' per_state)
         self.cloud = None
         if cloud and hasattr(filt, "particle_cloud"):
-            self.cloud = np.full((B, n) + filt.particle_cloud().shape[1:], np.nan)
+            self.cloud = np.full((B, n, filt.particle_cloud().shape[1], keep), np.nan)
 
     def run(self) -> list[FilterRun]:
         filt, seq = self.filt, self.seq
@@ -274,12 +246,16 @@ class FilterLoop:
                 self.update_group(ALL, None, k)                  # the common step: no index arrays
             else:
                 self.step(k)
-            self.xs[:, k] = filt.x
-            self.Ps[:, k] = filt.P
+            if self.keep == filt.x.shape[1]:
+                self.xs[:, k] = filt.x
+                self.Ps[:, k] = filt.P
+            else:
+                self.xs[:, k] = filt.x[:, :self.keep]
+                self.Ps[:, k] = filt.P[:, :self.keep, :self.keep]
             if self.mode_p is not None:
                 self.mode_p[:, k] = filt.mode_probability
             if self.cloud is not None:
-                self.cloud[:, k] = filt.particle_cloud()
+                self.cloud[:, k] = filt.particle_cloud()[:, :, :self.keep]
         wall = (time.perf_counter() - t0) / max(self.B, 1)
         fallbacks, clips = filt.cholesky_fallbacks, filt.eigen_clips
         return [finished_run(self.xs[b], self.Ps[b], self.innov[b], self.innov_var[b], self.nis[b], self.dof[b],
@@ -475,23 +451,3 @@ class FilterLoop:
                 self.div_step[b], self.reasons[b] = k, why
         self.monitor.reset(rows)
         self.ask[rows] = self.forced[rows] = self.has_init[rows]
-
-
-def not_positive_definite(P: np.ndarray) -> np.ndarray | None:
-    """(r,) bool where P[i] fails a Cholesky factorisation (LAPACK ``dpotrf``, lower triangle) and is not
-    positive semi-definite to rounding either (:func:`tracking.filters.numerics.psd_to_rounding`); None if no
-    P[i] does."""
-    r = P.shape[0]
-    if r == 1:
-        if dpotrf(P[0], lower=1, clean=0)[1] == 0:
-            return None
-        bad = np.ones(1, dtype=bool)
-    else:
-        try:
-            np.linalg.cholesky(P)
-            return None
-        except np.linalg.LinAlgError:
-            bad = np.array([dpotrf(Pi, lower=1, clean=0)[1] != 0 for Pi in P], dtype=bool)
-    for i in np.flatnonzero(bad).tolist():
-        bad[i] = not psd_to_rounding(P[i])
-    return bad if bad.any() else None

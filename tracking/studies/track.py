@@ -39,7 +39,7 @@ import numpy as np
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
-from tracking.filters.loose import run_loose_filter
+from tracking.filters.loose import FixObservation, position_fix_sequence
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, method_specs
@@ -55,6 +55,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.filter_check import check_study_filter
 from tracking.studies.measurement_table import MeasurementFileError, MeasurementTable, read_measurements
 from tracking.studies.results import RunResult
+from tracking.studies.seeds import filter_seed, seed_sequence
 from tracking.studies.snapshot import snapshot_bound
 from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_run import (
@@ -258,7 +259,12 @@ def track(measurements, method: str, filter: str | None = None,
     fc = config.filter_config()
     notes = []
     if config.coupling == "loose":
-        fr = run_loose_filter(obs, process, fc, x0, P0, z, R, inputs)
+        # as tracking.studies.vehicle_run.filter_fixes: the per-step position fixes through the one loop
+        fobs = FixObservation(obs)
+        fix = position_fix_sequence(fobs, z, R, x0)
+        fr = run_filters(fobs, process, fc, x0[None], P0[None], fix.z[None], fix.variances[None],
+                         None if inputs is None else inputs[None], None, None, fix.correlations[None],
+                         per_state=True, seeds=_seeds(config))[0]
         residual = residual_var = np.full_like(z, np.nan)
     else:
         initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
@@ -278,15 +284,19 @@ def _filter(obs, process, config, fc, x0, P0, z, R, inputs, initiator, correlati
     specs = obs.specs
     if not any(spec.previous_instant for spec in specs):
         return run_filters(obs, process, fc, x0[None], P0[None], z[None], R[None], one(inputs), None, [initiator],
-                           one(correlations), per_state=True)[0]
+                           one(correlations), per_state=True, seeds=_seeds(config))[0]
     clone = next(spec.clone for spec in specs if spec.previous_instant)
     delayed = DelayedStateProcess(process, config.aoa1_lag, clone)
     xa, Pa = delayed.prior(x0, P0)
-    fr = run_filters(DelayedObservation(obs, delayed), delayed, fc, xa[None], Pa[None], z[None], R[None],
-                     None if inputs is None else delayed.augment_input(inputs)[None], None,
-                     [None if initiator is None else DelayedInitiator(initiator, NX)], one(correlations),
-                     per_state=True)[0]
-    return dataclasses.replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX])
+    return run_filters(DelayedObservation(obs, delayed), delayed, fc, xa[None], Pa[None], z[None], R[None],
+                       None if inputs is None else delayed.augment_input(inputs)[None], None,
+                       [None if initiator is None else DelayedInitiator(initiator, NX)], one(correlations),
+                       per_state=True, seeds=_seeds(config), keep=NX)[0]
+
+
+def _seeds(config: StudyConfig) -> list:
+    """The run's filter seed (a filter with its own generator, ``pf``), as the run derived it from its seed."""
+    return [filter_seed(seed_sequence(config.seed))]
 
 
 def _bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations):
