@@ -8,7 +8,8 @@ with :func:`scipy.optimize.least_squares` and the model's analytic Jacobian. Und
 this is the maximum-likelihood estimate; where G is locally linear over the noise spread, it is unbiased with
 covariance F⁻¹ (the CRLB of 000 eq. 15), which the returned ``cov`` evaluates at P̂.
 
-Without ``P0``, :func:`initial_guess` inverts the noisy observations directly from the geometry:
+Without ``P0``, :func:`initial_guess` inverts the noisy observations directly from the geometry, by the model's own
+``initial_guess`` (:mod:`measurement.geometry`, from the closed forms of :mod:`measurement.geometry.inverse`):
 
 * RToF: trilateration of each TX from its two ranges (the solution with y > 0, in front of the receivers; the
   mirror image y < 0 gives the same ranges);
@@ -32,7 +33,6 @@ import numpy as np
 from .angles import wrap_angle
 from .bounds import crlb, fisher_information
 from .errors import MeasurementError, SingularGeometryError, require_finite, require_positive
-from .geometry import AoA1, AoA2, PDoA, RToF
 from .lazy import lazy_module
 
 optimize = lazy_module("scipy.optimize")
@@ -57,38 +57,13 @@ class PositionFix(NamedTuple):
     success: bool
 
 
-def _intersect_rays(p1, theta1, p2, theta2, what: str) -> np.ndarray:
-    """Point p1 + t1 u(θ1) = p2 + t2 u(θ2) with t1, t2 > 0 (rays from p1 and p2), else MeasurementError."""
-    u1 = np.array([np.cos(theta1), np.sin(theta1)])
-    u2 = np.array([np.cos(theta2), np.sin(theta2)])
-    A = np.column_stack([u1, -u2])
-    det = np.linalg.det(A)
-    if abs(det) < 1e-12:
-        raise MeasurementError(f"z: the bearings of {what} are parallel (det {det:.3g}); cannot triangulate an "
-                               "initial guess, pass P0")
-    t1, t2 = np.linalg.solve(A, np.asarray(p2, dtype=float) - np.asarray(p1, dtype=float))
-    if t1 <= 0 or t2 <= 0:
-        raise MeasurementError(f"z: the bearings of {what} do not intersect in front of the receivers "
-                               f"(ray parameters {t1:.3g}, {t2:.3g}); cannot triangulate an initial guess, pass P0")
-    return np.asarray(p1, dtype=float) + t1 * u1
-
-
-def _trilaterate(d1: float, d2: float, L: float) -> np.ndarray:
-    """TX position from its ranges to RX1 = (0, 0) and RX2 = (L, 0), on the y > 0 side."""
-    x = (d1 * d1 - d2 * d2 + L * L) / (2.0 * L)
-    y2 = d1 * d1 - x * x
-    # noise can make the two circles miss each other; the closest point of the baseline direction is then y = 0,
-    # where ∂d/∂y = 0, so start a little ahead instead
-    y = np.sqrt(y2) if y2 > 0 else 0.5 * max(d1, d2)
-    return np.array([x, y])
-
-
 def initial_guess(model, z) -> np.ndarray:
     """Closed-form starting point for :func:`position_fix` from observations ``z`` (see the module docstring).
 
     Parameters
     ----------
-    model : PDoA, RToF, AoA2 or AoA1
+    model : observation model with ``initial_guess(z)``
+        PDoA, RToF, AoA2 or AoA1 (each inverts its own G: :mod:`measurement.geometry.inverse`), or a user's model.
     z : array_like, (m,)
         Measured parameters (model ordering) [m or rad].
 
@@ -100,28 +75,10 @@ def initial_guess(model, z) -> np.ndarray:
     m = len(model.observation_names)
     if z.shape != (m,):
         raise MeasurementError(f"z must have shape ({m},) for {type(model).__name__}, got {z.shape}")
-    if isinstance(model, RToF):
-        tx1 = _trilaterate(z[0], z[2], model.L)
-        tx2 = _trilaterate(z[1], z[3], model.L)
-        return np.concatenate([tx1, tx2])
-    if isinstance(model, AoA2):
-        rx1, rx2 = (0.0, 0.0), (model.L, 0.0)
-        tx1 = _intersect_rays(rx1, z[0], rx2, z[2], "TX1")
-        tx2 = _intersect_rays(rx1, z[1], rx2, z[3], "TX2")
-        return np.concatenate([tx1, tx2])
-    if isinstance(model, PDoA):
-        th_a = np.arccos(np.clip(-z[0] / model.D, -1.0, 1.0))
-        th_b = np.arccos(np.clip(-z[1] / model.D, -1.0, 1.0))
-        mid = _intersect_rays((0.0, 0.0), th_a, (model.L, 0.0), th_b, "the TX midpoint (far-field PDoA)")
-        return mid - np.array([0.5 * model.D, 0.0])
-    if isinstance(model, AoA1):
-        d = z[5] * np.array([np.sin(z[4]), np.cos(z[4])])
-        # TX at t on the ray θ(t) from the RX; at t + Δt it is that point + d, on the ray θ(t + Δt) from the RX,
-        # i.e. the point at t is also on the ray θ(t + Δt) from −d
-        tx1 = _intersect_rays((0.0, 0.0), z[0], -d, z[1], "TX1 at t and t + Δt")
-        tx2 = _intersect_rays((0.0, 0.0), z[2], -d, z[3], "TX2 at t and t + Δt")
-        return np.concatenate([tx1, tx1 + d, tx2])
-    raise MeasurementError(f"model: no closed-form initial guess for {type(model).__name__}; pass P0")
+    guess = getattr(model, "initial_guess", None)
+    if guess is None:
+        raise MeasurementError(f"model: no closed-form initial guess for {type(model).__name__}; pass P0")
+    return guess(z)
 
 
 def position_fix(model, z, variances, P0=None, *, max_nfev: int = 200) -> PositionFix:

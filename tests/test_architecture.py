@@ -220,10 +220,9 @@ def test_the_role_check_finds_an_upward_import(tmp_path):
 MAX_TUPLE = 4
 """A function returns at most this many values as a bare tuple; more is a NamedTuple or a dataclass that names them."""
 
-WIDE_TUPLES_PENDING = {("measurement/geometry/aoa1.py", "_terms"), ("measurement/geometry/pdoa.py", "_terms"),
-                       ("measurement/geometry/pdoa.py", "_terms_free")}
-"""The observation models' private kernels, being rewritten with the one filter loop; each entry must still be an
-offender (so the list shrinks as they are refactored)."""
+WIDE_TUPLES_PENDING: set[tuple[str, str]] = set()
+"""(module, function) pairs allowed a wide tuple while they are being rewritten; each entry must still be an
+offender (so the list only shrinks). Empty: the observation models' kernels return lists of named rows."""
 
 
 def _wide_returns(modules) -> set[tuple[str, str, int, int]]:

@@ -8,9 +8,30 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GeometryValidityError, MeasurementError
-from .base import MIN_DISTANCE, ModelBase, as_points, as_tx, bearing_and_gradient, check_distance
+from .base import ARRAY, MIN_DISTANCE, ModelBase, Ops, as_points, as_tx, bearing, bearing_and_gradient, check_distance
+from .inverse import intersect_rays
 
-__all__ = ["AoA1"]
+__all__ = ["AoA1", "aoa1_rows"]
+
+
+def aoa1_rows(a, b, c, e, ops: Ops = ARRAY, gradient: bool = True) -> list:
+    """The six entries of AoA1's G from its four TX positions, 000 eq. (12)-(13), each (x, y) [m]: a = TX1(t),
+    b = TX1(t + Δt), c = TX2(t), e = TX2(t + Δt), as floats (``ops`` :data:`.base.SCALAR`) or arrays of one shape.
+
+    Returns [θ(a), θ(b), θ(c), θ(e), α, d_tr], bearings from RX1 at the origin, α = atan2(δ_x, δ_y) and d_tr = |δ|
+    of the displacement δ = b − a. With ``gradient``, each entry is (value, ∂/∂x, ∂/∂y): a bearing's with respect
+    to its own point (000 eq. 23a corrected), α's and d_tr's with respect to b (= −∂/∂a): (δ_y, −δ_x)/s² and
+    (δ_x, δ_y)/s (class docstring of :class:`AoA1`). At δ = 0 (the caller's check, or a tracker's first clones)
+    those two gradients are 0 instead of 0/0.
+    """
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    s = ops.hypot(dx, dy)
+    if not gradient:
+        return [bearing(*p, 0.0, ops) for p in (a, b, c, e)] + [ops.atan2(dx, dy), s]
+    rows = [bearing_and_gradient(*p, 0.0, ops) for p in (a, b, c, e)]
+    sv = ops.nonzero(s)
+    s2 = sv * sv
+    return rows + [(ops.atan2(dx, dy), dy / s2, -dx / s2), (s, dx / sv, dy / sv)]
 
 
 @dataclass(frozen=True)
@@ -58,13 +79,16 @@ class AoA1(ModelBase):
     angular: ClassVar[tuple[bool, ...]] = (True, True, True, True, True, False)
     extended_parameter_names: ClassVar[tuple[str, ...]] = parameter_names + ("x12_tdt", "y12_tdt")
 
-    def _terms(self, pts: np.ndarray, name: str):
-        """Bearings of the four TX positions (a, b, c, e) and the displacement, from P8-like points (n, 8)."""
+    @classmethod
+    def from_separations(cls, L: float, D: float) -> AoA1:
+        """The model (one receiver at the origin: neither L nor D enters G(P))."""
+        return cls()
+
+    def _checked(self, pts: np.ndarray, name: str) -> tuple:
+        """The four TX positions (a, b, c, e) of P8-like points (n, 8), checked (distances, displacement)."""
         xs, ys = pts[:, 0::2], pts[:, 1::2]                      # (n, 4): a, b, c, e
         check_distance(np.hypot(xs, ys), pts, "a transmitter at the receiver", name)
-        dx = pts[:, 2] - pts[:, 0]
-        dy = pts[:, 3] - pts[:, 1]
-        s = np.hypot(dx, dy)
+        s = np.hypot(pts[:, 2] - pts[:, 0], pts[:, 3] - pts[:, 1])
         bad = s < MIN_DISTANCE
         if np.any(bad):
             k = int(np.argmax(bad))
@@ -72,8 +96,7 @@ class AoA1(ModelBase):
                 f"{name}: AoA1 needs a relative displacement d_tr = |(d_x, d_y)| >= {MIN_DISTANCE} m of TX1 "
                 f"between t and t + Δt (α = atan2(d_x, d_y) is undefined otherwise); row {k}: "
                 f"{name} = {pts[k].tolist()!r}")
-        theta, gx, gy = bearing_and_gradient(xs, ys, 0.0)
-        return theta, gx, gy, dx, dy, s
+        return tuple((xs[:, q], ys[:, q]) for q in range(4))
 
     def expand(self, P) -> np.ndarray:
         """P (6,) / (n, 6) → P8 (8,) / (n, 8), appending x12(t+Δt) = x12(t) + d_x, y12(t+Δt) = y12(t) + d_y."""
@@ -95,46 +118,54 @@ class AoA1(ModelBase):
         ndarray, (6,) or (n, 6)
         """
         pts, single = as_points(P, 6)
-        theta, _, _, dx, dy, s = self._terms(self.expand(pts), "P")
-        G = np.concatenate([theta, np.arctan2(dx, dy)[:, None], s[:, None]], axis=1)
+        G = np.stack(aoa1_rows(*self._checked(self.expand(pts), "P"), gradient=False), axis=1)
         return G[0] if single else G
 
     def jacobian(self, P) -> np.ndarray:
         """∂G/∂P, 000 eq. (24) with the α and d_tr rows derived in the class docstring; (6, 6) or (n, 6, 6)."""
         pts, single = as_points(P, 6)
-        _, gx, gy, dx, dy, s = self._terms(self.expand(pts), "P")
+        rows = aoa1_rows(*self._checked(self.expand(pts), "P"))
         J = np.zeros((pts.shape[0], 6, 6))
         for row in range(3):                                    # θ at a, b, c: their own coordinates
-            J[:, row, 2 * row] = gx[:, row]
-            J[:, row, 2 * row + 1] = gy[:, row]
-        ge = np.stack([gx[:, 3], gy[:, 3]], axis=1)             # θ12(t+Δt) through (x_e, y_e)
+            _, J[:, row, 2 * row], J[:, row, 2 * row + 1] = rows[row]
+        ge = np.stack(rows[3][1:], axis=1)                      # θ12(t+Δt) through (x_e, y_e)
         J[:, 3, 0:2] = -ge
         J[:, 3, 2:4] = ge
         J[:, 3, 4:6] = ge
-        s2 = s * s
-        J[:, 4, 0:4] = np.stack([-dy, dx, dy, -dx], axis=1) / s2[:, None]
-        J[:, 5, 0:4] = np.stack([-dx, -dy, dx, dy], axis=1) / s[:, None]
+        for row in (4, 5):                                      # α, d_tr of δ = b − a: ∂/∂a = −∂/∂b
+            gb = np.stack(rows[row][1:], axis=1)
+            J[:, row, 0:2] = -gb
+            J[:, row, 2:4] = gb
         return J[0] if single else J
 
     def h_extended(self, P8) -> np.ndarray:
         """G of the 8-coordinate model (TX2 at t + Δt free), P8 (8,) or (n, 8) [m]."""
         pts, single = as_points(P8, 8, "P8")
-        theta, _, _, dx, dy, s = self._terms(pts, "P8")
-        G = np.concatenate([theta, np.arctan2(dx, dy)[:, None], s[:, None]], axis=1)
+        G = np.stack(aoa1_rows(*self._checked(pts, "P8"), gradient=False), axis=1)
         return G[0] if single else G
 
     def jacobian_extended(self, P8) -> np.ndarray:
         """∂G/∂P8 of :meth:`h_extended`, shape (6, 8) or (n, 6, 8); rank ≤ 6, so the 8 × 8 FIM is singular."""
         pts, single = as_points(P8, 8, "P8")
-        _, gx, gy, dx, dy, s = self._terms(pts, "P8")
+        rows = aoa1_rows(*self._checked(pts, "P8"))
         J = np.zeros((pts.shape[0], 6, 8))
         for row in range(4):
-            J[:, row, 2 * row] = gx[:, row]
-            J[:, row, 2 * row + 1] = gy[:, row]
-        s2 = s * s
-        J[:, 4, 0:4] = np.stack([-dy, dx, dy, -dx], axis=1) / s2[:, None]
-        J[:, 5, 0:4] = np.stack([-dx, -dy, dx, dy], axis=1) / s[:, None]
+            _, J[:, row, 2 * row], J[:, row, 2 * row + 1] = rows[row]
+        for row in (4, 5):
+            gb = np.stack(rows[row][1:], axis=1)
+            J[:, row, 0:2] = -gb
+            J[:, row, 2:4] = gb
         return J[0] if single else J
+
+    def initial_guess(self, z: np.ndarray) -> np.ndarray:
+        """P (6,) [m] from G = ``z`` (6,): the displacement (d_x, d_y) = d_tr (sin α, cos α) is the baseline that
+        triangulates TX1 from its bearings at t and t + Δt, and TX2 likewise (:mod:`measurement.estimators`)."""
+        d = z[5] * np.array([np.sin(z[4]), np.cos(z[4])])
+        # TX at t on the ray θ(t) from the RX; at t + Δt it is that point + d, on the ray θ(t + Δt) from the RX,
+        # i.e. the point at t is also on the ray θ(t + Δt) from −d
+        tx1 = intersect_rays((0.0, 0.0), z[0], -d, z[1], "TX1 at t and t + Δt")
+        tx2 = intersect_rays((0.0, 0.0), z[2], -d, z[3], "TX2 at t and t + Δt")
+        return np.concatenate([tx1, tx1 + d, tx2])
 
     def parameters_from_tx(self, tx, tx_next, atol: float = 1e-6) -> np.ndarray:
         """P from TX positions at t and t + Δt, checking the constant-relative-heading assumption.

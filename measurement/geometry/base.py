@@ -2,11 +2,17 @@
 
 The range d and bearing θ of a transmitter at (x, y) seen from a receiver at (x_rx, 0), with their gradients,
 are the two primitives from which :mod:`.pdoa`, :mod:`.per_link` and :mod:`.aoa1` build G(P) and ∂G/∂P
-(000 eq. 19, 21, 23, 24).
+(000 eq. 19, 21, 23, 24). They are written once for any stack of points: ``ops`` is the namespace of the
+elementwise functions, :data:`ARRAY` (numpy) for arrays of any shape, :data:`SCALAR` (the ``math`` module) for one
+point given as Python floats, where numpy's per-call overhead would be most of the cost (the filters' per-step call
+on one state, :mod:`tracking.methods.vehicle`).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -14,8 +20,9 @@ import numpy as np
 from ..angles import wrap_angle
 from ..errors import MeasurementError, as_real_array, require_finite, require_positive
 
-__all__ = ["MAX_COORDINATE", "MIN_DISTANCE", "ModelBase", "ObservationModel", "as_points", "as_tx",
-           "bearing_and_gradient", "check_distance", "check_length", "range_and_gradient"]
+__all__ = ["ARRAY", "BEARING", "MAX_COORDINATE", "MIN_DISTANCE", "RANGE", "SCALAR", "Link", "ModelBase",
+           "ObservationModel", "Ops", "as_points", "as_tx", "bearing", "bearing_and_gradient", "check_distance",
+           "check_length", "distance", "ops_for", "range_and_gradient"]
 
 MIN_DISTANCE = 1e-9
 """Smallest TX–RX distance (and AoA1 relative displacement) [m] accepted by the models; below it the bearing
@@ -84,20 +91,83 @@ def check_distance(distance: np.ndarray, P: np.ndarray, what: str, name: str = "
             f"row {k}: {name} = {P[k].tolist()!r}")
 
 
-def range_and_gradient(x, y, x_rx: float):
-    """Range from a receiver at (x_rx, 0) to (x, y) and its gradient (∂d/∂x, ∂d/∂y) = (x − x_rx, y)/d."""
+def _one_unless_zero(v):
+    return v if v != 0.0 else 1.0
+
+
+def _array_one_unless_zero(v):
+    return np.where(v != 0.0, v, 1.0)
+
+
+@dataclass(frozen=True)
+class Ops:
+    """The elementwise functions an observation kernel uses, for one kind of operand (floats or arrays).
+
+    ``nonzero(v)``: v where v ≠ 0, else 1 (a divisor that keeps a vanishing numerator's quotient at 0 instead of
+    0/0: AoA1's α and d_tr gradients at a zero displacement).
+    """
+
+    hypot: Callable
+    atan2: Callable
+    cos: Callable
+    sin: Callable
+    sqrt: Callable
+    nonzero: Callable
+
+
+SCALAR = Ops(math.hypot, math.atan2, math.cos, math.sin, math.sqrt, _one_unless_zero)
+"""One point as Python floats (the ``math`` module)."""
+
+ARRAY = Ops(np.hypot, np.arctan2, np.cos, np.sin, np.sqrt, _array_one_unless_zero)
+"""Arrays of any shape, broadcasting (numpy)."""
+
+
+def ops_for(X: np.ndarray) -> Ops:
+    """:data:`SCALAR` for one vector (ndim 1), :data:`ARRAY` for a stack (…, n)."""
+    return SCALAR if X.ndim == 1 else ARRAY
+
+
+def distance(x, y, x_rx: float, ops: Ops = ARRAY):
+    """Range from a receiver at (x_rx, 0) to (x, y), d = √((x − x_rx)² + y²) (000 eq. 8)."""
+    return ops.hypot(x - x_rx, y)
+
+
+def range_and_gradient(x, y, x_rx: float, ops: Ops = ARRAY):
+    """Range from a receiver at (x_rx, 0) to (x, y) and its gradient (∂d/∂x, ∂d/∂y) = (x − x_rx, y)/d (000 eq. 21).
+
+    No check: a caller that can meet d = 0 checks the distance first (:func:`check_distance`).
+    """
     dx = x - x_rx
-    d = np.hypot(dx, y)
-    with np.errstate(divide="ignore", invalid="ignore"):    # d = 0 is rejected by the caller's distance check
-        return d, dx / d, y / d
+    d = ops.hypot(dx, y)
+    return d, dx / d, y / d
 
 
-def bearing_and_gradient(x, y, x_rx: float):
-    """Bearing θ = atan2(y, x − x_rx) and its gradient (∂θ/∂x, ∂θ/∂y) = (−y, x − x_rx)/ρ², ρ² = (x − x_rx)² + y²."""
+def bearing(x, y, x_rx: float, ops: Ops = ARRAY):
+    """Bearing θ = atan2(y, x − x_rx) of (x, y) from a receiver at (x_rx, 0) (000 eq. 10, with atan2)."""
+    return ops.atan2(y, x - x_rx)
+
+
+def bearing_and_gradient(x, y, x_rx: float, ops: Ops = ARRAY):
+    """Bearing θ = atan2(y, x − x_rx) and its gradient (∂θ/∂x, ∂θ/∂y) = (−y, x − x_rx)/ρ², ρ² = (x − x_rx)² + y²
+    (000 eq. 23, (23a) corrected). No check, as :func:`range_and_gradient`."""
     dx = x - x_rx
     rho2 = dx * dx + y * y
-    with np.errstate(divide="ignore", invalid="ignore"):    # ρ = 0 is rejected by the caller's distance check
-        return np.arctan2(y, dx), -y / rho2, dx / rho2
+    return ops.atan2(y, dx), -y / rho2, dx / rho2
+
+
+@dataclass(frozen=True)
+class Link:
+    """One TX → RX observation: its value, and its value with the gradient w.r.t. the TX position."""
+
+    value: Callable
+    with_gradient: Callable
+
+
+RANGE = Link(distance, range_and_gradient)
+"""d_ij (RToF, PDoA's differences)."""
+
+BEARING = Link(bearing, bearing_and_gradient)
+"""θ_ij (AoA2, AoA1)."""
 
 
 class ModelBase:

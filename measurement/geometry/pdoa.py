@@ -8,9 +8,27 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GeometryValidityError
-from .base import ModelBase, as_points, as_tx, check_distance, check_length, range_and_gradient
+from .base import ARRAY, ModelBase, Ops, as_points, as_tx, check_distance, check_length, distance, range_and_gradient
+from .inverse import intersect_rays
+from .per_link import LINKS
 
-__all__ = ["PDoA"]
+__all__ = ["PDoA", "pdoa_rows"]
+
+
+def pdoa_rows(x, y, L: float, D: float, ops: Ops = ARRAY, gradient: bool = True) -> list:
+    """Δd = d(TX1) − d(TX2) at RX1, then RX2, with TX2 = (x + D, y), 000 eq. (6); with ``gradient``, each row is
+    (Δd, ∂Δd/∂x11, ∂Δd/∂y11), 000 eq. (19): the difference of the two ranges' gradients (000 eq. 21).
+
+    ``x``, ``y`` [m]: TX1, floats (``ops`` :data:`.base.SCALAR`) or arrays of one shape (:data:`.base.ARRAY`).
+    """
+    if not gradient:
+        return [distance(x, y, x_rx, ops) - distance(x + D, y, x_rx, ops) for x_rx in (0.0, L)]
+    rows = []
+    for x_rx in (0.0, L):
+        d1, gx1, gy1 = range_and_gradient(x, y, x_rx, ops)
+        d2, gx2, gy2 = range_and_gradient(x + D, y, x_rx, ops)
+        rows.append((d1 - d2, gx1 - gx2, gy1 - gy2))
+    return rows
 
 
 @dataclass(frozen=True)
@@ -44,15 +62,18 @@ class PDoA(ModelBase):
         object.__setattr__(self, "L", check_length("L", self.L))
         object.__setattr__(self, "D", check_length("D", self.D))
 
-    def _terms(self, P):
-        pts, single = as_points(P, 2)
-        x, y = pts[:, 0], pts[:, 1]
-        r11 = range_and_gradient(x, y, 0.0)
-        r12 = range_and_gradient(x + self.D, y, 0.0)
-        r21 = range_and_gradient(x, y, self.L)
-        r22 = range_and_gradient(x + self.D, y, self.L)
-        check_distance(np.stack([r11[0], r12[0], r21[0], r22[0]], axis=1), pts, "a transmitter at a receiver")
-        return single, r11, r12, r21, r22
+    @classmethod
+    def from_separations(cls, L: float, D: float) -> PDoA:
+        """The model for receiver / transmitter separations L, D [m]."""
+        return cls(L, D)
+
+    def _checked(self, P, n_params: int, name: str):
+        pts, single = as_points(P, n_params, name)
+        tx = ((pts[:, 0], pts[:, 1]), (pts[:, 0] + self.D, pts[:, 1]) if n_params == 2 else (pts[:, 2], pts[:, 3]))
+        rx = (0.0, self.L)
+        d = np.stack([distance(*tx[j], rx[i]) for j, i in LINKS], axis=1)
+        check_distance(d, pts, "a transmitter at a receiver", name)
+        return tx, d, single
 
     def h(self, P) -> np.ndarray:
         """G = [Δd_A, Δd_B] [m], 000 eq. (6).
@@ -66,8 +87,8 @@ class PDoA(ModelBase):
         -------
         ndarray, (2,) or (n, 2) [m]
         """
-        single, r11, r12, r21, r22 = self._terms(P)
-        G = np.stack([r11[0] - r12[0], r21[0] - r22[0]], axis=-1)
+        _, d, single = self._checked(P, 2, "P")
+        G = np.stack([d[:, 0] - d[:, 1], d[:, 2] - d[:, 3]], axis=-1)
         return G[0] if single else G
 
     def jacobian(self, P) -> np.ndarray:
@@ -77,28 +98,16 @@ class PDoA(ModelBase):
         -------
         ndarray, (2, 2) or (n, 2, 2) [m/m]
         """
-        single, r11, r12, r21, r22 = self._terms(P)
-        J = np.empty((r11[0].shape[0], 2, 2))
-        J[:, 0, 0] = r11[1] - r12[1]          # f1(x11) − f1(x11 + D)              (19a)
-        J[:, 1, 0] = r21[1] - r22[1]          # f1(x11 − L) − f1(x11 − L + D)      (19b)
-        J[:, 0, 1] = r11[2] - r12[2]          # y11 (f2(x11) − f2(x11 + D))        (19c)
-        J[:, 1, 1] = r21[2] - r22[2]          # y11 (f2(x11 − L) − f2(x11 − L + D)) (19d)
+        tx, _, single = self._checked(P, 2, "P")
+        J = np.empty((tx[0][0].shape[0], 2, 2))
+        for k, (_, gx, gy) in enumerate(pdoa_rows(*tx[0], self.L, self.D)):
+            J[:, k, 0], J[:, k, 1] = gx, gy       # 000 (19a, 19c) for k = 0, (19b, 19d) for k = 1
         return J[0] if single else J
-
-    def _terms_free(self, P4):
-        pts, single = as_points(P4, 4, "P4")
-        r11 = range_and_gradient(pts[:, 0], pts[:, 1], 0.0)
-        r12 = range_and_gradient(pts[:, 2], pts[:, 3], 0.0)
-        r21 = range_and_gradient(pts[:, 0], pts[:, 1], self.L)
-        r22 = range_and_gradient(pts[:, 2], pts[:, 3], self.L)
-        check_distance(np.stack([r11[0], r12[0], r21[0], r22[0]], axis=1), pts, "a transmitter at a receiver",
-                        "P4")
-        return single, r11, r12, r21, r22
 
     def h_free_tx2(self, P4) -> np.ndarray:
         """G = [d11 − d12, d21 − d22] [m] with TX2 free; P4 = [x11, y11, x12, y12], (4,) or (n, 4) [m]."""
-        single, r11, r12, r21, r22 = self._terms_free(P4)
-        G = np.stack([r11[0] - r12[0], r21[0] - r22[0]], axis=-1)
+        _, d, single = self._checked(P4, 4, "P4")
+        G = np.stack([d[:, 0] - d[:, 1], d[:, 2] - d[:, 3]], axis=-1)
         return G[0] if single else G
 
     def jacobian_free_tx2(self, P4) -> np.ndarray:
@@ -108,13 +117,22 @@ class PDoA(ModelBase):
         (000 Sec. III-A-1 / III-B-1). With the parallel constraint, ``jacobian(P) = jacobian_free_tx2(expand(P)) C``,
         C = ∂P4/∂P = [[1, 0], [0, 1], [1, 0], [0, 1]].
         """
-        single, r11, r12, r21, r22 = self._terms_free(P4)
-        J = np.zeros((r11[0].shape[0], 2, 4))
-        J[:, 0, 0], J[:, 0, 1] = r11[1], r11[2]
-        J[:, 0, 2], J[:, 0, 3] = -r12[1], -r12[2]
-        J[:, 1, 0], J[:, 1, 1] = r21[1], r21[2]
-        J[:, 1, 2], J[:, 1, 3] = -r22[1], -r22[2]
+        tx, _, single = self._checked(P4, 4, "P4")
+        rx = (0.0, self.L)
+        J = np.zeros((tx[0][0].shape[0], 2, 4))
+        for j, i in LINKS:                        # Δd of RX i: + the range to TX1, − the range to TX2
+            _, gx, gy = range_and_gradient(*tx[j], rx[i])
+            sign = 1.0 if j == 0 else -1.0
+            J[:, i, 2 * j], J[:, i, 2 * j + 1] = sign * gx, sign * gy
         return J[0] if single else J
+
+    def initial_guess(self, z: np.ndarray) -> np.ndarray:
+        """P (2,) [m] from G = ``z`` (2,) [m]: far-field bearings cos θ ≈ −Δd/D of the TX midpoint from each
+        receiver, triangulated, then TX1 = midpoint − (D/2, 0) (:mod:`measurement.estimators`)."""
+        th_a = np.arccos(np.clip(-z[0] / self.D, -1.0, 1.0))
+        th_b = np.arccos(np.clip(-z[1] / self.D, -1.0, 1.0))
+        mid = intersect_rays((0.0, 0.0), th_a, (self.L, 0.0), th_b, "the TX midpoint (far-field PDoA)")
+        return mid - np.array([0.5 * self.D, 0.0])
 
     def expand(self, P) -> np.ndarray:
         """[x11, y11] → [x11, y11, x11 + D, y11], (2,) / (n, 2) → (4,) / (n, 4) [m]."""

@@ -2,61 +2,67 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from .base import ModelBase, as_points, as_tx, bearing_and_gradient, check_distance, check_length, range_and_gradient
+from .base import BEARING, RANGE, Link, ModelBase, as_points, as_tx, check_distance, check_length
+from .inverse import intersect_rays, trilaterate
 
-__all__ = ["AoA2", "RToF"]
+__all__ = ["LINKS", "AoA2", "RToF"]
+
+LINKS = ((0, 0), (1, 0), (0, 1), (1, 1))
+"""(TX j, RX i), 0-based, of each entry of G = [g11, g12, g21, g22] (000 eq. 20a, 22a: RX1's links first)."""
 
 
 class _PerLinkModel(ModelBase):
     """One observation per TX j → RX i link, G = [g11, g12, g21, g22] of P = [x11, y11, x12, y12] (RToF, AoA2).
 
-    Subclasses give ``_link`` (value and gradient of one link's observation, :func:`.base.range_and_gradient` or
-    :func:`.base.bearing_and_gradient`).
+    Subclasses give ``link`` (:data:`.base.RANGE` or :data:`.base.BEARING`): the link's value and gradient, the
+    one place its formula is written.
     """
 
     L: float
-    _link: ClassVar[Callable]
+    link: ClassVar[Link]
 
     parameter_names: ClassVar[tuple[str, ...]] = ("x11", "y11", "x12", "y12")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "L", check_length("L", self.L))
 
-    def _terms(self, P):
+    @classmethod
+    def from_separations(cls, L: float, D: float):
+        """The model for receiver / transmitter separations L, D [m] (D does not enter: both TX are free)."""
+        return cls(L)
+
+    def _transmitters(self, P):
         pts, single = as_points(P, 4)
-        x, y = pts[:, 0::2], pts[:, 1::2]                      # (n, j)
-        dist = np.stack([np.hypot(x - x_rx, y) for x_rx in (0.0, self.L)], axis=1)
+        tx = ((pts[:, 0], pts[:, 1]), (pts[:, 2], pts[:, 3]))
+        dist = np.stack([np.hypot(pts[:, 0::2] - x_rx, pts[:, 1::2]) for x_rx in (0.0, self.L)], axis=1)
         check_distance(dist, pts, "a transmitter at a receiver")
-        # per RX i: value, ∂/∂x, ∂/∂y, each (n, j)
-        return single, [type(self)._link(x, y, x_rx) for x_rx in (0.0, self.L)]
+        return tx, single
 
     def h(self, P) -> np.ndarray:
-        """G(P), shape (4,) or (n, 4), paper ordering [g11, g12, g21, g22] (class docstring).
+        """G(P), shape (4,) or (n, 4), paper ordering [g11, g12, g21, g22] (:data:`LINKS`).
 
         Parameters
         ----------
         P : array_like, (4,) or (n, 4) [m]
             [x11, y11, x12, y12].
         """
-        single, terms = self._terms(P)
-        G = np.concatenate([terms[0][0], terms[1][0]], axis=1)
+        tx, single = self._transmitters(P)
+        rx = (0.0, self.L)
+        G = np.stack([self.link.value(*tx[j], rx[i]) for j, i in LINKS], axis=1)
         return G[0] if single else G
 
     def jacobian(self, P) -> np.ndarray:
         """∂G/∂P, shape (4, 4) or (n, 4, 4): g_ij depends on TX j only (class docstring)."""
-        single, terms = self._terms(P)
-        n = terms[0][0].shape[0]
-        J = np.zeros((n, 4, 4))
-        for i, (_, gx, gy) in enumerate(terms):
-            for j in range(2):
-                J[:, 2 * i + j, 2 * j] = gx[:, j]
-                J[:, 2 * i + j, 2 * j + 1] = gy[:, j]
+        tx, single = self._transmitters(P)
+        rx = (0.0, self.L)
+        J = np.zeros((tx[0][0].shape[0], 4, 4))
+        for k, (j, i) in enumerate(LINKS):
+            _, J[:, k, 2 * j], J[:, k, 2 * j + 1] = self.link.with_gradient(*tx[j], rx[i])
         return J[0] if single else J
 
     def parameters_from_tx(self, tx) -> np.ndarray:
@@ -84,7 +90,11 @@ class RToF(_PerLinkModel):
 
     observation_names: ClassVar[tuple[str, ...]] = ("d11", "d12", "d21", "d22")
     angular: ClassVar[tuple[bool, ...]] = (False, False, False, False)
-    _link: ClassVar[Callable] = staticmethod(range_and_gradient)
+    link: ClassVar[Link] = RANGE
+
+    def initial_guess(self, z: np.ndarray) -> np.ndarray:
+        """P (4,) [m] from G = ``z`` (4,) [m]: trilateration of each TX from its two ranges, on the y > 0 side."""
+        return np.concatenate([trilaterate(z[0], z[2], self.L), trilaterate(z[1], z[3], self.L)])
 
 
 @dataclass(frozen=True)
@@ -107,4 +117,10 @@ class AoA2(_PerLinkModel):
 
     observation_names: ClassVar[tuple[str, ...]] = ("theta11", "theta12", "theta21", "theta22")
     angular: ClassVar[tuple[bool, ...]] = (True, True, True, True)
-    _link: ClassVar[Callable] = staticmethod(bearing_and_gradient)
+    link: ClassVar[Link] = BEARING
+
+    def initial_guess(self, z: np.ndarray) -> np.ndarray:
+        """P (4,) [m] from G = ``z`` (4,) [rad]: triangulation of each TX from its bearings at RX1 and RX2."""
+        rx1, rx2 = (0.0, 0.0), (self.L, 0.0)
+        return np.concatenate([intersect_rays(rx1, z[0], rx2, z[2], "TX1"),
+                               intersect_rays(rx1, z[1], rx2, z[3], "TX2")])
