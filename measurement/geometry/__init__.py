@@ -7,8 +7,14 @@ Each model is a frozen dataclass exposing
 * ``angular`` — True for angle observations (their residuals wrap to (−π, π]);
 * ``h(P)`` — G(P); ``jacobian(P)`` — ∂G/∂P of shape (len(G), len(P)).
 
+* ``from_separations(L, D)`` — the model for receiver / transmitter separations L, D [m];
+* ``initial_guess(z)`` — P from one noisy G in closed form (000 Fig. 2, :mod:`.inverse`).
+
 ``h`` and ``jacobian`` take one parameter vector, shape (p,), or a time-major stack, shape (n, p), and return
-(m,) / (m, p) or (n, m) / (n, m, p); a stack is evaluated without a Python loop over its rows.
+(m,) / (m, p) or (n, m) / (n, m, p); a stack is evaluated without a Python loop over its rows. Each formula is
+written once, in the rows the model is built from (:data:`.base.RANGE`, :data:`.base.BEARING`,
+:func:`.pdoa.pdoa_rows`, :func:`.aoa1.aoa1_rows`), for floats or arrays; the tracker's kernels
+(:mod:`tracking.methods.kernels`) compose the same rows with its state → P maps.
 
 Frame (000 Fig. 1, docs/ARCHITECTURE.md): ego frame with RX1 at the origin, RX2 at (L, 0), +y forward towards
 the target; TX1 at (x11, y11), TX2 at (x12, y12). d_ij and θ_ij are from TX j to RX i; θ_ij is measured from +x

@@ -5,7 +5,7 @@ are the two primitives from which :mod:`.pdoa`, :mod:`.per_link` and :mod:`.aoa1
 (000 eq. 19, 21, 23, 24). They are written once for any stack of points: ``ops`` is the namespace of the
 elementwise functions, :data:`ARRAY` (numpy) for arrays of any shape, :data:`SCALAR` (the ``math`` module) for one
 point given as Python floats, where numpy's per-call overhead would be most of the cost (the filters' per-step call
-on one state, :mod:`tracking.methods.vehicle`).
+on one state, :mod:`tracking.methods.kernels`).
 """
 
 from __future__ import annotations

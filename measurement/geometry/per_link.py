@@ -16,8 +16,14 @@ LINKS = ((0, 0), (1, 0), (0, 1), (1, 1))
 """(TX j, RX i), 0-based, of each entry of G = [g11, g12, g21, g22] (000 eq. 20a, 22a: RX1's links first)."""
 
 
+@dataclass(frozen=True)
 class _PerLinkModel(ModelBase):
     """One observation per TX j → RX i link, G = [g11, g12, g21, g22] of P = [x11, y11, x12, y12] (RToF, AoA2).
+
+    Parameters
+    ----------
+    L : float [m]
+        Ego receiver separation (> 0).
 
     Subclasses give ``link`` (:data:`.base.RANGE` or :data:`.base.BEARING`): the link's value and gradient, the
     one place its formula is written.
@@ -78,15 +84,9 @@ class RToF(_PerLinkModel):
 
         d_1j = √(x1j² + y1j²),   d_2j = √((x1j − L)² + y1j²),   j ∈ {1, 2}
 
-    ∂d_ij/∂x1j = (x1j − x_RXi)/d_ij, ∂d_ij/∂y1j = y1j/d_ij, zero for the other TX. G = [d11, d12, d21, d22] [m].
-
-    Parameters
-    ----------
-    L : float [m]
-        Ego receiver separation (> 0).
+    ∂d_ij/∂x1j = (x1j − x_RXi)/d_ij, ∂d_ij/∂y1j = y1j/d_ij, zero for the other TX. G = [d11, d12, d21, d22] [m];
+    L [m] is the ego receiver separation (> 0).
     """
-
-    L: float
 
     observation_names: ClassVar[tuple[str, ...]] = ("d11", "d12", "d21", "d22")
     angular: ClassVar[tuple[bool, ...]] = (False, False, False, False)
@@ -105,15 +105,8 @@ class AoA2(_PerLinkModel):
 
     ∂θ_ij/∂x1j = −y1j/ρ², ∂θ_ij/∂y1j = (x1j − x_RXi)/ρ², ρ² = (x1j − x_RXi)² + y1j². 000 (23a) prints √ρ²
     in the denominator; differentiating atan2 gives ρ² (the same form as 000 (23b)); the tests check this against
-    finite differences. G = [θ11, θ12, θ21, θ22] [rad] in (−π, π].
-
-    Parameters
-    ----------
-    L : float [m]
-        Ego receiver separation (> 0).
+    finite differences. G = [θ11, θ12, θ21, θ22] [rad] in (−π, π]; L [m] is the ego receiver separation (> 0).
     """
-
-    L: float
 
     observation_names: ClassVar[tuple[str, ...]] = ("theta11", "theta12", "theta21", "theta22")
     angular: ClassVar[tuple[bool, ...]] = (True, True, True, True)

@@ -227,3 +227,20 @@ def test_bad_input_raises():
         position_fix(Underdetermined(), [1.0], [1.0], P0=[0.0, 0.0])
     fix = position_fix(Custom(), [1.0], [4.0], P0=[0.0])
     assert fix.success and fix.P_hat[0] == pytest.approx(1.0) and fix.cov[0, 0] == pytest.approx(4.0)
+
+
+def test_initial_guess_is_the_models_own():
+    """The estimator asks the model for its closed form (no list of known model classes): a user's model with an
+    ``initial_guess`` gets it called, one without is refused with a pointer to P0."""
+    class Ranges(RToF):
+        def initial_guess(self, z):
+            return np.full(4, 7.0)
+
+    model = Ranges(1.6)
+    np.testing.assert_array_equal(initial_guess(model, model.h(np.array([0.5, 8.0, 2.0, 8.0]))), np.full(4, 7.0))
+
+    class Bare:
+        observation_names = ("d",)
+
+    with pytest.raises(MeasurementError, match="pass P0"):
+        initial_guess(Bare(), [1.0])

@@ -19,8 +19,8 @@ from tracking.filters.loop import run_filter
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
 from tracking.filters.protocol import FilterConfig
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
+from tracking.methods.kernels import AOA1_CLONE, AOA1_DELAYED
 from tracking.methods.observation import observation_function
-from tracking.methods.vehicle import AOA1_CLONE, aoa1_delayed_batch, aoa1_delayed_kernel
 from tracking.models.delayed import DelayedStateProcess, baseline_steps
 from tracking.models.vehicle import IX, ProcessModel, sample_trajectory
 
@@ -53,25 +53,33 @@ def test_shift_register_structure(rng):
 
 
 def test_delayed_kernel_against_the_model_and_finite_differences(rng):
+    nows, prevs, singles = [], [], []
     for _ in range(20):
         now = np.array([rng.uniform(-3, 3), rng.uniform(4, 15), 0.0, 0.0, rng.uniform(-0.3, 0.3), 0.0])
         prev = np.array([now[0] - rng.uniform(-0.5, 0.5), now[1] - rng.uniform(0.1, 2.0), rng.uniform(-0.3, 0.3)])
-        h, Hn, Hp = aoa1_delayed_kernel(now, prev, L, D)
+        h, Hn, Hp = AOA1_DELAYED.h_and_jacobian(now, prev, L, D)
+        nows.append(now)
+        prevs.append(prev)
+        singles.append((h, Hn, Hp))
         # 000 eq. (12)-(13) through measurement.geometry.AoA1 at P = [TX1(t−Δt), TX1(t), TX2(t−Δt)]
         P = np.array([prev[0], prev[1], now[0], now[1], prev[0] + D * np.cos(prev[2]), prev[1] + D * np.sin(prev[2])])
         np.testing.assert_allclose(h, AoA1().h(P), atol=1e-13)
-        np.testing.assert_allclose(aoa1_delayed_batch(now[None], prev[None], L, D)[0], h, atol=1e-13)
+        np.testing.assert_allclose(AOA1_DELAYED.h(now[None], prev[None], L, D)[0], h, atol=1e-13)
         eps = 1e-6
         for i in range(6):
             e = np.zeros(6)
             e[i] = eps
-            fd = (aoa1_delayed_kernel(now + e, prev, L, D)[0] - aoa1_delayed_kernel(now - e, prev, L, D)[0]) / (2 * eps)
+            fd = (AOA1_DELAYED.h(now + e, prev, L, D) - AOA1_DELAYED.h(now - e, prev, L, D)) / (2 * eps)
             np.testing.assert_allclose(Hn[:, i], fd, rtol=1e-6, atol=1e-7)
         for i in range(3):
             e = np.zeros(3)
             e[i] = eps
-            fd = (aoa1_delayed_kernel(now, prev + e, L, D)[0] - aoa1_delayed_kernel(now, prev - e, L, D)[0]) / (2 * eps)
+            fd = (AOA1_DELAYED.h(now, prev + e, L, D) - AOA1_DELAYED.h(now, prev - e, L, D)) / (2 * eps)
             np.testing.assert_allclose(Hp[:, i], fd, rtol=1e-6, atol=1e-7)
+    # the same kernel on a stack (numpy) and on one state (math): the same formulas, equal to rounding
+    stacked = AOA1_DELAYED.h_and_jacobian(np.reshape(nows, (4, 5, 6)), np.reshape(prevs, (4, 5, 3)), L, D)
+    for got, want in zip(stacked, zip(*singles)):
+        np.testing.assert_allclose(got.reshape((20,) + got.shape[2:]), np.array(want), rtol=1e-14, atol=1e-15)
 
 
 class LinearRelative:
@@ -209,7 +217,7 @@ def test_delayed_observation_stacks_a_fusion():
     np.testing.assert_allclose(h[obs.slices[0]], hr)
     np.testing.assert_allclose(H[obs.slices[0], :6], Hr)
     assert not np.any(H[obs.slices[0], 6:])
-    ha, Hn, Hp = aoa1_delayed_kernel(x[:6], x[proc.oldest], L, D)
+    ha, Hn, Hp = AOA1_DELAYED.h_and_jacobian(x[:6], x[proc.oldest], L, D)
     np.testing.assert_allclose(h[obs.slices[1]], ha)
     np.testing.assert_allclose(H[obs.slices[1], proc.oldest], Hp)
     np.testing.assert_allclose(dobs.h_batch(x[None])[0], h, atol=1e-13)
@@ -273,10 +281,15 @@ def test_delayed_kernel_without_displacement_is_finite():
     """A clone equal to the current state (a track's first steps, no relative motion yet): h is defined, the
     odometry rows have no gradient (0), the bearing rows keep theirs (a fusion evaluates every member's h)."""
     x = np.array([0.3, 6.0, 0.0, 0.0, 0.0, 0.0])
-    h, Hn, Hp = aoa1_delayed_kernel(x, np.array([0.3, 6.0, 0.0]), 1.6, 1.6)
+    h, Hn, Hp = AOA1_DELAYED.h_and_jacobian(x, np.array([0.3, 6.0, 0.0]), 1.6, 1.6)
     assert np.all(np.isfinite(h)) and np.all(np.isfinite(Hn)) and np.all(np.isfinite(Hp))
     assert h[5] == 0.0 and not Hn[4:].any() and not Hp[4:].any()
     assert Hn[1, IX] != 0.0 and Hp[0, 0] != 0.0
+    # on a stack, the zero-displacement row beside a moving one: the same zeros, no 0/0
+    X = np.stack([x, x + np.array([0.1, 0.2, 0, 0, 0, 0])])
+    hs, Hns, Hps = AOA1_DELAYED.h_and_jacobian(X, np.array([[0.3, 6.0, 0.0]] * 2), 1.6, 1.6)
+    assert np.all(np.isfinite(Hns)) and not Hns[0, 4:].any() and not Hps[0, 4:].any() and Hns[1, 4:].any()
+    np.testing.assert_allclose(hs[0], h, rtol=1e-15, atol=0.0)
 
 
 def test_centred_platoon_has_an_unobservable_range_heading_direction():
@@ -292,7 +305,7 @@ def test_centred_platoon_has_an_unobservable_range_heading_direction():
     prev = np.array([0.0, r - 0.005 * vy, 0.0])
     delta_now = np.array([0.0, -D, 0.0, 0.0, 1.0, 0.0])
     delta_prev = np.array([0.0, -D, 1.0])
-    h, Hn, Hp = aoa1_delayed_kernel(now, prev, L, D)
+    h, Hn, Hp = AOA1_DELAYED.h_and_jacobian(now, prev, L, D)
     scale = np.abs(Hn).max() + np.abs(Hp).max()
     assert np.abs(Hn @ delta_now + Hp @ delta_prev).max() <= 1e-12 * scale
     psi_gain = abs(Hp[2, 2])            # |∂θ12/∂ψ| = D²/r² here: the size of a first-order heading signal
@@ -300,10 +313,10 @@ def test_centred_platoon_has_an_unobservable_range_heading_direction():
     np.testing.assert_allclose(process.F @ delta_now, delta_now, atol=0.0)
     # first order only: along δ the bearings of TX2 change at second order, the curvature the EKF linearises away
     eps = 1e-3
-    dh = aoa1_delayed_kernel(now + eps * delta_now, prev + eps * delta_prev, L, D)[0] - h
+    dh = AOA1_DELAYED.h(now + eps * delta_now, prev + eps * delta_prev, L, D) - h
     assert 0.0 < np.abs(dh).max() < 10 * eps**2
     # off the degenerate geometry the Jacobian has a component along δ: information the data do not carry
     for off_now, off_prev in ((np.array([0, 0, 0, 0, 0.05, 0]), np.array([0, 0, 0.05])),
                               (np.array([0.3, 0, 0, 0, 0, 0]), np.array([0.3, 0, 0]))):
-        _, Hn2, Hp2 = aoa1_delayed_kernel(now + off_now, prev + off_prev, L, D)
+        _, Hn2, Hp2 = AOA1_DELAYED.h_and_jacobian(now + off_now, prev + off_prev, L, D)
         assert np.abs(Hn2 @ delta_now + Hp2 @ delta_prev).max() > 0.1 * psi_gain

@@ -177,3 +177,27 @@ def test_validated_path_refuses_degenerate_geometry():
         obs.h(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0]))
 
 
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_kernel_on_a_stack_of_any_shape_equals_the_single_states(name, rng):
+    """One kernel per method: a (2, 3, 6) stack (numpy) gives, state by state, the single-state call (math), and the
+    h-only call gives the same h."""
+    kernel = get_method(name).kernel
+    X = np.column_stack([rng.uniform(-2, 3, 6), rng.uniform(4, 9, 6), rng.normal(0, 1, 6), rng.normal(2, 1, 6),
+                         rng.normal(0, 0.2, 6), rng.normal(0, 0.1, 6)])
+    h, H = kernel.h_and_jacobian(X.reshape(2, 3, NX), L, D, DT)
+    assert h.shape[:2] == (2, 3) and H.shape[:2] == (2, 3) and H.shape[-1] == NX and H.flags.c_contiguous
+    np.testing.assert_allclose(kernel.h(X.reshape(2, 3, NX), L, D, DT), h, rtol=0.0, atol=0.0)
+    for i, x in enumerate(X):
+        h1, H1 = kernel.h_and_jacobian(x, L, D, DT)
+        np.testing.assert_allclose(h.reshape(6, -1)[i], h1, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(H.reshape((6,) + H.shape[2:])[i], H1, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(kernel.h(x, L, D, DT), h1, rtol=0.0, atol=0.0)
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_the_spec_builds_the_model_by_the_model_class(name):
+    model = get_method(name).model_factory(L, D)
+    assert type(model).from_separations(L, D) == model
+    assert model == {"pdoa": PDoA(L, D), "rtof": RToF(L), "aoa2": AoA2(L), "aoa1": AoA1()}[name]

@@ -3,7 +3,7 @@ whose members observe two instants (AoA1, 000 eq. 12-13, 24), on the augmented s
 :class:`tracking.models.delayed.DelayedStateProcess`.
 
 A member with :attr:`~tracking.methods.spec.MethodSpec.previous_instant` is evaluated on the current block x_k and
-the oldest clone S x_{k−d} (its ``delayed_kernel`` / ``delayed_batch_h``: h and both Jacobians, exact, no
+the oldest clone S x_{k−d} (its ``delayed_kernel``, :mod:`tracking.methods.kernels`: h and both Jacobians, exact, no
 back-step); every other member of a fusion on x_k alone (its own kernel), with zero Jacobian columns for the
 clones. The Jacobian of the stacked h with respect to x_aug is therefore H_aug = [H_now, 0, …, 0, H_prev].
 
@@ -35,9 +35,9 @@ class DelayedObservation:
     def __init__(self, obs, process) -> None:
         for spec in obs.specs:
             if spec.previous_instant:
-                if spec.delayed_kernel is None or spec.delayed_batch_h is None:
-                    raise TrackingError(f"method {spec.name!r} observes two instants but has no delayed_kernel / "
-                                        "delayed_batch_h for the delayed-state filter")
+                if spec.delayed_kernel is None:
+                    raise TrackingError(f"method {spec.name!r} observes two instants but has no delayed_kernel "
+                                        "for the delayed-state filter")
                 if tuple(spec.clone) != tuple(process.clone):
                     raise TrackingError(f"method {spec.name!r} needs the clone {spec.clone!r}, the process clones "
                                         f"{process.clone!r}")
@@ -78,7 +78,7 @@ class DelayedObservation:
         H = np.zeros((self.n_obs, self.nx))
         for spec, member, sl in self._members:
             if spec.previous_instant:
-                h[sl], H[sl, :self.n], H[sl, self.prev] = spec.delayed_kernel(now, prev, self.L, self.D)
+                h[sl], H[sl, :self.n], H[sl, self.prev] = spec.delayed_kernel.h_and_jacobian(now, prev, self.L, self.D)
             else:
                 h[sl], H[sl, :self.n] = member.h_and_jacobian(now)
         return h, H
@@ -90,7 +90,7 @@ class DelayedObservation:
         out = np.empty((X.shape[0], self.n_obs))
         for spec, member, sl in self._members:
             if spec.previous_instant:
-                out[:, sl] = spec.delayed_batch_h(now, prev, self.L, self.D)
+                out[:, sl] = spec.delayed_kernel.h(now, prev, self.L, self.D)
             else:
                 out[:, sl] = member.h_batch(now)
         return out

@@ -1,9 +1,9 @@
 """The tracker's measurement function h(x) = stacked G_i(P_i(x)) of one vehicle method or a fusion, H = ∂h/∂x.
 
 :func:`observation_function` builds it from the registered specs (:mod:`tracking.methods.registry`): each member's
-observation model G (000 eq. 6, 8, 10, 12-13) evaluated at P(x) from its state map, with the fast kernels of
-:mod:`tracking.methods.vehicle` for the filters' per-step calls. A fusion stacks the members' observations in the
-order given, member-prefixed (``"rtof.d11"``).
+observation model G (000 eq. 6, 8, 10, 12-13) evaluated at P(x) from its state map, with the kernels of
+:mod:`tracking.methods.kernels` for the filters' calls (one state or a stack). A fusion stacks the members'
+observations in the order given, member-prefixed (``"rtof.d11"``).
 """
 
 from __future__ import annotations
@@ -68,13 +68,6 @@ class ObservationFunction:
         return len(self.observation_names)
 
     @property
-    def _single_kernel(self):
-        """The one member's kernel when there is a single member with a kernel (the per-step fast path)."""
-        if len(self.specs) == 1 and self.specs[0].kernel is not None:
-            return self.specs[0].kernel
-        return None
-
-    @property
     def any_angular(self) -> bool:
         return bool(np.any(self.angular))
 
@@ -92,18 +85,16 @@ class ObservationFunction:
         return G[0] if single else G
 
     def h_batch(self, X: np.ndarray, offset=None) -> np.ndarray:
-        """h on a stack of states (n, 6) → (n, m) by the fast kernels (no validation; the UKF's sigma points).
+        """h on a stack of states (n, 6) → (n, m) by the members' kernels (no validation; the UKF's sigma points).
 
         ``offset`` (6,): known shift of the previous state (F⁻¹ u of a known input), used by members whose P holds
         the previous instant (AoA1); ignored by the others.
         """
+        X = np.asarray(X, dtype=float)
         out = []
         for spec, model in zip(self.specs, self.models):
-            if spec.batch_h is not None:
-                if spec.previous_instant and offset is not None:
-                    out.append(spec.batch_h(X, self.L, self.D, self.dt, offset))
-                else:
-                    out.append(spec.batch_h(X, self.L, self.D, self.dt))
+            if spec.kernel is not None:
+                out.append(spec.kernel.h(X, self.L, self.D, self.dt, offset if spec.previous_instant else None))
             else:
                 out.append(model.h(spec.parameters(X, self.D, self.dt)[0]))
         return out[0] if len(out) == 1 else np.concatenate(out, axis=1)
@@ -118,57 +109,36 @@ class ObservationFunction:
         H = np.concatenate(blocks, axis=1)
         return H[0] if single else H
 
-    def h_and_jacobian(self, x, offset=None) -> tuple[np.ndarray, np.ndarray]:
-        """(h (m,), H (m, 6)) at one state by the fast kernels (the EKF's per-step call; no validation).
+    def h_and_jacobian(self, X, offset=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (…, m), H (…, m, 6)) at one state (6,) or a stack (n, 6) by the members' kernels (no validation): the
+        EKF's per-step call, and a Monte Carlo chunk's linearisation (:meth:`h_and_jacobian_batch`). A member
+        without a kernel goes through its model, G(P(x)) and ∂G/∂P · ∂P/∂x.
 
-        ``offset`` as in :meth:`h_batch`.
+        ``offset`` (6,) or one per state (n, 6), as in :meth:`h_batch`.
         """
-        fast = self._single_kernel
-        if fast is not None:
-            if offset is None or not self.specs[0].previous_instant:
-                return fast(x, self.L, self.D, self.dt)
-            return fast(x, self.L, self.D, self.dt, offset)
-        hs, Hs = [], []
-        for spec, model in zip(self.specs, self.models):
-            if spec.kernel is not None:
-                if spec.previous_instant and offset is not None:
-                    h, H = spec.kernel(x, self.L, self.D, self.dt, offset)
-                else:
-                    h, H = spec.kernel(x, self.L, self.D, self.dt)
-            else:
-                P, dP = spec.parameters(np.asarray(x, dtype=float).reshape(1, NX), self.D, self.dt)
-                h, H = model.h(P)[0], model.jacobian(P)[0] @ dP[0]
-            hs.append(h)
-            Hs.append(H)
-        if len(hs) == 1:
-            return hs[0], Hs[0]
-        return np.concatenate(hs), np.concatenate(Hs, axis=0)
-
-    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
-        """(h (n, m), H (n, m, 6)) on a stack of states by the members' ``batch_kernel`` (the batched EKF's call;
-        no validation); a member without one loops its single-state kernel, or the model composition.
-
-        ``offsets`` (n, 6): the previous-state offset of each state (:meth:`h_and_jacobian`'s ``offset``).
-        """
+        if len(self.specs) == 1 and self.specs[0].kernel is not None:          # the per-step fast path
+            spec = self.specs[0]
+            return spec.kernel.h_and_jacobian(X, self.L, self.D, self.dt, offset if spec.previous_instant else None)
         X = np.asarray(X, dtype=float)
         hs, Hs = [], []
         for spec, model in zip(self.specs, self.models):
-            off = offsets if spec.previous_instant else None
-            if spec.batch_kernel is not None:
-                h, H = spec.batch_kernel(X, self.L, self.D, self.dt) if off is None else \
-                    spec.batch_kernel(X, self.L, self.D, self.dt, off)
-            elif spec.kernel is not None:
-                rows = [spec.kernel(x, self.L, self.D, self.dt) if off is None else
-                        spec.kernel(x, self.L, self.D, self.dt, off[i]) for i, x in enumerate(X)]
-                h, H = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+            if spec.kernel is not None:
+                h, H = spec.kernel.h_and_jacobian(X, self.L, self.D, self.dt,
+                                                  offset if spec.previous_instant else None)
             else:
-                P, dP = spec.parameters(X, self.D, self.dt)
-                h, H = model.h(P), np.einsum("nmp,npx->nmx", model.jacobian(P), dP)
+                P, dP = spec.parameters(X.reshape(-1, NX), self.D, self.dt)
+                h, H = model.h(P), model.jacobian(P) @ dP
+                h, H = h.reshape(X.shape[:-1] + h.shape[-1:]), H.reshape(X.shape[:-1] + H.shape[-2:])
             hs.append(h)
             Hs.append(H)
         if len(hs) == 1:
             return hs[0], Hs[0]
-        return np.concatenate(hs, axis=1), np.concatenate(Hs, axis=1)
+        return np.concatenate(hs, axis=-1), np.concatenate(Hs, axis=-2)
+
+    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`h_and_jacobian` on a stack of states (n, 6) → (h (n, m), H (n, m, 6)) (the batched EKF's call);
+        ``offsets`` (n, 6) one per state."""
+        return self.h_and_jacobian(X, offsets)
 
     def model_h_and_jacobian(self, x) -> tuple[np.ndarray, np.ndarray]:
         """(h, H) at one state through the validated observation models (reference for the kernels)."""

@@ -62,18 +62,14 @@ class MethodSpec:
         Constraints a matched truth must satisfy (PDoA: ψ ≡ 0; AoA1: constant ψ over Δt and no sideslip).
     previous_instant : bool
         P holds positions at the previous step (AoA1): the true P takes them from the previous true state.
-    kernel : callable (x (nx,), L, D, dt[, offset]) -> (h (m,), H (m, nx)), optional
-        Fast single-state h and H (the EKF's per-step call); the model composition is used if None.
-    batch_h : callable (X (n, nx), L, D, dt[, offset]) -> (n, m), optional
-        Fast h on a stack of states (the UKF's sigma points); the model composition is used if None.
-    batch_kernel : callable (X (n, nx), L, D, dt[, offset]) -> (h (n, m), H (n, m, nx)), optional
-        ``kernel`` on a stack of states (the batched EKF's call, one per step for all runs); ``kernel`` is looped
-        over the stack if None.
-    delayed_kernel : callable (x (nx,), prev (c,), L, D) -> (h (m,), H_now (m, nx), H_prev (m, c)), optional
+    kernel : tracking.methods.kernels.StateKernel, optional
+        h and H = ∂h/∂x straight from the state, on one state or a stack (``h(X, L, D, dt, offset=None)``,
+        ``h_and_jacobian(X, L, D, dt, offset=None)``): the filters' per-step call, a Monte Carlo chunk's
+        linearisation, a UKF's sigma points; the model composition G(P(x)), ∂G/∂P · ∂P/∂x is used if None.
+    delayed_kernel : tracking.methods.kernels.DelayedKernel, optional
         A method with ``previous_instant``: h on the current state and the clone ``prev`` = S x_{k−d} of the
-        delayed-state filter (:mod:`tracking.models.delayed`), with both Jacobians.
-    delayed_batch_h : callable (X (n, nx), prev (n, c), L, D) -> (n, m), optional
-        The same h on stacks (the UKF's sigma points).
+        delayed-state filter (:mod:`tracking.models.delayed`), with both Jacobians (``h(X, prev, L, D)``,
+        ``h_and_jacobian(X, prev, L, D)`` → (h, H_now, H_prev)).
     clone : tuple[int, ...]
         The state components S that the delayed-state filter clones for this method (AoA1: x11, y11, ψ).
     description : str
@@ -94,11 +90,8 @@ class MethodSpec:
     requires_constant_heading: bool = False
     requires_no_sideslip: bool = False
     previous_instant: bool = False
-    kernel: Callable | None = None
-    batch_h: Callable | None = None
-    batch_kernel: Callable | None = None
-    delayed_kernel: Callable | None = None
-    delayed_batch_h: Callable | None = None
+    kernel: object | None = None
+    delayed_kernel: object | None = None
     clone: tuple = ()
     description: str = ""
 
