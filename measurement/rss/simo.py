@@ -49,7 +49,12 @@ def simo_model(l_T, offsets, normals, m, P_T, areas, fov) -> SimoModel:
 
 
 def simo_core(l_R: np.ndarray, M: SimoModel):
-    """f_n (3.3) with the FOV indicator, its gradient (3.7)-(3.9) and the indicator, for l_R of shape (..., 3)."""
+    """f_n (3.3) with the FOV indicator, its gradient (3.7)-(3.9) and the indicator, for l_R of shape (..., 3).
+
+    The one place these are written: the validated functions below and the tracker's per-step call
+    (:meth:`SimoReceiver.kernel`, :mod:`tracking.methods.rss`) both evaluate it. It refuses a PD at or above the
+    LED; the callers that need finite outputs check them (:func:`_finite_terms`).
+    """
     u = M.l_T - l_R[..., None, :] - M.offsets                            # (..., N, 3), u_n of (3.10)
     u3 = u[..., 2]
     if np.any(u3 <= 0.0):
@@ -60,17 +65,15 @@ def simo_core(l_R: np.ndarray, M: SimoModel):
             f"{where} = {point.tolist()!r}: PD {int(idx[-1])} is at or above the LED (l_R(3) + a_n(3) = "
             f"{float(point[2] + M.offsets[idx[-1], 2])!r} m must be < l_T(3) = {float(M.l_T[2])!r} m)")
     m = M.m
-    d2 = np.einsum("...i,...i->...", u, u)
-    d = np.sqrt(d2)
-    nu = np.einsum("...ni,ni->...n", u, M.normals)                       # n_{R,n}ᵀ u_n
-    visible = nu >= M.cos_fov * d
-    cu3m = M.c * u3**m
-    f = np.where(visible, cu3m * nu / d ** (m + 3.0), 0.0)
-    # (3.7)-(3.9): ∂f/∂l_R = −∂f/∂u
-    grad = (cu3m / d ** (m + 5.0))[..., None] * (-M.normals * d2[..., None] + (m + 3.0) * u * nu[..., None])
+    d2 = np.einsum("...ij,...ij->...i", u, u)
+    nu = np.einsum("...ij,ij->...i", u, M.normals)                       # n_{R,n}ᵀ u_n
+    visible = nu >= M.cos_fov * np.sqrt(d2)
+    # c u3^m / d^(m+3), zero outside the FOV; then f = that · nᵀu and ∂f/∂l_R = −∂f/∂u (3.7-3.9)
+    cu = (M.c * (u3 if m == 1.0 else u3**m)) * d2 ** (-0.5 * (m + 3.0)) * visible
+    f = cu * nu
+    grad = (cu / d2)[..., None] * ((m + 3.0) * nu[..., None] * u - d2[..., None] * M.normals)
     if m > 0:
-        grad[..., 2] -= M.c * m * u3 ** (m - 1.0) * nu / d ** (m + 3.0)
-    grad = np.where(visible[..., None], grad, 0.0)
+        grad[..., 2] -= (m / u3) * f
     return f, grad, visible
 
 
@@ -341,6 +344,17 @@ class SimoReceiver:
         with np.errstate(over="ignore", invalid="ignore"):
             terms = simo_core(l_R, self._model)
         return _finite_terms(terms, l_R)
+
+    def kernel(self, l_R: np.ndarray):
+        """(f (…, N) [W], ∂f/∂l_R (…, N, 3) [W/m], visible (…, N)) at l_R (…, 3) [m] by :func:`simo_core`, without
+        the input and finiteness checks of :meth:`h` (a tracker's per-step call on its own states).
+
+        Raises
+        ------
+        MeasurementError
+            If a PD is at or above the LED.
+        """
+        return simo_core(l_R, self._model)
 
     def h(self, l_R) -> np.ndarray:
         """RSS f_n [W], shape (N,) or (n, N) (:func:`simo_rss`)."""

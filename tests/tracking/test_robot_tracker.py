@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from scipy.linalg import solve_discrete_are
 from scipy.stats import chi2
 
+from measurement.errors import MeasurementError
 from measurement.layouts import uniform_circular
 from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM
 from measurement.rss import (
@@ -28,7 +29,7 @@ from scenarios.indoor import CustomLayout, UniformCircular
 from tracking.errors import TrackingError
 from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
-from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver, rss_kernel
+from tracking.methods.rss import RobotNoise, SimoObservation, robot_receiver
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
 from tracking.metrics.pcrlb import pcrlb
 from tracking.models.robot import RobotProcessModel
@@ -163,14 +164,19 @@ geometry = dict(
 @settings(max_examples=60, deadline=None)
 @given(**geometry)
 def test_fast_kernel_equals_measurement_simo_rss_and_jacobian(N, R, beta, shift, x, y, z, m):
-    """The filters' kernel against the validated 001 eq. (3.3) / (3.7)-(3.9) of measurement.rss."""
+    """The filters' unchecked kernel (one state and a stack) against the validated 001 eq. (3.3) / (3.7)-(3.9) of
+    measurement.rss."""
     off, nor = uniform_circular(N, R, beta, shift)
     room = KOKDOGAN_ROOM
     args = (np.array(room.led_position), off, nor, m, room.tx_power_w, room.pd_area_m2, room.fov_rad)
     L = np.array([x, y, z])
     r = SimoReceiver(*args)
     obs = SimoObservation(r, RobotNoise(), False)
-    f, g, vis = rss_kernel(L, r.l_T, r.offsets, r.normals, obs._c, m, obs._cos_fov)
+    f, g, vis = obs.terms(L)
+    fs, gs, viss = obs.terms(np.stack([L, L]))
+    np.testing.assert_array_equal(fs[1], f)
+    np.testing.assert_array_equal(gs[1], g)
+    np.testing.assert_array_equal(viss[1], vis)
     scale = max(float(np.max(np.abs(f))), 1e-300)
     np.testing.assert_allclose(f, simo_rss(L, *args), rtol=1e-12, atol=1e-12 * scale)
     np.testing.assert_allclose(g, simo_rss_jacobian(L, *args), rtol=1e-11, atol=1e-11 * max(np.abs(g).max(), 1e-300))
@@ -217,7 +223,7 @@ def test_h_batch_equals_h_per_row(rng):
 
 def test_kernel_refuses_a_photodiode_above_the_led():
     obs = observation(False)
-    with pytest.raises(TrackingError, match="above the LED"):
+    with pytest.raises(MeasurementError, match="above the LED"):
         obs.h_and_jacobian(np.array([0.0, 0.0, 3.2, 0, 0, 0]))
 
 

@@ -55,7 +55,7 @@ import numpy as np
 from measurement import layouts
 from measurement.noise import amini_noise_components
 from measurement.presets import AMINI_TABLE_1, KOKDOGAN_ROOM, AminiParams
-from measurement.rss import FOV_TOLERANCE, SimoReceiver, simo_noise_variance
+from measurement.rss import SimoReceiver, simo_noise_variance
 from scenarios.indoor import Concentric, CustomLayout, UniformCircular
 from tracking.errors import TrackingError
 from tracking.methods.spec import MethodSpec
@@ -190,44 +190,6 @@ def noise_name(noise) -> str:
     return "constant" if isinstance(noise, ConstantNoise) else "signal-dependent"
 
 
-def rss_kernel(L, l_T, offsets, normals, c, m: float, cos_fov: float):
-    """f_n (001 eq. 3.3, with the FOV indicator of 2.1) and ∂f_n/∂l_R (3.7-3.9) without validation (the filters'
-    per-step call; :func:`measurement.rss.simo_rss` is the validated reference it is tested against).
-
-    Parameters
-    ----------
-    L : (3,) or (n, 3) [m]
-        Receiver reference point(s).
-    l_T : (3,) [m]
-    offsets, normals : (N, 3)
-        Layout (unit normals).
-    c : (N,) [W·m²]
-        (m + 1) P_T S_n / (2π).
-    m : float
-    cos_fov : float
-        cos θ_FOV (minus the FOV tolerance of :mod:`measurement.rss`).
-
-    Returns
-    -------
-    (f, grad, visible) : (…, N) [W], (…, N, 3) [W/m], (…, N) bool
-    """
-    u = (l_T - L)[..., None, :] - offsets
-    u3 = u[..., 2]
-    if u3.min() <= 0.0:
-        raise TrackingError(f"l_R = {np.asarray(L).tolist()!r}: a photodiode is at or above the LED "
-                            f"(height must stay below {float(l_T[2])} m minus the PD offsets)")
-    d2 = np.einsum("...ij,...ij->...i", u, u)
-    nu = np.einsum("...ij,ij->...i", u, normals)
-    visible = nu >= cos_fov * np.sqrt(d2)
-    # c u3^m / d^(m+3), zero outside the FOV; then f = that · nᵀu and ∂f/∂l_R = −∂f/∂u (3.7-3.9)
-    cu = (c * (u3 if m == 1.0 else u3**m)) * d2 ** (-0.5 * (m + 3.0)) * visible
-    f = cu * nu
-    grad = (cu / d2)[..., None] * ((m + 3.0) * nu[..., None] * u - d2[..., None] * normals)
-    if m > 0:
-        grad[..., 2] -= (m / u3) * f
-    return f, grad, visible
-
-
 @dataclass(frozen=True)
 class SimoObservation:
     """The tracker's measurement function h(x) = [f_1(l_R(x)), …, f_N(l_R(x))] [W] on the robot state of
@@ -262,9 +224,6 @@ class SimoObservation:
         if self.known_height and not (math.isfinite(h) and h < float(r.l_T[2])):
             raise TrackingError(f"height must be finite and below the LED ({float(r.l_T[2])} m), got {self.height!r}")
         object.__setattr__(self, "height", h)
-        c = (float(r.m) + 1.0) * float(r.P_T) * np.asarray(r.areas, dtype=float) / (2.0 * math.pi)
-        object.__setattr__(self, "_c", c)
-        object.__setattr__(self, "_cos_fov", math.cos(float(r.fov)) - FOV_TOLERANCE)
         object.__setattr__(self, "_npos", 2 if self.known_height else 3)
 
     @property
@@ -301,9 +260,9 @@ class SimoObservation:
         return 2 * self._npos
 
     def terms(self, L):
-        """(f (…, N) [W], ∂f/∂l_R (…, N, 3) [W/m], visible (…, N)) at receiver position(s) L (:func:`rss_kernel`)."""
-        r = self.receiver
-        return rss_kernel(L, r.l_T, r.offsets, r.normals, self._c, float(r.m), self._cos_fov)
+        """(f (…, N) [W], ∂f/∂l_R (…, N, 3) [W/m], visible (…, N)) at receiver position(s) L, 001 eq. (3.3),
+        (3.7)-(3.9), unchecked (:meth:`measurement.rss.SimoReceiver.kernel`)."""
+        return self.receiver.kernel(L)
 
     def h(self, X) -> np.ndarray:
         """RSS (…, N) [W] through :func:`measurement.rss.simo_rss` (validated)."""
@@ -316,21 +275,18 @@ class SimoObservation:
         out[..., : self._npos] = g[..., : self._npos]
         return out
 
-    def h_and_jacobian(self, x, offset=None) -> tuple[np.ndarray, np.ndarray]:
-        """(h (N,), H (N, nx)) at one state by the fast kernel (the EKF's per-step call). ``offset`` (the filters'
-        previous-instant offset, for AoA1) does not apply to the RSS and is ignored."""
-        f, g, _ = self.terms(self.position(x))
-        H = np.zeros((f.shape[0], self.nx))
-        H[:, : self._npos] = g[:, : self._npos]
-        return f, H
-
-    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
-        """(h (n, N), H (n, N, nx)) on a stack of states by the fast kernel (the batched EKF's call); ``offsets``
-        ignored."""
+    def h_and_jacobian(self, X, offset=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (…, N), H (…, N, nx)) at one state or a stack by the unchecked kernel (the EKF's per-step call, a
+        Monte Carlo chunk's linearisation). ``offset`` (the filters' previous-instant offset, for AoA1) does not
+        apply to the RSS and is ignored."""
         f, g, _ = self.terms(self.position(X))
         H = np.zeros(f.shape + (self.nx,))
         H[..., : self._npos] = g[..., : self._npos]
         return f, H
+
+    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`h_and_jacobian` on a stack of states (n, nx) (the batched EKF's call); ``offsets`` ignored."""
+        return self.h_and_jacobian(X)
 
     def h_batch(self, X, offset=None) -> np.ndarray:
         """h on a stack of states (n, nx) → (n, N) by the fast kernel (the UKF's sigma points); ``offset`` ignored."""
