@@ -221,6 +221,13 @@ def test_delayed_observation_stacks_a_fusion():
     np.testing.assert_allclose(h[obs.slices[1]], ha)
     np.testing.assert_allclose(H[obs.slices[1], proc.oldest], Hp)
     np.testing.assert_allclose(dobs.h_batch(x[None])[0], h, atol=1e-13)
+    # the stacked call (a Monte Carlo chunk's linearisation) state by state
+    X = x + 0.01 * np.random.default_rng(3).standard_normal((5, proc.nx))
+    hs, Hs = dobs.h_and_jacobian_batch(X)
+    for k in range(5):
+        h1, H1 = dobs.h_and_jacobian(X[k])
+        np.testing.assert_allclose(hs[k], h1, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(Hs[k], H1, rtol=1e-13, atol=1e-15)
 
 
 def test_procedure_baseline_pairs_the_instants(rng):

@@ -69,19 +69,25 @@ class DelayedObservation:
     def residual(self, z, zhat) -> np.ndarray:
         return self.base.residual(z, zhat)
 
-    def h_and_jacobian(self, x, offset=None) -> tuple[np.ndarray, np.ndarray]:
-        """(h (m,), H_aug (m, nx)) at one augmented state (the EKF's per-step call). ``offset`` is not used: the
-        clones hold the earlier state itself."""
-        x = np.asarray(x, dtype=float)
-        now, prev = x[:self.n], x[self.prev]
-        h = np.empty(self.n_obs)
-        H = np.zeros((self.n_obs, self.nx))
+    def h_and_jacobian(self, X, offset=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (…, m), H_aug (…, m, nx)) at one augmented state (nx,) or a stack (n, nx): the EKF's per-step call and
+        a Monte Carlo chunk's linearisation (:meth:`h_and_jacobian_batch`). ``offset`` is not used: the clones hold
+        the earlier state itself."""
+        X = np.asarray(X, dtype=float)
+        now, prev = X[..., :self.n], X[..., self.prev]
+        h = np.empty(X.shape[:-1] + (self.n_obs,))
+        H = np.zeros(X.shape[:-1] + (self.n_obs, self.nx))
         for spec, member, sl in self._members:
             if spec.previous_instant:
-                h[sl], H[sl, :self.n], H[sl, self.prev] = spec.delayed_kernel.h_and_jacobian(now, prev, self.L, self.D)
+                h[..., sl], H[..., sl, :self.n], H[..., sl, self.prev] = spec.delayed_kernel.h_and_jacobian(
+                    now, prev, self.L, self.D)
             else:
-                h[sl], H[sl, :self.n] = member.h_and_jacobian(now)
+                h[..., sl], H[..., sl, :self.n] = member.h_and_jacobian(now)
         return h, H
+
+    def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`h_and_jacobian` on a stack of augmented states (n, nx) (the batched EKF's call)."""
+        return self.h_and_jacobian(X)
 
     def h_batch(self, X, offset=None) -> np.ndarray:
         """h on a stack of augmented states (k, nx) → (k, m) (the UKF's sigma points)."""
