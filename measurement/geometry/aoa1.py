@@ -27,11 +27,13 @@ def aoa1_rows(a, b, c, e, ops: Ops = ARRAY, gradient: bool = True) -> list:
     dx, dy = b[0] - a[0], b[1] - a[1]
     s = ops.hypot(dx, dy)
     if not gradient:
-        return [bearing(*p, 0.0, ops) for p in (a, b, c, e)] + [ops.atan2(dx, dy), s]
-    rows = [bearing_and_gradient(*p, 0.0, ops) for p in (a, b, c, e)]
+        return [bearing(a[0], a[1], 0.0, ops), bearing(b[0], b[1], 0.0, ops), bearing(c[0], c[1], 0.0, ops),
+                bearing(e[0], e[1], 0.0, ops), ops.atan2(dx, dy), s]
     sv = ops.nonzero(s)
     s2 = sv * sv
-    return rows + [(ops.atan2(dx, dy), dy / s2, -dx / s2), (s, dx / sv, dy / sv)]
+    return [bearing_and_gradient(a[0], a[1], 0.0, ops), bearing_and_gradient(b[0], b[1], 0.0, ops),
+            bearing_and_gradient(c[0], c[1], 0.0, ops), bearing_and_gradient(e[0], e[1], 0.0, ops),
+            (ops.atan2(dx, dy), dy / s2, -dx / s2), (s, dx / sv, dy / sv)]
 
 
 @dataclass(frozen=True)

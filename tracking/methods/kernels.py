@@ -73,8 +73,8 @@ class DelayedKernel:
 
 
 def _kernel(cls, evaluate):
-    """``cls`` (:class:`StateKernel` or :class:`DelayedKernel`) of the one function ``evaluate(…, gradient)``."""
-    return cls(partial(evaluate, gradient=False), partial(evaluate, gradient=True))
+    """``cls`` (:class:`StateKernel` or :class:`DelayedKernel`) of the one function ``evaluate(gradient, …)``."""
+    return cls(partial(evaluate, False), partial(evaluate, True))
 
 
 def _split(X: np.ndarray) -> tuple:
@@ -102,17 +102,17 @@ def _two_tx(link: Link) -> StateKernel:
     """RToF / AoA2: one ``link`` per TX j → RX i (:data:`LINKS`) at P = [TX1, TX2(ψ)] (module docstring)."""
     value, with_gradient = link.value, link.with_gradient
 
-    def evaluate(X, L, D, dt, offset=None, *, gradient):
+    def evaluate(gradient, X, L, D, dt, offset=None):
         single, ops, x = _split(X)
         c, s = ops.cos(x[IPSI]), ops.sin(x[IPSI])
-        tx = ((x[IX], x[IY]), (x[IX] + D * c, x[IY] + D * s))
+        xs, ys = (x[IX], x[IX] + D * c), (x[IY], x[IY] + D * s)
         rx = (0.0, L)
         if not gradient:
-            return _values([value(*tx[j], rx[i], ops) for j, i in LINKS], single)
+            return _values([value(xs[j], ys[j], rx[i], ops) for j, i in LINKS], single)
         h = np.empty((4,) + X.shape[:-1])
         H = np.zeros((4, NX) + X.shape[:-1])
         for k, (j, i) in enumerate(LINKS):
-            h[k], gx, gy = with_gradient(*tx[j], rx[i], ops)
+            h[k], gx, gy = with_gradient(xs[j], ys[j], rx[i], ops)
             H[k, IX], H[k, IY] = gx, gy
             if j:
                 H[k, IPSI] = D * (gy * c - gx * s)
@@ -127,7 +127,7 @@ AOA2 = _two_tx(BEARING)
 """AoA2, 000 eq. (10), (23) ((23a) corrected)."""
 
 
-def _pdoa(X, L, D, dt, offset=None, *, gradient):
+def _pdoa(gradient, X, L, D, dt, offset=None):
     single, ops, x = _split(X)
     rows = pdoa_rows(x[IX], x[IY], L, D, ops, gradient)
     if not gradient:
@@ -150,7 +150,7 @@ def _aoa1_rows(a, b, psi_p, D: float, ops, gradient: bool):
     return aoa1_rows(*pts, ops, gradient), c, s
 
 
-def _aoa1(X, L, D, dt, offset=None, *, gradient):
+def _aoa1(gradient, X, L, D, dt, offset=None):
     """AoA1 through the back-step a = b − v Δt, ψ_p = ψ − ω Δt (minus ``offset``): ∂a/∂(x11, y11) = 1,
     ∂a/∂v = −Δt, ∂ψ_p/∂ψ = 1, ∂ψ_p/∂ω = −Δt; α and d_tr depend on δ = b − a = v Δt only."""
     single, ops, x = _split(X)
@@ -183,7 +183,7 @@ AOA1 = _kernel(StateKernel, _aoa1)
 coupled filter, where it is an approximation: :mod:`tracking.methods.vehicle`)."""
 
 
-def _aoa1_delayed(X, prev, L, D, *, gradient):
+def _aoa1_delayed(gradient, X, prev, L, D):
     """AoA1 on (x_k, S x_{k−d}), S = :data:`AOA1_CLONE`: a = (x11, y11) and ψ_p of the clone, b of x_k.
 
     With the bearing gradient g(p) = (−p_y, p_x)/|p|² (000 eq. 23a, corrected), u = D (−sin ψ_p, cos ψ_p) and the
@@ -204,14 +204,10 @@ def _aoa1_delayed(X, prev, L, D, *, gradient):
     h = np.empty((6,) + X.shape[:-1])
     Hn = np.zeros((6, NX) + X.shape[:-1])
     Hp = np.zeros((6, 3) + X.shape[:-1])
-    for row, (g, gx, gy) in enumerate(rows[:4]):
-        h[row] = g
-        if row in (0, 2):                                   # θ(a), θ(c): the clone's position
-            Hp[row, 0], Hp[row, 1] = gx, gy
-        else:                                               # θ(b), θ(e): the current position
-            Hn[row, IX], Hn[row, IY] = gx, gy
-        if row in (2, 3):                                   # TX2 through the clone's ψ_p
-            Hp[row, 2] = D * (gy * c - gx * s)
+    (h[0], Hp[0, 0], Hp[0, 1]), (h[1], Hn[1, IX], Hn[1, IY]) = rows[0], rows[1]       # θ(a), θ(b)
+    (h[2], gx, gy), (h[3], gxe, gye) = rows[2], rows[3]                                 # θ(c), θ(e)
+    Hp[2, 0], Hp[2, 1], Hp[2, 2] = gx, gy, D * (gy * c - gx * s)
+    Hn[3, IX], Hn[3, IY], Hp[3, 2] = gxe, gye, D * (gye * c - gxe * s)
     for row in (4, 5):                                      # α, d_tr of δ = b − a
         h[row], gx, gy = rows[row]
         Hn[row, IX], Hn[row, IY] = gx, gy
