@@ -78,12 +78,15 @@ def simo_core(l_R: np.ndarray, M: SimoModel):
 
 
 def _finite_terms(terms, l_R: np.ndarray):
-    """Refuse an RSS or gradient that overflowed (far-away or extreme inputs) instead of returning inf / NaN."""
-    f, grad, _ = terms
+    """Refuse an RSS or gradient that overflowed (far-away or extreme inputs) instead of returning inf / NaN; a PD
+    outside its FOV receives exactly 0 with a zero gradient, even where the formula overflowed (0 · ∞)."""
+    f, grad, visible = terms
+    f = np.where(visible, f, 0.0)
+    grad = np.where(visible[..., None], grad, 0.0)
     if not (np.all(np.isfinite(f)) and np.all(np.isfinite(grad))):
         raise MeasurementError(f"l_R = {np.asarray(l_R).tolist()!r} [m] (with these LED / PD parameters) makes the RSS "
                                f"f_n or its gradient overflow; l_R must keep d_n^(m+5) and u_n(3)^m finite")
-    return terms
+    return f, grad, visible
 
 
 def _simo_terms(l_R, l_T, offsets, normals, m, P_T, areas, fov):
