@@ -31,7 +31,7 @@ DEFAULT_LAGS = (1, 2, 5, 10)
 """Lags [steps] tested by default: the step after, and a few further (200 Hz: 5 ms to 50 ms)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Whiteness:
     """The whiteness test of one run or a stack of runs (module docstring).
 
@@ -58,6 +58,16 @@ class Whiteness:
     family_half_width: np.ndarray
     confidence: float
 
+    def __eq__(self, other) -> bool:
+        # arrays compared bit for bit (NaN where no pair qualified equals NaN): two studies' tests are one test
+        if not isinstance(other, Whiteness):
+            return NotImplemented
+        return (self.lags == other.lags and self.confidence == other.confidence
+                and all(np.array_equal(getattr(self, k), getattr(other, k), equal_nan=True)
+                        for k in ("rho", "pairs", "half_width", "family_half_width")))
+
+    __hash__ = None
+
     @property
     def inside(self) -> np.ndarray:
         """Per lag: |ρ̄(l)| inside its per-lag interval (False where no pair qualified)."""
@@ -76,6 +86,14 @@ class Whiteness:
         return {"lags": list(self.lags), "rho": floats(self.rho), "pairs": [int(v) for v in self.pairs],
                 "half_width": floats(self.half_width), "family_half_width": floats(self.family_half_width),
                 "confidence": self.confidence, "white": self.white}
+
+    def summary(self) -> dict:
+        """The ``whiteness`` entry of ``vlp-track run`` / ``track`` / ``mc --json``: ``lags``, ``rho``, ``bound``
+        (the family-wise half width z_{1−α/(2 n_lags)} / √n_l of each lag), ``pairs``, ``confidence`` and
+        ``passed`` (:attr:`white`)."""
+        d = self.as_dict()
+        return {"lags": d["lags"], "rho": d["rho"], "bound": d["family_half_width"], "pairs": d["pairs"],
+                "confidence": self.confidence, "passed": self.white}
 
 
 def _normal_quantile(p: float) -> float:
@@ -108,25 +126,43 @@ def whitened_innovations(innovation, S, used) -> np.ndarray:
     out = np.full(nu.shape, np.nan)
     flat_nu, flat_S, flat_u, flat_out = (a.reshape((-1,) + a.shape[-k:]) for a, k in
                                          ((nu, 1), (S, 2), (used, 1), (out, 1)))
-    # group the steps by their mask, so each group is one batched Cholesky solve
-    keys = np.packbits(flat_u, axis=1)
-    for key in np.unique(keys, axis=0):
-        rows = np.all(keys == key, axis=1)
-        sel = flat_u[rows][0]
+    # group the steps by their mask, so each group is one batched Cholesky factorisation; a mask is one integer
+    # (np.unique over rows of a 2-D array costs more than the whitening itself)
+    m = flat_u.shape[1]
+    keys = (flat_u.astype(np.int64) @ (np.int64(1) << np.arange(m, dtype=np.int64)) if m <= 62 else
+            np.unique(np.packbits(flat_u, axis=1), axis=0, return_inverse=True)[1].ravel())
+    for key in np.unique(keys).tolist():
+        rows = np.flatnonzero(keys == key)
+        sel = flat_u[rows[0]]
         if not sel.any():
             continue
-        v = flat_nu[rows][:, sel]
-        Ssub = flat_S[rows][:, sel][:, :, sel]
+        every = bool(sel.all())
+        v = flat_nu[rows] if every else flat_nu[rows][:, sel]
+        Ssub = flat_S[rows] if every else flat_S[rows][:, sel][:, :, sel]
         good = np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(Ssub), axis=(1, 2))
-        idx = np.flatnonzero(rows)[good]
-        if idx.size == 0:
+        if not good.all():
+            rows, v, Ssub = rows[good], v[good], Ssub[good]
+        if rows.size == 0:
             continue
-        L = np.linalg.cholesky(Ssub[good])
-        e = np.linalg.solve(L, v[good][..., None])[..., 0]
-        block = flat_out[idx]
-        block[:, sel] = e
-        flat_out[idx] = block
+        L = np.linalg.cholesky(Ssub)
+        e = np.empty_like(v)
+        for j in range(v.shape[1]):          # forward substitution L e = ν, vectorised over the steps
+            e[:, j] = (v[:, j] - np.einsum("ni,ni->n", L[:, j, :j], e[:, :j])) / L[:, j, j]
+        if every:
+            flat_out[rows] = e
+        else:
+            block = flat_out[rows]
+            block[:, sel] = e
+            flat_out[rows] = block
     return flat_out.reshape(nu.shape)
+
+
+def filter_whitened(fr) -> np.ndarray | None:
+    """The whitened innovations (n, m) of a filtered sequence (:class:`tracking.filters.protocol.FilterRun`: its
+    ``innovation``, ``innovation_cov`` and ``used``), or None where the filter kept no S (loose coupling)."""
+    if getattr(fr, "innovation_cov", None) is None or fr.used is None:
+        return None
+    return whitened_innovations(fr.innovation, fr.innovation_cov, fr.used)
 
 
 def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
@@ -143,18 +179,26 @@ def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) 
     confidence : float
         1 − α of the per-lag intervals, in (0, 1).
     """
-    confidence = float(confidence)
-    if not 0.0 < confidence < 1.0:
-        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
+    return whiteness_test(whitened_innovations(innovation, S, used), lags, confidence)
+
+
+def _check_lags(lags) -> tuple[int, ...]:
     lags = tuple(int(v) for v in lags)
     if not lags or min(lags) < 1:
         raise TrackingError(f"lags must be integers >= 1, got {lags!r}")
-    e = whitened_innovations(innovation, S, used)
+    return lags
+
+
+def lag_sums(e, lags=DEFAULT_LAGS) -> np.ndarray:
+    """Per lag l: (Σ e_kᵀ e_{k+l}, Σ |e_k|², Σ |e_{k+l}|², n_l) over the qualifying pairs of steps (module
+    docstring) of one run (n, m) or of runs stacked (B, n, m); (n_lags, 4). Sums of several studies' runs add up, so
+    a Monte Carlo study keeps four numbers per lag and run (:func:`whiteness_from_sums`)."""
+    lags = _check_lags(lags)
+    e = np.asarray(e, dtype=float)
     if e.ndim == 2:
         e = e[None]
     mask = np.isfinite(e)
-    rho = np.full(len(lags), np.nan)
-    pairs = np.zeros(len(lags), dtype=int)
+    out = np.zeros((len(lags), 4))
     for i, lag in enumerate(lags):
         if lag >= e.shape[1]:
             continue
@@ -162,14 +206,31 @@ def whiteness(innovation, S, used, lags=DEFAULT_LAGS, confidence: float = 0.95) 
         # only steps whose used observations are the same at both ends: component j pairs with component j
         same = np.all(mask[:, :-lag] == mask[:, lag:], axis=2) & mask[:, :-lag].any(axis=2)
         both = same[..., None] & mask[:, :-lag]
-        n = int(both.sum())
-        if n == 0:
-            continue
         a0, b0 = np.where(both, a, 0.0), np.where(both, b, 0.0)
-        rho[i] = float(np.sum(a0 * b0) / np.sqrt(np.sum(a0**2) * np.sum(b0**2)))
-        pairs[i] = n
+        out[i] = (np.sum(a0 * b0), np.sum(a0**2), np.sum(b0**2), both.sum())
+    return out
+
+
+def whiteness_from_sums(sums, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
+    """The test of :func:`whiteness_test` from the :func:`lag_sums` of the runs (added up)."""
+    confidence = float(confidence)
+    if not 0.0 < confidence < 1.0:
+        raise TrackingError(f"confidence must lie in (0, 1), got {confidence!r}")
+    lags = _check_lags(lags)
+    sums = np.asarray(sums, dtype=float)
+    if sums.shape != (len(lags), 4):
+        raise TrackingError(f"sums must have shape ({len(lags)}, 4) for lags {lags}, got {sums.shape}")
+    pairs = sums[:, 3].astype(int)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(pairs > 0, sums[:, 0] / np.sqrt(sums[:, 1] * sums[:, 2]), np.nan)
+        root = np.where(pairs > 0, np.sqrt(np.maximum(pairs, 1)), np.nan)
     z = _normal_quantile(0.5 + confidence / 2.0)
     zf = _normal_quantile(1.0 - (1.0 - confidence) / (2.0 * len(lags)))
-    with np.errstate(divide="ignore"):
-        root = np.where(pairs > 0, np.sqrt(np.maximum(pairs, 1)), np.nan)
     return Whiteness(lags, rho, pairs, z / root, zf / root, confidence)
+
+
+def whiteness_test(e, lags=DEFAULT_LAGS, confidence: float = 0.95) -> Whiteness:
+    """The whiteness test of whitened innovations e_k (:func:`whitened_innovations`; NaN where an observation was
+    not used), of one run (n, m) or of runs stacked on a leading axis (B, n, m); ``lags`` and ``confidence`` as in
+    :func:`whiteness`."""
+    return whiteness_from_sums(lag_sums(e, lags), lags, confidence)

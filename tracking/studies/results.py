@@ -107,6 +107,12 @@ class RunResult(AxisViews):
     mode_probability : (n, r) or None
         Mode probabilities after each step of a filter with modes (``imm``: columns in the order of
         :attr:`tracking.filters.imm.ImmConfig.mode_names`); None for the other filters.
+    whitened : (n, m) or None
+        Whitened innovations e_k = L_k⁻¹ ν_k, S_k = L_k L_kᵀ, of the accepted updates (NaN elsewhere), the input of
+        the truth-free whiteness test (:func:`tracking.metrics.whiteness.whiteness_test`); None: not kept.
+    particles : (n, k, nx) or None
+        A thinned particle cloud of the state after each step (``pf`` in a single tracked run, for its recording;
+        None in Monte Carlo runs and for the other filters).
     """
 
     config: object
@@ -165,6 +171,8 @@ class RunResult(AxisViews):
     outlier: np.ndarray | None = field(default=None, kw_only=True)
     selection: object = field(default=None, kw_only=True)
     mode_probability: np.ndarray | None = field(default=None, kw_only=True)
+    whitened: np.ndarray | None = field(default=None, kw_only=True)
+    particles: np.ndarray | None = field(default=None, kw_only=True)
 
     @property
     def n_updated(self) -> int:
@@ -452,6 +460,7 @@ class MonteCarloResult:
         out["verdicts"] = None if check is None else check.verdicts()
         out["family_confidence"] = None if check is None else check.confidence
         out["per_statistic_confidence"] = None if check is None else check.per_statistic_confidence
+        out["whiteness"] = None if a.whiteness is None else a.whiteness.summary()
         if a.rmse_z_t is not None:
             out.update({"rmse_z": a.rmse_z, "sqrt_pcrlb_z": a.sqrt_pcrlb_z, "rmse_z_t": a.rmse_z_t,
                         "sqrt_pcrlb_z_t": a.sqrt_pcrlb_z_t, "efficiency_z": eff(a.efficiency_z)})
