@@ -157,8 +157,7 @@ def _aoa1(gradient, X, L, D, dt, offset=None):
     xa, ya = x[IX] - dt * x[IVX], x[IY] - dt * x[IVY]
     psi_p = x[IPSI] - dt * x[IOMEGA]
     if offset is not None:
-        o = np.asarray(offset, dtype=float)
-        o = o.tolist() if single else (o.T if o.ndim == 2 else np.moveaxis(o, -1, 0))
+        o = _split(np.asarray(offset, dtype=float))[2]                # (nx,) or one per state
         xa, ya, psi_p = xa - o[IX], ya - o[IY], psi_p - o[IPSI]
     rows, c, s = _aoa1_rows((xa, ya), (x[IX], x[IY]), psi_p, D, ops, gradient)
     if not gradient:
