@@ -59,6 +59,9 @@ REFERENCE_TRACKERS = {
     "pf": "judged on its own in tests/tracking/test_particle_consistency.py (platoon/RToF matched, 30 runs; "
           "docs/TRACKERS.md): its filter step costs tens of EKF steps (one platoon/RToF run at the default 500 "
           "particles: 2.6 s of filter against 0.08 s for the EKF), beyond these grids' budget",
+    "gsf": "a bank of its component filter (ekf by default), run per run at several component filters' cost; where "
+           "the bank collapses it is that filter, so the grid would test the EKF again at the GSF's cost. It is "
+           "measured on AoA1, the case it is for (docs/TRACKERS.md, tests/tracking/test_gaussian_sum.py)",
 }
 """Registered trackers that the matched-truth consistency grids of the Kalman filters leave out, each with its
 measured reason (``tests/tracking/test_consistency_checks.py``, ``test_consistency_defaults.py``)."""
