@@ -129,28 +129,29 @@ def ops_for(X: np.ndarray) -> Ops:
 
 def distance(x, y, x_rx: float, ops: Ops = ARRAY):
     """Range from a receiver at (x_rx, 0) to (x, y), d = √((x − x_rx)² + y²) (000 eq. 8)."""
-    return ops.hypot(x - x_rx, y)
+    return ops.hypot(x - x_rx if x_rx else x, y)
 
 
 def range_and_gradient(x, y, x_rx: float, ops: Ops = ARRAY):
     """Range from a receiver at (x_rx, 0) to (x, y) and its gradient (∂d/∂x, ∂d/∂y) = (x − x_rx, y)/d (000 eq. 21).
 
-    No check: a caller that can meet d = 0 checks the distance first (:func:`check_distance`).
+    No check: a caller that can meet d = 0 checks the distance first (:func:`check_distance`). At x_rx = 0 the
+    subtraction is skipped (it changes no bit, and is a whole array operation on a stack).
     """
-    dx = x - x_rx
+    dx = x - x_rx if x_rx else x
     d = ops.hypot(dx, y)
     return d, dx / d, y / d
 
 
 def bearing(x, y, x_rx: float, ops: Ops = ARRAY):
     """Bearing θ = atan2(y, x − x_rx) of (x, y) from a receiver at (x_rx, 0) (000 eq. 10, with atan2)."""
-    return ops.atan2(y, x - x_rx)
+    return ops.atan2(y, x - x_rx if x_rx else x)
 
 
 def bearing_and_gradient(x, y, x_rx: float, ops: Ops = ARRAY):
     """Bearing θ = atan2(y, x − x_rx) and its gradient (∂θ/∂x, ∂θ/∂y) = (−y, x − x_rx)/ρ², ρ² = (x − x_rx)² + y²
     (000 eq. 23, (23a) corrected). No check, as :func:`range_and_gradient`."""
-    dx = x - x_rx
+    dx = x - x_rx if x_rx else x
     rho2 = dx * dx + y * y
     return ops.atan2(y, dx), -y / rho2, dx / rho2
 
