@@ -49,7 +49,7 @@ import numpy as np
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
-from tracking.filters.mixture import log_likelihood, mix, mixture_innovation, state_angles
+from tracking.filters.mixture import mix, state_angles, update_bank
 
 RANK_TOLERANCE = 1e-9
 """Eigenvalues of P below this fraction of the largest are its null space (a delayed-state prior's clones are
@@ -330,31 +330,10 @@ class GaussianSumFilter:
         saved = (filters, priors, self.weights.copy(), self.split_pending, self._x, self._P)
         if self.split_pending:
             self.split(R, mask, offset)
-        kwargs = {}
-        if mask is not None:
-            kwargs["mask"] = mask
-        if offset is not None:
-            kwargs["offset"] = offset
-        Y, S, loglik = [], [], []
-        for f in self.filters:
-            f.update(z, R=R, **kwargs)
-            y, Sj = np.asarray(f.y, dtype=float).ravel(), np.asarray(f.S, dtype=float)
-            Y.append(y)
-            S.append(Sj)
-            loglik.append(log_likelihood(y, Sj, getattr(f, "SI", None)))
-        prior_w = self.weights
-        loglik = np.array(loglik)
-        if len(self.filters) == 1:
-            self.y, self.S = Y[0], S[0]
-            self.SI = getattr(self.filters[0], "SI", None)
-        else:
-            self.y, self.S = mixture_innovation(np.array(Y), np.array(S), prior_w)
-            self.SI = np.linalg.inv(self.S)
-            top = float(np.max(loglik))
-            if math.isfinite(top):
-                post = prior_w * np.exp(loglik - top)
-                if post.sum() > 0:
-                    self.weights = post / post.sum()
+        bank = update_bank(self.filters, z, R, mask, offset, self.weights)
+        self.y, self.S, self.SI, self.weights = bank.y, bank.S, bank.SI, bank.weights
+        loglik = bank.loglik
+        if len(self.filters) > 1:
             self._prune_and_merge()
         self.likelihood = loglik
         self._x, self._P = self._combine()

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.filters.mixture import log_likelihood, mix, mixture_innovation, state_angles
+from tracking.filters.mixture import mix, state_angles, update_bank
 
 DEFAULT_MODE_NAMES = ("quiet", "moderate", "manoeuvre")
 
@@ -288,31 +288,9 @@ class InteractingMultipleModel:
         """Every mode's update, the mode probabilities from the innovations' likelihoods, the combination."""
         priors = [(np.array(f.x, dtype=float), np.array(f.P, dtype=float)) for f in self.filters]
         saved = (priors, self.mu.copy(), self._x, self._P)
-        kwargs = {}
-        if mask is not None:
-            kwargs["mask"] = mask
-        if offset is not None:
-            kwargs["offset"] = offset
-        Y, S, loglik = [], [], []
-        for f in self.filters:
-            f.update(z, R=R, **kwargs)
-            y, Sj = np.asarray(f.y, dtype=float).ravel(), np.asarray(f.S, dtype=float)
-            Y.append(y)
-            S.append(Sj)
-            loglik.append(log_likelihood(y, Sj, getattr(f, "SI", None)))
-        cbar = self.mu
-        loglik = np.array(loglik)
-        if len(self.filters) == 1:
-            self.y, self.S = Y[0], S[0]
-            self.SI = getattr(self.filters[0], "SI", None)
-        else:
-            self.y, self.S = mixture_innovation(np.array(Y), np.array(S), cbar)
-            self.SI = np.linalg.inv(self.S)
-            top = float(np.max(loglik))
-            if math.isfinite(top):
-                post = cbar * np.exp(loglik - top)
-                if post.sum() > 0:
-                    self.mu = post / post.sum()
+        bank = update_bank(self.filters, z, R, mask, offset, self.mu)
+        self.y, self.S, self.SI, self.mu = bank.y, bank.S, bank.SI, bank.weights
+        loglik = bank.loglik
         self.likelihood = loglik
         self._x, self._P = self._combine()
         self._saved = saved

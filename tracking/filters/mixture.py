@@ -15,6 +15,7 @@ The innovation of a mixture whose predicted measurement density is Σ_j w_j N(�
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf
@@ -76,3 +77,46 @@ def log_likelihood(y, S, SI=None) -> float:
         return -math.inf
     nis = float(y @ (np.linalg.inv(S) if SI is None else SI) @ y)
     return -0.5 * nis - float(np.log(np.diagonal(L)).sum()) - 0.5 * y.shape[0] * LOG_2PI
+
+
+@dataclass(frozen=True)
+class BankUpdate:
+    """A bank's update with one measurement (:func:`update_bank`): the mixture's innovation ``y`` and covariance
+    ``S`` (``SI`` its inverse; a single component's own), the posterior ``weights`` and each component's
+    ``loglik``, log N(y_j; 0, S_j)."""
+
+    y: np.ndarray
+    S: np.ndarray
+    SI: np.ndarray | None
+    weights: np.ndarray
+    loglik: np.ndarray
+
+
+def update_bank(filters, z, R, mask, offset, prior: np.ndarray) -> BankUpdate:
+    """Every component (an IMM's mode, a Gaussian sum's term) updated with the same measurement, and Bayes' rule on
+    the weights: w_j ∝ prior_j N(y_j; 0, S_j) (Bar-Shalom, Li & Kirubarajan 2001, §11.6.6, for the
+    IMM's modes); the prior is kept where no likelihood is finite or every one underflows. ``mask`` and ``offset``
+    are passed only when given (a filter of filterpy's names takes neither)."""
+    kwargs = {}
+    if mask is not None:
+        kwargs["mask"] = mask
+    if offset is not None:
+        kwargs["offset"] = offset
+    Y, S, loglik = [], [], []
+    for f in filters:
+        f.update(z, R=R, **kwargs)
+        y, Sj = np.asarray(f.y, dtype=float).ravel(), np.asarray(f.S, dtype=float)
+        Y.append(y)
+        S.append(Sj)
+        loglik.append(log_likelihood(y, Sj, getattr(f, "SI", None)))
+    loglik = np.array(loglik)
+    if len(filters) == 1:
+        return BankUpdate(Y[0], S[0], getattr(filters[0], "SI", None), prior, loglik)
+    y, Sm = mixture_innovation(np.array(Y), np.array(S), prior)
+    weights = prior
+    top = float(np.max(loglik))
+    if math.isfinite(top):
+        post = prior * np.exp(loglik - top)
+        if post.sum() > 0:
+            weights = post / post.sum()
+    return BankUpdate(y, Sm, np.linalg.inv(Sm), weights, loglik)
