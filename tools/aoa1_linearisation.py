@@ -22,7 +22,8 @@ re-initiation resets the first estimates to the re-initiated state.
 
 Usage: ``python tools/aoa1_linearisation.py --scenario join --runs 30 --seed 0 [--variants ekf,oracle,fej]``;
 prints the time-averaged ANEES of every variant on the same matched runs (6 degrees of freedom), and its mean over
-each fifth of the run. Measured: docs/TRACKERS.md, "What was tried for AoA1".
+each fifth of the run; ``--pairs``: the clone − current displacements of the EKF's and of FEJ's linearisation
+pairs on the first run against the truth's. Measured: docs/TRACKERS.md, "What was tried for AoA1".
 """
 
 from __future__ import annotations
@@ -168,13 +169,57 @@ def measure(scenario: str, seed: int, runs: int, variants) -> dict:
     return {name: anees(np.stack(nees), 6) for name, nees in out.items()}
 
 
+class PairRecorder(LinearisedKF):
+    """``fej`` that records, at every update from step 2 on, the clone − current (S x_{k−1} − S x_k) of the FEJ
+    pair, of the EKF's pair (both blocks of the prior) and of the truth."""
+
+    def __init__(self, *args, pairs):
+        super().__init__(*args)
+        self.pairs = pairs
+
+    def update(self, z, R=None, mask=None, offset=None):
+        n, c = self.n, self.c
+        if self.k >= 2:
+            xt = self.true_state()
+            now = self._x[:n][self.clone]
+            self.pairs["fej"].append(self.lin[n:n + c] - now)
+            self.pairs["ekf"].append(self._x[n:n + c] - now)
+            self.pairs["truth"].append(xt[n:n + c] - xt[:n][self.clone])
+        return super().update(z, R, mask, offset)
+
+
+def pair_displacements(scenario: str, seed: int) -> dict:
+    """On the first matched run of ``seed``: median |clone − current| of the truth, and the median error of the EKF's
+    and of FEJ's pair displacement, per cloned component (x11, y11, ψ)."""
+    truth, pairs = {}, {"fej": [], "ekf": [], "truth": []}
+    register_filter("lin_pairs", lambda obs, process, config, x0, P0:
+                    PairRecorder(obs, process, config, x0, P0, truth["x"], "fej", pairs=pairs))
+    try:
+        s = np.random.SeedSequence(seed).spawn(1)[0]
+        truth["x"] = run_study(StudyConfig(scenario=scenario, method="aoa1", filter="ekf", truth="matched"),
+                               seed=s).x_true
+        run_study(StudyConfig(scenario=scenario, method="aoa1", filter="lin_pairs", truth="matched"), seed=s)
+    finally:
+        unregister_filter("lin_pairs")
+    true = np.array(pairs["truth"])
+    return {"truth": np.median(np.abs(true), axis=0),
+            "ekf error": np.median(np.abs(np.array(pairs["ekf"]) - true), axis=0),
+            "fej error": np.median(np.abs(np.array(pairs["fej"]) - true), axis=0)}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="join")
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variants", default=",".join(VARIANTS))
+    p.add_argument("--pairs", action="store_true", help="the pair displacements of the first run instead")
     a = p.parse_args()
+    if a.pairs:
+        for name, v in pair_displacements(a.scenario, a.seed).items():
+            print(f"{a.scenario} {name:10s} |x11| {v[0] * 1e3:.3f} mm  |y11| {v[1] * 1e3:.3f} mm  "
+                  f"|psi| {v[2] * 1e3:.3f} mrad")
+        return
     variants = [v for v in a.variants.split(",") if v]
     t0 = time.perf_counter()
     res = measure(a.scenario, a.seed, a.runs, variants)
