@@ -233,3 +233,23 @@ class DivergenceMonitor:
         """Gated updates of the runs ``rows``; True where rule 2 fires."""
         self.run[rows] += 1
         return self.run[rows] >= self.gated_run
+
+
+def not_positive_definite(P: np.ndarray) -> np.ndarray | None:
+    """(r,) bool where P[i] fails a Cholesky factorisation (LAPACK ``dpotrf``, lower triangle) and is not
+    positive semi-definite to rounding either (:func:`tracking.filters.numerics.psd_to_rounding`); None if no
+    P[i] does."""
+    r = P.shape[0]
+    if r == 1:
+        if dpotrf(P[0], lower=1, clean=0)[1] == 0:
+            return None
+        bad = np.ones(1, dtype=bool)
+    else:
+        try:
+            np.linalg.cholesky(P)
+            return None
+        except np.linalg.LinAlgError:
+            bad = np.array([dpotrf(Pi, lower=1, clean=0)[1] != 0 for Pi in P], dtype=bool)
+    for i in np.flatnonzero(bad).tolist():
+        bad[i] = not psd_to_rounding(P[i])
+    return bad if bad.any() else None

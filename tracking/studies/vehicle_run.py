@@ -62,17 +62,18 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from measurement.link import link_geometry, wrap_angle
+from measurement.procedures.base import link_work
 from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
-from tracking.filters.loose import run_loose_filter
+from tracking.filters.loose import FixObservation, position_fix_sequence
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.selection import is_alias, is_selection
@@ -104,8 +105,9 @@ DIVERGENCE_SIGMA_FACTOR = 10.0
 """After a divergence the re-initialisation's prior is widened by this many initial σ
 (:class:`tracking.filters.initiation.FixInitiator`)."""
 
-__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_prepared", "finish_vehicle_run",
-           "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study", "valid_windows"]
+__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_fixes", "filter_prepared",
+           "finish_vehicle_run", "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study",
+           "valid_windows"]
 
 
 @dataclass(frozen=True)
@@ -185,18 +187,20 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasure
     member_snr, power = [], None
     for i, (spec, proc) in enumerate(zip(obs.specs, setup.procedures)):
         on_run_link = config.matched_variances == "truth"
+        work = link_work(proc, link, params)        # the link's budget etc., once for all calls on it
+        validity = proc.validity(link, params, **work)
         if on_run_link:
             entropy = [int(e) for e in np.atleast_1d(ss.entropy)] + list(ss.spawn_key) + [3, i]
-            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None)
+            sv = cached_variances(proc, link, params, config.trials, entropy, config.path, cache, None, validity,
+                                  work)
         else:
             sv = setup.nominal_variances[i]
         m_i = sv.variances.shape[1]
-        validity = proc.validity(link, params)
         member_obs = validity.observation_mask(m_i) & sv.valid_obs
         member_valid = member_obs.all(axis=1)
         member_reason = np.where(validity.valid, np.where(sv.valid, "", "nominal geometry: " + sv.reason),
                                  validity.reason)
-        draws = proc.sample(link, params, meas_rng, 1, path=config.path)[:, 0, :]
+        draws = proc.sample(link, params, meas_rng, 1, path=config.path, **work)[:, 0, :]
         truth_G = proc.truth(link)
         zi = truth_G + procedure_residual(proc, draws, truth_G)
         ang = np.asarray(proc.angular, dtype=bool)
@@ -209,9 +213,9 @@ def _matched_measurement(config, setup, ss, link, cache, meas_rng) -> RunMeasure
         obs_parts.append(member_obs)
         prefix = f"{spec.name}: " if len(obs.specs) > 1 else ""
         reasons.append(np.where(member_valid, "", np.char.add(prefix, np.asarray(member_reason, dtype=str))))
-        member_snr.append(sv.snr if on_run_link else proc.snr(link, params))
+        member_snr.append(sv.snr if on_run_link else proc.snr(link, params, **work))
         if power is None:
-            power = sv.received_power if on_run_link else proc.received_power(link, params)
+            power = sv.received_power if on_run_link else proc.received_power(link, params, **work)
     st = stack_members(R_parts, bias_parts, obs_parts, reasons)
     correlations = observation_correlations(setup.procedures, link, params, obs.slices, st.R.shape)
     return RunMeasurement(R=st.R, z=np.concatenate(z_parts, axis=1), bias=st.bias, valid_obs=st.valid_obs,
@@ -348,20 +352,13 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
 
 def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
     """The filter of prepared runs of one study, all of them through one call of the one loop
-    (:func:`tracking.filters.loop.run_filters`; loose coupling: its per-step fixes, run by run): per run
+    (:func:`tracking.filters.loop.run_filters`; loose coupling: on their per-step position fixes): per run
     (FilterRun, residual, residual variance). ``per_state``: single-state linearisations (one tracked run; a Monte
     Carlo chunk leaves it False, :func:`~tracking.filters.loop.run_filters`)."""
     first = preps[0]
     config = first.config
     if config.coupling == "loose":
-        out = []
-        for prep in preps:
-            fr = run_loose_filter(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0, prep.z,
-                                  prep.R_filter, prep.inputs)
-            prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
-                              "NIS is the fixes' (dof = len(P)); per-observation residuals are not available")
-            out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
-        return out
+        return filter_fixes(preps, per_state)
 
     def stack(name):
         arrays = [getattr(p, name) for p in preps]
@@ -381,10 +378,28 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
                       np.stack([x for x, _ in priors]), np.stack([P for _, P in priors]), stack("z"),
                       stack("R_filter"), None if inputs[0] is None else np.stack(inputs), None,
                       [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
-                      stack("correlations"), per_state, seeds)
-    frs = [replace(fr, x=fr.x[:, :NX], P=fr.P[:, :NX, :NX],
-                   particles=None if fr.particles is None else fr.particles[:, :, :NX]) for fr in frs]
+                      stack("correlations"), per_state, seeds, keep=NX)
     return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
+
+
+def filter_fixes(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
+    """Loose coupling (:mod:`tracking.filters.loose`): each run's position fixes from its measured G and σ_w²,
+    then all runs' fixes through one call of the one loop. The residuals of G are not available (NaN)."""
+    first = preps[0]
+    fobs = FixObservation(first.obs)
+    fixes = [position_fix_sequence(fobs, p.z, p.R_filter, p.x_hat0) for p in preps]
+    inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
+    frs = run_filters(fobs, first.process, first.config.filter_config(), np.stack([p.x_hat0 for p in preps]),
+                      np.stack([p.P0 for p in preps]), np.stack([f.z for f in fixes]),
+                      np.stack([f.variances for f in fixes]), inputs, None, None,
+                      np.stack([f.correlations for f in fixes]), per_state)
+    out = []
+    for prep, fix, fr in zip(preps, fixes, frs):
+        failed = f"; {fix.failed} steps without a fix (predict-only)" if fix.failed else ""
+        prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
+                          f"NIS is the fixes' (dof = len(P)); per-observation residuals are not available{failed}")
+        out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
+    return out
 
 
 def bounds_key(prep: PreparedVehicleRun) -> bytes:
