@@ -158,12 +158,9 @@ def _main(argv: list[str] | None, fork_recording: bool) -> int:
     except ValueError as exc:
         _say(f"vlp-track {args.command}: error: {exc}")
         return 2
-    except ClusterError as exc:
-        # the finished runs are saved (the message says where): one line, not the cluster's traceback
-        _say(f"vlp-track {args.command}: error: {exc}")
-        return 1
-    except OutputError as exc:
-        # the file's temporary has been removed by tracking.io: nothing partial is left
+    except (ClusterError, OutputError) as exc:
+        # a cluster's failure: the finished runs are saved (the message says where), one line, not its traceback;
+        # an output's: its temporary has been removed by tracking.io, nothing partial is left
         _say(f"vlp-track {args.command}: error: {exc}")
         return 1
     except MemoryError:

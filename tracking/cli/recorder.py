@@ -25,6 +25,7 @@ info is the child's rerun import, which overlapped the study; ``wall_time`` is w
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
 import signal
@@ -37,9 +38,10 @@ from pathlib import Path
 
 from tracking.cli.run_summary import CONFIDENCE
 from tracking.errors import TrackingError
+from tracking.io import check_writable
 from tracking.views.rerun import RecordingInfo, write_recording
 
-__all__ = ["ForkedRecorder", "Recorded", "can_fork", "idle_cpus", "recorded", "start_recorder"]
+__all__ = ["ForkedRecorder", "Recorded", "can_fork", "idle_cpus", "recorded", "recording_output", "start_recorder"]
 
 STOP_TIMEOUT = 10.0
 """Seconds a terminated parent waits for the recording process to clean up before it kills it."""
@@ -247,3 +249,19 @@ def recorded(args, s: dict, compute: Callable[[], object], without_truth: bool =
                 warnings.simplefilter("ignore", RuntimeWarning)
             info = write_recording(result, s["rrd"], n_sigma=args.n_sigma, confidence=CONFIDENCE)
     return Recorded(result, run_wall, info, recorder is not None)
+
+
+def recording_output(args, default: str) -> Path | None:
+    """The recording's path from ``--rrd`` / ``--no-rrd`` (``default`` without either), checked writable before any
+    work, with ``--n-sigma`` and ``--spawn``; None with ``--no-rrd``. Raises TrackingError naming the option."""
+    if not (math.isfinite(args.n_sigma) and args.n_sigma > 0):
+        raise TrackingError(f"--n-sigma must be finite and > 0, got {args.n_sigma}")
+    if args.no_rrd and args.rrd is not None:
+        raise TrackingError("--rrd and --no-rrd contradict each other; give one of them")
+    if args.no_rrd and args.spawn:
+        raise TrackingError("--spawn needs the recording; drop --no-rrd")
+    if args.no_rrd:
+        return None
+    path = args.rrd if args.rrd is not None else default
+    check_writable(path, "--rrd")
+    return Path(path)

@@ -68,7 +68,7 @@ from tracking.cli.options import (
     int_range,
     scenario_overrides,
 )
-from tracking.cli.recorder import recorded
+from tracking.cli.recorder import recorded, recording_output
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -178,15 +178,7 @@ def validate(args) -> dict:
     check_duration(args.duration)
     if args.trials is not None and not robot:
         check_trials_memory(args.trials, method)
-    if not (math.isfinite(args.n_sigma) and args.n_sigma > 0):
-        raise TrackingError(f"--n-sigma must be finite and > 0, got {args.n_sigma}")
-    if args.no_rrd and args.rrd is not None:
-        raise TrackingError("--rrd and --no-rrd contradict each other; give one of them")
-    if args.no_rrd and args.spawn:
-        raise TrackingError("--spawn needs the recording; drop --no-rrd")
-    rrd = None if args.no_rrd else Path(args.rrd if args.rrd is not None else DEFAULT_RRD)
-    if rrd is not None:
-        check_writable(args.rrd if args.rrd is not None else DEFAULT_RRD, "--rrd")
+    rrd = recording_output(args, DEFAULT_RRD)
     if args.json is not None:
         check_writable(args.json, "--json")
     table_out = getattr(args, "measurements_out", None)

@@ -15,7 +15,6 @@ the filter's own prediction, not a column of the measurements).
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -24,7 +23,7 @@ import numpy as np
 from tracking.cli.choices import choice, filter_help, method_help
 from tracking.cli.clock import process_start_time
 from tracking.cli.options import HelpFormatter
-from tracking.cli.recorder import recorded
+from tracking.cli.recorder import recorded, recording_output
 from tracking.cli.run import spawn_viewer, wall_split
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
@@ -67,15 +66,7 @@ def validate(args) -> dict:
     if not path.is_file():
         what = "is not a regular file" if path.exists() else "no such file"
         raise TrackingError(f"--measurements {args.measurements!r}: {what}")
-    if not (math.isfinite(args.n_sigma) and args.n_sigma > 0):
-        raise TrackingError(f"--n-sigma must be finite and > 0, got {args.n_sigma}")
-    if args.no_rrd and args.rrd is not None:
-        raise TrackingError("--rrd and --no-rrd contradict each other; give one of them")
-    if args.no_rrd and args.spawn:
-        raise TrackingError("--spawn needs the recording; drop --no-rrd")
-    rrd = None if args.no_rrd else Path(args.rrd if args.rrd is not None else DEFAULT_RRD)
-    if rrd is not None:
-        check_writable(rrd, "--rrd")
+    rrd = recording_output(args, DEFAULT_RRD)
     if args.json is not None:
         check_writable(args.json, "--json")
     check_distinct({"--measurements": args.measurements, "--rrd": rrd, "--json": args.json})
