@@ -24,6 +24,7 @@ from tracking.errors import ClusterError, TrackingError  # noqa: E402
 from tracking.studies.config import StudyConfig  # noqa: E402
 from tracking.studies.montecarlo import run_monte_carlo  # noqa: E402
 from tracking.studies.montecarlo import runner as mc_runner  # noqa: E402
+from tracking.studies.montecarlo.cluster import quiet_distributed_logs  # noqa: E402
 from tracking.studies.montecarlo.dask_settings import check_dask_environment  # noqa: E402
 
 TINY_MC = ["mc", "--scenario", "platoon", "--method", "rtof", "--filter", "ekf", "--runs", "2", "--duration", "0.2",
@@ -258,3 +259,20 @@ def test_a_worker_killed_mid_study_is_one_line_and_the_study_resumes_to_the_same
     a, b = (json.loads((tmp_path / f).read_text()) for f in ("resumed.json", "s.json"))
     for key in ("anees", "anis", "rmse_x", "rmse_y", "nees", "nis"):
         assert json.dumps(a[key]) == json.dumps(b[key]), key
+
+
+def test_distributed_warnings_are_held_back_while_a_study_uses_the_cluster(caplog):
+    # a worker killed during a gather makes the client log "Couldn't gather 1 keys, rescheduling" on stderr, before
+    # the one line the failed study is reported in (seen in the killed-worker study above)
+    import logging
+
+    client_log = logging.getLogger("distributed.client")
+    before = client_log.level
+    with quiet_distributed_logs():
+        client_log.warning("Couldn't gather 1 keys, rescheduling")
+        logging.getLogger("distributed.scheduler").warning("a scheduler's recovery")
+        client_log.error("an error still shows")
+    assert client_log.level == before
+    client_log.warning("after the study")
+    messages = [r.getMessage() for r in caplog.records if r.name.startswith("distributed")]
+    assert messages == ["an error still shows", "after the study"]

@@ -178,6 +178,25 @@ def _setup_error(exc: BaseException, what: str) -> Exception:
     return ClusterError(f"{what} ({type(exc).__name__}: {_first_line(exc)})")
 
 
+@contextlib.contextmanager
+def quiet_distributed_logs(level: int = logging.ERROR):
+    """distributed's loggers (``distributed``, ``distributed.client``, ... with their own stderr handlers) raised to
+    at least ``level`` while a study uses the cluster, restored after. distributed logs its recoveries as warnings
+    (``Couldn't gather 1 keys, rescheduling`` when a worker dies during a gather), which would precede the one line
+    a failed study is reported in; a failure that stops the study is reported by the study itself."""
+    loggers = [logging.getLogger(name) for name in list(logging.root.manager.loggerDict)
+               if name == "distributed" or name.startswith("distributed.")]
+    saved = [(lg, lg.level) for lg in loggers]
+    for lg in loggers:
+        if lg.getEffectiveLevel() < level:
+            lg.setLevel(level)
+    try:
+        yield
+    finally:
+        for lg, old in saved:
+            lg.setLevel(old)
+
+
 SETUP_ERRORS = (KeyError, ValueError, TypeError, RuntimeError, AttributeError)
 """What distributed raises for a malformed setting (dask.utils.parse_timedelta's KeyError, "Nanny failed to
 start"'s RuntimeError, ...)."""
@@ -195,6 +214,12 @@ def dask_client(workers: int | None, scheduler: str | None, timeout: float, dash
     except SETUP_ERRORS as exc:
         raise _setup_error(exc, "dask[distributed] cannot be imported") from None
     check_dask_environment()             # a malformed worker setting: refused now, not after the workers time out
+    with quiet_distributed_logs():
+        yield from _client(distributed, workers, scheduler, timeout, dashboard)
+
+
+def _client(distributed, workers, scheduler, timeout, dashboard):
+    """The body of :func:`dask_client` (a generator yielding its one value)."""
     if scheduler is not None:
         try:
             client = _connect(distributed.Client, scheduler, timeout)
