@@ -49,7 +49,7 @@ import numpy as np
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
-from tracking.filters.mixture import mix, state_angles, update_bank
+from tracking.filters.mixture import ComponentBank, mix, state_angles, update_bank
 
 RANK_TOLERANCE = 1e-9
 """Eigenvalues of P below this fraction of the largest are its null space (a delayed-state prior's clones are
@@ -170,7 +170,7 @@ def mahalanobis2(d: np.ndarray, C: np.ndarray) -> float:
     return float(d @ np.linalg.lstsq(C, d, rcond=None)[0])
 
 
-class GaussianSumFilter:
+class GaussianSumFilter(ComponentBank):
     """The Gaussian-sum filter (module docstring) with filterpy's names: ``x``, ``P`` (the mixture's moments),
     ``predict(u=None)``, ``update(z, R=R, mask=None, offset=None)``, then ``y``, ``S``, ``SI`` (the mixture's
     innovation), ``weights`` (the components' weights) and ``n_components``.
@@ -193,8 +193,6 @@ class GaussianSumFilter:
         self.weights = np.ones(1)
         self.split_pending = self.gsf.n_components > 1
         self._x, self._P = self.filters[0].x, self.filters[0].P
-        self._saved = None                  # (filters, their priors, weights, split_pending, x, P) before an update
-        self._restoring = False
         self.y = self.S = self.SI = None
         self.likelihood = None
 
@@ -202,65 +200,26 @@ class GaussianSumFilter:
     def n_components(self) -> int:
         return len(self.filters)
 
-    # --- the mixture's mean and covariance --------------------------------------------------------------------
-
-    def _combine(self):
-        if len(self.filters) == 1:
-            return self.filters[0].x, self.filters[0].P
-        X = np.array([np.asarray(f.x, dtype=float) for f in self.filters])
-        P = np.array([np.asarray(f.P, dtype=float) for f in self.filters])
-        x, Pm = mix(X, P, self.weights[:, None], self.angular, int(self.weights.argmax()))
-        return x[0], Pm[0]
-
     def _collapse(self, x, P) -> None:
         """One component N(x, P), split again at the next update (a re-initiation, a covariance repair)."""
-        self._saved = None
-        self._restoring = False
+        self.forget()
         f = self.filters[int(self.weights.argmax())]
         f.x, f.P = np.array(x, dtype=float), np.array(P, dtype=float)
         self.filters, self.weights = [f], np.ones(1)
         self.split_pending = self.gsf.n_components > 1
         self._x, self._P = f.x, f.P
 
-    @property
-    def x(self) -> np.ndarray:
-        return self._x
-
-    @x.setter
-    def x(self, value) -> None:
-        value = np.asarray(value, dtype=float)
-        saved = self._saved
-        if saved is not None and (value is saved[4] or np.array_equal(value, saved[4])):
-            self._restoring = True          # the gate undoes the update: P follows
-            return
+    def assign_x(self, value: np.ndarray) -> None:
         self._collapse(value, self._P)
 
-    @property
-    def P(self) -> np.ndarray:
-        return self._P
-
-    @P.setter
-    def P(self, value) -> None:
-        value = np.asarray(value, dtype=float)
-        saved = self._saved
-        if self._restoring and saved is not None and (value is saved[5] or np.array_equal(value, saved[5])):
-            self.filters = saved[0]
-            for f, (xj, Pj) in zip(self.filters, saved[1]):
-                f.x, f.P = xj, Pj
-            self.weights, self.split_pending = saved[2], saved[3]
-            self._x, self._P = saved[4], saved[5]
-            self._saved = None
-            self._restoring = False
-            return
+    def assign_P(self, value: np.ndarray) -> None:
         self._collapse(self._x, value)
 
-    @property
-    def cholesky_fallbacks(self) -> int:
-        return sum(int(getattr(f, "cholesky_fallbacks", 0)) for f in self.filters)
+    def snapshot_extra(self):
+        return self.split_pending
 
-    @property
-    def eigen_clips(self) -> int:
-        return sum(int(getattr(f, "eigen_clips", 0)) for f in self.filters)
+    def restore_extra(self, extra) -> None:
+        self.split_pending = extra
 
     # --- the bank ---------------------------------------------------------------------------------------------
 
@@ -316,29 +275,23 @@ class GaussianSumFilter:
 
     def predict(self, u=None) -> None:
         """Every component's prediction; the weights stay."""
-        self._saved = None
-        self._restoring = False
+        self.forget()
         for f in self.filters:
             f.predict(u)
-        self._x, self._P = self._combine()
+        self.end()
 
     def update(self, z, R=None, mask=None, offset=None) -> None:
         """The split if one is pending, every component's update, the weights from the innovations' likelihoods,
         pruning and merging, the mixture's moments."""
-        filters = list(self.filters)
-        priors = [(np.array(f.x, dtype=float), np.array(f.P, dtype=float)) for f in filters]
-        saved = (filters, priors, self.weights.copy(), self.split_pending, self._x, self._P)
+        saved = self.snapshot()
         if self.split_pending:
             self.split(R, mask, offset)
         bank = update_bank(self.filters, z, R, mask, offset, self.weights)
         self.y, self.S, self.SI, self.weights = bank.y, bank.S, bank.SI, bank.weights
-        loglik = bank.loglik
         if len(self.filters) > 1:
             self._prune_and_merge()
-        self.likelihood = loglik
-        self._x, self._P = self._combine()
-        self._saved = saved
-        self._restoring = False
+        self.likelihood = bank.loglik
+        self.end(saved)
 
 
 def gsf_factory(component_factory_of):

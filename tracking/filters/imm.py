@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.filters.mixture import mix, state_angles, update_bank
+from tracking.filters.mixture import ComponentBank, mix, state_angles, update_bank
 
 DEFAULT_MODE_NAMES = ("quiet", "moderate", "manoeuvre")
 
@@ -162,7 +162,7 @@ class ModeProcess:
     dt: float
 
 
-class InteractingMultipleModel:
+class InteractingMultipleModel(ComponentBank):
     """The IMM filter (module docstring) with filterpy's names: ``x``, ``P`` (the moment-matched mixture),
     ``predict(u=None)``, ``update(z, R=R, mask=None, offset=None)``, then ``y``, ``S``, ``SI`` (the mixture's
     innovation), and ``mode_probability`` (r,) (the mode probabilities after the last step) with ``mode_names``.
@@ -188,61 +188,27 @@ class InteractingMultipleModel:
         self.filters = [mode_factory(obs, ModeProcess(F=F, Q=s * Q, dt=dt), config, x0, P0) for s in imm.q_scales]
         self.mu = self.initial_probability.copy()
         self._x, self._P = self._combine()
-        self._saved = None                  # (per-mode priors, μ, x, P) before the last update
-        self._restoring = False
         self.y = self.S = self.SI = None
         self.likelihood = None
 
-    # --- the mixture's mean and covariance --------------------------------------------------------------------
-
-    def _stack(self):
-        X = np.array([np.asarray(f.x, dtype=float) for f in self.filters])
-        P = np.array([np.asarray(f.P, dtype=float) for f in self.filters])
-        return X, P
-
-    def _combine(self):
-        if len(self.filters) == 1:
-            return self.filters[0].x, self.filters[0].P
-        X, P = self._stack()
-        x, Pm = mix(X, P, self.mu[:, None], self.angular, int(self.mu.argmax()))
-        return x[0], Pm[0]
-
     @property
-    def x(self) -> np.ndarray:
-        return self._x
+    def mu(self) -> np.ndarray:
+        """The mode probabilities μ: the bank's weights."""
+        return self.weights
 
-    @x.setter
-    def x(self, value) -> None:
-        value = np.asarray(value, dtype=float)
-        saved = self._saved
-        if saved is not None and (value is saved[2] or np.array_equal(value, saved[2])):
-            self._restoring = True          # the gate undoes the update: P follows
-            return
-        self._restoring = False
-        self._saved = None
+    @mu.setter
+    def mu(self, value) -> None:
+        self.weights = value
+
+    def assign_x(self, value: np.ndarray) -> None:
+        """A re-initiation: every mode at x, keeping its own P; the initial mode probabilities."""
         for f in self.filters:
             f.x = value.copy()
         self.mu = self.initial_probability.copy()
         self._x = value.copy()
 
-    @property
-    def P(self) -> np.ndarray:
-        return self._P
-
-    @P.setter
-    def P(self, value) -> None:
-        value = np.asarray(value, dtype=float)
-        saved = self._saved
-        if self._restoring and saved is not None and (value is saved[3] or np.array_equal(value, saved[3])):
-            for f, (xj, Pj) in zip(self.filters, saved[0]):
-                f.x, f.P = xj, Pj
-            self.mu = saved[1]
-            self._x, self._P = saved[2], saved[3]
-            self._saved = None
-            self._restoring = False
-            return
-        self._restoring = False
-        self._saved = None
+    def assign_P(self, value: np.ndarray) -> None:
+        """A covariance repair: every mode at the combined x and this P."""
         for f in self.filters:
             f.x = self._x.copy()
             f.P = value.copy()
@@ -253,25 +219,17 @@ class InteractingMultipleModel:
         """μ (r,): after an update the posterior mode probabilities, after a predict-only step the predicted."""
         return self.mu.copy()
 
-    @property
-    def cholesky_fallbacks(self) -> int:
-        return sum(int(getattr(f, "cholesky_fallbacks", 0)) for f in self.filters)
-
-    @property
-    def eigen_clips(self) -> int:
-        return sum(int(getattr(f, "eigen_clips", 0)) for f in self.filters)
-
     # --- the protocol -----------------------------------------------------------------------------------------
 
     def predict(self, u=None) -> None:
         """Mixing (steps 1-2 of the module docstring), then every mode's prediction; μ ← c̄."""
-        self._saved = None
-        self._restoring = False
+        self.forget()
         T, mu = self.transition, self.mu
         cbar = T.T @ mu
         if len(self.filters) > 1:
             # μ_i|j: column j mixes mode j's prior; a mode of zero predicted probability keeps its own state
-            X, P = self._stack()
+            X = np.array([np.asarray(f.x, dtype=float) for f in self.filters])
+            P = np.array([np.asarray(f.P, dtype=float) for f in self.filters])
             W = T * mu[:, None]
             live = cbar > 0
             W[:, live] /= cbar[live]
@@ -282,19 +240,15 @@ class InteractingMultipleModel:
         for f in self.filters:
             f.predict(u)
         self.mu = cbar / cbar.sum()
-        self._x, self._P = self._combine()
+        self.end()
 
     def update(self, z, R=None, mask=None, offset=None) -> None:
         """Every mode's update, the mode probabilities from the innovations' likelihoods, the combination."""
-        priors = [(np.array(f.x, dtype=float), np.array(f.P, dtype=float)) for f in self.filters]
-        saved = (priors, self.mu.copy(), self._x, self._P)
+        saved = self.snapshot()
         bank = update_bank(self.filters, z, R, mask, offset, self.mu)
         self.y, self.S, self.SI, self.mu = bank.y, bank.S, bank.SI, bank.weights
-        loglik = bank.loglik
-        self.likelihood = loglik
-        self._x, self._P = self._combine()
-        self._saved = saved
-        self._restoring = False
+        self.likelihood = bank.loglik
+        self.end(saved)
 
 
 def imm_factory(mode_factory_of):

@@ -15,6 +15,7 @@ The innovation of a mixture whose predicted measurement density is Σ_j w_j N(�
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,3 +121,113 @@ def update_bank(filters, z, R, mask, offset, prior: np.ndarray) -> BankUpdate:
         if post.sum() > 0:
             weights = post / post.sum()
     return BankUpdate(y, Sm, np.linalg.inv(Sm), weights, loglik)
+
+
+@dataclass(frozen=True)
+class BankState:
+    """A bank as it was before an update (:class:`ComponentBank`): its components, their (x, P), the weights, the
+    reported mixture x, P, and what a subclass keeps beside them (``extra``)."""
+
+    filters: list
+    priors: list
+    weights: np.ndarray
+    x: np.ndarray
+    P: np.ndarray
+    extra: object = None
+
+
+class ComponentBank(ABC):
+    """What the IMM and the Gaussian-sum filter share: a bank of registered filters (``filters``) with weights
+    (``weights``), reported as their moment-matched mixture ``x``, ``P`` (angles wrapped, :func:`mix`), and the
+    loop's assignments. The x and P the bank reported before its last update, assigned back (the χ² gate's
+    rejection: x first, then P), restore the whole bank as it was; any other x or P is the subclass's
+    :meth:`assign_x` / :meth:`assign_P` (a re-initiation, a covariance repair).
+
+    A subclass sets ``filters``, ``weights``, ``angular`` (the state's angle indices), ``_x``, ``_P`` and calls
+    :meth:`begin` before and :meth:`end` after its own predict and update."""
+
+    _saved: BankState | None = None
+    _restoring: bool = False
+
+    def _combine(self):
+        if len(self.filters) == 1:
+            return self.filters[0].x, self.filters[0].P
+        X = np.array([np.asarray(f.x, dtype=float) for f in self.filters])
+        P = np.array([np.asarray(f.P, dtype=float) for f in self.filters])
+        x, Pm = mix(X, P, self.weights[:, None], self.angular, int(self.weights.argmax()))
+        return x[0], Pm[0]
+
+    def snapshot(self) -> BankState:
+        """The bank before an update; :meth:`end` keeps it for the gate's restore."""
+        filters = list(self.filters)
+        priors = [(np.array(f.x, dtype=float), np.array(f.P, dtype=float)) for f in filters]
+        return BankState(filters, priors, self.weights.copy(), self._x, self._P, self.snapshot_extra())
+
+    def snapshot_extra(self):
+        """What a subclass keeps beside the components (nothing here)."""
+        return None
+
+    def restore_extra(self, extra) -> None:
+        """Put back what :meth:`snapshot_extra` kept (nothing here)."""
+        return None
+
+    def forget(self) -> None:
+        """No restore after this (a predict, an assignment)."""
+        self._saved = None
+        self._restoring = False
+
+    def end(self, saved: BankState | None = None) -> None:
+        """After a predict (``saved`` None) or an update (the bank before it): the mixture's moments."""
+        self._x, self._P = self._combine()
+        self._saved = saved
+        self._restoring = False
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._x
+
+    @x.setter
+    def x(self, value) -> None:
+        value = np.asarray(value, dtype=float)
+        saved = self._saved
+        if saved is not None and (value is saved.x or np.array_equal(value, saved.x)):
+            self._restoring = True          # the gate undoes the update: P follows
+            return
+        self.forget()
+        self.assign_x(value)
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._P
+
+    @P.setter
+    def P(self, value) -> None:
+        value = np.asarray(value, dtype=float)
+        saved = self._saved
+        if self._restoring and saved is not None and (value is saved.P or np.array_equal(value, saved.P)):
+            self.filters = saved.filters
+            for f, (xj, Pj) in zip(self.filters, saved.priors):
+                f.x, f.P = xj, Pj
+            self.weights = saved.weights
+            self.restore_extra(saved.extra)
+            self._x, self._P = saved.x, saved.P
+            self.forget()
+            return
+        self.forget()
+        self.assign_P(value)
+
+    @abstractmethod
+    def assign_x(self, value: np.ndarray) -> None:
+        """An x that is not a restore (a re-initiation)."""
+
+    @abstractmethod
+    def assign_P(self, value: np.ndarray) -> None:
+        """A P that is not a restore (a covariance repair)."""
+
+    @property
+    def cholesky_fallbacks(self) -> int:
+        return sum(int(getattr(f, "cholesky_fallbacks", 0)) for f in self.filters)
+
+    @property
+    def eigen_clips(self) -> int:
+        return sum(int(getattr(f, "eigen_clips", 0)) for f in self.filters)
