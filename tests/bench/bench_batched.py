@@ -19,11 +19,7 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
-
-from tracking.methods.observation import observation_function
-from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
+from tests.bench.bare_filterpy import bare_ekf, rtof_problem
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
 from tracking.studies.montecarlo.tasks import child_seed, compute_chunk
@@ -33,35 +29,6 @@ STEPS = 1201
 N1, N2 = 8, 40
 REPEATS = 3
 GOAL = 0.5
-X0 = np.array([0.2, 8.0, 0.1, 1.5, 0.02, 0.0])
-P0 = np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2
-
-
-def bare_problem():
-    process = ProcessModel(q_long=0.5, q_lat=0.05, q_yaw=1e-3)
-    obs = observation_function("rtof", 1.6, 1.6, process.dt)
-    rng = np.random.default_rng(7)
-    X = sample_trajectory(X0, STEPS, rng, process)
-    var = np.full((STEPS, 4), 0.02**2)
-    z = obs.h(X) + np.sqrt(var) * rng.standard_normal(var.shape)
-    return process, obs, z, var
-
-
-def bare_ekf(process, obs, z, var) -> float:
-    f = ExtendedKalmanFilter(NX, obs.n_obs)
-    f.x, f.P, f.F, f.Q = X0.copy(), P0.copy(), process.F, process.Q
-    cache = {}
-
-    def HJ(x):
-        h, H = obs.h_and_jacobian(x)
-        cache["h"] = h
-        return H
-    t0 = time.process_time()
-    for k in range(STEPS):
-        if k:
-            f.predict()
-        f.update(z[k], HJ, lambda x: cache["h"], R=np.diag(var[k]))
-    return time.process_time() - t0
 
 
 def chunk_cost(config, cache, runs: int, offset: int) -> float:
@@ -76,7 +43,7 @@ def test_batched_marginal_run_vs_bare_filterpy(benchmark):
     assert config.duration is None
     cache = VarianceCache()
     compute_chunk(config, [child_seed(0, 0)], [0], cache)          # the study's variances, imports
-    problem = bare_problem()
+    problem = rtof_problem(STEPS)
     bare, marginal = [], []
     for r in range(REPEATS):
         bare.append(bare_ekf(*problem))

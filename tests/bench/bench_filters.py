@@ -17,8 +17,9 @@ import time
 
 import numpy as np
 import pytest
-from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
+from tests.bench.bare_filterpy import P0, X0, bare_ekf
 from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
 from tracking.methods.observation import observation_function
@@ -26,8 +27,6 @@ from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
 
 N = 1000
 REPEATS = 5
-X0 = np.array([0.2, 8.0, 0.1, 1.5, 0.02, 0.0])
-P0 = np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2
 
 
 def problem(method):
@@ -41,24 +40,6 @@ def problem(method):
         var[:, 5] = 1.5e-3**2
     z = obs.h(X) + np.sqrt(var) * rng.standard_normal(var.shape)
     return process, obs, z, var
-
-
-def bare_ekf(process, obs, z, var):
-    f = ExtendedKalmanFilter(NX, obs.n_obs)
-    f.x, f.P, f.F, f.Q = X0.copy(), P0.copy(), process.F, process.Q
-    cache = {}
-
-    def HJ(x):
-        h, H = obs.h_and_jacobian(x)
-        cache["h"] = h
-        return H
-    residual = obs.residual if obs.any_angular else np.subtract
-    t0 = time.process_time()
-    for k in range(N):
-        if k:
-            f.predict()
-        f.update(z[k], HJ, lambda x: cache["h"], R=np.diag(var[k]), residual=residual)
-    return time.process_time() - t0
 
 
 def bare_ukf(process, obs, z, var):

@@ -1,6 +1,6 @@
 """Cost of the run pipeline where it is largest (pytest-benchmark; ratios measured in one run, no timing assertion).
 
-Run: ``pytest tests/bench/bench_pipeline.py --benchmark-only -p no:randomly -s``.
+Run: ``pytest tests/bench/bench_pipeline.py --benchmark-only -n 0 -p no:randomly -s``.
 
 * **matched-truth Monte Carlo run / bare filterpy EKF loop**: the marginal CPU cost of one more run of the default
   study with ``truth="matched"`` (``platoon``, RToF, EKF, 1201 steps at 200 Hz: its own truth, its σ_w² sampled at
@@ -21,11 +21,7 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
-
-from tracking.methods.observation import observation_function
-from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
+from tests.bench.bare_filterpy import bare_ekf, rtof_problem
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
 from tracking.studies.montecarlo.tasks import child_seed, compute_chunk
@@ -38,37 +34,6 @@ RUNS = 8
 REPEATS = 3
 MATCHED_GOAL = 0.25
 AOA1_GOAL = 2.0
-X0 = np.array([0.2, 8.0, 0.1, 1.5, 0.02, 0.0])
-P0 = np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2
-
-
-def bare_problem():
-    """A 6-state vehicle trajectory of the process model and its four noisy RToF ranges over :data:`STEPS`."""
-    process = ProcessModel(q_long=0.5, q_lat=0.05, q_yaw=1e-3)
-    obs = observation_function("rtof", 1.6, 1.6, process.dt)
-    rng = np.random.default_rng(7)
-    X = sample_trajectory(X0, STEPS, rng, process)
-    var = np.full((STEPS, 4), 0.02**2)
-    z = obs.h(X) + np.sqrt(var) * rng.standard_normal(var.shape)
-    return process, obs, z, var
-
-
-def bare_ekf(process, obs, z, var) -> float:
-    """CPU seconds of filterpy's EKF over ``z``: predict and update per step, nothing else."""
-    f = ExtendedKalmanFilter(NX, obs.n_obs)
-    f.x, f.P, f.F, f.Q = X0.copy(), P0.copy(), process.F, process.Q
-    cache = {}
-
-    def HJ(x):
-        h, H = obs.h_and_jacobian(x)
-        cache["h"] = h
-        return H
-    t0 = time.process_time()
-    for k in range(z.shape[0]):
-        if k:
-            f.predict()
-        f.update(z[k], HJ, lambda x: cache["h"], R=np.diag(var[k]))
-    return time.process_time() - t0
 
 
 def chunk_cost(config, cache, shared, runs: int, offset: int) -> float:
@@ -83,7 +48,7 @@ def test_matched_run_vs_bare_filterpy(benchmark):
     cache = VarianceCache()
     shared = prepare_study(config, cache)
     chunk_cost(config, cache, shared, 1, 0)                  # imports, first-use tables
-    problem = bare_problem()
+    problem = rtof_problem(STEPS)
     bare, marginal = [], []
     for r in range(REPEATS):
         bare.append(bare_ekf(*problem))
