@@ -140,22 +140,20 @@ def tracker_rows(cells=DEFAULT_CELLS, filters=None, truths=TRUTHS, runs: int = R
     return rows
 
 
-def _verdict(value: float, interval) -> str:
-    lo, hi = interval
-    if value > hi:
-        return f"**{value:.3g}** [{lo:.3g}, {hi:.3g}]"
-    if value < lo:
-        return f"*{value:.3g}* [{lo:.3g}, {hi:.3g}]"
-    return f"{value:.3g} [{lo:.3g}, {hi:.3g}]"
-
-
 def _ratio(value: float, interval) -> str:
+    """The value, bold above its interval, italic below."""
     lo, hi = interval
     if value > hi:
         return f"**{value:.3g}**"
     if value < lo:
         return f"*{value:.3g}*"
     return f"{value:.3g}"
+
+
+def _verdict(value: float, interval) -> str:
+    """:func:`_ratio` followed by the interval."""
+    lo, hi = interval
+    return f"{_ratio(value, interval)} [{lo:.3g}, {hi:.3g}]"
 
 
 TABLE_HEADER = ("| method / scenario | truth | filter | steps | ANEES (last step) | ANEES (time mean) | ANIS | "
