@@ -137,11 +137,12 @@ def test_a_run_does_not_depend_on_its_stack(rng):
         run_filters(obs, process, config, x0, P, z, var, seeds=seeds[:2])
 
 
-def test_monte_carlo_results_do_not_depend_on_the_chunking():
+@pytest.mark.parametrize("coupling", ["tight", "loose"])
+def test_monte_carlo_results_do_not_depend_on_the_chunking(coupling):
     """The same pf study serially in chunks of 1 and of 3 runs: identical numbers (each run's filter seeded from
-    its own SeedSequence child)."""
+    its own SeedSequence child), with the tight and the loose coupling (the fixes through the same loop)."""
     config = StudyConfig(scenario="platoon", method="rtof", filter="pf", truth="matched", duration=0.1,
-                         particles=64, trials=10)
+                         particles=64, trials=10, coupling=coupling)
     a = run_monte_carlo(config, 3, seed=5, progress=False, chunk_runs=1)
     b = run_monte_carlo(config, 3, seed=5, progress=False, chunk_runs=3)
     for ra, rb in zip(a.records, b.records):

@@ -32,6 +32,7 @@ import numpy as np
 from measurement.errors import MeasurementError
 from measurement.estimators import position_fix
 from tracking.errors import TrackingError
+from tracking.filters.loop import run_filters
 
 
 class FixObservation:
@@ -117,3 +118,18 @@ def _positive_definite(C: np.ndarray) -> bool:
     except np.linalg.LinAlgError:
         return False
     return True
+
+
+def filter_fixes(obs, process, config, x0, P0, z, variances, inputs=None, per_state: bool = False, seeds=None
+                 ) -> list[tuple]:
+    """Loose coupling of B runs through the one loop: each run's position fixes (:func:`position_fix_sequence`
+    from its measured G (B, n, m) with σ_w² (B, n, m), started at its prior mean x0 (B, nx)), then all runs' fixes
+    through one :func:`tracking.filters.loop.run_filters` call with h(x) = P(x) and R = the fixes' CRLB (variances
+    and correlations). ``inputs``, ``per_state`` and ``seeds`` as for ``run_filters``. Returns (FilterRun,
+    FixSequence) per run."""
+    fobs = FixObservation(obs)
+    fixes = [position_fix_sequence(fobs, zb, vb, xb) for zb, vb, xb in zip(z, variances, x0)]
+    frs = run_filters(fobs, process, config, x0, P0, np.stack([f.z for f in fixes]),
+                      np.stack([f.variances for f in fixes]), inputs, None, None,
+                      np.stack([f.correlations for f in fixes]), per_state, seeds)
+    return list(zip(frs, fixes))

@@ -39,7 +39,7 @@ import numpy as np
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
-from tracking.filters.loose import FixObservation, position_fix_sequence
+from tracking.filters.loose import filter_fixes
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, method_specs
@@ -259,12 +259,8 @@ def track(measurements, method: str, filter: str | None = None,
     fc = config.filter_config()
     notes = []
     if config.coupling == "loose":
-        # as tracking.studies.vehicle_run.filter_fixes: the per-step position fixes through the one loop
-        fobs = FixObservation(obs)
-        fix = position_fix_sequence(fobs, z, R, x0)
-        fr = run_filters(fobs, process, fc, x0[None], P0[None], fix.z[None], fix.variances[None],
-                         None if inputs is None else inputs[None], None, None, fix.correlations[None],
-                         per_state=True, seeds=_seeds(config))[0]
+        fr = filter_fixes(obs, process, fc, x0[None], P0[None], z[None], R[None],
+                          None if inputs is None else inputs[None], per_state=True, seeds=_seeds(config))[0][0]
         residual = residual_var = np.full_like(z, np.nan)
     else:
         initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),

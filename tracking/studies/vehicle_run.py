@@ -73,7 +73,7 @@ from measurement.procedures.base import residual as procedure_residual
 from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
-from tracking.filters.loose import FixObservation, position_fix_sequence
+from tracking.filters.loose import filter_fixes as loose_fixes
 from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.selection import is_alias, is_selection
@@ -386,15 +386,13 @@ def filter_fixes(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -
     """Loose coupling (:mod:`tracking.filters.loose`): each run's position fixes from its measured G and σ_w²,
     then all runs' fixes through one call of the one loop. The residuals of G are not available (NaN)."""
     first = preps[0]
-    fobs = FixObservation(first.obs)
-    fixes = [position_fix_sequence(fobs, p.z, p.R_filter, p.x_hat0) for p in preps]
     inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
-    frs = run_filters(fobs, first.process, first.config.filter_config(), np.stack([p.x_hat0 for p in preps]),
-                      np.stack([p.P0 for p in preps]), np.stack([f.z for f in fixes]),
-                      np.stack([f.variances for f in fixes]), inputs, None, None,
-                      np.stack([f.correlations for f in fixes]), per_state)
+    done = loose_fixes(first.obs, first.process, first.config.filter_config(), np.stack([p.x_hat0 for p in preps]),
+                       np.stack([p.P0 for p in preps]), np.stack([p.z for p in preps]),
+                       np.stack([p.R_filter for p in preps]), inputs, per_state,
+                       [filter_seed(p.ss) for p in preps])
     out = []
-    for prep, fix, fr in zip(preps, fixes, frs):
+    for prep, (fr, fix) in zip(preps, done):
         failed = f"; {fix.failed} steps without a fix (predict-only)" if fix.failed else ""
         prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
                           f"NIS is the fixes' (dof = len(P)); per-observation residuals are not available{failed}")
