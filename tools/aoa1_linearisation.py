@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from tracking import StudyConfig, run_study
+from tracking import StudyConfig, VarianceCache, run_study
 from tracking.filters.filterpy_adapter import residual_function
 from tracking.filters.registry import register_filter, unregister_filter
 from tracking.metrics.consistency import anees
@@ -153,14 +153,16 @@ def measure(scenario: str, seed: int, runs: int, variants) -> dict:
     for v in variants:
         register_filter(f"lin_{v}", lambda obs, process, config, x0, P0, v=v:
                         LinearisedKF(obs, process, config, x0, P0, truth["x"], v))
+    cache = VarianceCache()                  # each run's σ_w² drawn once for all the variants
     try:
         for s in np.random.SeedSequence(seed).spawn(runs):
-            r = run_study(StudyConfig(scenario=scenario, method="aoa1", filter="ekf", truth="matched"), seed=s)
+            r = run_study(StudyConfig(scenario=scenario, method="aoa1", filter="ekf", truth="matched"), seed=s,
+                          cache=cache)
             truth["x"] = r.x_true
             out["EKF (registered)"].append(r.nees)
             for v in variants:
                 o = run_study(StudyConfig(scenario=scenario, method="aoa1", filter=f"lin_{v}", truth="matched"),
-                              seed=s)
+                              seed=s, cache=cache)
                 assert np.array_equal(o.x_true, r.x_true) and np.array_equal(o.z, r.z, equal_nan=True)
                 out[v].append(o.nees)
     finally:

@@ -20,6 +20,7 @@ from tracking.studies import chain_growth, method_comparison
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
 from tracking.studies.selection import select_members
+from tracking.studies.variances import VarianceCache
 
 
 def choice_at_estimate(runs: int = 5) -> None:
@@ -28,8 +29,9 @@ def choice_at_estimate(runs: int = 5) -> None:
         sc = scenarios.get(scenario)
         obs = observation_function("best", sc.L, sc.D, config.aoa1_dt)
         same = total = 0
+        cache = VarianceCache()
         for child in np.random.SeedSequence(0).spawn(runs):
-            r = run_study(config, child)
+            r = run_study(config, child, cache)
             alt = select_members(obs, r.x_est, r.R, r.valid_obs, config.aoa1_lag)
             same += int(np.count_nonzero(alt.choice == r.selection.choice))
             total += r.n_steps

@@ -21,6 +21,7 @@ PUBLIC_API = {
     "StudyConfig": "tracking.studies.config",
     "RunResult": "tracking.studies.results",
     "run_study": "tracking.studies.run",
+    "VarianceCache": "tracking.studies.variances",
     "MonteCarloResult": "tracking.studies.results",
     "run_monte_carlo": "tracking.studies.montecarlo.runner",
     "MethodSpec": "tracking.methods.spec",

@@ -150,7 +150,9 @@ def matched_runs(config, runs: int = 20, seed: int = 0) -> list:
     """``runs`` runs of ``config`` (``tracking.run_study``) with seeds ``SeedSequence(seed).spawn(runs)``."""
     if not isinstance(runs, (int, np.integer)) or isinstance(runs, bool) or runs < 2:
         raise TrackingError(f"runs must be an integer >= 2, got {runs!r}")
-    return [tracking.run_study(config, seed=child) for child in np.random.SeedSequence(int(seed)).spawn(int(runs))]
+    cache = tracking.VarianceCache()     # one memo for the runs of this call
+    return [tracking.run_study(config, seed=child, cache=cache)
+            for child in np.random.SeedSequence(int(seed)).spawn(int(runs))]
 
 
 def consistency_check(config, runs: int = 20, seed: int = 0, confidence: float = CONFIDENCE) -> ConsistencyReport:

@@ -14,22 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from tracking.studies.variances import DEFAULT_CACHE
-
 HERE = Path(__file__).resolve().parent
 _spec = importlib.util.spec_from_file_location("make_golden", HERE / "make_golden.py")
 make_golden = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(make_golden)
-
-
-@pytest.fixture(autouse=True)
-def fresh_variance_memo():
-    """Each case starts as the recorded ``vlp-track`` process did, with an empty variance memo: the recorded
-    ``variance_computations`` count the draws that process made, which an earlier test of the same session (or
-    of the same pytest-xdist worker) would otherwise have made for it."""
-    DEFAULT_CACHE.clear()
-    yield
-    DEFAULT_CACHE.clear()
 
 
 @pytest.mark.parametrize("name", sorted(make_golden.CASES))

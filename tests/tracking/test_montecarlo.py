@@ -403,3 +403,16 @@ def test_robot_runs_through_the_study_function():
                                    rtol=1e-13)
         assert (res.rmse_z is not None) == (scenario == "robot-3d")
         assert ("rmse_z" in res.summary()) == (scenario == "robot-3d")
+
+
+def test_a_study_owns_its_variance_memo():
+    """No memo outlives a call: a study, or a run, draws the σ_w² it needs whatever ran earlier in the process,
+    so the counts it reports do not depend on test order; one memo passed to several calls is drawn once."""
+    first = run_monte_carlo(CFG, 2, seed=4, progress=False)
+    again = run_monte_carlo(CFG, 2, seed=4, progress=False)
+    assert first.variance_computations == again.variance_computations == 1
+    assert_same(first, again)
+    memo = VarianceCache()
+    run_study(CFG, 1, cache=memo)
+    run_study(CFG, 2, cache=memo)
+    assert (memo.misses, memo.hits) == (1, 1)

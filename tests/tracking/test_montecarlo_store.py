@@ -325,8 +325,7 @@ def test_another_studys_variance_cache_in_out_is_not_used(tmp_path):
 def test_a_broken_variance_cache_is_one_note_on_stderr_and_the_same_numbers(tmp_path):
     d = tmp_path / "s"
     argv = MC + ["--runs", "2"] + SHORT + ["--out", str(d), "--json", str(tmp_path / "a.json")]
-    with mock.patch("tracking.studies.run.DEFAULT_CACHE", VarianceCache()):   # a fresh memo: the draw is made
-        assert main(argv) == 0
+    assert main(argv) == 0                    # the study's own memo: the draw is made and written
     (cache,) = list((d / "variances").iterdir())
     data = cache.read_bytes()
     cache.write_bytes(_flip(data, 8 * data.rfind(b"PK\x05\x06")))                  # the zip's end record

@@ -28,7 +28,7 @@ from tracking.studies.config import StudyConfig
 from tracking.studies.platforms import platform_of
 from tracking.studies.results import RunResult
 from tracking.studies.study_setup import StudyShared
-from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
+from tracking.studies.variances import VarianceCache
 
 
 def run_studies_batched(config: StudyConfig, seed_sequences: Sequence, cache: VarianceCache | None = None,
@@ -58,7 +58,7 @@ def run_studies_counted(config: StudyConfig, seed_sequences: Sequence, cache: Va
         return []
     if shared is not None:
         shared.check(config)
-    cache = DEFAULT_CACHE if cache is None else cache
+    cache = VarianceCache() if cache is None else cache
     platform = platform_of(config, registry)
     before = cache.misses
     setup = platform.setup(config, cache, registry) if shared is None else shared.setup

@@ -40,7 +40,7 @@ from tracking.studies.run import run_study
 from tracking.studies.scenario_input import scenario_by_name
 from tracking.studies.seeds import seed_sequence
 from tracking.studies.study_setup import StudyShared, prepare_study
-from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
+from tracking.studies.variances import VarianceCache
 
 LINK_SEED_CHILD = 1000
 """Link i ≥ 2 of a run draws from child ``LINK_SEED_CHILD + i`` of the run's SeedSequence."""
@@ -240,7 +240,7 @@ def run_chain(config: StudyConfig, seed=None, cache: VarianceCache | None = None
         :func:`prepare_chain` of ``config``, done once for the runs of a study.
     """
     ss = seed_sequence(config.seed if seed is None else seed)
-    cache = DEFAULT_CACHE if cache is None else cache
+    cache = VarianceCache() if cache is None else cache
     K = n_vehicles(config) - 1
     if shared is not None and len(shared) != K:
         raise TrackingError(f"shared must hold the set-up of each of the {K} links, got {len(shared)}")

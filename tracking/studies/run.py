@@ -20,9 +20,9 @@ from tracking.studies.filter_check import check_study_filter
 from tracking.studies.platforms import platform_of
 from tracking.studies.results import RunResult
 from tracking.studies.study_setup import StudyShared, prepare_study
-from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
+from tracking.studies.variances import VarianceCache
 
-__all__ = ["DEFAULT_CACHE", "RunResult", "StudyConfig", "StudyShared", "VarianceCache", "prepare_study", "run_study"]
+__all__ = ["RunResult", "StudyConfig", "StudyShared", "VarianceCache", "prepare_study", "run_study"]
 
 
 def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
@@ -34,7 +34,8 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     config : StudyConfig
     seed : int or numpy.random.SeedSequence, optional
     cache : VarianceCache, optional
-        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
+        Variance memo (default: a new one for this call; pass one :class:`VarianceCache` to several calls, or
+        ``shared``, so that they draw the σ_w² of a geometry once).
     registry : mapping
         Method registry (default: :data:`tracking.methods.registry.METHODS`).
     shared : StudyShared, optional
@@ -54,7 +55,7 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     check_study_filter(config)          # a filter outside the protocol is refused before the run, in one line
     if shared is not None:
         shared.check(config)
-    cache = DEFAULT_CACHE if cache is None else cache
+    cache = VarianceCache() if cache is None else cache
     setup = None if shared is None else shared.setup
     prep = platform.prepare(config, seed, cache, registry, setup)
     return platform.filter_and_finish([prep], single=True)[0]

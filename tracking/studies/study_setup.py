@@ -31,7 +31,7 @@ from tracking.methods.registry import METHODS
 from tracking.methods.spec import MethodSpec
 from tracking.studies.config import StudyConfig
 from tracking.studies.platforms import platform_of
-from tracking.studies.variances import DEFAULT_CACHE, VarianceCache
+from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_setup import VehicleSetup
 
 
@@ -73,7 +73,7 @@ def prepare_study(config: StudyConfig, cache: VarianceCache | None = None,
     ----------
     config : StudyConfig
     cache : VarianceCache, optional
-        Memo of the shared sampled variances (default: the per-process ``DEFAULT_CACHE``).
+        Memo of the shared sampled variances (default: a new one for this call).
     registry : mapping
         Method registry.
 
@@ -88,7 +88,7 @@ def prepare_study(config: StudyConfig, cache: VarianceCache | None = None,
     """
     if not isinstance(config, StudyConfig):
         raise TrackingError(f"config must be a tracking.studies.config.StudyConfig, got {type(config).__name__}")
-    cache = DEFAULT_CACHE if cache is None else cache
+    cache = VarianceCache() if cache is None else cache
     platform = platform_of(config, registry)
     misses = cache.misses
     setup = platform.setup(config, cache, registry)

@@ -154,10 +154,6 @@ def _parse_cache_file(data: bytes, key: str) -> SampledVariances:
                             entries["snr"], entries["valid_obs"])
 
 
-DEFAULT_CACHE = VarianceCache()
-"""Per-process memo used when no cache is passed (a memo of a pure function: it cannot change results)."""
-
-
 def geometry_digest(link) -> str:
     """Hex digest of everything in a LinkGeometry the procedures read."""
     h = hashlib.blake2b(digest_size=16)

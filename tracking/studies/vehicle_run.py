@@ -90,7 +90,7 @@ from tracking.studies.results import RunResult
 from tracking.studies.seeds import child_generator, filter_seed, seed_sequence
 from tracking.studies.selection import MemberSelection, select_members
 from tracking.studies.snapshot import snapshot_bound, true_measurement_information
-from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
+from tracking.studies.variances import VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry
 from tracking.studies.vehicle_setup import (
     VehicleSetup,
@@ -260,7 +260,7 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
         The run's seed (``config.seed`` if None). Children 0..3 of its SeedSequence draw the matched truth, the
         initial error, the measurement and (``matched_variances="truth"``) the variances.
     cache : VarianceCache, optional
-        Variance memo (default: the per-process :data:`DEFAULT_CACHE`).
+        Variance memo (default: a new one for this call).
     registry : mapping
         Method registry (default :data:`tracking.methods.registry.METHODS`).
     shared : VehicleSetup, optional
@@ -279,7 +279,7 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     """
     t_start = time.perf_counter()
     ss = seed_sequence(config.seed if seed is None else seed)
-    cache = DEFAULT_CACHE if cache is None else cache
+    cache = VarianceCache() if cache is None else cache
     if shared is None:
         setup = prepare_vehicle(config, cache, registry)
     else:

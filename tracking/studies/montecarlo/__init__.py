@@ -45,9 +45,9 @@ machine, its disk cache ``out_dir/variances/``, so a resumed study does not draw
 prepared in this process and scattered to every worker once (``Client.scatter(..., broadcast=True)``); the runs are
 submitted in chunks of :func:`~tracking.studies.montecarlo.tasks.chunk_size` runs per task
 (ceil(missing / (4 · workers)), at most 16), and each chunk's runs are saved as soon as the chunk returns.
-``broadcast_variances=False`` prepares the shared work in each chunk instead, through its worker's own memo (one
-variance draw per worker). :attr:`MonteCarloResult.variance_computations` counts the variance cache misses of the
-study. The numbers do not depend on any of this.
+``broadcast_variances=False`` prepares the shared work in each chunk instead, through a memo of the study's that
+is scattered to every worker (one variance draw per worker). :attr:`MonteCarloResult.variance_computations` counts
+the variance cache misses of the study. The numbers do not depend on any of this.
 
 Aggregates (:func:`aggregate_runs`, confidence 95 % two-sided by default)
 -----------------------------------------------------------------------

@@ -18,7 +18,6 @@ import numpy as np
 from tracking.console import ConsoleStream, usable
 from tracking.errors import ClusterError, TrackingError
 from tracking.methods.registry import METHODS, check_scenario, fusion_members
-from tracking.studies import run as study
 from tracking.studies.config import StudyConfig
 from tracking.studies.filter_check import check_study_filter
 from tracking.studies.montecarlo.aggregate import CONFIDENCE, aggregate_runs
@@ -122,8 +121,8 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
     progress : bool
         tqdm progress bar (runs done, rate, ETA) on stderr.
     cache : tracking.studies.variances.VarianceCache, optional
-        Variance memo of the study's shared work (default: serial, the per-process
-        ``tracking.studies.run.DEFAULT_CACHE``; on Dask a fresh one).
+        Variance memo of the study (default: a new one, owned by this study: serially it serves every chunk, on
+        Dask the set-up prepared here).
     broadcast_variances : bool
         On Dask, prepare the study's shared work (:mod:`tracking.studies.study_setup`: variances, set-up, bounds) once
         here and scatter it to every worker (default); False: each chunk prepares its own through its worker's
@@ -193,7 +192,7 @@ def run_monte_carlo(config, runs: int, seed: int = 0, workers: int | None = None
 
             if missing and workers is None and scheduler is None:
                 t_first = time.perf_counter()
-                prepared = _compute_serial(run_config, seed, missing, study.DEFAULT_CACHE if cache is None else cache,
+                prepared = _compute_serial(run_config, seed, missing, VarianceCache() if cache is None else cache,
                                            finish, int(chunk_runs))
                 variance_computations += prepared
             elif missing:
@@ -251,14 +250,20 @@ def _compute_dask(client, run_config, seed: int, missing, broadcast: bool, n_wor
     records finished (saved) as soon as it completes. With ``broadcast`` the study's shared work is prepared here
     once (through ``cache``, default a fresh memo) and scattered to every worker before the chunks are submitted;
     otherwise each chunk prepares its own through its worker's memo. A scheduler without a worker for ``timeout`` s
-    ends the study (:func:`_completed`). Returns the variance computations done here."""
-    shared_future, here = None, 0
+    ends the study (:func:`_completed`). Returns the variance computations done here.
+
+    Without ``broadcast`` the chunks share a memo per worker: a new :class:`VarianceCache` of this study, scattered
+    to every worker (each holds its own copy, which the chunks it runs fill and reuse), so a worker draws the
+    shared variances once and nothing outlives the study."""
+    shared_future, memo_future, here = None, None, 0
     if broadcast:
         shared = prepare_study(run_config, VarianceCache() if cache is None else cache)
         here = shared.variance_computations
         shared_future = client.scatter(shared, broadcast=True, hash=False)
+    else:
+        memo_future = client.scatter(VarianceCache(), broadcast=True, hash=False)
     size = chunk_size(len(missing), n_workers)
-    futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i) for i in part], part, None,
+    futures = [client.submit(compute_chunk, run_config, [child_seed(seed, i) for i in part], part, memo_future,
                              shared_future, pure=False)
                for part in chunks(missing, size)]
     try:

@@ -79,7 +79,8 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRe
     indices : sequence of int
         The runs' indices in the study (same length as ``seeds``).
     cache : VarianceCache, optional
-        Variance memo (default: the process's ``tracking.studies.run.DEFAULT_CACHE``, a worker's own memo).
+        Variance memo (default: a new one for this chunk; on Dask without a broadcast set-up, the study's
+        memo scattered to each worker, :func:`tracking.studies.montecarlo.runner.run_monte_carlo`).
     shared : StudyShared, optional
         The study's seed-independent work (:func:`tracking.studies.study_setup.prepare_study`); None: prepared here
         once for the chunk (its variance computations are counted on the chunk's first record).
@@ -95,7 +96,7 @@ def compute_chunk(config, seeds, indices, cache=None, shared=None) -> list[RunRe
     seeds, indices = list(seeds), [int(i) for i in indices]
     if len(seeds) != len(indices):
         raise TrackingError(f"seeds and indices must have the same length, got {len(seeds)} and {len(indices)}")
-    cache = study.DEFAULT_CACHE if cache is None else cache
+    cache = study.VarianceCache() if cache is None else cache
     pending = 0
     if shared is None and indices:
         misses = cache.misses
@@ -112,11 +113,6 @@ def compute_run(config, seed_sequence, index: int, cache=None, shared=None) -> R
     fresh :class:`~tracking.studies.variances.VarianceCache`."""
     cache = study.VarianceCache() if cache is None else cache
     return compute_chunk(config, [seed_sequence], [index], cache, shared)[0]
-
-
-def compute_run_worker_memo(config, seed_sequence, index: int, shared=None) -> RunRecord:
-    """A Dask task that uses the worker process's own memo (``tracking.studies.run.DEFAULT_CACHE``)."""
-    return compute_run(config, seed_sequence, index, study.DEFAULT_CACHE, shared)
 
 
 def preload() -> None:

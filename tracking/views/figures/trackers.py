@@ -22,6 +22,7 @@ from tracking.filters.registry import filter_names, get_filter
 from tracking.methods.registry import method_specs
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
 from tracking.views.figures.rendering import CM, FigureResult, attach_caption, fmt
 
 RUNS = {False: 30, True: 3}
@@ -45,9 +46,10 @@ def tracker_runs(config, filters, runs: int, seed: int) -> dict:
     of every filter uses child i of ``SeedSequence(seed).spawn(M)`` (the same truth and measurements)."""
     out = {}
     children = np.random.SeedSequence(int(seed)).spawn(int(runs))
+    cache = VarianceCache()          # run i's σ_w² drawn once for every filter (the same truth)
     for name in filters:
         cfg = replace(config, filter=name)
-        results = [run_study(cfg, seed=child) for child in children]
+        results = [run_study(cfg, seed=child, cache=cache) for child in children]
         mp = [r.mode_probability for r in results]
         has_modes = all(m is not None for m in mp)
         out[name] = {

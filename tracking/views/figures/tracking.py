@@ -31,6 +31,7 @@ from tracking.methods.registry import method_specs
 from tracking.metrics.consistency import efficiency, per_step_interval
 from tracking.studies.config import StudyConfig
 from tracking.studies.run import run_study
+from tracking.studies.variances import VarianceCache
 from tracking.views.figures.rendering import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
 
 
@@ -277,7 +278,9 @@ def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
     if isinstance(seed, bool) or int(seed) != seed or int(seed) < 0:
         raise TrackingError(f"seed must be an integer >= 0, got {seed!r}")
     start = time.perf_counter()
-    results = [run_study(config, seed=child) for child in np.random.SeedSequence(int(seed)).spawn(int(runs))]
+    cache = VarianceCache()           # the runs' set-up and σ_w² memo, owned by this call
+    results = [run_study(config, seed=child, cache=cache)
+               for child in np.random.SeedSequence(int(seed)).spawn(int(runs))]
     r0 = results[0]
 
     def stack(name):
