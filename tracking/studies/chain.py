@@ -315,6 +315,7 @@ def chain_monte_carlo(config: StudyConfig, runs: int, seed: int = 0, cache: Vari
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise TrackingError(f"runs must be an integer >= 1, got {runs!r}")
+    cache = VarianceCache() if cache is None else cache       # the study's memo, for its set-up and its runs
     shared = prepare_chain(config, cache, registry)
     children = np.random.SeedSequence(int(seed)).spawn(int(runs))
     nees, err2, bound, trans, own2, diverged = [], [], [], [], [], None
