@@ -21,6 +21,7 @@ from tracking.filters.per_run import PerRunStack
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import register_filter, stack_factory, unregister_filter
 from tracking.methods.observation import observation_function
+from tracking.methods.registry import method_names
 from tracking.metrics.pcrlb import pcrlb, pcrlb_batched
 from tracking.models.vehicle import ProcessModel
 from tracking.studies.batch import run_studies_batched
@@ -79,7 +80,7 @@ def assert_same_result(a, b, rtol=RTOL):
 # --- the vectorised kernels
 
 
-@pytest.mark.parametrize("method", ["pdoa", "rtof", "aoa2", "aoa1", "rtof+aoa2"])
+@pytest.mark.parametrize("method", [*method_names("vehicle"), "rtof+aoa2"])     # the robot's: test_robot*
 def test_batch_kernels_equal_the_single_state_kernels_and_finite_differences(method, rng):
     obs = observation_function(method, 1.6, 1.6, 0.005)
     X = np.column_stack([rng.uniform(-2, 3, 7), rng.uniform(4, 9, 7), rng.normal(0, 1, 7), rng.normal(2, 1, 7),

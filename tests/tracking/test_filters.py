@@ -17,6 +17,7 @@ from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
 from tracking.filters.loop import run_filter
 from tracking.filters.numerics import RobustSqrt, gate_thresholds, nis_divergence, repair_covariance
 from tracking.filters.protocol import FilterConfig
+from tracking.filters.registry import filter_names
 from tracking.methods.observation import observation_function
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import pdoa_parameters
@@ -73,9 +74,15 @@ def kalman_reference(process, z, var, skip=()):
     return np.array(xs), np.array(Ps)
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+# every registered tracker but the IMM, whose modes differ in Q: a mixture of Kalman filters, not one
+SINGLE_MODEL = tuple(k for k in filter_names() if k != "imm")
+
+
+@pytest.mark.parametrize("kind", SINGLE_MODEL)
 def test_linear_model_equals_kalman_filter(rng, kind):
-    """On a linear-Gaussian model both filters are the Kalman filter (the UT is exact for linear maps)."""
+    """On a linear-Gaussian model every single-model filter is the Kalman filter: the EKF and IEKF by construction,
+    the UKF because the UT is exact for linear maps, the GSF's components all equal it, the particle filter's
+    regression moments are exact there for any sample."""
     process, obs, X, z, var = linear_problem(rng)
     z[40] = np.nan                                           # a missing measurement: predict-only step
     out = run_filter(obs, process, FilterConfig(kind=kind, gate_probability=None), X0, P0, z, var)
@@ -133,9 +140,10 @@ def test_adapter_reproduces_bare_filterpy(rng, method, kind):
     np.testing.assert_allclose(out.nis, np.array([r[2] for r in ref]), rtol=1e-7, atol=1e-9)
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("kind", filter_names())
 def test_partial_fusion_step_uses_the_valid_member(rng, kind):
-    """A fusion step where one member is missing updates with the other member exactly as that member alone."""
+    """A fusion step where one member is missing updates with the other member exactly as that member alone (every
+    registered tracker)."""
     process = ProcessModel()
     fused = observation_function("rtof+aoa2", L, D, process.dt)
     rtof = observation_function("rtof", L, D, process.dt)
@@ -153,7 +161,7 @@ def test_partial_fusion_step_uses_the_valid_member(rng, kind):
     assert np.all(np.isnan(a.innovation[:, 4:])) and np.all(np.isfinite(a.innovation[:, :4]))
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("kind", filter_names())
 def test_gating_rejects_an_outlier_and_counts_it(rng, kind):
     process, obs, X, z, var = linear_problem(rng, n=100)
     z[50] += 40 * np.sqrt(var[50])
@@ -169,7 +177,7 @@ def test_gating_rejects_an_outlier_and_counts_it(rng, kind):
     assert ungated.updated[50] and ungated.n_gated == 0
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("kind", filter_names())
 def test_angle_residuals_wrap(kind):
     """A bearing near π measured as its alias near −π gives the same update (wrapped innovation)."""
     process = ProcessModel()
@@ -240,7 +248,7 @@ def test_nis_divergence_detects_persistently_large_nis(rng):
     assert nis_divergence(nan, d2, 100, 1e-6) == -1
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("kind", filter_names())
 def test_overconfident_filter_is_reported_diverged(rng, kind):
     process, obs, X, z, var = linear_problem(rng, n=600)
     out = run_filter(obs, process, FilterConfig(kind=kind, gate_probability=None), X0, P0, z, var / 9.0)
