@@ -107,7 +107,7 @@ def test_run_study_refuses_before_the_run_naming_the_method(registered, monkeypa
     def no_run(*args, **kwargs):
         raise AssertionError("a run started")
     monkeypatch.setattr("tracking.studies.run.platform_of",
-                        lambda config, registry: Platform("vehicle", no_run, no_run, no_run))
+                        lambda config, registry: Platform("vehicle", no_run, no_run, no_run, no_run))
     with pytest.raises(FilterProtocolError, match=f"mask= keyword, which {why} needs"):
         run_study(StudyConfig(filter="no-mask", duration=0.1, **config))
 

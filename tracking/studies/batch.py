@@ -6,7 +6,7 @@ variances, measurement, faults, prior; everything random from its own seed) on t
 (prepared once per call or passed in as ``shared``), the filters of all runs advance together through the one loop,
 and each run's consistency and bounds are computed on its own. So a run's numbers do not depend on which other
 runs share its batch. For the vehicles the bounds (snapshot CRLB, J_z, PCRLB) depend only on the truth, R and the
-masks (:func:`tracking.studies.vehicle_run.bounds_key`): runs of a chunk with the same key (a scenario-truth study
+masks (:func:`tracking.studies.vehicle_bounds.bounds_key`): runs of a chunk with the same key (a scenario-truth study
 without injected dropouts) share one computation, and the PCRLB recursions of the distinct ones run together
 (:func:`tracking.metrics.pcrlb.pcrlb_batched`, equal to the per-run recursion to rounding).
 
@@ -69,4 +69,4 @@ def run_studies_counted(config: StudyConfig, seed_sequences: Sequence, cache: Va
         preps.append(platform.prepare(config, s, cache, registry, setup))
         misses.append(cache.misses - before + pending)
         pending = 0
-    return list(zip(platform.filter_and_finish(preps), misses))
+    return list(zip(platform.complete(preps), misses))

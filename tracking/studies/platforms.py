@@ -1,15 +1,20 @@
 """What differs between the vehicle and the robot in a run, as one part each (:class:`Platform`), so that the run
-pipeline — set-up once per study, prepare each run from its seed, filter the runs of a chunk together, finish each
-— is written once (:func:`tracking.studies.run.run_study`, :func:`tracking.studies.batch.run_studies_counted`,
-:func:`tracking.studies.study_setup.prepare_study`) and chooses its platform in one place (:func:`platform_of`).
+pipeline — set-up once per study, prepare each run from its seed, filter the runs of a chunk together, bound and
+finish each — is written once (:func:`tracking.studies.run.run_study`,
+:func:`tracking.studies.batch.run_studies_counted`, :func:`tracking.studies.study_setup.prepare_study`) and chooses
+its platform in one place (:func:`platform_of`).
+
+Every platform's prepared run is one type (:class:`tracking.studies.prepared.PreparedRun`, what differs in its small
+``part``) and every run ends in the one finish (:func:`tracking.studies.finish.finish_run`, :meth:`Platform.complete`).
 
 * **vehicle** (:mod:`tracking.studies.vehicle_run`): the seed-independent set-up of
   :func:`tracking.studies.vehicle_setup.prepare_vehicle`; the runs through the one loop together
   (:func:`~tracking.studies.vehicle_run.filter_prepared`), their bounds (snapshot CRLB, J_z, PCRLB) computed once
-  per distinct truth, R and masks (:func:`~tracking.studies.vehicle_run.bounds_key`), the PCRLB recursions of the
-  distinct ones together (:func:`tracking.metrics.pcrlb.pcrlb_batched`);
+  per distinct truth, σ_w² and masks (:func:`tracking.studies.vehicle_bounds.vehicle_bounds`), the PCRLB recursions
+  of the distinct ones together (:func:`tracking.metrics.pcrlb.pcrlb_batched`);
 * **robot** (:mod:`tracking.studies.robot_run`): nothing shared yet; the filter with R at the predicted state, its
-  passes over the runs not yet converged together (:mod:`tracking.studies.robot_filter`).
+  passes over the runs not yet converged together (:func:`~tracking.studies.robot_run.robot_filter`), the bounds with
+  and without the variance term per run (:func:`~tracking.studies.robot_run.robot_bounds`).
 
 A single tracked run (``single=True``) uses the single-state linearisations and the one-run filter functions (the
 faster calls for one state); a Monte Carlo chunk, whose runs must not depend on the chunk they are computed in,
@@ -21,23 +26,13 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from tracking.methods.registry import method_specs
-from tracking.metrics.pcrlb import pcrlb_batched
+from tracking.studies.finish import finish_run
+from tracking.studies.prepared import FilteredRun, PreparedRun
 from tracking.studies.results import RunResult
-from tracking.studies.robot_filter import filter_with_predicted_noise, filter_with_predicted_noise_batched
-from tracking.studies.robot_run import finish_robot_run, prepare_robot_run
-from tracking.studies.seeds import filter_seed
-from tracking.studies.vehicle_run import (
-    bounds_from,
-    bounds_key,
-    filter_prepared,
-    finish_vehicle_run,
-    prepare_vehicle_run,
-    run_bounds,
-    snapshot_and_information,
-)
+from tracking.studies.robot_run import prepare_robot_run, robot_bounds, robot_filter
+from tracking.studies.vehicle_bounds import vehicle_bounds
+from tracking.studies.vehicle_run import filter_prepared, prepare_vehicle_run
 from tracking.studies.vehicle_setup import prepare_vehicle
 
 
@@ -51,16 +46,25 @@ class Platform:
         ``"vehicle"`` or ``"robot"`` (:attr:`tracking.methods.spec.MethodSpec.platform`).
     setup : callable (config, cache, registry) -> object or None
         The seed-independent work of a study, done once (None: nothing shared).
-    prepare : callable (config, seed, cache, registry, setup) -> prepared run
+    prepare : callable (config, seed, cache, registry, setup) -> PreparedRun
         One run up to its filter, from its own seed, on ``setup`` (None: the run does its own).
-    filter_and_finish : callable (prepared runs, single) -> list of RunResult
-        The filter of prepared runs of one study together, each finished on its own.
+    filter : callable (prepared runs, single) -> list of FilteredRun
+        The filter of prepared runs of one study, together.
+    bounds : callable (prepared runs, single) -> list of RunBounds
+        Each run's bounds on its truth.
     """
 
     name: str
     setup: Callable
     prepare: Callable
-    filter_and_finish: Callable
+    filter: Callable
+    bounds: Callable
+
+    def complete(self, preps: Sequence[PreparedRun], single: bool = False) -> list[RunResult]:
+        """Prepared runs of one study filtered together, each bounded and finished by the one finish
+        (:func:`tracking.studies.finish.finish_run`); ``single``: one tracked run (module docstring)."""
+        filtered: list[FilteredRun] = self.filter(preps, single)
+        return [finish_run(p, f, b) for p, f, b in zip(preps, filtered, self.bounds(preps, single))]
 
 
 def vehicle_setup(config, cache, registry):
@@ -71,36 +75,9 @@ def vehicle_prepare(config, seed, cache, registry, setup):
     return prepare_vehicle_run(config, seed, cache, registry, setup)
 
 
-def vehicle_filter_and_finish(preps: Sequence, single: bool = False) -> list[RunResult]:
-    """Vehicle runs through the one loop together, each finished with its bounds (shared among runs of equal
-    :func:`~tracking.studies.vehicle_run.bounds_key`; a single run computes its own)."""
-    if single and len(preps) == 1:
-        return [finish_vehicle_run(preps[0], *filter_prepared(preps, per_state=True)[0])]
-    memo = shared_bounds(preps)
-    out = []
-    for p, (fr, residual, residual_var) in zip(preps, filter_prepared(preps)):
-        bounds = tuple(None if a is None else a.copy() for a in memo[bounds_key(p)])
-        out.append(finish_vehicle_run(p, fr, residual, residual_var, bounds))
-    return out
-
-
-def shared_bounds(preps: Sequence) -> dict:
-    """bounds key → :func:`~tracking.studies.vehicle_run.run_bounds` for the distinct keys among ``preps``: the
-    snapshot bound and J_z per distinct run, the PCRLB recursions of all of them together
-    (:func:`tracking.metrics.pcrlb.pcrlb_batched`)."""
-    reps: dict = {}
-    for p in preps:
-        reps.setdefault(bounds_key(p), p)
-    if preps[0].setup.delayed is not None:       # AoA1's delayed-state bound: in covariance form, per run
-        return {key: run_bounds(p) for key, p in reps.items()}
-    parts = {key: snapshot_and_information(p) for key, p in reps.items()}
-    keys = list(reps)
-    if not preps[0].config.compute_pcrlb:
-        return {key: bounds_from(reps[key], parts[key][0], None) for key in keys}
-    process = preps[0].process
-    posts = pcrlb_batched(process.F, process.Q, np.stack([reps[key].P0 for key in keys]),
-                          np.stack([parts[key][1] for key in keys]))
-    return {key: bounds_from(reps[key], parts[key][0], post.bound) for key, post in zip(keys, posts)}
+def vehicle_filter(preps: Sequence[PreparedRun], single: bool = False) -> list[FilteredRun]:
+    """Vehicle runs through the one loop together (one run, ``single``: with its single-state linearisations)."""
+    return filter_prepared(preps, per_state=single and len(preps) == 1)
 
 
 def robot_setup(config, cache, registry):
@@ -111,27 +88,9 @@ def robot_prepare(config, seed, cache, registry, setup):
     return prepare_robot_run(config, seed, cache, registry)
 
 
-def robot_filter_and_finish(preps: Sequence, single: bool = False) -> list[RunResult]:
-    """The robot's filter with R at the predicted state for prepared robot runs of one study, each finished on
-    its own."""
-    first = preps[0]
-    config = first.config
-    if single and len(preps) == 1:
-        pr = filter_with_predicted_noise(first.obs, first.process, config.filter_config(), first.x_hat0, first.P0,
-                                         first.z_filter, first.inputs, r_scale=config.r_scale,
-                                         seed=filter_seed(first.ss))
-        return [finish_robot_run(first, pr)]
-    inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
-    prs = filter_with_predicted_noise_batched(first.obs, first.process, config.filter_config(),
-                                              np.stack([p.x_hat0 for p in preps]), np.stack([p.P0 for p in preps]),
-                                              np.stack([p.z_filter for p in preps]), inputs, r_scale=config.r_scale,
-                                              seeds=[filter_seed(p.ss) for p in preps])
-    return [finish_robot_run(p, pr) for p, pr in zip(preps, prs)]
-
-
 PLATFORMS = {
-    "vehicle": Platform("vehicle", vehicle_setup, vehicle_prepare, vehicle_filter_and_finish),
-    "robot": Platform("robot", robot_setup, robot_prepare, robot_filter_and_finish),
+    "vehicle": Platform("vehicle", vehicle_setup, vehicle_prepare, vehicle_filter, vehicle_bounds),
+    "robot": Platform("robot", robot_setup, robot_prepare, robot_filter, robot_bounds),
 }
 """Platform name → its part of the run pipeline."""
 

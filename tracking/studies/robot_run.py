@@ -2,8 +2,12 @@ r"""One tracked robot run (method ``rss``): SIMO RSS of 001's receiver, per-phot
 
 One LED at l_T = (0, 0, 3) m facing down (001 Chapter 4: m = 1, P_T = 3 W), a robot carrying the SIMO receiver of
 001 (N photodiodes of 25 mm², FOV 75°, layout from the scenario, by default N = 12, R = 5 cm, β* = 26.68°).
-:func:`run_robot_study` is the robot counterpart of :func:`tracking.studies.run.run_study` (same arguments, returns a
-:class:`RobotRunResult`, a subclass of :class:`tracking.studies.run.RunResult`).
+The robot's part of the one pipeline (:mod:`tracking.studies.platforms`): :func:`prepare_robot_run` gives a
+:class:`tracking.studies.prepared.PreparedRun` with a :class:`RobotPart`, :func:`robot_filter` its filter with R at
+the predicted state, :func:`robot_bounds` its bounds; the common finish (:func:`tracking.studies.finish.finish_run`)
+makes the :class:`RobotRunResult` (a subclass of :class:`tracking.studies.results.RunResult`).
+:func:`run_robot_study` is :func:`tracking.studies.run.run_study` with the robot's own options (``window_s``,
+``noise``, ``initialise``).
 
 State and process model
 -----------------------
@@ -81,7 +85,9 @@ prior). ``initialise="prior"`` gives the vehicles' x̂₀ = x₀ + e, e ~ N(0, P
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -99,15 +105,18 @@ from tracking.methods.rss import (
     robot_receiver,
 )
 from tracking.methods.rss_bounds import rss_measurement_information, snapshot_bounds, snapshot_fix
-from tracking.metrics.consistency import nees as nees_fn
 from tracking.metrics.pcrlb import pcrlb
-from tracking.metrics.whiteness import filter_whitened
 from tracking.models.robot import MATCHED_Q_ROBOT, RobotProcessModel
 from tracking.studies.axes import TRACKED_POINTS
-from tracking.studies.config import StudyConfig
-from tracking.studies.faults import FAULT_CHILD, InjectedFaults, inject_faults
+from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.finish import finish_run
+from tracking.studies.prepared import FilteredRun, PreparedRun, RunBounds
 from tracking.studies.results import RobotRunResult
-from tracking.studies.robot_filter import filter_with_predicted_noise
+from tracking.studies.robot_filter import (
+    PredictedNoiseRun,
+    filter_with_predicted_noise,
+    filter_with_predicted_noise_batched,
+)
 from tracking.studies.robot_truth import (
     WALL_SIGMAS,
     initial_sigma,
@@ -127,71 +136,61 @@ somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's an
 
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# noise
-
-
 @dataclass(frozen=True)
-class PreparedRobotRun:
-    """A robot run up to its filter (:func:`prepare_robot_run`); :func:`finish_robot_run` completes it.
+class RobotPart:
+    """What only a robot run holds (:class:`tracking.studies.prepared.PlatformPart`): the noise model, the receiver,
+    the scenario (its LED and room), the matched path's scale towards the room centre, ``L_true`` (n, 3) the
+    receiver's true reference point, ``P0_bound`` the PCRLB's prior covariance, whether the height is known, the
+    tracked point's dimension (2 or 3) and the state's names."""
 
-    Arrays are time-major over the window's n steps and the N photodiodes: ``X_true`` (n, nx), ``L_true`` (n, 3)
-    the receiver's reference point, ``f_true`` / ``R_true`` (n, N) the true RSS and its σ_n², ``R_true_obs`` the
-    same at the visible photodiodes (NaN elsewhere), ``visible`` (n, N), ``z`` (n, N) the measurement after the
-    faults, ``z_filter`` what the filter takes (step 0 left out when the snapshot MLE started the track),
-    ``inputs`` (n, nx) the matched truth's known input or None. ``P0`` is the filter's prior covariance,
-    ``P0_bound`` the PCRLB's, ``scale`` the matched path's scale towards the room centre, ``notes`` the run's list
-    of notes.
-    """
-
-    config: StudyConfig
-    ss: np.random.SeedSequence
-    t_start: float
-    notes: list
-    t: np.ndarray
-    n: int
-    known: bool
-    dim: int
     noise: RobotNoise | ConstantNoise
     receiver: SimoReceiver
-    obs: SimoObservation
-    scn: RobotScenario
-    X_true: np.ndarray
-    process: RobotProcessModel
-    scale: float
+    scenario: RobotScenario
+    matched_scale: float
     L_true: np.ndarray
-    f_true: np.ndarray
-    visible: np.ndarray
-    R_true: np.ndarray
-    R_true_obs: np.ndarray
-    z: np.ndarray
-    faults: InjectedFaults
-    measurement_wall: float
-    valid: np.ndarray
-    reason: np.ndarray
-    n_invalid: int
-    P0: np.ndarray
-    x_hat0: np.ndarray
     P0_bound: np.ndarray
-    z_filter: np.ndarray
-    inputs: np.ndarray | None
+    known_height: bool
+    dim: int
+    state_names: tuple
+
+    result_class: ClassVar[type] = RobotRunResult
+
+    @property
+    def axis_names(self) -> tuple:
+        return ("x", "y", "z")[:self.dim]
+
+    @property
+    def axes(self) -> tuple:
+        return tuple(range(self.dim))
+
+    @property
+    def angular_states(self) -> np.ndarray:
+        return np.zeros(len(self.state_names), dtype=bool)
+
+    def result_extras(self, prep: PreparedRun, filtered: FilteredRun, bounds: RunBounds) -> dict:
+        """The robot's own result fields (:class:`tracking.studies.results.RobotRunResult`): the receiver, the room,
+        the noise model, the variance-only bounds (``bounds.extras``) and the R fixed point's record
+        (``filtered.extras``); a robot run chooses no members (``selection`` None)."""
+        return dict(
+            tracked_point=TRACKED_POINTS["robot"], known_height=self.known_height, matched_scale=self.matched_scale,
+            pd_offsets=self.receiver.offsets.copy(), pd_normals=self.receiver.normals.copy(),
+            led=np.asarray(self.scenario.led).copy(), room=np.asarray(self.scenario.room).copy(),
+            noise_model=self.noise, selection=None, **bounds.extras, **filtered.extras)
 
 
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
                     noise: RobotNoise | None = None, initialise: str = "mle") -> RobotRunResult:
-    """One tracked robot run with the SIMO RSS tracker (module docstring); the signature of
-    :func:`tracking.studies.run.run_study`: :func:`prepare_robot_run`, the filter with R at the predicted state
-    (:func:`tracking.studies.robot_filter.filter_with_predicted_noise`), :func:`finish_robot_run`. Parameters as
-    :func:`prepare_robot_run`.
+    """One tracked robot run with the SIMO RSS tracker (module docstring), with the robot's own options
+    (``window_s``, ``noise``, ``initialise``) that :func:`tracking.studies.run.run_study` leaves at their defaults:
+    :func:`prepare_robot_run`, :func:`robot_filter`, :func:`robot_bounds` and the common finish
+    (:func:`tracking.studies.finish.finish_run`). Parameters as :func:`prepare_robot_run`.
     """
     prep = prepare_robot_run(config, seed, cache, registry, window_s=window_s, noise=noise, initialise=initialise)
-    pr = filter_with_predicted_noise(prep.obs, prep.process, config.filter_config(), prep.x_hat0, prep.P0,
-                                     prep.z_filter, prep.inputs, r_scale=config.r_scale, seed=filter_seed(prep.ss))
-    return finish_robot_run(prep, pr)
+    return finish_run(prep, robot_filter([prep], single=True)[0], robot_bounds([prep])[0])
 
 
 def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
-                      noise: RobotNoise | None = None, initialise: str = "mle") -> PreparedRobotRun:
+                      noise: RobotNoise | None = None, initialise: str = "mle") -> PreparedRun:
     """One robot run up to its filter: truth, process, measurements, faults, the prior (module docstring).
 
     Parameters
@@ -218,7 +217,8 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
 
     Returns
     -------
-    PreparedRobotRun
+    PreparedRun
+        Its part is a :class:`RobotPart`.
 
     Raises
     ------
@@ -342,95 +342,75 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
             z_filter[0] = np.nan
             # the bound sees the same data: z_0 as a measurement, an uninformative position prior
             P0_bound = np.diag(np.concatenate([np.full(dim, MLE_BOUND_PRIOR_SIGMA**2), sig0[dim:] ** 2]))
-    return PreparedRobotRun(config=config, ss=ss, t_start=t_start, notes=notes, t=t, n=n, known=known, dim=dim,
-        noise=noise, receiver=receiver, obs=obs, scn=scn, X_true=X_true, process=process, scale=scale,
-        L_true=L_true, f_true=f_true, visible=visible, R_true=R_true, R_true_obs=R_true_obs, z=z, faults=faults,
-        measurement_wall=measurement_wall, valid=valid, reason=reason, n_invalid=n_invalid, P0=P0, x_hat0=x_hat0,
-        P0_bound=P0_bound, z_filter=z_filter, inputs=inputs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        snr = np.where(visible, f_true**2 / R_true, 0.0)
+    return PreparedRun(
+        config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
+        z_filter=z_filter, R_filter=None, sigma_w2=R_true_obs, bias=np.where(visible, 0.0, np.nan),
+        valid_obs=visible, valid=valid, reason=reason, received_power=f_true, member_snr=[snr], faults=faults,
+        n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0, x_hat0=x_hat0, inputs=inputs, offsets=None,
+        initiator=None, correlations=None,
+        part=RobotPart(noise=noise, receiver=receiver, scenario=scn, matched_scale=scale, L_true=L_true,
+                       P0_bound=P0_bound, known_height=known, dim=dim, state_names=process.state_names))
 
 
-def finish_robot_run(prep: PreparedRobotRun, pr) -> RobotRunResult:
-    """Consistency and bounds of a filtered robot run (``pr``: its
-    :class:`~tracking.studies.robot_filter.PredictedNoiseRun`) → :class:`RobotRunResult`."""
-    config = prep.config
-    t_start = prep.t_start
-    notes = prep.notes
-    t = prep.t
-    n = prep.n
-    known = prep.known
-    dim = prep.dim
-    noise = prep.noise
-    receiver = prep.receiver
-    obs = prep.obs
-    scn = prep.scn
-    X_true = prep.X_true
-    process = prep.process
-    scale = prep.scale
-    L_true = prep.L_true
-    f_true = prep.f_true
-    visible = prep.visible
-    R_true = prep.R_true
-    R_true_obs = prep.R_true_obs
-    z = prep.z
-    faults = prep.faults
-    measurement_wall = prep.measurement_wall
-    valid = prep.valid
-    reason = prep.reason
-    n_invalid = prep.n_invalid
-    P0 = prep.P0
-    P0_bound = prep.P0_bound
-    z_filter = prep.z_filter
-    ss = prep.ss
-    fr = pr.run
-    extra = int(np.count_nonzero(np.isfinite(z_filter) & ~pr.used))
+def robot_filter(preps: Sequence[PreparedRun], single: bool = False) -> list[FilteredRun]:
+    """The robot's filter with R at the predicted state (:mod:`tracking.studies.robot_filter`) for prepared robot
+    runs of one study: one run (``single``) through the one-run fixed point, several with their passes together."""
+    first = preps[0]
+    config = first.config
+    if single and len(preps) == 1:
+        prs = [filter_with_predicted_noise(first.obs, first.process, config.filter_config(), first.x_hat0, first.P0,
+                                           first.z_filter, first.inputs, r_scale=config.r_scale,
+                                           seed=filter_seed(first.ss))]
+    else:
+        inputs = None if first.inputs is None else np.stack([p.inputs for p in preps])
+        prs = filter_with_predicted_noise_batched(first.obs, first.process, config.filter_config(),
+                                                  np.stack([p.x_hat0 for p in preps]),
+                                                  np.stack([p.P0 for p in preps]),
+                                                  np.stack([p.z_filter for p in preps]), inputs,
+                                                  r_scale=config.r_scale, seeds=[filter_seed(p.ss) for p in preps])
+    return [filtered_run(p, pr) for p, pr in zip(preps, prs)]
+
+
+def filtered_run(prep: PreparedRun, pr: PredictedNoiseRun) -> FilteredRun:
+    """A robot run's filter output: the R it used (× ``r_scale``), the photodiodes its updates used, the fixed
+    point's record; what the filter left out goes into the run's notes."""
+    fr, r_scale = pr.run, prep.config.r_scale
+    extra = int(np.count_nonzero(np.isfinite(prep.z_filter) & ~pr.used))
     if extra:
-        notes.append(f"filter: {extra} observations left out because the prior puts the LED outside that "
-                     f"photodiode's FOV (observed at the truth)")
+        prep.notes.append(f"filter: {extra} observations left out because the prior puts the LED outside that "
+                          f"photodiode's FOV (observed at the truth)")
     if not pr.converged:
-        notes.append(f"predicted-state R fixed point not converged after {pr.passes} passes (relative mismatch "
-                     f"{pr.mismatch:.3g})")
-    nx = process.nx
-    x_est, P_est = fr.x, fr.P
+        prep.notes.append(f"predicted-state R fixed point not converged after {pr.passes} passes (relative mismatch "
+                          f"{pr.mismatch:.3g})")
+    return FilteredRun(fr, fr.innovation, fr.innovation_var, pr.R * r_scale if r_scale != 1.0 else pr.R,
+                       pr.used & fr.updated[:, None], {"r_passes": pr.passes, "r_mismatch": pr.mismatch})
 
-    # --- consistency and bounds (truth)
-    nees = nees_fn(X_true, x_est, P_est, angular=np.zeros(nx, dtype=bool))
-    err = x_est - X_true
-    sb = snapshot_bounds(obs, L_true)
-    crlb_axes = sb.sqrt_diag(exact=True)
-    crlb_axes_vo = sb.sqrt_diag(exact=False)
-    if config.compute_pcrlb:
-        Jz = rss_measurement_information(obs, X_true, visible, exact=True)
-        Jz_vo = rss_measurement_information(obs, X_true, visible, exact=False)
-        pc = pcrlb(process.F, process.Q, P0_bound, Jz).bound
-        pc_vo = pcrlb(process.F, process.Q, P0_bound, Jz_vo).bound
+
+def robot_bounds(preps: Sequence[PreparedRun], single: bool = False) -> list[RunBounds]:
+    """Each robot run's bounds on its truth (module docstring): the snapshot √CRLB and the PCRLB of l_R with the
+    variance term (001 eq. 3.4-3.17, 002 eq. 12), and as extras the same without it and the term's largest weight
+    ratio per step."""
+    return [robot_run_bounds(p) for p in preps]
+
+
+def robot_run_bounds(prep: PreparedRun) -> RunBounds:
+    """One robot run's bounds (:func:`robot_bounds`)."""
+    part, n, visible = prep.part, prep.t.shape[0], prep.valid_obs
+    dim = part.dim
+    sb = snapshot_bounds(prep.obs, part.L_true)
+    if prep.config.compute_pcrlb:
+        F, Q = prep.process.F, prep.process.Q
+        pc = pcrlb(F, Q, part.P0_bound, rss_measurement_information(prep.obs, prep.X_true, visible, exact=True)).bound
+        pc_vo = pcrlb(F, Q, part.P0_bound,
+                      rss_measurement_information(prep.obs, prep.X_true, visible, exact=False)).bound
         sp = np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, :dim])
         sp_vo = np.sqrt(np.diagonal(pc_vo, axis1=1, axis2=2)[:, :dim])
     else:
         pc, sp, sp_vo = None, np.full((n, dim), np.nan), np.full((n, dim), np.nan)
-    ratio = np.max(np.where(visible, 0.5 * noise.slope**2 / R_true, 0.0), axis=1)
-    sigma = np.sqrt(np.diagonal(P_est, axis1=1, axis2=2)[:, :dim])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        snr = np.where(visible, f_true**2 / R_true, 0.0)
-    wall = time.perf_counter() - t_start
-    axes = ("x", "y", "z")[:dim]
-    return RobotRunResult(
-        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=t, x_true=X_true,
-        x_est=x_est, P_est=P_est, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=axes, error=err[:, :dim],
-        sigma=sigma, sqrt_crlb=crlb_axes, sqrt_pcrlb=sp, pcrlb=pc, z=z,
-        R=pr.R * config.r_scale if config.r_scale != 1.0 else pr.R, sigma_w2=R_true_obs,
-        bias=np.where(visible, 0.0, np.nan), residual=fr.innovation, residual_var=fr.innovation_var,
-        observation_names=obs.observation_names, angular=obs.angular, valid=valid, reason=reason,
-        received_power=f_true, snr=snr, member_snr=(snr,), updated=fr.updated, gated=fr.gated,
-        n_invalid=n_invalid, n_predict_only=int(np.count_nonzero(fr.nis_dof == 0)), n_gated=fr.n_gated,
-        n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
-        eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
-        divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=measurement_wall, x0=prep.x_hat0.copy(),
-        state_names=process.state_names, tracked_point=TRACKED_POINTS["robot"], known_height=known,
-        sqrt_crlb_variance_only=crlb_axes_vo, sqrt_pcrlb_variance_only=sp_vo,
-        variance_term_ratio=ratio, r_passes=pr.passes, r_mismatch=pr.mismatch, matched_scale=scale,
-        pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(), led=np.asarray(scn.led).copy(),
-        room=np.asarray(scn.room).copy(), noise_model=noise, valid_obs=visible.copy(),
-        used=pr.used & fr.updated[:, None], reinitialised=fr.reinitialised, dropped=faults.dropped,
-        outlier=faults.outlier, mode_probability=fr.mode_probability, whitened=filter_whitened(fr),
-        particles=fr.particles)
+    # σ_w² is σ_n² at the truth where visible (NaN elsewhere, where the ratio is 0)
+    ratio = np.max(np.where(visible, 0.5 * part.noise.slope**2 / prep.sigma_w2, 0.0), axis=1)
+    return RunBounds(sb.sqrt_diag(exact=True), pc, sp,
+                     {"sqrt_crlb_variance_only": sb.sqrt_diag(exact=False), "sqrt_pcrlb_variance_only": sp_vo,
+                      "variance_term_ratio": ratio})

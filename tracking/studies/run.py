@@ -57,4 +57,4 @@ def run_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None
     cache = DEFAULT_CACHE if cache is None else cache
     setup = None if shared is None else shared.setup
     prep = platform.prepare(config, seed, cache, registry, setup)
-    return platform.filter_and_finish([prep], single=True)[0]
+    return platform.complete([prep], single=True)[0]

@@ -46,25 +46,19 @@ from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.selection import is_alias
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
-from tracking.metrics.consistency import nees as nees_fn
-from tracking.metrics.whiteness import filter_whitened
 from tracking.models.delayed import DelayedStateProcess
-from tracking.models.vehicle import IX, IY, NX, STATE_NAMES, ProcessModel, state_error
-from tracking.studies.axes import VEHICLE_AXES
+from tracking.models.vehicle import NX, STATE_NAMES, ProcessModel
 from tracking.studies.config import StudyConfig
 from tracking.studies.filter_check import check_study_filter
+from tracking.studies.finish import finish_run
 from tracking.studies.measurement_table import MeasurementFileError, MeasurementTable, read_measurements
+from tracking.studies.platforms import PLATFORMS
+from tracking.studies.prepared import FilteredRun, PreparedRun, RunBounds
 from tracking.studies.results import RunResult
 from tracking.studies.seeds import filter_seed, seed_sequence
 from tracking.studies.snapshot import snapshot_bound
 from tracking.studies.variances import VarianceCache
-from tracking.studies.vehicle_run import (
-    DIVERGENCE_SIGMA_FACTOR,
-    PreparedVehicleRun,
-    filter_prepared,
-    finish_vehicle_run,
-    prepare_vehicle_run,
-)
+from tracking.studies.vehicle_run import DIVERGENCE_SIGMA_FACTOR, VehiclePart, prepare_vehicle_run
 from tracking.studies.vehicle_setup import pcrlb_on_truth
 
 __all__ = ["ROBOT_REFUSAL", "measurement_table", "run_with_table", "track"]
@@ -84,7 +78,7 @@ def _tuple_value(v):
     return tuple(_tuple_value(e) for e in v) if isinstance(v, list) else v
 
 
-def measurement_table(prep: PreparedVehicleRun, truth: bool = True) -> MeasurementTable:
+def measurement_table(prep: PreparedRun, truth: bool = True) -> MeasurementTable:
     """The measurements of a prepared vehicle run (:func:`tracking.studies.vehicle_run.prepare_vehicle_run`) as a
     table, with everything its filter starts from (module docstring); ``truth``: add the ``true_STATE`` columns."""
     obs, process, config = prep.obs, prep.process, prep.config
@@ -102,7 +96,7 @@ def measurement_table(prep: PreparedVehicleRun, truth: bool = True) -> Measureme
             "x0": [float(v) for v in prep.x_hat0], "P0": np.asarray(prep.P0, dtype=float).tolist(),
             "process": {"dt": process.dt, "q_long": process.q_long, "q_lat": process.q_lat,
                         "q_yaw": process.q_yaw, "ref_heading": process.ref_heading},
-            "r_factor": float(prep.setup.r_factor),
+            "r_factor": float(prep.part.setup.r_factor),
             "study": {k: _json_value(getattr(config, k)) for k in STUDY_KEYS}}
     inputs = {} if prep.inputs is None else {n: prep.inputs[:, i] for i, n in enumerate(STATE_NAMES)}
     return MeasurementTable(t=prep.t, names=names, z=prep.z, variance=prep.R_filter, covariance=cov,
@@ -118,7 +112,7 @@ def run_with_table(config: StudyConfig, seed=None, cache: VarianceCache | None =
         raise TrackingError(f"method {config.method!r}: {ROBOT_REFUSAL}")
     check_study_filter(config)
     prep = prepare_vehicle_run(config, seed, cache, registry)
-    result = finish_vehicle_run(prep, *filter_prepared([prep], per_state=True)[0])
+    result = PLATFORMS["vehicle"].complete([prep], single=True)[0]
     return result, measurement_table(prep, truth)
 
 
@@ -295,7 +289,7 @@ def _seeds(config: StudyConfig) -> list:
     return [filter_seed(seed_sequence(config.seed))]
 
 
-def _bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations):
+def _bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations) -> RunBounds:
     """√CRLB of (x11, y11) (n, 2) from each step's σ_w² at the truth (000 eq. 15-17), and the PCRLB with J_z on the
     truth (None, NaN without truth): the bounds of a run, over the observations the table measured."""
     n = table.n_steps
@@ -305,16 +299,19 @@ def _bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations):
                for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
     crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
     if not config.compute_pcrlb:
-        return crlb_xy, None, np.full((n, 2), np.nan)
+        return RunBounds(crlb_xy, None, np.full((n, 2), np.nan))
     delayed = None
     if any(spec.previous_instant for spec in obs.specs):
         delayed = DelayedStateProcess(process, lag, next(spec.clone for spec in obs.specs if spec.previous_instant))
     pc, sp = pcrlb_on_truth(obs, X_true, sigma_w2, valid_obs, process, P0, delayed, correlations)
-    return crlb_xy, pc, sp
+    return RunBounds(crlb_xy, pc, sp)
 
 
 def _result(table, config, obs, process, fr, residual, residual_var, x0, P0, notes, t_start,
             correlations=None) -> RunResult:
+    """The table's filtered run through the one finish (:func:`tracking.studies.finish.finish_run`): a prepared run
+    of the table's numbers (no faults injected, no received power or SNR, the seed the header's ``study`` gives)
+    with a set-up-less :class:`~tracking.studies.vehicle_run.VehiclePart`."""
     n, m = table.z.shape
     have_truth = all(s in table.truth for s in STATE_NAMES)
     if table.truth and not have_truth:
@@ -322,36 +319,23 @@ def _result(table, config, obs, process, fr, residual, residual_var, x0, P0, not
                      f"need every state entry, not computed")
     if have_truth:
         X_true = np.column_stack([table.truth[s] for s in STATE_NAMES])
-        nees = nees_fn(X_true, fr.x, fr.P)
-        err = -state_error(X_true, fr.x)[:, [IX, IY]]
     else:
         X_true = np.full((n, NX), np.nan)
-        nees = np.full(n, np.nan)
-        err = np.full((n, 2), np.nan)
         notes.append("no truth in the table: errors, NEES and the bounds (sqrt CRLB, sqrt PCRLB) need it; the "
                      "truth-free checks (NIS, whiteness) apply")
     r_factor = float(table.metadata.get("r_factor", 1.0))
     sigma_w2 = table.variance / r_factor
     nan2 = np.full((n, 2), np.nan)
-    crlb_xy, pc, sp = (_bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations) if have_truth
-                       else (nan2, None, nan2.copy()))
+    bounds = (_bounds(table, config, obs, process, X_true, P0, sigma_w2, correlations) if have_truth
+              else RunBounds(nan2, None, nan2.copy()))
     valid_obs = np.isfinite(table.z)
     valid = valid_obs.any(axis=1) if is_alias(config.method) else valid_obs.all(axis=1)
-    reason = np.where(valid, "", "not measured")
-    reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
     power = np.full((n, 2, 2), np.nan)
-    return RunResult(
-        config=config, seed_entropy=config.seed, seed_spawn_key=(), t=table.t, x_true=X_true, x_est=fr.x,
-        P_est=fr.P, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=VEHICLE_AXES, error=err,
-        sigma=np.sqrt(fr.P[:, [IX, IY], [IX, IY]]), sqrt_crlb=crlb_xy, sqrt_pcrlb=sp, pcrlb=pc, z=table.z,
-        R=table.variance, sigma_w2=sigma_w2, bias=np.full((n, m), np.nan), residual=residual,
-        residual_var=residual_var, observation_names=tuple(table.names), angular=np.asarray(obs.angular).copy(),
-        valid=valid, reason=reason, received_power=power, snr=power.copy(), member_snr=(power,),
-        updated=fr.updated, gated=fr.gated, n_invalid=int(np.count_nonzero(~valid)),
-        n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)), n_gated=fr.n_gated,
-        n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
-        eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
-        divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes),
-        wall_time=time.perf_counter() - t_start, filter_wall_time=fr.wall_time, measurement_wall_time=0.0,
-        x0=x0.copy(), valid_obs=valid_obs, used=fr.used, reinitialised=reinit,
-        mode_probability=fr.mode_probability, whitened=filter_whitened(fr))
+    prep = PreparedRun(
+        config=config, ss=seed_sequence(config.seed), t_start=t_start, notes=notes, t=table.t, obs=obs,
+        process=process, X_true=X_true, z=table.z, z_filter=table.z, R_filter=table.variance, sigma_w2=sigma_w2,
+        bias=np.full((n, m), np.nan), valid_obs=valid_obs, valid=valid, reason=np.where(valid, "", "not measured"),
+        received_power=power, member_snr=[power], faults=None, n_invalid=int(np.count_nonzero(~valid)),
+        measurement_wall=0.0, P0=P0, x_hat0=x0, inputs=None, offsets=None, initiator=None,
+        correlations=correlations, part=VehiclePart(None))
+    return finish_run(prep, FilteredRun(fr, residual, residual_var, table.variance, fr.used), bounds)

@@ -1,8 +1,11 @@
-"""One tracked vehicle run: scenario or matched truth → signal-level measurements → EKF / UKF → consistency and bounds.
+"""The vehicle's part of a run: scenario or matched truth → signal-level measurements → the filter input
+(:func:`prepare_vehicle_run`, a :class:`tracking.studies.prepared.PreparedRun` with a :class:`VehiclePart`) → the one
+loop (:func:`filter_prepared`); its bounds are :mod:`tracking.studies.vehicle_bounds`, its result the common finish
+(:func:`tracking.studies.finish.finish_run`).
 
-:func:`run_study` is a plain function of (:class:`StudyConfig`, seed) returning a :class:`RunResult`, so a Monte
-Carlo runner can map it over ``SeedSequence.spawn`` children (serially or on Dask): everything random comes from
-the seed, and a run's numbers do not depend on which process computes it.
+:func:`tracking.studies.run.run_study` is a plain function of (:class:`StudyConfig`, seed) returning a
+:class:`RunResult`, so a Monte Carlo runner can map it over ``SeedSequence.spawn`` children (serially or on Dask):
+everything random comes from the seed, and a run's numbers do not depend on which process computes it.
 
 Pipeline of a run
 -----------------
@@ -36,10 +39,9 @@ Pipeline of a run
    run's own generator; NaN at invalid steps.
 4. **Filter** (:func:`tracking.filters.loop.run_filters`), initial estimate x̂₀ = x₀ + e, e ~ N(0, P₀),
    P₀ = diag(``initial_sigma``²).
-5. **Bounds and consistency**: NEES against the truth; the snapshot CRLB of (x11, y11) at each step from the same
-   step's σ_w² (:func:`snapshot_crlb`, ``measurement.bounds``); the PCRLB (:mod:`tracking.metrics.pcrlb`) with J_z on
-   the
-   truth.
+5. **Bounds and consistency**: NEES against the truth (:func:`tracking.studies.finish.finish_run`); the snapshot
+   CRLB of (x11, y11) at each step from the same step's σ_w² and the PCRLB (:mod:`tracking.metrics.pcrlb`) with
+   J_z on the truth (:mod:`tracking.studies.vehicle_bounds`).
 
 Scenario Q tuning (``truth="scenario"``, unless ``q_long`` / ``q_lat`` / ``q_yaw`` are given)
 -------------------------------------------------------------------------------------------
@@ -63,7 +65,7 @@ import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -78,24 +80,28 @@ from tracking.methods.delayed import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.selection import is_alias, is_selection
 from tracking.methods.spec import MethodSpec
-from tracking.methods.vehicle import TX1_NOW
-from tracking.metrics.consistency import nees as nees_fn
-from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
-from tracking.metrics.whiteness import filter_whitened
-from tracking.models.vehicle import IPSI, IX, IY, NX, ProcessModel, sample_trajectory, state_error, tx_from_state
+from tracking.models.vehicle import (
+    ANGULAR_STATE,
+    IPSI,
+    IX,
+    IY,
+    NX,
+    STATE_NAMES,
+    sample_trajectory,
+    tx_from_state,
+)
 from tracking.studies.axes import VEHICLE_AXES
 from tracking.studies.config import StudyConfig
 from tracking.studies.faults import FAULT_CHILD, inject_faults
+from tracking.studies.prepared import FilteredRun, PreparedRun, RunBounds
 from tracking.studies.results import RunResult
 from tracking.studies.seeds import child_generator, filter_seed, seed_sequence
 from tracking.studies.selection import MemberSelection, select_members
-from tracking.studies.snapshot import snapshot_bound, true_measurement_information
 from tracking.studies.variances import DEFAULT_CACHE, VarianceCache, cached_variances
 from tracking.studies.vehicle_process import matched_odometry
 from tracking.studies.vehicle_setup import (
     VehicleSetup,
     observation_correlations,
-    pcrlb_on_truth,
     prepare_vehicle,
     stack_members,
     valid_windows,
@@ -105,47 +111,29 @@ DIVERGENCE_SIGMA_FACTOR = 10.0
 """After a divergence the re-initialisation's prior is widened by this many initial σ
 (:class:`tracking.filters.initiation.FixInitiator`)."""
 
-__all__ = ["DIVERGENCE_SIGMA_FACTOR", "PreparedVehicleRun", "bounds_key", "filter_fixes", "filter_prepared",
-           "finish_vehicle_run", "link_from_states", "prepare_vehicle_run", "run_bounds", "run_vehicle_study",
-           "valid_windows"]
+__all__ = ["DIVERGENCE_SIGMA_FACTOR", "VehiclePart", "filter_fixes", "filter_prepared", "link_from_states",
+           "prepare_vehicle_run", "valid_windows"]
 
 
 @dataclass(frozen=True)
-class PreparedVehicleRun:
-    """One run up to its filter (:func:`prepare_vehicle_run`): what :func:`filter_prepared` (or the batched path,
-    :mod:`tracking.studies.batch`) filters and :func:`finish_vehicle_run` turns into a :class:`RunResult`.
-    ``notes`` is the run's list of notes (the loose filter appends one); ``setup`` the seed-independent set-up
-    it was prepared from (:func:`tracking.studies.vehicle_setup.prepare_vehicle`)."""
+class VehiclePart:
+    """What only a vehicle run holds (:class:`tracking.studies.prepared.PlatformPart`): the seed-independent set-up
+    it was prepared from (:func:`tracking.studies.vehicle_setup.prepare_vehicle`; None for a measurement table's run,
+    :mod:`tracking.studies.track`) and, for ``--method best``, the member each step uses
+    (:class:`tracking.studies.selection.MemberSelection`)."""
 
-    config: StudyConfig
-    ss: np.random.SeedSequence
-    t_start: float
-    notes: list
-    t: np.ndarray
-    obs: object
-    process: ProcessModel
-    X_true: np.ndarray
-    z: np.ndarray
-    R: np.ndarray
-    R_filter: np.ndarray
-    bias: np.ndarray
-    valid_obs: np.ndarray
-    valid: np.ndarray
-    reason: np.ndarray
-    power: object
-    member_snr: list
-    faults: object
-    n_invalid: int
-    measurement_wall: float
-    P0: np.ndarray
-    x_hat0: np.ndarray
-    inputs: np.ndarray | None
-    offsets: np.ndarray | None
-    initiator: object
-    setup: VehicleSetup
-    correlations: np.ndarray | None = None
+    setup: VehicleSetup | None
     selection: MemberSelection | None = None
 
+    result_class: ClassVar[type] = RunResult
+    axis_names: ClassVar[tuple] = VEHICLE_AXES
+    axes: ClassVar[tuple] = (IX, IY)
+    state_names: ClassVar[tuple] = STATE_NAMES
+    angular_states: ClassVar[np.ndarray] = ANGULAR_STATE
+
+    def result_extras(self, prep: PreparedRun, filtered: FilteredRun, bounds: RunBounds) -> dict:
+        """The vehicle's own result field: the member selection (None without one)."""
+        return {"selection": self.selection}
 
 
 def link_from_states(X, t, L, D, ego_step, target_step):
@@ -237,19 +225,9 @@ def _scenario_measurement_draw(config, setup, meas_rng):
     return np.concatenate(z_parts, axis=1)
 
 
-def run_vehicle_study(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
-                      registry: Mapping[str, MethodSpec] = METHODS, shared: VehicleSetup | None = None) -> RunResult:
-    """One tracked run (module docstring): :func:`prepare_vehicle_run`, its filter, :func:`finish_vehicle_run`.
-
-    Parameters and errors as :func:`prepare_vehicle_run`.
-    """
-    prep = prepare_vehicle_run(config, seed, cache, registry, shared)
-    return finish_vehicle_run(prep, *filter_prepared([prep], per_state=True)[0])
-
-
 def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
                         registry: Mapping[str, MethodSpec] = METHODS,
-                        shared: VehicleSetup | None = None) -> PreparedVehicleRun:
+                        shared: VehicleSetup | None = None) -> PreparedRun:
     """Everything of one tracked run before its filter: truth, variances, measurement, faults, the prior and the
     initiator (module docstring, steps 1-4), on the run's seed-independent set-up.
 
@@ -269,7 +247,8 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
 
     Returns
     -------
-    PreparedVehicleRun
+    PreparedRun
+        Its part is a :class:`VehiclePart`.
 
     Raises
     ------
@@ -342,19 +321,19 @@ def prepare_vehicle_run(config: StudyConfig, seed=None, cache: VarianceCache | N
     initiator = (FixInitiator(obs, divergence_sigma=DIVERGENCE_SIGMA_FACTOR * np.asarray(config.initial_sigma),
                               gate_probability=config.gate_probability, offsets=offsets)
                  if config.reinitiate and config.coupling != "loose" else None)
-    return PreparedVehicleRun(
+    return PreparedRun(
         config=config, ss=ss, t_start=t_start, notes=notes, t=t, obs=obs, process=process, X_true=X_true, z=z,
-        R=R, R_filter=R_filter, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason, power=power,
-        member_snr=member_snr, faults=faults, n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0,
-        x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator, setup=setup, correlations=correlations,
-        selection=selection)
+        z_filter=z, R_filter=R_filter, sigma_w2=R, bias=bias, valid_obs=valid_obs, valid=valid, reason=reason,
+        received_power=power, member_snr=member_snr, faults=faults, n_invalid=n_invalid,
+        measurement_wall=measurement_wall, P0=P0, x_hat0=x_hat0, inputs=inputs, offsets=offsets, initiator=initiator,
+        correlations=correlations, part=VehiclePart(setup, selection))
 
 
-def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
-    """The filter of prepared runs of one study, all of them through one call of the one loop
-    (:func:`tracking.filters.loop.run_filters`; loose coupling: on their per-step position fixes): per run
-    (FilterRun, residual, residual variance). ``per_state``: single-state linearisations (one tracked run; a Monte
-    Carlo chunk leaves it False, :func:`~tracking.filters.loop.run_filters`)."""
+def filter_prepared(preps: Sequence[PreparedRun], per_state: bool = False) -> list[FilteredRun]:
+    """The filter of prepared vehicle runs of one study, all of them through one call of the one loop
+    (:func:`tracking.filters.loop.run_filters`; loose coupling: on their per-step position fixes).
+    ``per_state``: single-state linearisations (one tracked run; a Monte Carlo chunk leaves it False,
+    :func:`~tracking.filters.loop.run_filters`)."""
     first = preps[0]
     config = first.config
     if config.coupling == "loose":
@@ -364,13 +343,13 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
         arrays = [getattr(p, name) for p in preps]
         return None if arrays[0] is None else np.stack(arrays)
 
-    delayed = first.setup.delayed
+    delayed = first.part.setup.delayed
     seeds = [filter_seed(p.ss) for p in preps]            # a filter's own generators (pf): the run's own child
     if delayed is None:
         frs = run_filters(first.obs, first.process, config.filter_config(), stack("x_hat0"), stack("P0"),
                           stack("z"), stack("R_filter"), stack("inputs"), None,
                           [p.initiator for p in preps], stack("correlations"), per_state, seeds)
-        return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
+        return [filtered_run(p, fr) for p, fr in zip(preps, frs)]
     # AoA1: the delayed-state (stochastic cloning) filter; NEES, bounds and metrics on the current state
     priors = [delayed.prior(p.x_hat0, p.P0) for p in preps]
     inputs = [delayed.augment_input(p.inputs) for p in preps]
@@ -379,10 +358,15 @@ def filter_prepared(preps: Sequence[PreparedVehicleRun], per_state: bool = False
                       stack("R_filter"), None if inputs[0] is None else np.stack(inputs), None,
                       [None if p.initiator is None else DelayedInitiator(p.initiator, NX) for p in preps],
                       stack("correlations"), per_state, seeds, keep=NX)
-    return [(fr, fr.innovation, fr.innovation_var) for fr in frs]
+    return [filtered_run(p, fr) for p, fr in zip(preps, frs)]
 
 
-def filter_fixes(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -> list:
+def filtered_run(prep: PreparedRun, fr) -> FilteredRun:
+    """A vehicle run's filter output: its residuals are the loop's innovations, its R the prepared one."""
+    return FilteredRun(fr, fr.innovation, fr.innovation_var, prep.R_filter, fr.used)
+
+
+def filter_fixes(preps: Sequence[PreparedRun], per_state: bool = False) -> list[FilteredRun]:
     """Loose coupling (:mod:`tracking.filters.loose`): each run's position fixes from its measured G and σ_w²,
     then all runs' fixes through one call of the one loop. The residuals of G are not available (NaN)."""
     first = preps[0]
@@ -396,99 +380,5 @@ def filter_fixes(preps: Sequence[PreparedVehicleRun], per_state: bool = False) -
         failed = f"; {fix.failed} steps without a fix (predict-only)" if fix.failed else ""
         prep.notes.append("loose coupling: the filter updated with per-step position fixes (R = their CRLB); "
                           f"NIS is the fixes' (dof = len(P)); per-observation residuals are not available{failed}")
-        out.append((fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan)))
+        out.append(FilteredRun(fr, np.full_like(prep.z, np.nan), np.full_like(prep.z, np.nan), prep.R_filter, fr.used))
     return out
-
-
-def bounds_key(prep: PreparedVehicleRun) -> bytes:
-    """What :func:`run_bounds` depends on: runs with equal keys have equal bounds (a scenario-truth study without
-    injected dropouts: every run)."""
-    return b"|".join(np.ascontiguousarray(a).tobytes() for a in
-                     (prep.X_true, prep.R, np.isfinite(prep.z), prep.valid_obs, prep.P0, prep.process.F,
-                      prep.process.Q)) + repr(prep.config.compute_pcrlb).encode()
-
-
-def run_bounds(prep: PreparedVehicleRun):
-    """(√CRLB (n, 2) of (x11, y11), PCRLB (n, nx, nx) or None, √PCRLB (n, 2)) of a run: the snapshot bound from
-    each step's σ_w² and the posterior CRLB with J_z on the truth (module docstring, step 5). A scenario truth
-    takes them from its set-up (the same computation on the same truth and R), the PCRLB only where the run
-    measured wherever R is finite (no injected dropout)."""
-    config, sm, n = prep.config, prep.setup.measurement, prep.t.shape[0]
-    if config.truth != "scenario":
-        crlb_xy, Jz = snapshot_and_information(prep)
-        return bounds_from(prep, crlb_xy, None if Jz is None else posterior_bound(prep, Jz))
-    crlb_xy = sm.sqrt_crlb_xy.copy()
-    if not config.compute_pcrlb:
-        return crlb_xy, None, np.full((n, 2), np.nan)
-    if sm.pcrlb is not None and bool(np.all(np.isfinite(prep.z) | ~np.isfinite(prep.R))):
-        return crlb_xy, sm.pcrlb.copy(), sm.sqrt_pcrlb_xy.copy()
-    pc, sp = pcrlb_on_truth(prep.obs, prep.X_true, np.where(np.isfinite(prep.z), prep.R, np.nan), prep.valid_obs,
-                            prep.process, prep.P0, prep.setup.delayed, prep.correlations)
-    return crlb_xy, pc, sp
-
-
-def snapshot_and_information(prep: PreparedVehicleRun):
-    """The run's snapshot √CRLB of (x11, y11) (n, 2) and J_z (n, nx, nx) on the truth (None without PCRLB)."""
-    obs, X_true, z, R, valid_obs = prep.obs, prep.X_true, prep.z, prep.R, prep.valid_obs
-    delayed = prep.setup.delayed
-    members = [(spec.snapshot_names, model, spec.truth(X_true, obs.D, obs.dt, prep.setup.lag), R[:, sl])
-               for spec, model, sl in zip(obs.specs, obs.models, obs.slices)]
-    crlb_xy = snapshot_bound(members, valid_obs.any(axis=1)).sqrt_diag(TX1_NOW)
-    if not prep.config.compute_pcrlb:
-        return crlb_xy, None
-    R_meas = np.where(np.isfinite(z), R, np.nan)
-    if delayed is None:
-        return crlb_xy, true_measurement_information(obs, X_true, R_meas, valid_obs.any(axis=1))
-    return crlb_xy, DelayedObservation(obs, delayed).measurement_information(
-        delayed.true_states(X_true), R_meas, valid_obs.any(axis=1), prep.correlations)
-
-
-def posterior_bound(prep: PreparedVehicleRun, Jz) -> np.ndarray:
-    """The run's PCRLB (n, nx, nx) from J_z of :func:`snapshot_and_information` (the delayed-state model's in
-    covariance form, current block, for AoA1)."""
-    delayed = prep.setup.delayed
-    if delayed is None:
-        return pcrlb(prep.process.F, prep.process.Q, prep.P0, Jz).bound
-    return pcrlb_covariance(delayed.F, delayed.Q, delayed.prior(prep.X_true[0], prep.P0)[1], Jz)[:, :prep.P0.shape[0],
-                                                                                                 :prep.P0.shape[0]]
-
-
-def bounds_from(prep: PreparedVehicleRun, crlb_xy, pc):
-    """:func:`run_bounds`'s triple from the snapshot bound and the run's PCRLB ((n, nx, nx), or None)."""
-    if pc is None:
-        return crlb_xy, None, np.full((prep.t.shape[0], 2), np.nan)
-    return crlb_xy, pc, np.sqrt(np.diagonal(pc, axis1=1, axis2=2)[:, [IX, IY]])
-
-
-def finish_vehicle_run(prep: PreparedVehicleRun, fr, residual, residual_var, bounds=None) -> RunResult:
-    """Consistency and bounds of a filtered run → :class:`RunResult` (``bounds``: :func:`run_bounds` of this run,
-    when already computed for a run with the same :func:`bounds_key`)."""
-    config, obs, process, X_true, z, R, P0 = (prep.config, prep.obs, prep.process, prep.X_true, prep.z, prep.R,
-                                              prep.P0)
-    valid_obs, n, faults, notes, ss = prep.valid_obs, prep.t.shape[0], prep.faults, prep.notes, prep.ss
-    member_snr = prep.member_snr
-    reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
-
-    # --- consistency and bounds
-    nees = nees_fn(X_true, fr.x, fr.P)
-    err = -state_error(X_true, fr.x)
-    crlb_xy, pc, sp = run_bounds(prep) if bounds is None else bounds
-    if prep.selection is not None:
-        crlb_xy = prep.selection.chosen_sqrt_crlb_xy      # the bound of the member each step used
-    wall = time.perf_counter() - prep.t_start
-    return RunResult(
-        config=config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t, x_true=X_true,
-        x_est=fr.x, P_est=fr.P, nees=nees, nis=fr.nis, nis_dof=fr.nis_dof, axis_names=VEHICLE_AXES,
-        error=err[:, [IX, IY]], sigma=np.sqrt(fr.P[:, [IX, IY], [IX, IY]]), sqrt_crlb=crlb_xy, sqrt_pcrlb=sp,
-        pcrlb=pc, z=z, R=prep.R_filter, sigma_w2=R, bias=prep.bias, residual=residual, residual_var=residual_var,
-        observation_names=obs.observation_names, angular=obs.angular.copy(), valid=prep.valid, reason=prep.reason,
-        received_power=prep.power, snr=member_snr[0], member_snr=tuple(member_snr), updated=fr.updated, gated=fr.gated,
-        n_invalid=prep.n_invalid, n_predict_only=int(np.count_nonzero((fr.nis_dof == 0) & ~reinit)),
-        n_gated=fr.n_gated,
-        n_not_pd=int(np.count_nonzero(fr.not_pd)), cholesky_fallbacks=fr.cholesky_fallbacks,
-        eigen_clips=fr.eigen_clips, diverged=fr.diverged, divergence_step=fr.divergence_step,
-        divergence_reason=fr.divergence_reason, process=process, P0=P0, notes=tuple(notes), wall_time=wall,
-        filter_wall_time=fr.wall_time, measurement_wall_time=prep.measurement_wall, x0=prep.x_hat0.copy(),
-        valid_obs=valid_obs, used=fr.used, reinitialised=reinit, dropped=faults.dropped, outlier=faults.outlier,
-        selection=prep.selection, mode_probability=fr.mode_probability, whitened=filter_whitened(fr),
-        particles=fr.particles)

@@ -2,7 +2,7 @@
 
 Everything here is a deterministic function of the configuration (never of the run's seed), so a Monte Carlo study
 computes it once and hands the same immutable object to every run (:mod:`tracking.studies.study_setup`); a single run
-computes it for itself. Both are the same code (:func:`tracking.studies.vehicle_run.run_vehicle_study` always runs
+computes it for itself. Both are the same code (:func:`tracking.studies.vehicle_run.prepare_vehicle_run` always runs
 from a setup), so a run's numbers do not depend on whether its setup was shared.
 
 For every truth: the scenario, its window and time base, the observation function and procedures, the nominal link
