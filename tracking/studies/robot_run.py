@@ -140,8 +140,8 @@ somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's an
 class RobotPart:
     """What only a robot run holds (:class:`tracking.studies.prepared.PlatformPart`): the noise model, the receiver,
     the scenario (its LED and room), the matched path's scale towards the room centre, ``L_true`` (n, 3) the
-    receiver's true reference point, ``P0_bound`` the PCRLB's prior covariance, whether the height is known, the
-    tracked point's dimension (2 or 3) and the state's names."""
+    receiver's true reference point, ``P0_bound`` the PCRLB's prior covariance, whether the height is known (the
+    tracked point's dimension, :attr:`dim`, is 2 then, 3 otherwise) and the state's names."""
 
     noise: RobotNoise | ConstantNoise
     receiver: SimoReceiver
@@ -150,10 +150,13 @@ class RobotPart:
     L_true: np.ndarray
     P0_bound: np.ndarray
     known_height: bool
-    dim: int
     state_names: tuple
 
     result_class: ClassVar[type] = RobotRunResult
+
+    @property
+    def dim(self) -> int:
+        return 2 if self.known_height else 3
 
     @property
     def axis_names(self) -> tuple:
@@ -351,7 +354,7 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
         n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0, x_hat0=x_hat0, inputs=inputs, offsets=None,
         initiator=None, correlations=None,
         part=RobotPart(noise=noise, receiver=receiver, scenario=scn, matched_scale=scale, L_true=L_true,
-                       P0_bound=P0_bound, known_height=known, dim=dim, state_names=process.state_names))
+                       P0_bound=P0_bound, known_height=known, state_names=process.state_names))
 
 
 def robot_filter(preps: Sequence[PreparedRun], single: bool = False) -> list[FilteredRun]:

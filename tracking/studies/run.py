@@ -2,10 +2,12 @@
 
 The platform of the configured method (:attr:`tracking.methods.spec.MethodSpec.platform`) supplies the parts of the
 one pipeline that differ (:mod:`tracking.studies.platforms`): the vehicles' relative pose
-(:mod:`tracking.studies.vehicle_run`) or the robot's receiver (:mod:`tracking.studies.robot_run`); both use the same
-models, registered filters, metrics and result type. A run is
-a plain function of (config, seed), so a Monte Carlo runner maps it over ``SeedSequence.spawn`` children, serially or
-on Dask: everything random comes from the seed, and a run's numbers do not depend on which process computes it.
+(:mod:`tracking.studies.vehicle_run`) or the robot's receiver (:mod:`tracking.studies.robot_run`). Both prepare the
+one prepared-run type (:class:`tracking.studies.prepared.PreparedRun`, with a small platform part) and end in the one
+finish (:func:`tracking.studies.finish.finish_run`); both use the same models, registered filters, metrics and
+result type. A run is a plain function of (config, seed), so a Monte Carlo runner maps it over
+``SeedSequence.spawn`` children, serially or on Dask: everything random comes from the seed, and a run's numbers do
+not depend on which process computes it.
 """
 
 from __future__ import annotations
