@@ -43,6 +43,24 @@ def predicted_states(process: RobotProcessModel, x_post: np.ndarray, x0: np.ndar
     return prior
 
 
+def next_noise(obs: SimoObservation, process: RobotProcessModel, fr: FilterRun, x0, inputs, R, used, observed):
+    """One step of the fixed point for one run: (R (n, N) = σ_n²(f_n(x̂_k⁻)) at the priors of the pass ``fr``, the
+    photodiodes to use (observed and seen from the prior), max |R_new − R| / R_new over those used in both).
+    Steps whose prior is not finite keep ``R`` and ``used``."""
+    prior = predicted_states(process, fr.x, x0, inputs)
+    good = np.all(np.isfinite(prior), axis=1)
+    R_new = R.copy()
+    used_new = used.copy()
+    if np.any(good):
+        f_prior, _, vis_prior = obs.terms(obs.position(prior[good]))
+        R_new[good] = obs.noise.variance(f_prior)
+        used_new[good] = observed[good] & vis_prior
+    R_new = np.where(used_new, R_new, np.nan)
+    both = used_new & used
+    mismatch = float(np.max(np.abs(R_new[both] - R[both]) / R_new[both])) if np.any(both) else 0.0
+    return R_new, used_new, mismatch
+
+
 def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel, fconfig, x0, P0, z,
                                 inputs=None, rtol: float = R_RTOL, max_passes: int = MAX_R_PASSES,
                                 r_scale: float = 1.0, seed=None) -> PredictedNoiseRun:
@@ -81,17 +99,7 @@ def filter_with_predicted_noise(obs: SimoObservation, process: RobotProcessModel
     for passes in range(1, int(max_passes) + 1):
         R_filter = R * r_scale if r_scale != 1.0 else R
         fr = run_filter(obs, process, fconfig, x0, P0, np.where(used, z, np.nan), R_filter, inputs, seed=seed)
-        prior = predicted_states(process, fr.x, x0, inputs)
-        good = np.all(np.isfinite(prior), axis=1)
-        R_new = R.copy()
-        used_new = used.copy()
-        if np.any(good):
-            f_prior, _, vis_prior = obs.terms(obs.position(prior[good]))
-            R_new[good] = obs.noise.variance(f_prior)
-            used_new[good] = observed[good] & vis_prior
-        R_new = np.where(used_new, R_new, np.nan)
-        both = used_new & used
-        mismatch = float(np.max(np.abs(R_new[both] - R[both]) / R_new[both])) if np.any(both) else 0.0
+        R_new, used_new, mismatch = next_noise(obs, process, fr, x0, inputs, R, used, observed)
         if mismatch <= rtol and np.array_equal(used_new, used):
             converged = True
             break
@@ -138,17 +146,8 @@ def filter_with_predicted_noise_batched(obs: SimoObservation, process: RobotProc
         for b, fr in zip(todo.tolist(), frs):
             runs[b], passes[b] = fr, p
             R_used[b], used_out[b] = R[b], used[b]
-            prior = predicted_states(process, fr.x, x0[b], None if inputs is None else inputs[b])
-            good = np.all(np.isfinite(prior), axis=1)
-            R_new = R[b].copy()
-            used_new = used[b].copy()
-            if np.any(good):
-                f_prior, _, vis_prior = obs.terms(obs.position(prior[good]))
-                R_new[good] = obs.noise.variance(f_prior)
-                used_new[good] = observed[b][good] & vis_prior
-            R_new = np.where(used_new, R_new, np.nan)
-            both = used_new & used[b]
-            mismatch[b] = float(np.max(np.abs(R_new[both] - R[b][both]) / R_new[both])) if np.any(both) else 0.0
+            R_new, used_new, mismatch[b] = next_noise(obs, process, fr, x0[b], None if inputs is None else inputs[b],
+                                                      R[b], used[b], observed[b])
             if mismatch[b] <= rtol and np.array_equal(used_new, used[b]):
                 converged[b] = True
                 continue
