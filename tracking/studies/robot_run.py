@@ -91,14 +91,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from measurement.rss.simo import SimoReceiver
 from scenarios.indoor import RobotScenario
 from scenarios.registry import ROBOT_SCENARIOS
 from tracking.errors import TrackingError
 from tracking.filters.chi2 import chi2_ppf
 from tracking.methods.rss import (
     ROBOT_METHOD,
-    ConstantNoise,
     RobotNoise,
     SimoObservation,
     robot_noise,
@@ -138,16 +136,14 @@ somewhere in the room: its information, 1 m⁻², is < 3e-6 of one snapshot's an
 
 @dataclass(frozen=True)
 class RobotPart:
-    """What only a robot run holds (:class:`tracking.studies.prepared.PlatformPart`): the noise model, the receiver,
-    the scenario (its LED and room), the matched path's scale towards the room centre, ``L_true`` (n, 3) the
-    receiver's true reference point, ``P0_bound`` the PCRLB's prior covariance, whether the height is known (the
-    tracked point's dimension, :attr:`dim`, is 2 then, 3 otherwise) and the state's names."""
+    """What only a robot run holds (:class:`tracking.studies.prepared.PlatformPart`): the scenario (its LED and
+    room), the matched path's scale towards the room centre, ``P0_bound`` the PCRLB's prior covariance, whether the
+    height is known (the tracked point's dimension, :attr:`dim`, is 2 then, 3 otherwise) and the state's names. The
+    noise model and the receiver are the run's observation's (``prep.obs.noise``, ``prep.obs.receiver``), the
+    receiver's true point its position at the truth (``prep.obs.position(prep.X_true)``)."""
 
-    noise: RobotNoise | ConstantNoise
-    receiver: SimoReceiver
     scenario: RobotScenario
     matched_scale: float
-    L_true: np.ndarray
     P0_bound: np.ndarray
     known_height: bool
     state_names: tuple
@@ -174,11 +170,12 @@ class RobotPart:
         """The robot's own result fields (:class:`tracking.studies.results.RobotRunResult`): the receiver, the room,
         the noise model, the variance-only bounds (``bounds.extras``) and the R fixed point's record
         (``filtered.extras``); a robot run chooses no members (``selection`` None)."""
+        receiver = prep.obs.receiver
         return dict(
             tracked_point=TRACKED_POINTS["robot"], known_height=self.known_height, matched_scale=self.matched_scale,
-            pd_offsets=self.receiver.offsets.copy(), pd_normals=self.receiver.normals.copy(),
+            pd_offsets=receiver.offsets.copy(), pd_normals=receiver.normals.copy(),
             led=np.asarray(self.scenario.led).copy(), room=np.asarray(self.scenario.room).copy(),
-            noise_model=self.noise, selection=None, **bounds.extras, **filtered.extras)
+            noise_model=prep.obs.noise, selection=None, **bounds.extras, **filtered.extras)
 
 
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
@@ -353,8 +350,8 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
         valid_obs=visible, valid=valid, reason=reason, received_power=f_true, member_snr=[snr], faults=faults,
         n_invalid=n_invalid, measurement_wall=measurement_wall, P0=P0, x_hat0=x_hat0, inputs=inputs, offsets=None,
         initiator=None, correlations=None,
-        part=RobotPart(noise=noise, receiver=receiver, scenario=scn, matched_scale=scale, L_true=L_true,
-                       P0_bound=P0_bound, known_height=known, state_names=process.state_names))
+        part=RobotPart(scenario=scn, matched_scale=scale, P0_bound=P0_bound, known_height=known,
+                       state_names=process.state_names))
 
 
 def robot_filter(preps: Sequence[PreparedRun], single: bool = False) -> list[FilteredRun]:
@@ -402,7 +399,7 @@ def robot_run_bounds(prep: PreparedRun) -> RunBounds:
     """One robot run's bounds (:func:`robot_bounds`)."""
     part, n, visible = prep.part, prep.t.shape[0], prep.valid_obs
     dim = part.dim
-    sb = snapshot_bounds(prep.obs, part.L_true)
+    sb = snapshot_bounds(prep.obs, prep.obs.position(prep.X_true))
     if prep.config.compute_pcrlb:
         F, Q = prep.process.F, prep.process.Q
         pc = pcrlb(F, Q, part.P0_bound, rss_measurement_information(prep.obs, prep.X_true, visible, exact=True)).bound
@@ -413,7 +410,7 @@ def robot_run_bounds(prep: PreparedRun) -> RunBounds:
     else:
         pc, sp, sp_vo = None, np.full((n, dim), np.nan), np.full((n, dim), np.nan)
     # σ_w² is σ_n² at the truth where visible (NaN elsewhere, where the ratio is 0)
-    ratio = np.max(np.where(visible, 0.5 * part.noise.slope**2 / prep.sigma_w2, 0.0), axis=1)
+    ratio = np.max(np.where(visible, 0.5 * prep.obs.noise.slope**2 / prep.sigma_w2, 0.0), axis=1)
     return RunBounds(sb.sqrt_diag(exact=True), pc, sp,
                      {"sqrt_crlb_variance_only": sb.sqrt_diag(exact=False), "sqrt_pcrlb_variance_only": sp_vo,
                       "variance_term_ratio": ratio})
