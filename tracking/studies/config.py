@@ -275,6 +275,13 @@ class StudyConfig:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 
+    def check_prepared_for(self, prepared: StudyConfig) -> None:
+        """Refuse the seed-independent work of a study prepared for ``prepared``: another configuration in any field
+        but ``seed`` (every run of a study shares it whatever its seed)."""
+        if replace(self, seed=prepared.seed) != prepared:
+            raise TrackingError("shared was prepared for another configuration (tracking.studies.study_setup."
+                                "prepare_study of this config gives the right one)")
+
 
 def procedure_options(spec, qrx: str = DEFAULT_QRX, lag: int = 1) -> dict:
     """``{"qrx": qrx}`` when the procedure of ``spec`` has a ``qrx`` option (the AoA methods), plus ``{"lag": lag}``

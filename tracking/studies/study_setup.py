@@ -22,7 +22,6 @@ itself, with the same code (``tests/tracking/test_study_setup.py``).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -60,9 +59,7 @@ class StudyShared:
         """Refuse to share this with a run of another configuration (any field but ``seed``)."""
         if not isinstance(config, StudyConfig):
             raise TrackingError(f"config must be a tracking.studies.config.StudyConfig, got {type(config).__name__}")
-        if dataclasses.replace(config, seed=self.config.seed) != self.config:
-            raise TrackingError("shared was prepared for another configuration; prepare_study(config) gives the "
-                                "one of this configuration")
+        config.check_prepared_for(self.config)
 
 
 def prepare_study(config: StudyConfig, cache: VarianceCache | None = None,

@@ -61,7 +61,6 @@ values are stored in the result (``process``).
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -145,9 +144,7 @@ def check_setup(config: StudyConfig, setup: VehicleSetup) -> None:
     """Refuse a setup prepared for another configuration (any field but ``seed``)."""
     if not isinstance(setup, VehicleSetup):
         raise TrackingError(f"shared must hold the set-up of a vehicle study, got {type(setup).__name__}")
-    if dataclasses.replace(config, seed=setup.config.seed) != setup.config:
-        raise TrackingError("shared was prepared for another configuration (tracking.studies.study_setup.prepare_study "
-                            "of this config gives the right one)")
+    config.check_prepared_for(setup.config)
 
 
 class RunMeasurement(NamedTuple):
