@@ -87,6 +87,17 @@ def require_positive(name: str, value, *, allow_zero: bool = False) -> None:
         raise MeasurementError(f"{name} must be finite and {bound}, got {float(shown)!r}")
 
 
+def require_positive_fields(obj, names, *, allow_zero: bool = False, unit: str = "") -> None:
+    """Raise :class:`MeasurementError` naming the first attribute of ``obj`` among ``names`` that is not a finite
+    number > 0 (>= 0 if allowed); ``unit`` (e.g. ``" [Hz]"``) follows the bound in the message. A dataclass's
+    ``__post_init__`` check of its scalar fields, value shown as given."""
+    bound = ">= 0" if allow_zero else "> 0"
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
+            raise MeasurementError(f"{name} must be finite and {bound}{unit}, got {value!r}")
+
+
 def require_finite(name: str, value) -> np.ndarray:
     """Return ``value`` as a float array, raising :class:`MeasurementError` if any element is NaN or inf (or if it
     is not real: see :func:`as_real_array`)."""

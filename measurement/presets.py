@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from .errors import MeasurementError
+from .errors import MeasurementError, require_positive_fields
 
 
 @dataclass(frozen=True)
@@ -86,11 +86,9 @@ class VehicleVLCParams:
     vehicle_length: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("i_bg_a", "temperature_k", "tx_peak_power_w", "responsivity_a_per_w", "g_m", "area_m2",
-                     "bandwidth_hz", "c_t", "open_loop_gain", "window_s", "L", "D", "vehicle_length"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise MeasurementError(f"{name} must be finite and > 0, got {value!r}")
+        require_positive_fields(self, ("i_bg_a", "temperature_k", "tx_peak_power_w", "responsivity_a_per_w", "g_m",
+                                       "area_m2", "bandwidth_hz", "c_t", "open_loop_gain", "window_s", "L", "D",
+                                       "vehicle_length"))
         if not 0 < self.half_power_deg < 90:
             raise MeasurementError(f"half_power_deg must lie in (0, 90), got {self.half_power_deg!r}")
         if not 0 < self.fov_deg <= 90:
@@ -168,15 +166,11 @@ class AminiParams:
     tx_power_w: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("q", "responsivity_a_per_w", "bandwidth_hz", "open_loop_gain", "k_b", "temperature_k",
-                     "area_m2", "g_m", "eta_f_per_m2", "lambertian_order", "tx_power_w"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise MeasurementError(f"{name} must be finite and > 0, got {value!r}")
-        for name in ("i_dc_a", "filter_bandwidth_nm", "p_bs_w_per_m2_nm", "p_diff_w"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise MeasurementError(f"{name} must be finite and >= 0, got {value!r}")
+        require_positive_fields(self, ("q", "responsivity_a_per_w", "bandwidth_hz", "open_loop_gain", "k_b",
+                                       "temperature_k", "area_m2", "g_m", "eta_f_per_m2", "lambertian_order",
+                                       "tx_power_w"))
+        require_positive_fields(self, ("i_dc_a", "filter_bandwidth_nm", "p_bs_w_per_m2_nm", "p_diff_w"),
+                                allow_zero=True)
 
     def with_(self, **changes) -> AminiParams:
         return replace(self, **changes)

@@ -11,7 +11,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..errors import MeasurementError
+from ..errors import MeasurementError, require_positive_fields
 from ..presets import VehicleVLCParams
 
 __all__ = ["PhaseCounterDesign", "if_noise_correlation", "if_power_response"]
@@ -83,10 +83,7 @@ class PhaseCounterDesign:
     if_rolloff: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("clock_hz", "if_bandwidth_hz"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise MeasurementError(f"{name} must be finite and > 0 [Hz], got {value!r}")
+        require_positive_fields(self, ("clock_hz", "if_bandwidth_hz"), unit=" [Hz]")
         for name, lo in (("n_periods", 1), ("half_period_ticks", 2), ("vernier", 0), ("vernier_base", 0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, np.integer)) and value >= lo):
