@@ -57,7 +57,7 @@ from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .base import Validity, observation_validity
 from .qrx import MINUS_X_CELLS, PLUS_X_CELLS, QRXOptics
-from .qrx_designs import DEFAULT_QRX, check_qrx, qrx_optics
+from .qrx_designs import DEFAULT_QRX, QrxProcedure, check_qrx
 from .receiver import (
     DEFAULT_BLOCK_ELEMENTS,
     DEFAULT_MAX_ELEMENTS,
@@ -204,7 +204,7 @@ def sample_angles(rng: np.random.Generator, budget: LinkBudget, steps, receivers
 
 
 @dataclass(frozen=True)
-class AoA2Procedure:
+class AoA2Procedure(QrxProcedure):
     """Dual-QRX AoA measurement (000 ref. [9]); G = [θ11, θ12, θ21, θ22] of 000 eq. (10).
 
     Attributes
@@ -217,15 +217,8 @@ class AoA2Procedure:
         Largest second-order nonlinearity η of every link's angle (default 0.1).
     min_distance : float [m]
         Far-field limit (000 A4, 1 m).
-    optics : QRXOptics or PlanoConvexQRX, optional
-        Explicit optics; None: the design ``qrx`` for the preset.
-    max_elements : int
-        Waveform path: bound on the samples held in memory at once.
-    block_elements : int
-        Complex statistics per block of steps (both paths).
-    qrx : str
-        QRX design when ``optics`` is None (:data:`.qrx_designs.QRX_DESIGNS`): ``"planoconvex"`` (default, the
-        lens QRX of 000 ref. [9]) or ``"aperture"``.
+    optics, max_elements, block_elements, qrx
+        As in :class:`.qrx_designs.QrxProcedure`.
     """
 
     min_snr: float = 100.0
@@ -245,23 +238,9 @@ class AoA2Procedure:
             require_positive(key, getattr(self, key), allow_zero=True)
         check_qrx(self.qrx)
 
-    def _optics(self, params) -> QRXOptics:
-        return qrx_optics(self.qrx, params) if self.optics is None else self.optics
-
-    def _budget(self, link, params) -> LinkBudget:
-        return link_budget(link, params, self._optics(params))
-
     def truth(self, link: LinkGeometry) -> np.ndarray:
         """[θ11, θ12, θ21, θ22] = atan2(y1j, x1j − x_RXi) (000 eq. 10), (n, 4) [rad]."""
         return link.aoa.reshape(link.n_steps, 4)
-
-    def received_power(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Mean optical power of each link at each QRX (sum of cells), (n, 2, 2) [W]."""
-        return self._budget(link, params).power
-
-    def snr(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Window SNR of each link for the summed QRX, (n, 2, 2)."""
-        return self._budget(link, params).snr
 
     def variance(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
         """First-order var of [θ11, θ12, θ21, θ22] [rad²], (n, 4)."""
@@ -275,10 +254,6 @@ class AoA2Procedure:
                                                       self.min_distance, self.saturation_margin,
                                                       self.max_nonlinearity)]
         return observation_validity(link.n_steps, 4, conds)
-
-    def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
-        """Per-step validity with reasons (module docstring)."""
-        return self._validity(link, params, self._budget(link, params))
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
                path: str = "fast") -> np.ndarray:

@@ -93,8 +93,8 @@ from ..presets import VehicleVLCParams
 from .aoa import aoa_link_conditions, aoa_variance, sample_angles, second_order
 from .base import Validity, observation_validity
 from .qrx import QRXOptics
-from .qrx_designs import DEFAULT_QRX, check_qrx, qrx_optics
-from .receiver import DEFAULT_BLOCK_ELEMENTS, DEFAULT_MAX_ELEMENTS, LinkBudget, link_budget, step_blocks
+from .qrx_designs import DEFAULT_QRX, QrxProcedure, check_qrx
+from .receiver import DEFAULT_BLOCK_ELEMENTS, DEFAULT_MAX_ELEMENTS, link_budget, step_blocks
 
 RX1_LINKS = ((0, 0), (0, 1))
 
@@ -230,7 +230,7 @@ def baseline_distances(link: LinkGeometry, lag: int = 1) -> tuple[np.ndarray, np
 
 
 @dataclass(frozen=True)
-class AoA1Procedure:
+class AoA1Procedure(QrxProcedure):
     """Single-QRX AoA with vehicle sensors (000 ref. [13]); G of 000 eq. (24a), step k ↔ (t_{k−lag}, t_k).
 
     Attributes
@@ -246,14 +246,8 @@ class AoA1Procedure:
         Largest |ψ(t+Δt) − ψ(t)|; default 0.1 · ``sensors.heading_std``.
     max_bias_fraction : float
         Largest sensor-model mismatch of α and d_tr against eq. (13), as a fraction of their std (default 0.1).
-    optics : QRXOptics or PlanoConvexQRX, optional
-        Explicit optics; None: the design ``qrx`` for the preset.
-    max_elements : int
-        Waveform path: bound on the samples held in memory at once.
-    block_elements : int
-        Complex statistics per block of steps (both paths).
-    qrx : str
-        QRX design when ``optics`` is None: ``"planoconvex"`` (default, 000 ref. [9]) or ``"aperture"``.
+    optics, max_elements, block_elements, qrx
+        As in :class:`.qrx_designs.QrxProcedure`.
     """
 
     sensors: VehicleSensors = field(default_factory=VehicleSensors)
@@ -297,12 +291,6 @@ class AoA1Procedure:
         """The heading-change tolerance in use [rad per step]."""
         return 0.1 * self.sensors.heading_std if self.heading_tolerance is None else float(self.heading_tolerance)
 
-    def _optics(self, params) -> QRXOptics:
-        return qrx_optics(self.qrx, params) if self.optics is None else self.optics
-
-    def _budget(self, link, params) -> LinkBudget:
-        return link_budget(link, params, self._optics(params))
-
     def truth(self, link: LinkGeometry) -> np.ndarray:
         """G(P) of 000 eq. (12)-(13) at P = [TX1(t_{k−lag}), TX1(t_k), TX2(t_{k−lag})], (n, 6); rows < lag NaN.
 
@@ -323,14 +311,6 @@ class AoA1Procedure:
         G[d:, 4] = np.arctan2(dx[d:], dy[d:])
         G[d:, 5] = np.hypot(dx[d:], dy[d:])
         return G
-
-    def received_power(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Mean optical power of each link at each QRX, (n, 2, 2) [W] (AoA1 uses RX1's)."""
-        return self._budget(link, params).power
-
-    def snr(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Window SNR of each link, (n, 2, 2) (AoA1 uses RX1's)."""
-        return self._budget(link, params).snr
 
     def variance(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
         """First-order variances of the six observations, (n, 6); rows < lag NaN."""
@@ -403,10 +383,6 @@ class AoA1Procedure:
         conds.append((mismatch, f"vehicle-sensor displacement differs from eq. (13) by more than "
                                 f"{self.max_bias_fraction:g} sigma (headings not constant over {over})", None))
         return observation_validity(n, 6, conds)
-
-    def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
-        """Per-step validity with reasons (module docstring)."""
-        return self._validity(link, params, self._budget(link, params))
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
                path: str = "fast") -> np.ndarray:

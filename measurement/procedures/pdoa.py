@@ -73,8 +73,8 @@ from .qrx import QRXOptics
 from .receiver import (
     DEFAULT_BLOCK_ELEMENTS,
     DEFAULT_MAX_ELEMENTS,
+    BudgetedProcedure,
     LinkBudget,
-    link_budget,
     link_reasons,
     sample_tone_iq,
     step_blocks,
@@ -136,7 +136,7 @@ def physical_delta_d(link: LinkGeometry) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class PDoAProcedure:
+class PDoAProcedure(BudgetedProcedure):
     """PDoA measurement procedure (Roberts et al., 000 ref. [10]); G = [Δd_A, Δd_B] of 000 eq. (6).
 
     Attributes
@@ -149,12 +149,8 @@ class PDoAProcedure:
         Required (c T_a/2 − |Δd|) / std(Δd) (default 6).
     min_distance : float [m]
         Far-field limit of 000 A4 (1 m).
-    optics : QRXOptics, optional
-        QRX optics (summed cells); :meth:`QRXOptics.for_params` by default.
-    max_elements : int
-        Waveform path: bound on the samples held in memory at once.
-    block_elements : int
-        Complex statistics per block of steps (both paths).
+    optics, max_elements, block_elements
+        As in :class:`.receiver.BudgetedProcedure`.
     """
 
     min_snr: float = 100.0
@@ -172,20 +168,9 @@ class PDoAProcedure:
         for key in ("min_snr", "max_bias_fraction", "ambiguity_margin", "min_distance"):
             require_positive(key, getattr(self, key), allow_zero=True)
 
-    def _budget(self, link, params) -> LinkBudget:
-        return link_budget(link, params, self.optics)
-
     def truth(self, link: LinkGeometry) -> np.ndarray:
         """G = [Δd_A, Δd_B] of 000 eq. (6) at the true (x11, y11), (n, 2) [m]."""
         return model_delta_d(link)
-
-    def received_power(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Mean optical power H_ij P_peak/2 of each link at each QRX (sum of cells), (n, 2, 2) [W]."""
-        return self._budget(link, params).power
-
-    def snr(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
-        """Window SNR a²/(2σ²/N) of each link, (n, 2, 2)."""
-        return self._budget(link, params).snr
 
     def variance(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
         """First-order var(Δd_A), var(Δd_B) [m²], (n, 2) (:func:`pdoa_variance`)."""
@@ -211,10 +196,6 @@ class PDoAProcedure:
                           f"Delta d_{name}: vehicles not longitudinally parallel: bias of eq. (6) above "
                           f"{self.max_bias_fraction:g} sigma", (i,)))
         return observation_validity(link.n_steps, 2, conds)
-
-    def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
-        """Per-step validity with reasons (module docstring)."""
-        return self._validity(link, params, self._budget(link, params))
 
     def sample(self, link: LinkGeometry, params: VehicleVLCParams, rng: np.random.Generator, n_draws: int,
                path: str = "fast", mask_invalid: bool = True) -> np.ndarray:

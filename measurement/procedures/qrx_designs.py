@@ -17,6 +17,7 @@ from ..errors import MeasurementError
 from ..presets import VehicleVLCParams
 from .qrx import QRXOptics
 from .qrx_planoconvex import PlanoConvexQRX
+from .receiver import BudgetedProcedure
 
 QRX_DESIGNS = ("planoconvex", "aperture")
 DEFAULT_QRX = "planoconvex"
@@ -37,3 +38,20 @@ def qrx_optics(name: str, params: VehicleVLCParams):
     if check_qrx(name) == "aperture":
         return QRXOptics.for_params(params)
     return PlanoConvexQRX.for_params(params)
+
+
+class QrxProcedure(BudgetedProcedure):
+    """A :class:`.receiver.BudgetedProcedure` that measures angles with a QRX design (AoA2, AoA1): its ``optics``
+    field, else the optics of its ``qrx`` design for the preset.
+
+    Attributes
+    ----------
+    optics, max_elements, block_elements
+        As in :class:`.receiver.BudgetedProcedure` (``optics`` None: the design ``qrx`` for the preset).
+    qrx : str
+        QRX design when ``optics`` is None (:data:`QRX_DESIGNS`): ``"planoconvex"`` (default, the lens QRX of
+        000 ref. [9]) or ``"aperture"``.
+    """
+
+    def _optics(self, params: VehicleVLCParams):
+        return qrx_optics(self.qrx, params) if self.optics is None else self.optics

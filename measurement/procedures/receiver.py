@@ -157,6 +157,43 @@ def link_budget(link: LinkGeometry, params: VehicleVLCParams, optics: QRXOptics 
                       snr=snr, n_samples=n)
 
 
+class BudgetedProcedure:
+    """What a procedure answers from one :func:`link_budget` of the step's links: the received power, the SNR and
+    the validity (PDoA, AoA2, AoA1 inherit it; RToF keeps its own two-way budget).
+
+    A subclass is a frozen dataclass with the fields below and a ``_validity(link, params, budget)``: the step's
+    reasons from the budget, which its ``sample`` shares.
+
+    Attributes
+    ----------
+    optics : QRXOptics or PlanoConvexQRX, optional
+        Explicit QRX optics (summed cells for a whole receiver); None: the preset's aperture QRX
+        (:meth:`.qrx.QRXOptics.for_params`), or the design a subclass's ``_optics`` picks.
+    max_elements : int
+        Waveform path: bound on the samples held in memory at once.
+    block_elements : int
+        Complex statistics per block of steps (both paths).
+    """
+
+    def _optics(self, params: VehicleVLCParams):
+        return self.optics
+
+    def _budget(self, link: LinkGeometry, params: VehicleVLCParams) -> LinkBudget:
+        return link_budget(link, params, self._optics(params))
+
+    def received_power(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
+        """Mean optical power H_ij P_peak/2 of each link at each QRX (sum of cells), (n, 2, 2) [W]."""
+        return self._budget(link, params).power
+
+    def snr(self, link: LinkGeometry, params: VehicleVLCParams) -> np.ndarray:
+        """Window SNR a²/(2σ²/N) of each link for the summed QRX, (n, 2, 2)."""
+        return self._budget(link, params).snr
+
+    def validity(self, link: LinkGeometry, params: VehicleVLCParams) -> Validity:
+        """Per-step validity with reasons (the procedure's module docstring)."""
+        return self._validity(link, params, self._budget(link, params))
+
+
 def tone_phasors(amplitude, delay, params: VehicleVLCParams, clock_offset=0.0, tx_phase=0.0) -> np.ndarray:
     """Noise-free tone statistic X = a exp(j(φ_0 − 2π f_j (τ + t_0))) per link, shape of ``amplitude``.
 
