@@ -45,7 +45,10 @@ class IteratedEKF(FilterpyEKF):
         R = np.asarray(R, dtype=float)
         scale = np.sqrt(np.maximum(np.diagonal(P), np.finfo(float).tiny))
         xi = x_prior
-        for _ in range(IEKF_ITERATIONS):
+        converged = False
+        # one linearisation per pass; the last pass (converged, or after IEKF_ITERATIONS steps) linearises at the
+        # final iterate for the gain, P and the reported innovation, and takes no step
+        for k in range(IEKF_ITERATIONS + 1):
             h, H = self.obs.h_and_jacobian(xi, offset)
             if mask is not None:
                 h, H = h[mask], H[mask]
@@ -53,20 +56,13 @@ class IteratedEKF(FilterpyEKF):
             S = H @ PHt + R
             c = cho_factor(S)
             y = residual(z, h) - H @ (x_prior - xi)
-            x_new = x_prior + PHt @ cho_solve(c, y)
-            done = np.all(np.abs(x_new - xi) <= IEKF_TOLERANCE * scale)
-            xi = x_new
-            if done:
+            if converged or k == IEKF_ITERATIONS:
                 break
-        h, H = self.obs.h_and_jacobian(xi, offset)
-        if mask is not None:
-            h, H = h[mask], H[mask]
-        PHt = P @ H.T
-        S = H @ PHt + R
-        c = cho_factor(S)
+            x_new = x_prior + PHt @ cho_solve(c, y)
+            converged = bool(np.all(np.abs(x_new - xi) <= IEKF_TOLERANCE * scale))
+            xi = x_new
         SI = cho_solve(c, np.eye(S.shape[0]))
         K = PHt @ SI
-        y = residual(z, h) - H @ (x_prior - xi)
         I_KH = self._eye - K @ H
         f.x = x_prior + K @ y
         f.P = I_KH @ P @ I_KH.T + K @ R @ K.T
