@@ -44,12 +44,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
-from tracking.filters.mixture import ComponentBank, mix, state_angles, update_bank
+from tracking.filters.mixture import ComponentBank, bank_factory, mix
 
 RANK_TOLERANCE = 1e-9
 """Eigenvalues of P below this fraction of the largest are its null space (a delayed-state prior's clones are
@@ -175,26 +176,16 @@ class GaussianSumFilter(ComponentBank):
     ``predict(u=None)``, ``update(z, R=R, mask=None, offset=None)``, then ``y``, ``S``, ``SI`` (the mixture's
     innovation), ``weights`` (the components' weights) and ``n_components``.
 
-    Parameters
-    ----------
-    obs, process, config, x0, P0
-        As every filter factory (:mod:`tracking.filters.protocol`); ``config.gsf`` is the :class:`GsfConfig`.
-    component_factory
-        The registered factory of ``config.gsf.component_filter`` (the registry passes it).
+    The constructor's arguments are a bank's (:class:`tracking.filters.mixture.ComponentBank`); ``config.gsf`` is
+    the :class:`GsfConfig`, whose ``component_filter`` the component factory builds.
     """
 
     def __init__(self, obs, process, config, x0, P0, component_factory) -> None:
         self.obs, self.process, self.config = obs, process, config
         self.factory = component_factory
         self.gsf = config.gsf
-        nx = np.asarray(process.F).shape[0]
-        self.angular = np.flatnonzero(state_angles(process, nx))
-        self.filters = [component_factory(obs, process, config, x0, P0)]
-        self.weights = np.ones(1)
         self.split_pending = self.gsf.n_components > 1
-        self._x, self._P = self.filters[0].x, self.filters[0].P
-        self.y = self.S = self.SI = None
-        self.likelihood = None
+        super().__init__(process, [component_factory(obs, process, config, x0, P0)], np.ones(1))
 
     @property
     def n_components(self) -> int:
@@ -280,24 +271,18 @@ class GaussianSumFilter(ComponentBank):
             f.predict(u)
         self.end()
 
-    def update(self, z, R=None, mask=None, offset=None) -> None:
-        """The split if one is pending, every component's update, the weights from the innovations' likelihoods,
-        pruning and merging, the mixture's moments."""
-        saved = self.snapshot()
+    def before_update(self, R, mask, offset) -> None:
+        """The split, if one is pending (at the first update and after an assignment)."""
         if self.split_pending:
             self.split(R, mask, offset)
-        bank = update_bank(self.filters, z, R, mask, offset, self.weights)
-        self.y, self.S, self.SI, self.weights = bank.y, bank.S, bank.SI, bank.weights
+
+    def after_update(self) -> None:
+        """Pruning and merging of the reweighted components."""
         if len(self.filters) > 1:
             self._prune_and_merge()
-        self.likelihood = bank.loglik
-        self.end(saved)
 
 
 def gsf_factory(component_factory_of):
     """A filter factory ``(obs, process, config, x0, P0)`` building the GSF, whose components come from
     ``component_factory_of(name)`` (the registry's lookup: this module does not import the registry)."""
-    def factory(obs, process, config, x0, P0):
-        return GaussianSumFilter(obs, process, config, x0, P0, component_factory_of(config.gsf.component_filter))
-    factory.__name__ = "GaussianSumFilter"
-    return factory
+    return bank_factory(GaussianSumFilter, attrgetter("gsf.component_filter"), component_factory_of)

@@ -48,11 +48,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 
 from tracking.errors import TrackingError
-from tracking.filters.mixture import ComponentBank, mix, state_angles, update_bank
+from tracking.filters.mixture import ComponentBank, bank_factory, mix
 
 DEFAULT_MODE_NAMES = ("quiet", "moderate", "manoeuvre")
 
@@ -167,12 +168,8 @@ class InteractingMultipleModel(ComponentBank):
     ``predict(u=None)``, ``update(z, R=R, mask=None, offset=None)``, then ``y``, ``S``, ``SI`` (the mixture's
     innovation), and ``mode_probability`` (r,) (the mode probabilities after the last step) with ``mode_names``.
 
-    Parameters
-    ----------
-    obs, process, config, x0, P0
-        As every filter factory (:mod:`tracking.filters.protocol`); ``config.imm`` is the :class:`ImmConfig`.
-    mode_factory
-        The registered factory of ``config.imm.mode_filter`` (the registry passes it).
+    The constructor's arguments are a bank's (:class:`tracking.filters.mixture.ComponentBank`); ``config.imm`` is
+    the :class:`ImmConfig`, whose ``mode_filter`` the mode factory builds.
     """
 
     def __init__(self, obs, process, config, x0, P0, mode_factory) -> None:
@@ -180,16 +177,11 @@ class InteractingMultipleModel(ComponentBank):
         F = np.asarray(process.F, dtype=float)
         Q = np.asarray(process.Q, dtype=float)
         dt = float(process.dt)
-        nx = F.shape[0]
         self.mode_names = imm.mode_names
-        self.angular = np.flatnonzero(state_angles(process, nx))
         self.transition = imm.transition_matrix(dt)
         self.initial_probability = imm.initial(dt)
-        self.filters = [mode_factory(obs, ModeProcess(F=F, Q=s * Q, dt=dt), config, x0, P0) for s in imm.q_scales]
-        self.mu = self.initial_probability.copy()
-        self._x, self._P = self._combine()
-        self.y = self.S = self.SI = None
-        self.likelihood = None
+        super().__init__(process, [mode_factory(obs, ModeProcess(F=F, Q=s * Q, dt=dt), config, x0, P0)
+                                   for s in imm.q_scales], self.initial_probability.copy())
 
     @property
     def mu(self) -> np.ndarray:
@@ -242,22 +234,11 @@ class InteractingMultipleModel(ComponentBank):
         self.mu = cbar / cbar.sum()
         self.end()
 
-    def update(self, z, R=None, mask=None, offset=None) -> None:
-        """Every mode's update, the mode probabilities from the innovations' likelihoods, the combination."""
-        saved = self.snapshot()
-        bank = update_bank(self.filters, z, R, mask, offset, self.mu)
-        self.y, self.S, self.SI, self.mu = bank.y, bank.S, bank.SI, bank.weights
-        self.likelihood = bank.loglik
-        self.end(saved)
-
 
 def imm_factory(mode_factory_of):
     """A filter factory ``(obs, process, config, x0, P0)`` building the IMM, whose mode filters come from
     ``mode_factory_of(name)`` (the registry's lookup: this module does not import the registry)."""
-    def factory(obs, process, config, x0, P0):
-        return InteractingMultipleModel(obs, process, config, x0, P0, mode_factory_of(config.imm.mode_filter))
-    factory.__name__ = "InteractingMultipleModel"
-    return factory
+    return bank_factory(InteractingMultipleModel, attrgetter("imm.mode_filter"), mode_factory_of)
 
 
 def mode_labels(config, n_modes: int) -> tuple[str, ...]:

@@ -123,6 +123,16 @@ def update_bank(filters, z, R, mask, offset, prior: np.ndarray) -> BankUpdate:
     return BankUpdate(y, Sm, np.linalg.inv(Sm), weights, loglik)
 
 
+def bank_factory(bank_class, component_name, component_factory_of):
+    """A filter factory ``(obs, process, config, x0, P0)`` building ``bank_class`` (the IMM, the GSF), whose
+    components are the registered filter ``component_name(config)``, found by ``component_factory_of(name)`` (the
+    registry's lookup: the banks' modules do not import the registry)."""
+    def factory(obs, process, config, x0, P0):
+        return bank_class(obs, process, config, x0, P0, component_factory_of(component_name(config)))
+    factory.__name__ = bank_class.__name__
+    return factory
+
+
 @dataclass(frozen=True)
 class BankState:
     """A bank as it was before an update (:class:`ComponentBank`): its components, their (x, P), the weights, the
@@ -143,11 +153,22 @@ class ComponentBank(ABC):
     rejection: x first, then P), restore the whole bank as it was; any other x or P is the subclass's
     :meth:`assign_x` / :meth:`assign_P` (a re-initiation, a covariance repair).
 
-    A subclass sets ``filters``, ``weights``, ``angular`` (the state's angle indices), ``_x``, ``_P`` and calls
-    :meth:`begin` before and :meth:`end` after its own predict and update."""
+    A subclass starts the bank (``__init__``), calls :meth:`forget` before and :meth:`end` after its own predict,
+    and adds to the one :meth:`update` through :meth:`before_update` and :meth:`after_update`."""
 
     _saved: BankState | None = None
     _restoring: bool = False
+
+    def __init__(self, process, filters: list, weights: np.ndarray) -> None:
+        """The first ``filters`` of the bank with their ``weights``; the angles of ``process``'s state; no
+        innovation yet. A subclass's constructor takes the arguments of every filter factory (``obs, process,
+        config, x0, P0``: :mod:`tracking.filters.protocol`) and the registered factory of its components (the
+        registry passes it: :func:`bank_factory`)."""
+        self.angular = np.flatnonzero(state_angles(process, np.asarray(process.F).shape[0]))
+        self.filters, self.weights = filters, weights
+        self._x, self._P = self._combine()
+        self.y = self.S = self.SI = None
+        self.likelihood = None
 
     def _combine(self):
         if len(self.filters) == 1:
@@ -215,6 +236,26 @@ class ComponentBank(ABC):
             return
         self.forget()
         self.assign_P(value)
+
+    def update(self, z, R=None, mask=None, offset=None) -> None:
+        """:meth:`before_update`, every component's update with the measurement and the weights by Bayes' rule on
+        their innovations' likelihoods (:func:`update_bank`), :meth:`after_update`, the mixture's moments; the bank
+        as it was is kept for the gate's restore."""
+        saved = self.snapshot()
+        self.before_update(R, mask, offset)
+        bank = update_bank(self.filters, z, R, mask, offset, self.weights)
+        self.y, self.S, self.SI, self.weights = bank.y, bank.S, bank.SI, bank.weights
+        self.after_update()
+        self.likelihood = bank.loglik
+        self.end(saved)
+
+    def before_update(self, R, mask, offset) -> None:
+        """What a subclass does to its bank before the components' update (nothing here)."""
+        return None
+
+    def after_update(self) -> None:
+        """What a subclass does to its bank after the weights' update (nothing here)."""
+        return None
 
     @abstractmethod
     def assign_x(self, value: np.ndarray) -> None:
