@@ -13,7 +13,7 @@ import numpy as np
 
 import scenarios
 from scenarios.highway import RATE_HZ
-from tracking.cli.choices import method_help, scenario_help
+from tracking.cli.choices import method_help, noise_choice, scenario_help
 from tracking.cli.options import (
     HelpFormatter,
     add_aoa1_dt_option,
@@ -26,7 +26,6 @@ from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.methods.registry import method_names, method_specs, scenario_platform
 from tracking.studies.bounds import applicability, bound_sweep
-from tracking.studies.config import noise_choices
 from tracking.studies.robot_bounds import robot_bound_sweep
 from tracking.studies.scenario_input import scenario_by_name
 from tracking.views.figures.rendering import save_figure
@@ -78,22 +77,13 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _noise(args, platform: str) -> str:
-    valid = noise_choices(platform)
-    noise = valid[0] if args.noise is None else str(args.noise).strip().lower()
-    if noise not in valid:
-        raise TrackingError(f"--noise must be one of {', '.join(valid)} for the {platform} scenario "
-                            f"{args.scenario}; got {args.noise!r}")
-    return noise
-
-
 def run(args) -> int:
 
     platform = scenario_platform(args.scenario)
     if method_specs(args.method)[0].platform != platform:
         raise TrackingError(f"--method {args.method} is not possible in --scenario {args.scenario} (a {platform} "
                             f"scenario); use {', '.join(method_names(platform))}")
-    noise = _noise(args, platform)
+    noise = noise_choice(args.noise, platform, args.scenario)
     trials = 100 if args.trials is None else args.trials
     if platform == "vehicle":
         check_trials_memory(trials, args.path)

@@ -1,4 +1,5 @@
-"""What the subcommands share: one choice check, the method check against the registry, and the help texts of
+"""What the subcommands share: one choice check, the noise check of a platform, the method check against the
+registry, and the help texts of
 ``--scenario``, ``--method``, ``--filter`` listed from the registries (so a registered filter or method is named)."""
 
 from scenarios.registry import CHAIN_SCENARIOS, ROBOT_SCENARIOS, VEHICLE_SCENARIOS
@@ -6,6 +7,7 @@ from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import check_scenario, fusion_members, method_names, method_specs
 from tracking.methods.selection import ALL_VEHICLE_METHODS, is_alias
+from tracking.studies.config import noise_choices
 
 
 def scenario_help(robot: bool = True) -> str:
@@ -38,6 +40,17 @@ def choice(option: str, value, valid) -> str:
     if v not in valid:
         raise TrackingError(f"{option} must be one of {', '.join(valid)}; got {value!r}")
     return v
+
+
+def noise_choice(value, platform: str, scenario: str) -> str:
+    """``--noise`` normalised: the platform's first noise condition when None (vehicles ``low``, robot
+    ``signal-dependent``), else one of the platform's conditions; a TrackingError naming them and ``scenario``."""
+    valid = noise_choices(platform)
+    noise = valid[0] if value is None else str(value).strip().lower()
+    if noise not in valid:
+        raise TrackingError(f"--noise must be one of {', '.join(valid)} for the {platform} scenario {scenario}; "
+                            f"got {value!r}")
+    return noise
 
 
 def check_method(method: str, scenario: str, robot: bool, allow_invalid: bool) -> str:

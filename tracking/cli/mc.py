@@ -45,7 +45,7 @@ import numpy as np
 
 import scenarios
 from tracking.cli.chain import mc_chain
-from tracking.cli.choices import check_method, choice, filter_help, method_help, scenario_help
+from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.options import (
     HelpFormatter,
     add_aoa1_dt_option,
@@ -60,7 +60,7 @@ from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable, resolve_output
-from tracking.studies.config import StudyConfig, noise_choices
+from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import check_out_dir, check_study_size, run_monte_carlo
 from tracking.studies.montecarlo.cluster import check_dashboard
 from tracking.studies.montecarlo.store import VARIANCE_DIR, is_store_file
@@ -151,11 +151,7 @@ def build_config(args):
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
     filt = choice("--filter", args.filter, filter_names())
-    noises = noise_choices("robot" if robot else "vehicle")
-    noise = noises[0] if args.noise is None else str(args.noise).strip().lower()
-    if noise not in noises:
-        raise TrackingError(f"--noise must be one of {', '.join(noises)} for the {'robot' if robot else 'vehicle'} "
-                            f"scenario {scenario}; got {args.noise!r}")
+    noise = noise_choice(args.noise, "robot" if robot else "vehicle", scenario)
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
     if args.runs < 1:

@@ -55,7 +55,7 @@ from pathlib import Path
 
 from scenarios.highway import RATE_HZ
 from tracking.cli.chain import run_chain_command
-from tracking.cli.choices import check_method, choice, filter_help, method_help, scenario_help
+from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.clock import process_start_time
 from tracking.cli.options import (
     HelpFormatter,
@@ -73,7 +73,7 @@ from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summ
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
-from tracking.studies.config import StudyConfig, noise_choices
+from tracking.studies.config import StudyConfig
 from tracking.studies.measurement_table import write_measurements
 from tracking.studies.run import run_study
 from tracking.studies.track import ROBOT_REFUSAL, run_with_table
@@ -156,11 +156,7 @@ def validate(args) -> dict:
     robot = scenario in ROBOT_SCENARIOS
     method = args.method if args.method is not None else ("rss" if robot else "rtof")
     method = check_method(method, scenario, robot, args.allow_invalid)
-    noises = noise_choices("robot" if robot else "vehicle")
-    noise = noises[0] if args.noise is None else str(args.noise).strip().lower()
-    if noise not in noises:
-        raise TrackingError(f"--noise must be one of {', '.join(noises)} for the {'robot' if robot else 'vehicle'} "
-                            f"scenario {scenario}; got {args.noise!r}")
+    noise = noise_choice(args.noise, "robot" if robot else "vehicle", scenario)
     filt = choice("--filter", args.filter, filter_names())
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
