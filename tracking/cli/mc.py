@@ -46,16 +46,7 @@ import numpy as np
 import scenarios
 from tracking.cli.chain import mc_chain
 from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
-from tracking.cli.options import (
-    HelpFormatter,
-    add_aoa1_dt_option,
-    add_particles_option,
-    add_process_noise_options,
-    add_qrx_option,
-    add_set_option,
-    add_tracking_options,
-    scenario_overrides,
-)
+from tracking.cli.options import HelpFormatter, add_study_options, scenario_overrides
 from tracking.cli.run import check_duration, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -123,12 +114,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="length of the scenario window [s] (default: to the scenario's end)")
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow)")
-    add_qrx_option(p)
-    add_aoa1_dt_option(p)
-    add_tracking_options(p)
-    add_particles_option(p)
-    add_process_noise_options(p)
-    add_set_option(p)
+    add_study_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

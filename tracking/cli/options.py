@@ -122,6 +122,18 @@ def add_process_noise_options(p) -> None:
                             f"(--truth scenario) or the matched model's value (--truth matched)")
 
 
+def add_study_options(p) -> None:
+    """The options of a tracked study's configuration beside its scenario, method and filter (``run``, ``mc``):
+    ``--qrx``, ``--aoa1-dt``, the mistuned filter and injected faults, ``--particles``, the process noise PSDs and
+    ``--set``."""
+    add_qrx_option(p)
+    add_aoa1_dt_option(p)
+    add_tracking_options(p)
+    add_particles_option(p)
+    add_process_noise_options(p)
+    add_set_option(p)
+
+
 def scenario_overrides(scenario: str, assignments) -> tuple:
     """``--set`` assignments as ``StudyConfig.scenario_overrides`` (sorted (name, value) pairs), after building the
     scenario once with them (:func:`tracking.studies.scenario_input.scenario_by_name`, memoised: the run reuses it),

@@ -57,17 +57,7 @@ from scenarios.highway import RATE_HZ
 from tracking.cli.chain import run_chain_command
 from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.clock import process_start_time
-from tracking.cli.options import (
-    HelpFormatter,
-    add_aoa1_dt_option,
-    add_particles_option,
-    add_process_noise_options,
-    add_qrx_option,
-    add_set_option,
-    add_tracking_options,
-    int_range,
-    scenario_overrides,
-)
+from tracking.cli.options import HelpFormatter, add_study_options, int_range, scenario_overrides
 from tracking.cli.recorder import recorded, recording_output
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
@@ -135,12 +125,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="write the run's measurements as a table (FILE.csv, or FILE.parquet with pyarrow): t, each "
                         "observation and its variance, the truth, and what the filter started from; vlp-track "
                         "track --measurements FILE reproduces the run (vehicle scenarios)")
-    add_qrx_option(p)
-    add_aoa1_dt_option(p)
-    add_tracking_options(p)
-    add_particles_option(p)
-    add_process_noise_options(p)
-    add_set_option(p)
+    add_study_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")
