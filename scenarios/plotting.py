@@ -26,6 +26,17 @@ def _axes(ax: Axes | None, figsize) -> Axes:
     return Figure(figsize=figsize, layout="constrained").add_subplot()
 
 
+def _labelled(ax: Axes, xlabel: str, ylabel: str, title: str, legend_loc: str = "best", grid: bool = True) -> Axes:
+    """How every scenario plot ends: axis labels, title, a light grid (``grid``) and a small legend."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    if grid:
+        ax.grid(True, alpha=0.3)
+    ax.legend(loc=legend_loc, fontsize="small")
+    return ax
+
+
 def _arrow_steps(n: int, n_arrows: int) -> np.ndarray:
     if n_arrows < 1:
         raise ScenarioError(f"n_arrows must be >= 1, got {n_arrows!r}")
@@ -58,12 +69,8 @@ def plot_relative_trajectory(sc: VehicleScenario, ax: Axes | None = None, n_arro
     pad = 0.5
     ax.set_xlim(xs.min() - pad, xs.max() + pad)
     ax.set_ylim(ys.min() - pad, ys.max() + pad)
-    ax.set_xlabel("x (ego frame, towards RX2) [m]")
-    ax.set_ylabel("y (ego frame, forward) [m]")
-    ax.set_title(f"{sc.name}: target relative to ego")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    return ax
+    return _labelled(ax, "x (ego frame, towards RX2) [m]", "y (ego frame, forward) [m]",
+                     f"{sc.name}: target relative to ego")
 
 
 def plot_robot_path(sc: RobotScenario, ax: Axes | None = None, n_arrows: int = 12) -> Axes:
@@ -89,12 +96,8 @@ def plot_robot_path(sc: RobotScenario, ax: Axes | None = None, n_arrows: int = 1
     ax.set_xlim(-wx / 2 - 0.2, wx / 2 + 0.2)
     ax.set_ylim(-wy / 2 - 0.2, wy / 2 + 0.2)
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{sc.name}: receiver path in the {wx:g} × {wy:g} × {float(sc.room[2]):g} m room")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", fontsize="small")
-    return ax
+    return _labelled(ax, "x [m]", "y [m]", f"{sc.name}: receiver path in the {wx:g} × {wy:g} × "
+                     f"{float(sc.room[2]):g} m room", legend_loc="upper left")
 
 
 def plot_chain(sc: ChainScenario, ax: Axes | None = None) -> Axes:
@@ -103,11 +106,8 @@ def plot_chain(sc: ChainScenario, ax: Axes | None = None) -> Axes:
     for j in range(sc.n_vehicles):
         ax.plot(sc.t, sc.poses[j, :, 0] - sc.poses[-1, :, 0], lw=1.5,
                 label="leader" if j == 0 else ("tail" if j == sc.n_vehicles - 1 else f"vehicle {j}"))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("X − X_tail (rear axles, along the road) [m]")
-    ax.set_title(f"{sc.name}: {sc.n_vehicles} vehicles")
-    ax.legend(loc="best", fontsize="small")
-    return ax
+    return _labelled(ax, "t [s]", "X − X_tail (rear axles, along the road) [m]", f"{sc.name}: {sc.n_vehicles} vehicles",
+                     grid=False)
 
 
 def plot_scenario(sc: VehicleScenario | RobotScenario | ChainScenario, ax: Axes | None = None,
