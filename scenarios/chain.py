@@ -25,8 +25,8 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import ScenarioError, require_finite, require_positive
-from .highway import EGO_SPEED, RATE_HZ, vehicle_bodies
-from .kinematics import OnTimeBase, time_base
+from .highway import EGO_SPEED, RATE_HZ, driving_start, rear_axle_from_rear_centre
+from .kinematics import OnTimeBase
 from .profiles import Constant, RaisedCosineBump
 from .vehicles import (
     FOV_DEG,
@@ -136,9 +136,8 @@ def platoon_chain(*, n_vehicles: int = 4, link: int = 0, rate_hz: float = RATE_H
     if not (_whole(link) and 0 <= link <= n_vehicles - 1):
         raise ScenarioError(f"link must be an integer in [0, {n_vehicles - 1}] (0: the whole chain), got {link!r}")
     link = int(link)
-    rx_body, tx_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
-    t = time_base(rate_hz, duration)
-    ego_speed = require_positive("ego_speed", ego_speed)
+    rx_body, tx_body, t, ego_speed = driving_start(rate_hz, duration, ego_speed, L, D, vehicle_length, wheelbase,
+                                                   rear_overhang, max_steer_deg)
     gap_start = require_positive("gap_start", gap_start)
     gap_end = require_positive("gap_end", gap_end)
     gap_step = require_finite("gap_step", gap_step)
@@ -162,10 +161,8 @@ def platoon_chain(*, n_vehicles: int = 4, link: int = 0, rate_hz: float = RATE_H
         speeds[j] = RaisedCosineBump(base=ego_speed, peak=ego_speed + bump, t0=0.0, t1=T) if bump != 0.0 \
             else Constant(ego_speed)
         behind = start_poses[j + 1]
-        x_rear_centre = behind[0] + rx_body.front + starts[j]
-        y_rear_centre = behind[1] + lateral_offset
-        o = tx_body.rear_overhang
-        start_poses[j] = (x_rear_centre + o * math.cos(0.0), y_rear_centre + o * math.sin(0.0), 0.0)
+        start_poses[j] = rear_axle_from_rear_centre(tx_body, behind[0] + rx_body.front + starts[j],
+                                                    behind[1] + lateral_offset, 0.0)
     needed = range(n_vehicles) if not link else (int(link) - 1, int(link))
     trajectories = {j: (rx_body if j == n_vehicles - 1 else tx_body).model.simulate(
         t, speeds[j], Constant(0.0), start_poses[j]) for j in needed}

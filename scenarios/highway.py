@@ -79,7 +79,25 @@ def vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg
     return VehicleBody(light_separation=L, **common), VehicleBody(light_separation=D, **common)
 
 
-def _rear_axle_from_rear_centre(body: VehicleBody, x, y, heading) -> tuple[float, float, float]:
+def driving_start(rate_hz, duration, ego_speed, L, D, vehicle_length, wheelbase, rear_overhang,
+                  max_steer_deg) -> tuple[VehicleBody, VehicleBody, np.ndarray, float]:
+    """What every driving scenario starts from, checked in this order: the receiving and transmitting car bodies
+    (:func:`vehicle_bodies`), the time base and the ego speed (> 0) [m/s]."""
+    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
+    return ego_body, target_body, time_base(rate_hz, duration), require_positive("ego_speed", ego_speed)
+
+
+def lane_offset(name: str, value) -> float:
+    """A lateral offset from the ego's lane centre within three lanes either side [m]."""
+    return require_range(name, value, -3 * LANE_WIDTH, 3 * LANE_WIDTH)
+
+
+def straight_ego(body: VehicleBody, t, speed: float):
+    """The ego's trajectory: straight along the road X axis from the origin at constant ``speed``."""
+    return body.model.simulate(t, Constant(speed), Constant(0.0), (0.0, 0.0, 0.0))
+
+
+def rear_axle_from_rear_centre(body: VehicleBody, x, y, heading) -> tuple[float, float, float]:
     """Pose of the rear axle whose rear-face centre is at (x, y) with the given heading."""
     o = body.rear_overhang
     return x + o * math.cos(heading), y + o * math.sin(heading), heading
@@ -128,9 +146,8 @@ def platoon(*, rate_hz: float = RATE_HZ, duration: float = 6.0, ego_speed: float
     -------
     VehicleScenario
     """
-    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
-    t = time_base(rate_hz, duration)
-    ego_speed = require_positive("ego_speed", ego_speed)
+    ego_body, target_body, t, ego_speed = driving_start(rate_hz, duration, ego_speed, L, D, vehicle_length, wheelbase,
+                                                        rear_overhang, max_steer_deg)
     gap_start = require_positive("gap_start", gap_start)
     gap_end = require_positive("gap_end", gap_end)
     T = float(t[-1])
@@ -139,9 +156,9 @@ def platoon(*, rate_hz: float = RATE_HZ, duration: float = 6.0, ego_speed: float
         raise ScenarioError(f"gap_end = {gap_end!r} m would need a target speed {ego_speed + dv_max:.3f} m/s <= 0; "
                             f"choose gap_end > {gap_start - ego_speed * T / 2:.3f} m")
     target_speed = RaisedCosineBump(base=ego_speed, peak=ego_speed + dv_max, t0=0.0, t1=T)
-    ego = ego_body.model.simulate(t, Constant(ego_speed), Constant(0.0), (0.0, 0.0, 0.0))
+    ego = straight_ego(ego_body, t, ego_speed)
     lateral_offset = require_finite("lateral_offset", lateral_offset)
-    start = _rear_axle_from_rear_centre(target_body, ego_body.front + gap_start, lateral_offset, 0.0)
+    start = rear_axle_from_rear_centre(target_body, ego_body.front + gap_start, lateral_offset, 0.0)
     target = target_body.model.simulate(t, target_speed, Constant(0.0), start)
     params = dict(rate_hz=float(rate_hz), duration=float(duration), ego_speed=ego_speed, gap_start=gap_start,
                   gap_end=gap_end, lateral_offset=lateral_offset,
@@ -178,13 +195,12 @@ def join(*, rate_hz: float = RATE_HZ, duration: float = 2.0, ego_speed: float = 
     min_distance
         As in :func:`platoon`.
     """
-    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
-    t = time_base(rate_hz, duration)
-    ego_speed = require_positive("ego_speed", ego_speed)
+    ego_body, target_body, t, ego_speed = driving_start(rate_hz, duration, ego_speed, L, D, vehicle_length, wheelbase,
+                                                        rear_overhang, max_steer_deg)
     gap_start = require_positive("gap_start", gap_start)
     gap_end = require_positive("gap_end", gap_end)
-    lateral_start = require_range("lateral_start", lateral_start, -3 * LANE_WIDTH, 3 * LANE_WIDTH)
-    lateral_end = require_range("lateral_end", lateral_end, -3 * LANE_WIDTH, 3 * LANE_WIDTH)
+    lateral_start = lane_offset("lateral_start", lateral_start)
+    lateral_end = lane_offset("lateral_end", lateral_end)
     T = float(t[-1])
     dx = ego_speed * T + gap_end - gap_start
     dy = lateral_end - lateral_start
@@ -196,8 +212,8 @@ def join(*, rate_hz: float = RATE_HZ, duration: float = 2.0, ego_speed: float = 
                             f"{gap_start - ego_speed * T:.3f} m")
     heading = math.atan2(dy, dx)
     speed = math.hypot(dx, dy) / T
-    ego = ego_body.model.simulate(t, Constant(ego_speed), Constant(0.0), (0.0, 0.0, 0.0))
-    start = _rear_axle_from_rear_centre(target_body, ego_body.front + gap_start, lateral_start, heading)
+    ego = straight_ego(ego_body, t, ego_speed)
+    start = rear_axle_from_rear_centre(target_body, ego_body.front + gap_start, lateral_start, heading)
     target = target_body.model.simulate(t, Constant(speed), Constant(0.0), start)
     params = dict(rate_hz=float(rate_hz), duration=float(duration), ego_speed=ego_speed, target_speed=speed,
                   gap_start=gap_start, gap_end=gap_end, lateral_start=lateral_start, lateral_end=lateral_end,
@@ -245,12 +261,11 @@ def lane_change(*, rate_hz: float = RATE_HZ, duration: float = 1.0, ego_speed: f
     min_distance
         As in :func:`platoon`.
     """
-    ego_body, target_body = vehicle_bodies(L, D, vehicle_length, wheelbase, rear_overhang, max_steer_deg)
-    t = time_base(rate_hz, duration)
-    ego_speed = require_positive("ego_speed", ego_speed)
+    ego_body, target_body, t, ego_speed = driving_start(rate_hz, duration, ego_speed, L, D, vehicle_length, wheelbase,
+                                                        rear_overhang, max_steer_deg)
     target_speed = require_positive("target_speed", target_speed)
     gap_start = require_positive("gap_start", gap_start)
-    lateral_start = require_range("lateral_start", lateral_start, -3 * LANE_WIDTH, 3 * LANE_WIDTH)
+    lateral_start = lane_offset("lateral_start", lateral_start)
     decel = require_positive("decel", decel, allow_zero=True)
     brake_ramp = require_positive("brake_ramp", brake_ramp)
     period = require_positive("lane_change_period", lane_change_period)
@@ -276,9 +291,9 @@ def lane_change(*, rate_hz: float = RATE_HZ, duration: float = 1.0, ego_speed: f
     first_half = SinePulse(amplitude=-amplitude, t0=t0, t1=t0 + period / 2)
     second_half = SinePulse(amplitude=amplitude, t0=t0 + period / 2, t1=t0 + period)
     steer = Sum((first_half, second_half))
-    ego = ego_body.model.simulate(t, Constant(ego_speed), Constant(0.0), (0.0, 0.0, 0.0))
+    ego = straight_ego(ego_body, t, ego_speed)
     # the manoeuvre starts at t0 <= 0 from the lane centre, straight, `gap_start` ahead of the ego's receivers
-    start = _rear_axle_from_rear_centre(target_body, ego_body.front + ego_speed * t0 + gap_start, lateral_start, 0.0)
+    start = rear_axle_from_rear_centre(target_body, ego_body.front + ego_speed * t0 + gap_start, lateral_start, 0.0)
     t_sim = np.concatenate([[t0], t]) if lead_in > 0 else t
     target = target_body.model.simulate(t_sim, braking, steer, start)
     if lead_in > 0:
