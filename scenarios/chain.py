@@ -67,9 +67,8 @@ class ChainScenario(OnTimeBase):
 
     Attributes
     ----------
-    name : str
-    rate_hz : float [Hz]
-    t : (n,) [s]
+    name, rate_hz, t
+        As in :class:`.kinematics.OnTimeBase`.
     poses : (N, n, 3) [m, m, rad]
         Rear-axle centre and heading of every vehicle in the road frame, leader first.
     links : tuple of VehicleScenario
@@ -82,9 +81,6 @@ class ChainScenario(OnTimeBase):
     parameters : Mapping[str, float]
     """
 
-    name: str
-    rate_hz: float
-    t: np.ndarray
     poses: np.ndarray
     links: tuple
     rx1_from_tx1: np.ndarray

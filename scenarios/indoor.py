@@ -196,10 +196,8 @@ class RobotScenario(OnTimeBase):
 
     Attributes
     ----------
-    name : str
-    rate_hz : float [Hz]
-    t : (n,) [s]
-        The time base, t_k = k / rate_hz.
+    name, rate_hz, t
+        As in :class:`.kinematics.OnTimeBase`.
     receiver : (n, 3) [m]
         Reference point l_R of the receiver in the room frame.
     velocity : (n, 3) [m/s]
@@ -219,9 +217,6 @@ class RobotScenario(OnTimeBase):
     parameters : Mapping[str, float]
     """
 
-    name: str
-    rate_hz: float
-    t: np.ndarray
     receiver: np.ndarray
     velocity: np.ndarray
     heading: np.ndarray

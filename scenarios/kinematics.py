@@ -65,8 +65,22 @@ MAX_STEPS = 10_000_000
 allocation (``rate_hz=1e12`` would otherwise ask numpy for terabytes and die with a MemoryError)."""
 
 
+@dataclass(frozen=True)
 class OnTimeBase:
-    """Mixin of a scenario sampled on its time base ``t`` (n,) [s]: the number of steps and the time covered."""
+    """What every scenario's ground truth starts with (its first fields): its name and its time base, with the
+    number of steps and the time covered.
+
+    Attributes
+    ----------
+    name : str
+    rate_hz : float [Hz]
+    t : (n,) [s]
+        The time base, t_k = k / rate_hz (:func:`time_base`).
+    """
+
+    name: str
+    rate_hz: float
+    t: np.ndarray
 
     @property
     def n_steps(self) -> int:

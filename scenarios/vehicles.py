@@ -128,10 +128,8 @@ class VehicleScenario(OnTimeBase):
 
     Attributes
     ----------
-    name : str
-    rate_hz : float [Hz]
-    t : (n,) [s]
-        t_k = k / rate_hz.
+    name, rate_hz, t
+        As in :class:`.kinematics.OnTimeBase`.
     ego_pose, target_pose : (n, 3) [m, m, rad]
         Rear-axle centre (x, y) and heading (counter-clockwise from the road's +x, the driving direction) in the
         road frame (Y to the left).
@@ -176,9 +174,6 @@ class VehicleScenario(OnTimeBase):
         The scenario's design parameters (SI units), for reports.
     """
 
-    name: str
-    rate_hz: float
-    t: np.ndarray
     ego_pose: np.ndarray
     target_pose: np.ndarray
     tx: np.ndarray
