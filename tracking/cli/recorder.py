@@ -251,6 +251,21 @@ def recorded(args, s: dict, compute: Callable[[], object], without_truth: bool =
     return Recorded(result, run_wall, info, recorder is not None)
 
 
+def add_recording_options(p, default: str, spawn_help: str) -> None:
+    """``--rrd PATH``, ``--no-rrd`` and ``--spawn`` (``run``, ``track``): where :func:`recording_output` finds the
+    recording, ``default`` its file name without ``--rrd``; ``spawn_help`` the subcommand's help of ``--spawn``."""
+    p.add_argument("--rrd", default=None, metavar="PATH",
+                   help=f"where to write the recording (default: ./{default}); open it with: rerun PATH")
+    p.add_argument("--no-rrd", action="store_true", help="do not write a recording")
+    p.add_argument("--spawn", action="store_true", help=spawn_help)
+
+
+def add_n_sigma_option(p) -> None:
+    """``--n-sigma N``: the n of the recording's n-σ ellipses (``run``, ``track``)."""
+    p.add_argument("--n-sigma", type=float, default=3.0, metavar="N",
+                   help="n of the n-sigma covariance ellipses in the recording (default: 3)")
+
+
 def recording_output(args, default: str) -> Path | None:
     """The recording's path from ``--rrd`` / ``--no-rrd`` (``default`` without either), checked writable before any
     work, with ``--n-sigma`` and ``--spawn``; None with ``--no-rrd``. Raises TrackingError naming the option."""

@@ -58,7 +58,7 @@ from tracking.cli.chain import run_chain_command
 from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.clock import process_start_time
 from tracking.cli.options import HelpFormatter, add_study_options, int_range, scenario_overrides
-from tracking.cli.recorder import recorded, recording_output
+from tracking.cli.recorder import add_n_sigma_option, add_recording_options, recorded, recording_output
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -113,13 +113,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow) "
                         "(default: fast)")
-    p.add_argument("--n-sigma", type=float, default=3.0, metavar="N",
-                   help="n of the n-sigma covariance ellipses in the recording (default: 3)")
-    p.add_argument("--rrd", default=None, metavar="PATH",
-                   help=f"where to write the recording (default: ./{DEFAULT_RRD}); open it with: rerun PATH")
-    p.add_argument("--no-rrd", action="store_true", help="do not write a recording")
-    p.add_argument("--spawn", action="store_true",
-                   help="also open the native rerun viewer on the recording (a warning where no display exists)")
+    add_n_sigma_option(p)
+    add_recording_options(p, DEFAULT_RRD, "also open the native rerun viewer on the recording (a warning where no "
+                                          "display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
     p.add_argument("--measurements-out", default=None, metavar="FILE",
                    help="write the run's measurements as a table (FILE.csv, or FILE.parquet with pyarrow): t, each "

@@ -23,7 +23,7 @@ import numpy as np
 from tracking.cli.choices import choice, filter_help, method_help
 from tracking.cli.clock import process_start_time
 from tracking.cli.options import HelpFormatter
-from tracking.cli.recorder import recorded, recording_output
+from tracking.cli.recorder import add_n_sigma_option, add_recording_options, recorded, recording_output
 from tracking.cli.run import spawn_viewer, wall_split
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
@@ -48,12 +48,8 @@ def add_parser(sub):
     p.add_argument("--filter", default=None, metavar="F",
                    help=filter_help() + " (default: the filter of the run that wrote the file, else ekf)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON (vlp-track run's keys)")
-    p.add_argument("--rrd", default=None, metavar="PATH",
-                   help=f"where to write the recording (default: ./{DEFAULT_RRD}); open it with: rerun PATH")
-    p.add_argument("--no-rrd", action="store_true", help="do not write a recording")
-    p.add_argument("--spawn", action="store_true", help="also open the native rerun viewer on the recording")
-    p.add_argument("--n-sigma", type=float, default=3.0, metavar="N",
-                   help="n of the n-sigma covariance ellipses in the recording (default: 3)")
+    add_recording_options(p, DEFAULT_RRD, "also open the native rerun viewer on the recording")
+    add_n_sigma_option(p)
     p.set_defaults(func=run)
     return p
 
