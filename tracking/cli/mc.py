@@ -47,7 +47,7 @@ import scenarios
 from tracking.cli.chain import mc_chain
 from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.options import HelpFormatter, add_study_options, scenario_overrides
-from tracking.cli.run import check_duration, check_trials_memory
+from tracking.cli.run import check_duration, check_run_numbers, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable, resolve_output
@@ -148,16 +148,9 @@ def build_config(args):
         raise TrackingError(f"--connect-timeout must be finite and > 0 s, got {args.connect_timeout}")
     if args.scheduler is not None and not args.scheduler.strip():
         raise TrackingError("--scheduler must be a Dask scheduler address such as tcp://host:8786, got ''")
-    if args.seed < 0:
-        raise TrackingError(f"--seed must be >= 0, got {args.seed}")
-    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
-        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
-    if args.trials < 4:
-        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
+    check_run_numbers(args)
     if not (math.isfinite(args.start) and args.start >= 0):
         raise TrackingError(f"--start must be finite and >= 0 s, got {args.start}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
     check_duration(args.duration)
     check_trials_memory(args.trials, method)
     if args.workers is not None and args.workers > 8 * (os.cpu_count() or 1):

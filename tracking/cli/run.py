@@ -141,17 +141,10 @@ def validate(args) -> dict:
     filt = choice("--filter", args.filter, filter_names())
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
-    if args.seed < 0:
-        raise TrackingError(f"--seed must be >= 0, got {args.seed}")
-    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
-        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
-    if args.trials is not None and args.trials < 4:
-        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
+    check_run_numbers(args)
     ignored = [opt for opt, v in (("--trials", args.trials),) if robot and v is not None]
     if robot and path != "fast":
         ignored.append("--path")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
     check_duration(args.duration)
     if args.trials is not None and not robot:
         check_trials_memory(args.trials, method)
@@ -246,8 +239,22 @@ def wall_split(startup: float, total: float, run_wall: float, result, rec_info=N
     return out
 
 
+def check_run_numbers(args) -> None:
+    """The numbers of a tracked run that ``run`` and ``mc`` check alike, in this order: ``--seed`` >= 0,
+    ``--r-scale`` finite and > 0, ``--trials`` >= 4 when given."""
+    if args.seed < 0:
+        raise TrackingError(f"--seed must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
+        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
+    if args.trials is not None and args.trials < 4:
+        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
+
+
 def check_duration(duration, option: str = "--duration") -> None:
-    """Refuse a window shorter than two steps (one step has no time axis: no rate, no real-time factor)."""
+    """Refuse a window that is not finite and > 0, or shorter than two steps (one step has no time axis: no rate,
+    no real-time factor); None: the whole scenario."""
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise TrackingError(f"{option} must be finite and > 0 s, got {duration}")
     if duration is not None and duration < 2 / RATE_HZ - 1e-9:
         raise TrackingError(f"{option} must be at least two steps, {2 / RATE_HZ:g} s at {RATE_HZ:g} Hz, got "
                             f"{duration:g}")
