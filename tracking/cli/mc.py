@@ -45,22 +45,13 @@ import numpy as np
 
 import scenarios
 from tracking.cli.chain import mc_chain
-from tracking.cli.choices import check_method, choice, filter_help, method_help, scenario_help
-from tracking.cli.options import (
-    HelpFormatter,
-    add_aoa1_dt_option,
-    add_particles_option,
-    add_process_noise_options,
-    add_qrx_option,
-    add_set_option,
-    add_tracking_options,
-    scenario_overrides,
-)
-from tracking.cli.run import check_duration, check_trials_memory
+from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
+from tracking.cli.options import HelpFormatter, add_study_options, scenario_overrides
+from tracking.cli.run import check_duration, check_run_numbers, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_writable, resolve_output
-from tracking.studies.config import StudyConfig, noise_choices
+from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import check_out_dir, check_study_size, run_monte_carlo
 from tracking.studies.montecarlo.cluster import check_dashboard
 from tracking.studies.montecarlo.store import VARIANCE_DIR, is_store_file
@@ -123,12 +114,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="length of the scenario window [s] (default: to the scenario's end)")
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow)")
-    add_qrx_option(p)
-    add_aoa1_dt_option(p)
-    add_tracking_options(p)
-    add_particles_option(p)
-    add_process_noise_options(p)
-    add_set_option(p)
+    add_study_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="study a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -151,11 +137,7 @@ def build_config(args):
     robot = scenario in scenarios.ROBOT_SCENARIOS
     method = check_method(args.method, scenario, robot, args.allow_invalid)
     filt = choice("--filter", args.filter, filter_names())
-    noises = noise_choices("robot" if robot else "vehicle")
-    noise = noises[0] if args.noise is None else str(args.noise).strip().lower()
-    if noise not in noises:
-        raise TrackingError(f"--noise must be one of {', '.join(noises)} for the {'robot' if robot else 'vehicle'} "
-                            f"scenario {scenario}; got {args.noise!r}")
+    noise = noise_choice(args.noise, "robot" if robot else "vehicle", scenario)
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
     if args.runs < 1:
@@ -166,16 +148,9 @@ def build_config(args):
         raise TrackingError(f"--connect-timeout must be finite and > 0 s, got {args.connect_timeout}")
     if args.scheduler is not None and not args.scheduler.strip():
         raise TrackingError("--scheduler must be a Dask scheduler address such as tcp://host:8786, got ''")
-    if args.seed < 0:
-        raise TrackingError(f"--seed must be >= 0, got {args.seed}")
-    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
-        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
-    if args.trials < 4:
-        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
+    check_run_numbers(args)
     if not (math.isfinite(args.start) and args.start >= 0):
         raise TrackingError(f"--start must be finite and >= 0 s, got {args.start}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
     check_duration(args.duration)
     check_trials_memory(args.trials, method)
     if args.workers is not None and args.workers > 8 * (os.cpu_count() or 1):

@@ -55,25 +55,15 @@ from pathlib import Path
 
 from scenarios.highway import RATE_HZ
 from tracking.cli.chain import run_chain_command
-from tracking.cli.choices import check_method, choice, filter_help, method_help, scenario_help
+from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.clock import process_start_time
-from tracking.cli.options import (
-    HelpFormatter,
-    add_aoa1_dt_option,
-    add_particles_option,
-    add_process_noise_options,
-    add_qrx_option,
-    add_set_option,
-    add_tracking_options,
-    int_range,
-    scenario_overrides,
-)
-from tracking.cli.recorder import recorded, recording_output
+from tracking.cli.options import HelpFormatter, add_study_options, int_range, scenario_overrides
+from tracking.cli.recorder import add_n_sigma_option, add_recording_options, recorded, recording_output
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
-from tracking.studies.config import StudyConfig, noise_choices
+from tracking.studies.config import StudyConfig
 from tracking.studies.measurement_table import write_measurements
 from tracking.studies.run import run_study
 from tracking.studies.track import ROBOT_REFUSAL, run_with_table
@@ -123,24 +113,15 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--path", default="fast", metavar="P",
                    help="signal simulation: fast (sufficient statistics) or waveform (10 MHz samples, slow) "
                         "(default: fast)")
-    p.add_argument("--n-sigma", type=float, default=3.0, metavar="N",
-                   help="n of the n-sigma covariance ellipses in the recording (default: 3)")
-    p.add_argument("--rrd", default=None, metavar="PATH",
-                   help=f"where to write the recording (default: ./{DEFAULT_RRD}); open it with: rerun PATH")
-    p.add_argument("--no-rrd", action="store_true", help="do not write a recording")
-    p.add_argument("--spawn", action="store_true",
-                   help="also open the native rerun viewer on the recording (a warning where no display exists)")
+    add_n_sigma_option(p)
+    add_recording_options(p, DEFAULT_RRD, "also open the native rerun viewer on the recording (a warning where no "
+                                          "display exists)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
     p.add_argument("--measurements-out", default=None, metavar="FILE",
                    help="write the run's measurements as a table (FILE.csv, or FILE.parquet with pyarrow): t, each "
                         "observation and its variance, the truth, and what the filter started from; vlp-track "
                         "track --measurements FILE reproduces the run (vehicle scenarios)")
-    add_qrx_option(p)
-    add_aoa1_dt_option(p)
-    add_tracking_options(p)
-    add_particles_option(p)
-    add_process_noise_options(p)
-    add_set_option(p)
+    add_study_options(p)
     p.add_argument("--allow-invalid", action="store_true",
                    help="run a method outside its assumptions (PDoA outside platoon, AoA1 in lane-change) to "
                         "study the resulting bias")
@@ -156,25 +137,14 @@ def validate(args) -> dict:
     robot = scenario in ROBOT_SCENARIOS
     method = args.method if args.method is not None else ("rss" if robot else "rtof")
     method = check_method(method, scenario, robot, args.allow_invalid)
-    noises = noise_choices("robot" if robot else "vehicle")
-    noise = noises[0] if args.noise is None else str(args.noise).strip().lower()
-    if noise not in noises:
-        raise TrackingError(f"--noise must be one of {', '.join(noises)} for the {'robot' if robot else 'vehicle'} "
-                            f"scenario {scenario}; got {args.noise!r}")
+    noise = noise_choice(args.noise, "robot" if robot else "vehicle", scenario)
     filt = choice("--filter", args.filter, filter_names())
     truth = choice("--truth", args.truth, TRUTHS)
     path = choice("--path", args.path, ("fast", "waveform"))
-    if args.seed < 0:
-        raise TrackingError(f"--seed must be >= 0, got {args.seed}")
-    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
-        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
-    if args.trials is not None and args.trials < 4:
-        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
+    check_run_numbers(args)
     ignored = [opt for opt, v in (("--trials", args.trials),) if robot and v is not None]
     if robot and path != "fast":
         ignored.append("--path")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise TrackingError(f"--duration must be finite and > 0 s, got {args.duration}")
     check_duration(args.duration)
     if args.trials is not None and not robot:
         check_trials_memory(args.trials, method)
@@ -269,8 +239,22 @@ def wall_split(startup: float, total: float, run_wall: float, result, rec_info=N
     return out
 
 
+def check_run_numbers(args) -> None:
+    """The numbers of a tracked run that ``run`` and ``mc`` check alike, in this order: ``--seed`` >= 0,
+    ``--r-scale`` finite and > 0, ``--trials`` >= 4 when given."""
+    if args.seed < 0:
+        raise TrackingError(f"--seed must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.r_scale) and args.r_scale > 0):
+        raise TrackingError(f"--r-scale must be finite and > 0, got {args.r_scale}")
+    if args.trials is not None and args.trials < 4:
+        raise TrackingError(f"--trials must be >= 4 (the filter's R = (K-1)/(K-3) sigma_w^2), got {args.trials}")
+
+
 def check_duration(duration, option: str = "--duration") -> None:
-    """Refuse a window shorter than two steps (one step has no time axis: no rate, no real-time factor)."""
+    """Refuse a window that is not finite and > 0, or shorter than two steps (one step has no time axis: no rate,
+    no real-time factor); None: the whole scenario."""
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise TrackingError(f"{option} must be finite and > 0 s, got {duration}")
     if duration is not None and duration < 2 / RATE_HZ - 1e-9:
         raise TrackingError(f"{option} must be at least two steps, {2 / RATE_HZ:g} s at {RATE_HZ:g} Hz, got "
                             f"{duration:g}")
