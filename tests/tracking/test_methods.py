@@ -51,8 +51,12 @@ def central_difference(f, x, step):
 def test_parameter_map_jacobians_match_finite_differences(mapping, p, x):
     P, dP = mapping(x[None, :], D, DT)
     assert P.shape == (1, p) and dP.shape == (1, p, NX)
-    fd = central_difference(lambda s: mapping(s[None, :], D, DT)[0][0], x, 1e-6)
-    np.testing.assert_allclose(dP[0], fd, rtol=1e-7, atol=1e-9)
+    step = 1e-6
+    fd = central_difference(lambda s: mapping(s[None, :], D, DT)[0][0], x, step)
+    # a central difference of a row of size |P_i| carries a rounding error of about ε |P_i| / step (3.5e-9 for a
+    # 16 m row), beside which an entry of 0.007 is not resolved to 1e-7 relative; truncation is O(step²)
+    rounding = 8 * np.finfo(float).eps * (1.0 + np.abs(P[0]))[:, None] / step
+    assert np.all(np.abs(dP[0] - fd) <= 1e-7 * np.abs(fd) + rounding + 1e-9), (dP[0], fd)
 
 
 @pytest.mark.parametrize("name", METHODS)
