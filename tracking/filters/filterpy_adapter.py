@@ -39,6 +39,7 @@ import numpy as np
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_import import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+from tracking.filters.forwarding import forwarded
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
 
 
@@ -163,33 +164,11 @@ class FilterpyAdapter:
     def build(self, x0: np.ndarray, P0: np.ndarray):
         raise NotImplementedError
 
-    @property
-    def x(self) -> np.ndarray:
-        return self.f.x
-
-    @x.setter
-    def x(self, value) -> None:
-        self.f.x = value
-
-    @property
-    def P(self) -> np.ndarray:
-        return self.f.P
-
-    @P.setter
-    def P(self, value) -> None:
-        self.f.P = value
-
-    @property
-    def y(self) -> np.ndarray:
-        return self.f.y
-
-    @property
-    def S(self) -> np.ndarray:
-        return self.f.S
-
-    @property
-    def SI(self) -> np.ndarray:
-        return self.f.SI
+    x = forwarded("f", "x", writable=True)
+    P = forwarded("f", "P", writable=True)
+    y = forwarded("f", "y")
+    S = forwarded("f", "S")
+    SI = forwarded("f", "SI")
 
     @property
     def cholesky_fallbacks(self) -> int:

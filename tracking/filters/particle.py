@@ -52,6 +52,7 @@ import numpy as np
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
+from tracking.filters.forwarding import first_row
 from tracking.filters.kalman import ALL, Update, as_index, check_priors, inverse
 from tracking.filters.particle_moves import (
     covariance_factor,
@@ -320,21 +321,8 @@ class ParticleFilter:
                                          np.asarray(P0, dtype=float)[None], None if seed is None else [seed])
         self.y = self.S = self.SI = None
 
-    @property
-    def x(self) -> np.ndarray:
-        return self.stack.x[0]
-
-    @x.setter
-    def x(self, value) -> None:
-        self.stack.x[0] = value
-
-    @property
-    def P(self) -> np.ndarray:
-        return self.stack.P[0]
-
-    @P.setter
-    def P(self, value) -> None:
-        self.stack.P[0] = value
+    x = first_row("stack", "x")
+    P = first_row("stack", "P")
 
     def predict(self, u=None) -> None:
         """x = F x (+ u), P = F P Fᵀ + Q."""
