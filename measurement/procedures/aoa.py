@@ -48,18 +48,17 @@ so the bound needs SNR ≳ 600 there and more at oblique incidence, where the ma
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
-from ..errors import require_positive
 from ..geometry import AoA2
 from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .base import Validity, observation_validity
 from .qrx import MINUS_X_CELLS, PLUS_X_CELLS, QRXOptics
-from .qrx_designs import DEFAULT_QRX, QrxProcedure, check_qrx
+from .qrx_designs import QrxProcedure
 from .receiver import (
-    DEFAULT_BLOCK_ELEMENTS,
     DEFAULT_MAX_ELEMENTS,
     LinkBudget,
     link_budget,
@@ -209,34 +208,21 @@ class AoA2Procedure(QrxProcedure):
 
     Attributes
     ----------
-    min_snr : float
-        Smallest window SNR of every link (linear, default 100).
     saturation_margin : float
         Required distance of the noise-free ratio from ±1, in σ_ρ (default 6).
     max_nonlinearity : float
         Largest second-order nonlinearity η of every link's angle (default 0.1).
-    min_distance : float [m]
-        Far-field limit (000 A4, 1 m).
-    optics, max_elements, block_elements, qrx
+    min_snr, min_distance, optics, max_elements, block_elements, qrx
         As in :class:`.qrx_designs.QrxProcedure`.
     """
 
-    min_snr: float = 100.0
     saturation_margin: float = 6.0
     max_nonlinearity: float = 0.1
-    min_distance: float = 1.0
-    optics: QRXOptics | None = None
-    max_elements: int = DEFAULT_MAX_ELEMENTS
-    block_elements: int = DEFAULT_BLOCK_ELEMENTS
-    qrx: str = DEFAULT_QRX
     name: str = field(default="aoa2", init=False)
     observation_names: tuple[str, ...] = field(default=AoA2.observation_names, init=False)
     angular: tuple[bool, ...] = field(default=AoA2.angular, init=False)
 
-    def __post_init__(self) -> None:
-        for key in ("min_snr", "saturation_margin", "max_nonlinearity", "min_distance"):
-            require_positive(key, getattr(self, key), allow_zero=True)
-        check_qrx(self.qrx)
+    non_negative: ClassVar[tuple[str, ...]] = (*QrxProcedure.non_negative, "saturation_margin", "max_nonlinearity")
 
     def truth(self, link: LinkGeometry) -> np.ndarray:
         """[θ11, θ12, θ21, θ22] = atan2(y1j, x1j − x_RXi) (000 eq. 10), (n, 4) [rad]."""

@@ -82,19 +82,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from ..angles import wrap_angle
-from ..errors import MeasurementError, require_positive
+from ..errors import MeasurementError
 from ..geometry import AoA1
 from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .aoa import aoa_link_conditions, aoa_variance, sample_angles, second_order
 from .base import Validity, observation_validity
-from .qrx import QRXOptics
-from .qrx_designs import DEFAULT_QRX, QrxProcedure, check_qrx
-from .receiver import DEFAULT_BLOCK_ELEMENTS, DEFAULT_MAX_ELEMENTS, link_budget, step_blocks
+from .qrx_designs import QrxProcedure
+from .receiver import link_budget, step_blocks
 
 RX1_LINKS = ((0, 0), (0, 1))
 
@@ -239,42 +239,37 @@ class AoA1Procedure(QrxProcedure):
         The baseline Δt in steps (>= 1; Δt = lag / rate).
     sensors : VehicleSensors
         Odometry and heading-difference noise.
-    min_snr, saturation_margin, max_nonlinearity, min_distance : float
-        AoA link conditions (:mod:`.aoa`), applied to both windows; ``max_nonlinearity`` (default 0.1) also
-        bounds η of α̂ and d̂_tr.
+    saturation_margin, max_nonlinearity : float
+        AoA link conditions (:mod:`.aoa`), applied to both windows as are ``min_snr`` and ``min_distance``;
+        ``max_nonlinearity`` (default 0.1) also bounds η of α̂ and d̂_tr.
     heading_tolerance : float, optional [rad]
         Largest |ψ(t+Δt) − ψ(t)|; default 0.1 · ``sensors.heading_std``.
     max_bias_fraction : float
         Largest sensor-model mismatch of α and d_tr against eq. (13), as a fraction of their std (default 0.1).
-    optics, max_elements, block_elements, qrx
+    min_snr, min_distance, optics, max_elements, block_elements, qrx
         As in :class:`.qrx_designs.QrxProcedure`.
     """
 
     sensors: VehicleSensors = field(default_factory=VehicleSensors)
-    min_snr: float = 100.0
     saturation_margin: float = 6.0
     max_nonlinearity: float = 0.1
-    min_distance: float = 1.0
     heading_tolerance: float | None = None
     max_bias_fraction: float = 0.1
-    optics: QRXOptics | None = None
-    max_elements: int = DEFAULT_MAX_ELEMENTS
-    block_elements: int = DEFAULT_BLOCK_ELEMENTS
-    qrx: str = DEFAULT_QRX
     lag: int = 1
     name: str = field(default="aoa1", init=False)
     observation_names: tuple[str, ...] = field(default=AoA1.observation_names, init=False)
     angular: tuple[bool, ...] = field(default=AoA1.angular, init=False)
 
+    non_negative: ClassVar[tuple[str, ...]] = (*QrxProcedure.non_negative, "saturation_margin", "max_nonlinearity",
+                                                 "max_bias_fraction")
+
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not isinstance(self.sensors, VehicleSensors):
             raise MeasurementError(f"sensors must be a VehicleSensors, got {self.sensors!r}")
-        for key in ("min_snr", "saturation_margin", "max_nonlinearity", "min_distance", "max_bias_fraction"):
-            require_positive(key, getattr(self, key), allow_zero=True)
         if self.heading_tolerance is not None and not (np.isfinite(self.heading_tolerance)
                                                        and self.heading_tolerance >= 0):
             raise MeasurementError(f"heading_tolerance must be finite and >= 0 [rad], got {self.heading_tolerance!r}")
-        check_qrx(self.qrx)
         if isinstance(self.lag, bool) or not isinstance(self.lag, (int, np.integer)) or self.lag < 1:
             raise MeasurementError(f"lag must be an integer >= 1 (the AoA1 baseline in steps), got {self.lag!r}")
         object.__setattr__(self, "lag", int(self.lag))

@@ -60,19 +60,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from fractions import Fraction
+from typing import ClassVar
 
 import numpy as np
 
 from ..constants import C_LIGHT
-from ..errors import MeasurementError, require_positive
+from ..errors import MeasurementError
 from ..geometry import PDoA
 from ..link import LinkGeometry
 from ..presets import VehicleVLCParams
 from .base import Validity, observation_validity
-from .qrx import QRXOptics
 from .receiver import (
-    DEFAULT_BLOCK_ELEMENTS,
-    DEFAULT_MAX_ELEMENTS,
     BudgetedProcedure,
     LinkBudget,
     link_reasons,
@@ -141,32 +139,22 @@ class PDoAProcedure(BudgetedProcedure):
 
     Attributes
     ----------
-    min_snr : float
-        Smallest window SNR of every link (linear; default 100 = 20 dB).
     max_bias_fraction : float
         Largest |bias of (6) from non-parallel vehicles| as a fraction of std(Δd) (default 0.1).
     ambiguity_margin : float
         Required (c T_a/2 − |Δd|) / std(Δd) (default 6).
-    min_distance : float [m]
-        Far-field limit of 000 A4 (1 m).
-    optics, max_elements, block_elements
+    min_snr, min_distance, optics, max_elements, block_elements
         As in :class:`.receiver.BudgetedProcedure`.
     """
 
-    min_snr: float = 100.0
     max_bias_fraction: float = 0.1
     ambiguity_margin: float = 6.0
-    min_distance: float = 1.0
-    optics: QRXOptics | None = None
-    max_elements: int = DEFAULT_MAX_ELEMENTS
-    block_elements: int = DEFAULT_BLOCK_ELEMENTS
     name: str = field(default="pdoa", init=False)
     observation_names: tuple[str, ...] = field(default=PDoA.observation_names, init=False)
     angular: tuple[bool, ...] = field(default=PDoA.angular, init=False)
 
-    def __post_init__(self) -> None:
-        for key in ("min_snr", "max_bias_fraction", "ambiguity_margin", "min_distance"):
-            require_positive(key, getattr(self, key), allow_zero=True)
+    non_negative: ClassVar[tuple[str, ...]] = (*BudgetedProcedure.non_negative, "max_bias_fraction",
+                                                 "ambiguity_margin")
 
     def truth(self, link: LinkGeometry) -> np.ndarray:
         """G = [Δd_A, Δd_B] of 000 eq. (6) at the true (x11, y11), (n, 2) [m]."""

@@ -13,6 +13,8 @@ update of :mod:`tracking.filters.initiation`, which the rule there triggers from
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from ..errors import MeasurementError
 from ..presets import VehicleVLCParams
 from .qrx import QRXOptics
@@ -40,18 +42,25 @@ def qrx_optics(name: str, params: VehicleVLCParams):
     return PlanoConvexQRX.for_params(params)
 
 
+@dataclass(frozen=True)
 class QrxProcedure(BudgetedProcedure):
     """A :class:`.receiver.BudgetedProcedure` that measures angles with a QRX design (AoA2, AoA1): its ``optics``
     field, else the optics of its ``qrx`` design for the preset.
 
     Attributes
     ----------
-    optics, max_elements, block_elements
+    min_snr, min_distance, optics, max_elements, block_elements
         As in :class:`.receiver.BudgetedProcedure` (``optics`` None: the design ``qrx`` for the preset).
     qrx : str
         QRX design when ``optics`` is None (:data:`QRX_DESIGNS`): ``"planoconvex"`` (default, the lens QRX of
         000 ref. [9]) or ``"aperture"``.
     """
+
+    qrx: str = DEFAULT_QRX
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_qrx(self.qrx)
 
     def _optics(self, params: VehicleVLCParams):
         return qrx_optics(self.qrx, params) if self.optics is None else self.optics

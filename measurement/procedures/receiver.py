@@ -42,12 +42,13 @@ with c in :data:`.qrx.CELL_NAMES` order; draws of X are ``(n_steps, n_draws, n_c
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from ..channel import los_gain
 from ..constants import C_LIGHT
-from ..errors import MeasurementError
+from ..errors import MeasurementError, require_positive
 from ..link import LinkGeometry
 from ..noise import soner_noise_components, soner_noise_variance
 from ..presets import VehicleVLCParams
@@ -157,15 +158,21 @@ def link_budget(link: LinkGeometry, params: VehicleVLCParams, optics: QRXOptics 
                       snr=snr, n_samples=n)
 
 
+@dataclass(frozen=True)
 class BudgetedProcedure:
     """What a procedure answers from one :func:`link_budget` of the step's links: the received power, the SNR and
-    the validity (PDoA, AoA2, AoA1 inherit it; RToF keeps its own two-way budget).
+    the validity (PDoA, AoA2, AoA1 inherit it; RToF keeps its own two-way budget), with the fields that budget and
+    its two link conditions read.
 
-    A subclass is a frozen dataclass with the fields below and a ``_validity(link, params, budget)``: the step's
+    A subclass is a frozen dataclass adding its own fields and a ``_validity(link, params, budget)``: the step's
     reasons from the budget, which its ``sample`` shares.
 
     Attributes
     ----------
+    min_snr : float
+        Smallest window SNR of every link (linear; default 100 = 20 dB).
+    min_distance : float [m]
+        Far-field limit of 000 A4 (1 m).
     optics : QRXOptics or PlanoConvexQRX, optional
         Explicit QRX optics (summed cells for a whole receiver); None: the preset's aperture QRX
         (:meth:`.qrx.QRXOptics.for_params`), or the design a subclass's ``_optics`` picks.
@@ -174,6 +181,19 @@ class BudgetedProcedure:
     block_elements : int
         Complex statistics per block of steps (both paths).
     """
+
+    min_snr: float = 100.0
+    min_distance: float = 1.0
+    optics: QRXOptics | None = None
+    max_elements: int = DEFAULT_MAX_ELEMENTS
+    block_elements: int = DEFAULT_BLOCK_ELEMENTS
+
+    non_negative: ClassVar[tuple[str, ...]] = ("min_snr", "min_distance")
+    """The fields that must be finite and >= 0 (a subclass adds its own link conditions' margins)."""
+
+    def __post_init__(self) -> None:
+        for key in self.non_negative:
+            require_positive(key, getattr(self, key), allow_zero=True)
 
     def _optics(self, params: VehicleVLCParams):
         return self.optics
