@@ -48,6 +48,7 @@ from tracking.errors import TrackingError
 from tracking.filters.filterpy_import import MerweScaledSigmaPoints
 from tracking.filters.iterated import IEKF_ITERATIONS, IEKF_TOLERANCE
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
+from tracking.filters.structure import CopyPredict, column_observer, jacobian_columns, joseph_columns
 
 ALL = slice(None)
 """``rows`` selecting every run of a stack (basic slicing: views, no index arrays)."""
@@ -192,6 +193,12 @@ class StackFilter:
         self.any_angular = bool(self.angular.any())
         batch = getattr(obs, "h_and_jacobian_batch", None)
         self.observe = batch if batch is not None else (lambda X, offsets: observe_each(obs, X, offsets))
+        # declared sparsity (tracking.filters.structure): H's nonzero columns, F's copy rows
+        self.columns = jacobian_columns(obs, nx)
+        if self.columns is not None:
+            self.observe = column_observer(obs, self.columns)
+        copies = getattr(process, "copies", None)
+        self.copy_predict = None if copies is None else CopyPredict(self.F, self.Q, *copies)
         self.x, self.P = x0, P0
         self.cholesky_fallbacks = np.zeros(self.B, dtype=int)
         self.eigen_clips = np.zeros(self.B, dtype=int)
@@ -212,12 +219,31 @@ class StackEKF(StackFilter):
 
     def predict(self, rows, u=None) -> dict:
         """x = F x (+ u (r, nx)), P = F P Fᵀ + Q for the runs ``rows``; returns the runs that failed (none: {})."""
+        if self.copy_predict is not None:
+            self.x[rows], self.P[rows] = self.copy_predict(self.x[rows], self.P[rows], u)
+            return {}
         x = (self.x[rows][:, None, :] @ self.FT)[:, 0]       # one (1, n) product per run: no cross-run BLAS
         if u is not None:
             x = x + u
         self.x[rows] = x
         self.P[rows] = (self.F @ self.P[rows]) @ self.FT + self.Q
         return {}
+
+    def posterior(self, P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The Joseph form; H (r, q, nx), or its declared columns (r, q, c) (:mod:`tracking.filters.structure`)."""
+        if self.columns is None:
+            return joseph(P, K, H, R, self.eye)
+        return joseph_columns(P, K, H, self.columns, R)
+
+    def gain_terms(self, PC: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P Hᵀ, S = H P Hᵀ + R) from PC = P (r, nx, nx) and H (r, q, nx), or, with declared columns c,
+        PC = P[:, :, c] and H_c (r, q, c)."""
+        PHT = PC @ H.swapaxes(1, 2)
+        return PHT, add_noise(H @ (PHT if self.columns is None else PHT[:, self.columns]), R)
+
+    def on_columns(self, d: np.ndarray) -> np.ndarray:
+        """A state-space stack (r, nx) on the columns H acts on (all, or the declared ones)."""
+        return d if self.columns is None else d[:, self.columns]
 
     def update(self, rows, z: np.ndarray, R: np.ndarray, cols, offsets=None):
         """Measurement update of the runs ``rows`` with z (r, q) and R (variances (r, q) or matrices (r, q, q)) on
@@ -232,14 +258,13 @@ class StackEKF(StackFilter):
         h, H = self.observe(x, offsets)
         if cols is not None:
             h, H = h[:, cols], H[:, cols]
-        PHT = P @ H.swapaxes(1, 2)
-        S = add_noise(H @ PHT, R)
+        PHT, S = self.gain_terms(P if self.columns is None else P[:, :, self.columns], H, R)
         failed: dict[int, Exception] = {}
         SI = inverse(S, failed)
         K = PHT @ SI
         y = self.residual(z - h, cols)
         x_new = x + (K @ y[:, :, None])[:, :, 0]
-        return Update(y, S, SI, x_new, joseph(P, K, H, R, self.eye), failed)
+        return Update(y, S, SI, x_new, self.posterior(P, K, H, R), failed)
 
 
 class StackIEKF(StackEKF):
@@ -254,15 +279,15 @@ class StackIEKF(StackEKF):
         xi = x_prior.copy()
         todo = np.arange(r)
         failed: dict[int, Exception] = {}
+        PC = P if self.columns is None else P[:, :, self.columns]
 
         def linearise(at, X):
             h, H = self.observe(X, None if offsets is None else offsets[at])
             if cols is not None:
                 h, H = h[:, cols], H[:, cols]
-            PHT = P[at] @ H.swapaxes(1, 2)
-            S = add_noise(H @ PHT, R[at])
+            PHT, S = self.gain_terms(PC[at], H, R[at])
             dz = z[at] - h
-            y = self.residual(dz, cols) - (H @ (x_prior[at] - X)[:, :, None])[:, :, 0]
+            y = self.residual(dz, cols) - (H @ self.on_columns(x_prior[at] - X)[:, :, None])[:, :, 0]
             return H, PHT, S, y
 
         for _ in range(IEKF_ITERATIONS):
@@ -291,7 +316,7 @@ class StackIEKF(StackEKF):
         SI = inverse(S, failed)
         K = PHT @ SI
         x_new = x_prior + (K @ y[:, :, None])[:, :, 0]
-        return Update(y, S, SI, x_new, joseph(P, K, H, R, self.eye), failed)
+        return Update(y, S, SI, x_new, self.posterior(P, K, H, R), failed)
 
 
 class StackUKF(StackFilter):

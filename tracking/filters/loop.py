@@ -172,7 +172,7 @@ class PerState:
         self.h_and_jacobian = obs.h_and_jacobian          # bound once: the per-step call skips __getattr__
 
     def __getattr__(self, name: str):
-        if name == "h_and_jacobian_batch":
+        if name in ("h_and_jacobian_batch", "h_and_jacobian_columns"):
             raise AttributeError(name)
         return getattr(self.obs, name)
 

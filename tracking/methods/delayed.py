@@ -55,6 +55,8 @@ class DelayedObservation:
         self.angular = obs.angular
         self.L, self.D, self.dt = obs.L, obs.D, obs.dt
         self.lag = process.lag
+        self.jacobian_columns = np.r_[np.arange(self.n), np.arange(self.nx)[self.prev]]
+        """The columns of x_aug h depends on: x_k and the oldest clone (:mod:`tracking.filters.structure`)."""
         self._members = [(spec, obs.member(spec.name) if len(obs.specs) > 1 else obs, sl)
                          for spec, sl in zip(obs.specs, obs.slices)]
 
@@ -83,6 +85,21 @@ class DelayedObservation:
                     now, prev, self.L, self.D)
             else:
                 h[..., sl], H[..., sl, :self.n] = member.h_and_jacobian(now)
+        return h, H
+
+    def h_and_jacobian_columns(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (k, m), H_aug[:, :, jacobian_columns] = [H_now, H_prev] (k, m, n + c)) on a stack of augmented
+        states (k, nx): :meth:`h_and_jacobian_batch` without its zero columns."""
+        X = np.asarray(X, dtype=float)
+        now, prev = X[:, :self.n], X[:, self.prev]
+        h = np.empty((X.shape[0], self.n_obs))
+        H = np.zeros((X.shape[0], self.n_obs, self.jacobian_columns.size))
+        for spec, member, sl in self._members:
+            if spec.previous_instant:
+                h[:, sl], H[:, sl, :self.n], H[:, sl, self.n:] = spec.delayed_kernel.h_and_jacobian(
+                    now, prev, self.L, self.D)
+            else:
+                h[:, sl], H[:, sl, :self.n] = member.h_and_jacobian(now)
         return h, H
 
     def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:

@@ -32,7 +32,7 @@ from functools import partial
 import numpy as np
 
 from measurement.geometry.aoa1 import aoa1_rows
-from measurement.geometry.base import ARRAY, BEARING, RANGE, SCALAR, Link
+from measurement.geometry.base import ARRAY, BEARING, RANGE, SCALAR, Link, bearing_and_gradient
 from measurement.geometry.pdoa import pdoa_rows
 from measurement.geometry.per_link import LINKS
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, IVY, IX, IY, NX
@@ -194,7 +194,12 @@ def _aoa1_delayed(gradient, X, prev, L, D):
     * θ12(t+Δt) = θ(e):         ∂/∂b = g(e), ∂/∂ψ_p = g(e)·u;
     * α = atan2(δ_x, δ_y):      ∂/∂b = (δ_y, −δ_x)/s² = −∂/∂a;
     * d_tr = s:                 ∂/∂b = (δ_x, δ_y)/s = −∂/∂a.
+
+    A stack (k, 6) with its Jacobian goes through :func:`_aoa1_delayed_stack` (the same formulas on the four
+    bearings at once).
     """
+    if gradient and X.ndim == 2:
+        return _aoa1_delayed_stack(X, prev, D)
     single, ops, x = _split(X)
     p = _split(prev)[2]
     rows, c, s = _aoa1_rows((p[0], p[1]), (x[IX], x[IY]), p[2], D, ops, gradient)
@@ -212,6 +217,37 @@ def _aoa1_delayed(gradient, X, prev, L, D):
         Hn[row, IX], Hn[row, IY] = gx, gy
         Hp[row, 0], Hp[row, 1] = -gx, -gy
     return (h, Hn, Hp) if single else (_stacked(h, 1), _stacked(Hn, 2), _stacked(Hp, 2))
+
+
+def _aoa1_delayed_stack(X, prev, D):
+    """:func:`_aoa1_delayed` with its Jacobian on a stack X (k, 6), prev (k, 3): :func:`aoa1_rows`'s formulas
+    with the four bearings θ(a), θ(b), θ(c), θ(e) evaluated as one (4, k) array (the IEKF linearises a chunk's
+    stack several times per step, where numpy's per-call cost is most of the cost), the rows written straight into
+    (k, 6, ·) arrays."""
+    k = X.shape[0]
+    xa, ya, psi_p = prev[:, 0], prev[:, 1], prev[:, 2]
+    xb, yb = X[:, IX], X[:, IY]
+    c, s = np.cos(psi_p), np.sin(psi_p)
+    Dc, Ds = D * c, D * s
+    px = np.stack([xa, xb, xa + Dc, xb + Dc])              # a, b, c, e
+    py = np.stack([ya, yb, ya + Ds, yb + Ds])
+    theta, gx, gy = bearing_and_gradient(px, py, 0.0, ARRAY)
+    dx, dy = xb - xa, yb - ya
+    dist = np.hypot(dx, dy)
+    sv = ARRAY.nonzero(dist)
+    s2 = sv * sv
+    h = np.empty((k, 6))
+    h[:, :4] = theta.T
+    h[:, 4], h[:, 5] = np.arctan2(dx, dy), dist
+    Hn = np.zeros((k, 6, NX))
+    Hp = np.zeros((k, 6, 3))
+    Hp[:, 0:4:2, 0], Hp[:, 0:4:2, 1] = gx[0::2].T, gy[0::2].T           # θ(a), θ(c) on the clone
+    Hn[:, 1:4:2, IX], Hn[:, 1:4:2, IY] = gx[1::2].T, gy[1::2].T         # θ(b), θ(e) on x_k
+    Hp[:, 2:4, 2] = D * (gy[2:] * c - gx[2:] * s).T                      # θ(c), θ(e) through ψ_p
+    grad = np.stack([dy / s2, -dx / s2, dx / sv, dy / sv], axis=1).reshape(k, 2, 2)   # α, d_tr of δ = b − a
+    Hn[:, 4:, IX:IY + 1] = grad
+    Hp[:, 4:, 0:2] = -grad
+    return h, Hn, Hp
 
 
 AOA1_DELAYED = _kernel(DelayedKernel, _aoa1_delayed)

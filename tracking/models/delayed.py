@@ -113,6 +113,15 @@ class DelayedStateProcess(LinearGaussianProcess):
         return float(self.base.dt)
 
     @property
+    def copies(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, sources): row rows[i] of F_aug is the unit row e_{sources[i]}ᵀ and Q_aug is zero there — every
+        clone row (the newest clone copies S x_k, each older one the clone before it); the stack filters predict
+        with this structure (:class:`tracking.filters.structure.CopyPredict`)."""
+        n, c = self.n_base, len(self.clone)
+        rows = np.arange(n, self.nx)
+        return rows, np.concatenate([np.asarray(self.clone, dtype=np.intp), rows[:-c]])
+
+    @property
     def angular_state(self) -> np.ndarray | None:
         """Which entries of x_aug are angles, (nx,) bool: the base model's ``angular_state`` and the same entries
         of every clone (None when the base model has none)."""
