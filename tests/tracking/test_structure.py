@@ -9,10 +9,11 @@ import pytest
 from tracking.errors import TrackingError
 from tracking.filters.kalman import StackEKF, StackIEKF, joseph
 from tracking.filters.protocol import FilterConfig
-from tracking.filters.structure import CopyPredict, as_slice, copy_runs, jacobian_columns, joseph_columns
+from tracking.filters.structure import CopyPredict, as_slice, clone_rows, copy_runs, jacobian_columns, joseph_columns
 from tracking.methods.delayed import DelayedObservation
 from tracking.methods.kernels import AOA1_CLONE, AOA1_DELAYED
 from tracking.methods.observation import observation_function
+from tracking.metrics.pcrlb import pcrlb_covariance
 from tracking.models.delayed import DelayedStateProcess
 from tracking.models.vehicle import ProcessModel
 
@@ -190,3 +191,78 @@ def test_delayed_kernel_on_a_stack_is_the_kernel_state_by_state(rng):
     for k in range(9):
         for got, want in zip(stacked, AOA1_DELAYED.h_and_jacobian(now[k], prev[k], L, D)):
             np.testing.assert_allclose(got[k], want, rtol=1e-14, atol=1e-15)
+
+
+def dense_pcrlb(F, Q, P0, Jz):
+    """The covariance-form recursion with dense products (the reference of the structured one)."""
+    out, pred, eye = [], P0, np.eye(F.shape[0])
+    for k in range(Jz.shape[0]):
+        if k:
+            pred = F @ out[-1] @ F.T + Q
+        B = np.linalg.solve(eye + pred @ Jz[k], pred) if np.any(Jz[k]) else pred
+        out.append(0.5 * (B + B.T))
+    return np.array(out)
+
+
+def test_pcrlb_on_the_delayed_structure_is_the_dense_recursion(rng):
+    proc = DelayedStateProcess(ProcessModel(q_long=0.1, q_lat=0.02, q_yaw=1e-4), 3, AOA1_CLONE)
+    rows, sources = clone_rows(proc.F, proc.Q)
+    np.testing.assert_array_equal(rows, proc.copies[0])
+    np.testing.assert_array_equal(sources, proc.copies[1])
+    nx = proc.nx
+    cols = np.r_[0:6, nx - 3:nx]
+    A = rng.standard_normal((30, 6, cols.size))
+    Jz = np.zeros((30, nx, nx))
+    Jz[:, cols[:, None], cols] = A.swapaxes(1, 2) @ A
+    Jz[4:7] = 0.0                                                # predict-only steps
+    _, P0 = proc.prior(np.zeros(6), np.diag([0.2, 0.2, 0.5, 0.5, 0.05, 0.02]) ** 2)   # singular (rank 6)
+    got = pcrlb_covariance(proc.F, proc.Q, P0, Jz)
+    assert relative(got, dense_pcrlb(proc.F, proc.Q, P0, Jz)) < 1e-12
+
+
+def test_models_without_clones_keep_the_dense_pcrlb(rng):
+    """A row copying its own entry (ω without yaw noise) is no clone: the 6-state recursion is today's."""
+    for base in (ProcessModel(), ProcessModel(q_lat=0.0, q_yaw=0.0)):
+        assert clone_rows(base.F, base.Q)[0].size == 0
+    base = ProcessModel(q_yaw=0.0)
+    H = rng.standard_normal((20, 3, 6))
+    Jz = H.swapaxes(1, 2) @ H
+    P0 = np.diag([0.2, 0.2, 0.5, 0.5, 0.05, 0.02]) ** 2
+    np.testing.assert_array_equal(pcrlb_covariance(base.F, base.Q, P0, Jz), dense_pcrlb(base.F, base.Q, P0, Jz))
+
+
+@pytest.mark.parametrize("correlated", [False, True])
+def test_delayed_measurement_information_is_the_per_state_one(rng, correlated):
+    """The stacked J_z against the per-step H_augᵀ R⁻¹ H_aug (dense, step by step); a step with a transmitter at the
+    receiver (a non-finite Jacobian row) leaves that observation out, an invalid step adds nothing."""
+    obs = observation_function("aoa1", L, D, 0.05)
+    proc = DelayedStateProcess(ProcessModel(), 2, AOA1_CLONE)
+    dobs = DelayedObservation(obs, proc)
+    n, m = 12, obs.n_obs
+    X = np.zeros((n, proc.nx))
+    X[:, :6] = [0.4, 7.0, 0.2, 1.5, 0.03, 0.0]
+    X[:, proc.oldest] = [0.3, 6.9, 0.03]
+    X = X + 0.1 * rng.standard_normal(X.shape)
+    X[3, proc.oldest] = [0.0, 0.0, 0.1]                          # TX1 at the receiver: θ(a) has no gradient
+    var = rng.uniform(1e-4, 1e-3, (n, m))
+    var[5, 2] = np.nan
+    valid = np.ones(n, dtype=bool)
+    valid[8] = False
+    rho = None
+    if correlated:
+        rho = np.tile(np.eye(m), (n, 1, 1))
+        rho[:, 4, 5] = rho[:, 5, 4] = 0.4
+    got = dobs.measurement_information(X, var, valid, rho)
+    for k in range(n):
+        want = np.zeros((proc.nx, proc.nx))
+        if valid[k]:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                H = dobs.h_and_jacobian_batch(X[k:k + 1])[1][0]
+            ok = np.isfinite(var[k]) & np.all(np.isfinite(H), axis=1)
+            sd = np.sqrt(var[k, ok])
+            R = (np.eye(m) if rho is None else rho[k])[np.ix_(ok, ok)] * sd[:, None] * sd[None, :]
+            want = H[ok].T @ np.linalg.solve(R, H[ok])
+            if k == 3:
+                assert not ok[0] and ok[1:].all()
+        np.testing.assert_allclose(got[k], want, rtol=1e-10, atol=1e-12 * np.abs(want).max(initial=1.0))
+    assert not got[8].any()

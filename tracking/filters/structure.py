@@ -87,6 +87,20 @@ def joseph_columns(P: np.ndarray, K: np.ndarray, Hc: np.ndarray, cols: np.ndarra
     return M + (KR - M[:, :, cols] @ Hc.swapaxes(1, 2)) @ K.swapaxes(1, 2)
 
 
+def clone_rows(F: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, sources) of the rows of F that copy another entry: row i = e_sᵀ with s ≠ i, and Q zero in row and
+    column i (a clone of a delayed state); empty if none. A row copying its own entry (a constant state, e.g. ω
+    without yaw noise) is not a clone: models without clones keep their dense products."""
+    F = np.asarray(F, dtype=float)
+    Q = np.asarray(Q, dtype=float)
+    n = F.shape[0]
+    ones = F == 1.0
+    unit = (np.count_nonzero(F, axis=1) == 1) & ones.any(axis=1)
+    sources = np.argmax(ones, axis=1)
+    keep = unit & (sources != np.arange(n)) & ~np.any(Q != 0, axis=1) & ~np.any(Q != 0, axis=0)
+    return np.flatnonzero(keep), sources[keep]
+
+
 def copy_runs(rows: np.ndarray, sources: np.ndarray) -> list[tuple[slice, slice]]:
     """(rows, sources) as maximal runs (row slice, source slice) of consecutive rows with consecutive sources."""
     order = np.argsort(rows, kind="stable")

@@ -122,27 +122,40 @@ class DelayedObservation:
                                 correlations=None) -> np.ndarray:
         """J_z,k = H_aug(x_aug,k)ᵀ R_k⁻¹ H_aug(x_aug,k) on the augmented truth over the observations with a finite,
         positive σ_w², zero at invalid steps, (n, nx, nx) (the PCRLB of the delayed-state model); R_k =
-        diag(σ) ρ_k diag(σ) with ``correlations`` ρ (n, m, m), diag(σ²) if None."""
+        diag(σ) ρ_k diag(σ) with ``correlations`` ρ (n, m, m), diag(σ²) if None.
+
+        The Jacobians of every informative step are one stacked call (:meth:`h_and_jacobian_columns`) and J_z is
+        formed on the columns h depends on (zero elsewhere); an observation whose Jacobian row is not finite there
+        is left out.
+        """
         var = np.where(np.asarray(valid, dtype=bool)[:, None], variances, np.nan)
-        H = np.zeros((X_aug.shape[0], self.n_obs, self.nx))
-        for k in np.flatnonzero(np.any(np.isfinite(var), axis=1)):
+        n, cols = X_aug.shape[0], self.jacobian_columns
+        steps = np.flatnonzero(np.any(np.isfinite(var), axis=1))
+        Hc = np.zeros((n, self.n_obs, cols.size))
+        if steps.size:
             with np.errstate(invalid="ignore", divide="ignore"):
-                Hk = self.h_and_jacobian(X_aug[k])[1]
-            bad = ~np.all(np.isfinite(Hk), axis=1)
-            var[k, bad] = np.nan
-            H[k] = np.where(bad[:, None], 0.0, Hk)
+                Hs = self.h_and_jacobian_columns(np.asarray(X_aug, dtype=float)[steps])[1]
+            bad = ~np.all(np.isfinite(Hs), axis=2)
+            var[steps] = np.where(bad, np.nan, var[steps])
+            Hc[steps] = np.where(bad[..., None], 0.0, Hs)
         if correlations is None:
-            return measurement_information(H, var)
-        J = np.zeros((X_aug.shape[0], self.nx, self.nx))
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(var) & (var > 0)
-        for k in np.flatnonzero(ok.any(axis=1)):
-            o = ok[k]
-            sd = np.sqrt(var[k, o])
-            R = correlations[k][np.ix_(o, o)] * sd[:, None] * sd[None, :]
-            Hk = H[k, o]
-            J[k] = Hk.T @ np.linalg.solve(R, Hk)
-        return 0.5 * (J + np.swapaxes(J, 1, 2))
+            Jc = measurement_information(Hc, var)
+        else:
+            Jc = np.zeros((n, cols.size, cols.size))
+            with np.errstate(invalid="ignore"):
+                ok = np.isfinite(var) & (var > 0)
+            used = np.flatnonzero(ok.any(axis=1))
+            patterns, which = np.unique(ok[used], axis=0, return_inverse=True)
+            for g, o in enumerate(patterns):              # one stacked solve per set of usable observations
+                ks = used[which.ravel() == g]
+                sd = np.sqrt(var[ks][:, o])
+                R = correlations[ks][:, o][:, :, o] * sd[:, :, None] * sd[:, None, :]
+                Ho = Hc[ks][:, o]
+                Jc[ks] = Ho.swapaxes(1, 2) @ np.linalg.solve(R, Ho)
+            Jc = 0.5 * (Jc + np.swapaxes(Jc, 1, 2))
+        J = np.zeros((n, self.nx, self.nx))
+        J[:, cols[:, None], cols] = Jc
+        return J
 
 
 class DelayedInitiator:

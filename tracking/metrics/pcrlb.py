@@ -29,6 +29,7 @@ import numpy as np
 from scipy.linalg.lapack import dgesv, dpotrf, dpotri
 
 from tracking.errors import TrackingError
+from tracking.filters.structure import CopyPredict, clone_rows
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,9 @@ def pcrlb_covariance(F, Q, P0, Jz) -> np.ndarray:
     B_k = (I + B⁻_k J_z,k)⁻¹ B⁻_k with B⁻_k = F B_{k−1} Fᵀ + Q is (B⁻⁻¹ + J_z)⁻¹ without inverting B⁻, so P0 (and
     B) may be singular: a delayed-state model (:mod:`tracking.models.delayed`) has clones that are exact functions
     of the current state. Its information matrix is then not defined; take the bound of the blocks of interest.
+
+    A model with clones (rows of F copying another entry, :func:`tracking.filters.structure.clone_rows`) is
+    computed on its structure (:func:`pcrlb_structured`); any other by the dense products above.
     """
     F = np.asarray(F, dtype=float)
     Q = np.asarray(Q, dtype=float)
@@ -113,6 +117,9 @@ def pcrlb_covariance(F, Q, P0, Jz) -> np.ndarray:
     if F.shape != (nx, nx) or Q.shape != (nx, nx) or P0.shape != (nx, nx) or Jz.ndim != 3 or Jz.shape[1:] != (nx, nx):
         raise TrackingError(f"F, Q, P0 must be ({nx}, {nx}) and Jz (n, {nx}, {nx}), got {F.shape}, {Q.shape}, "
                             f"{P0.shape}, {Jz.shape}")
+    rows, sources = clone_rows(F, Q)
+    if rows.size:
+        return pcrlb_structured(CopyPredict(F, Q, rows, sources), P0, Jz)
     n = Jz.shape[0]
     B = np.empty((n, nx, nx))
     eye = np.eye(nx)
@@ -125,6 +132,35 @@ def pcrlb_covariance(F, Q, P0, Jz) -> np.ndarray:
             pred = F @ B[k - 1] @ FT + Q
         if informative[k]:
             Bk, _ = _solve(eye + pred @ Jz[k], pred)
+            B[k] = 0.5 * (Bk + Bk.T)
+        else:                                    # predict-only step: no information
+            B[k] = pred
+    return B
+
+
+def pcrlb_structured(predict: CopyPredict, P0: np.ndarray, Jz: np.ndarray) -> np.ndarray:
+    """:func:`pcrlb_covariance` with the prediction on F's copy rows (``predict``) and the update on the columns c
+    where J_z is nonzero (J_z = E J_c Eᵀ, E the columns c of I). By (I + U V)⁻¹ = I − U (I + V U)⁻¹ V with
+    U = B⁻ E, V = J_c Eᵀ,
+
+        B_k = (I + B⁻ J_z)⁻¹ B⁻ = B⁻ − B⁻_{:c} (I + J_c B⁻_cc)⁻¹ J_c B⁻_{c:},
+
+    a solve of |c| unknowns instead of n_x (I + J_c B⁻_cc is singular exactly when I + B⁻ J_z is)."""
+    nz = Jz != 0
+    informative = nz.any(axis=(1, 2)).tolist()
+    cols = np.flatnonzero(nz.any(axis=(0, 1)) | nz.any(axis=(0, 2)))
+    Jc = Jz[:, cols][:, :, cols]
+    eye = np.eye(cols.size)
+    n, nx = Jz.shape[0], Jz.shape[1]
+    B = np.empty((n, nx, nx))
+    x = np.zeros((1, nx))
+    pred = P0
+    for k in range(n):
+        if k:
+            pred = predict(x, B[k - 1:k])[1][0]
+        if informative[k]:
+            G, _ = _solve(eye + Jc[k] @ pred[np.ix_(cols, cols)], Jc[k] @ pred[cols])
+            Bk = pred - pred[:, cols] @ G
             B[k] = 0.5 * (Bk + Bk.T)
         else:                                    # predict-only step: no information
             B[k] = pred
