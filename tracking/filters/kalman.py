@@ -93,6 +93,8 @@ def check_priors(nx: int, x0: np.ndarray, P0: np.ndarray) -> None:
     except np.linalg.LinAlgError:
         pass
     for b in range(B):
+        if b and np.array_equal(P0[b], P0[b - 1]):
+            continue                        # the runs of a study share their prior covariance: one verdict
         if not psd_to_rounding(P0[b]):
             raise TrackingError(f"P0 of run {b} must be positive definite (or semi-definite to rounding), got "
                                 f"eigenvalues {np.linalg.eigvalsh(P0[b]).tolist()!r}")
@@ -276,10 +278,12 @@ class StackIEKF(StackEKF):
         x_prior, P = self.x[rows], self.P[rows]
         r = x_prior.shape[0]
         scale = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), np.finfo(float).tiny))
+        tol = IEKF_TOLERANCE * scale
         xi = x_prior.copy()
         todo = np.arange(r)
         failed: dict[int, Exception] = {}
         PC = P if self.columns is None else P[:, :, self.columns]
+        xc_prior = self.on_columns(x_prior)
 
         def linearise(at, X):
             h, H = self.observe(X, None if offsets is None else offsets[at])
@@ -287,11 +291,13 @@ class StackIEKF(StackEKF):
                 h, H = h[:, cols], H[:, cols]
             PHT, S = self.gain_terms(PC[at], H, R[at])
             dz = z[at] - h
-            y = self.residual(dz, cols) - (H @ self.on_columns(x_prior[at] - X)[:, :, None])[:, :, 0]
+            y = self.residual(dz, cols) - (H @ (xc_prior[at] - self.on_columns(X))[:, :, None])[:, :, 0]
             return H, PHT, S, y
 
         for _ in range(IEKF_ITERATIONS):
-            H, PHT, S, y = linearise(todo, xi[todo])
+            at = ALL if todo.size == r else todo          # every run still iterating: views, no gathers
+            X = xi[at]
+            H, PHT, S, y = linearise(at, X)
             try:
                 step = np.linalg.solve(S, y[:, :, None])
             except np.linalg.LinAlgError:
@@ -305,14 +311,13 @@ class StackIEKF(StackEKF):
                             raise np.linalg.LinAlgError("singular innovation covariance S")
                         except (ValueError, np.linalg.LinAlgError) as exc:
                             failed[int(todo[i])] = exc
-            x_new = x_prior[todo] + (PHT @ step)[:, :, 0]
-            done = np.all(np.abs(x_new - xi[todo]) <= IEKF_TOLERANCE * scale[todo], axis=1)
-            xi[todo] = x_new
+            x_new = x_prior[at] + (PHT @ step)[:, :, 0]
+            done = (np.abs(x_new - X) <= tol[at]).all(axis=1)
+            xi[at] = x_new
             todo = todo[~done] if not failed else todo[~done & ~np.isin(todo, list(failed))]
             if not todo.size:
                 break
-        every = np.arange(r)
-        H, PHT, S, y = linearise(every, xi)
+        H, PHT, S, y = linearise(ALL, xi)
         SI = inverse(S, failed)
         K = PHT @ SI
         x_new = x_prior + (K @ y[:, :, None])[:, :, 0]

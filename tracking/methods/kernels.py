@@ -221,30 +221,32 @@ def _aoa1_delayed(gradient, X, prev, L, D):
 
 def _aoa1_delayed_stack(X, prev, D):
     """:func:`_aoa1_delayed` with its Jacobian on a stack X (k, 6), prev (k, 3): :func:`aoa1_rows`'s formulas
-    with the four bearings θ(a), θ(b), θ(c), θ(e) evaluated as one (4, k) array (the IEKF linearises a chunk's
-    stack several times per step, where numpy's per-call cost is most of the cost), the rows written straight into
-    (k, 6, ·) arrays."""
+    with the four points a, b, c, e as one (2, 4, k) array (the IEKF linearises a chunk's stack several times per
+    step, where numpy's per-call cost is most of the cost), the rows written straight into (k, 6, ·) arrays."""
     k = X.shape[0]
-    xa, ya, psi_p = prev[:, 0], prev[:, 1], prev[:, 2]
-    xb, yb = X[:, IX], X[:, IY]
-    c, s = np.cos(psi_p), np.sin(psi_p)
-    Dc, Ds = D * c, D * s
-    px = np.stack([xa, xb, xa + Dc, xb + Dc])              # a, b, c, e
-    py = np.stack([ya, yb, ya + Ds, yb + Ds])
-    theta, gx, gy = bearing_and_gradient(px, py, 0.0, ARRAY)
-    dx, dy = xb - xa, yb - ya
-    dist = np.hypot(dx, dy)
+    pts = np.empty((2, 4, k))                               # (x, y) of a, b, c, e
+    pts[:, 0] = prev[:, :2].T
+    pts[:, 1] = X[:, IX:IY + 1].T
+    cs = np.empty((2, k))
+    np.cos(prev[:, 2], out=cs[0])
+    np.sin(prev[:, 2], out=cs[1])
+    pts[:, 2:] = pts[:, :2] + (D * cs)[:, None, :]         # c = a + D (cos ψ_p, sin ψ_p), e = b + D (…)
+    theta, gx, gy = bearing_and_gradient(pts[0], pts[1], 0.0, ARRAY)
+    delta = pts[:, 1] - pts[:, 0]                           # δ = b − a
+    dist = np.hypot(delta[0], delta[1])
     sv = ARRAY.nonzero(dist)
-    s2 = sv * sv
     h = np.empty((k, 6))
     h[:, :4] = theta.T
-    h[:, 4], h[:, 5] = np.arctan2(dx, dy), dist
+    h[:, 4], h[:, 5] = np.arctan2(delta[0], delta[1]), dist
     Hn = np.zeros((k, 6, NX))
     Hp = np.zeros((k, 6, 3))
     Hp[:, 0:4:2, 0], Hp[:, 0:4:2, 1] = gx[0::2].T, gy[0::2].T           # θ(a), θ(c) on the clone
     Hn[:, 1:4:2, IX], Hn[:, 1:4:2, IY] = gx[1::2].T, gy[1::2].T         # θ(b), θ(e) on x_k
-    Hp[:, 2:4, 2] = D * (gy[2:] * c - gx[2:] * s).T                      # θ(c), θ(e) through ψ_p
-    grad = np.stack([dy / s2, -dx / s2, dx / sv, dy / sv], axis=1).reshape(k, 2, 2)   # α, d_tr of δ = b − a
+    Hp[:, 2:4, 2] = D * (gy[2:] * cs[0] - gx[2:] * cs[1]).T              # θ(c), θ(e) through ψ_p
+    grad = np.empty((k, 2, 2))                              # α: (δ_y, −δ_x)/s², d_tr: (δ_x, δ_y)/s
+    grad[:, 0] = (delta[::-1] / (sv * sv)).T
+    grad[:, 0, 1] *= -1.0
+    grad[:, 1] = (delta / sv).T
     Hn[:, 4:, IX:IY + 1] = grad
     Hp[:, 4:, 0:2] = -grad
     return h, Hn, Hp
