@@ -48,7 +48,7 @@ from tracking.errors import TrackingError
 from tracking.filters.filterpy_import import MerweScaledSigmaPoints
 from tracking.filters.iterated import IEKF_ITERATIONS, IEKF_TOLERANCE
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
-from tracking.filters.structure import CopyPredict, column_observer, jacobian_columns, joseph_columns
+from tracking.filters.structure import CopyPredict, as_slice, column_observer, jacobian_columns, joseph_columns
 
 ALL = slice(None)
 """``rows`` selecting every run of a stack (basic slicing: views, no index arrays)."""
@@ -193,6 +193,9 @@ class StackFilter:
         self.eye = np.eye(nx)
         self.angular = np.asarray(obs.angular, dtype=bool)
         self.any_angular = bool(self.angular.any())
+        # the angular observations as a slice when they are consecutive (a view, not a masked copy)
+        self.angular_index = as_slice(np.flatnonzero(self.angular)) if 0 < self.angular.sum() < self.angular.size \
+            else None
         batch = getattr(obs, "h_and_jacobian_batch", None)
         self.observe = batch if batch is not None else (lambda X, offsets: observe_each(obs, X, offsets))
         # declared sparsity (tracking.filters.structure): H's nonzero columns, F's copy rows
@@ -208,6 +211,9 @@ class StackFilter:
     def residual(self, d: np.ndarray, cols) -> np.ndarray:
         """d (…, q) with its angular entries (of the observations ``cols``, None: all) wrapped to (−π, π]."""
         if cols is None:
+            if self.angular_index is not None:
+                d[..., self.angular_index] = wrap_angle(d[..., self.angular_index])
+                return d
             return wrap_columns(d, self.angular) if self.any_angular else d
         angular = self.angular[cols]
         return wrap_columns(d, angular) if angular.any() else d
@@ -222,7 +228,11 @@ class StackEKF(StackFilter):
     def predict(self, rows, u=None) -> dict:
         """x = F x (+ u (r, nx)), P = F P Fᵀ + Q for the runs ``rows``; returns the runs that failed (none: {})."""
         if self.copy_predict is not None:
-            self.x[rows], self.P[rows] = self.copy_predict(self.x[rows], self.P[rows], u)
+            x, P = self.copy_predict(self.x[rows], self.P[rows], u)
+            if isinstance(rows, slice) and rows == ALL:
+                self.x, self.P = x, P                # new arrays of the stacks' shape: no copy into the old ones
+            else:
+                self.x[rows], self.P[rows] = x, P
             return {}
         x = (self.x[rows][:, None, :] @ self.FT)[:, 0]       # one (1, n) product per run: no cross-run BLAS
         if u is not None:

@@ -82,9 +82,12 @@ def joseph_columns(P: np.ndarray, K: np.ndarray, Hc: np.ndarray, cols: np.ndarra
     cols : (c,) int
     R : (r, q) variances or (r, q, q) matrices
     """
-    M = P - K @ (Hc @ P[:, cols, :])
+    M = K @ (Hc @ P[:, cols, :])
+    np.subtract(P, M, out=M)                                # M = P − K (H P), in place: no n × n temporaries
     KR = K * R[:, None, :] if R.ndim == 2 else K @ R
-    return M + (KR - M[:, :, cols] @ Hc.swapaxes(1, 2)) @ K.swapaxes(1, 2)
+    out = (KR - M[:, :, cols] @ Hc.swapaxes(1, 2)) @ K.swapaxes(1, 2)
+    out += M
+    return out
 
 
 def clone_rows(F: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -59,6 +59,9 @@ class DelayedObservation:
         """The columns of x_aug h depends on: x_k and the oldest clone (:mod:`tracking.filters.structure`)."""
         self._members = [(spec, obs.member(spec.name) if len(obs.specs) > 1 else obs, sl)
                          for spec, sl in zip(obs.specs, obs.slices)]
+        # one previous-instant method alone: its kernel's stacked call is the whole of h_and_jacobian_columns
+        one = obs.specs[0] if len(obs.specs) == 1 else None
+        self._columns = one.delayed_kernel.columns if one is not None and one.previous_instant else None
 
     @property
     def n_obs(self) -> int:
@@ -92,6 +95,8 @@ class DelayedObservation:
         states (k, nx): :meth:`h_and_jacobian_batch` without its zero columns."""
         X = np.asarray(X, dtype=float)
         now, prev = X[:, :self.n], X[:, self.prev]
+        if self._columns is not None:
+            return self._columns(now, prev, self.L, self.D)
         h = np.empty((X.shape[0], self.n_obs))
         H = np.zeros((X.shape[0], self.n_obs, self.jacobian_columns.size))
         for spec, member, sl in self._members:

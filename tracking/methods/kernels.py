@@ -66,10 +66,14 @@ class DelayedKernel:
     h : callable (X, prev, L, D) -> (m,) or (…, m)
         X (nx,) or (…, nx) the current state, prev (c,) or (…, c) the clone S x_{k−d}.
     h_and_jacobian : callable (X, prev, L, D) -> (h, H_now (…, m, nx), H_prev (…, m, c))
+    columns : callable (X, prev, L, D) -> (h (k, m), [H_now, H_prev] (k, m, nx + c)), optional
+        The same on a stack (k, nx), (k, c), both Jacobians in one array (a delayed-state filter's columns,
+        :meth:`tracking.methods.delayed.DelayedObservation.h_and_jacobian_columns`).
     """
 
     h: Callable
     h_and_jacobian: Callable
+    columns: Callable | None = None
 
 
 def _kernel(cls, evaluate):
@@ -199,7 +203,8 @@ def _aoa1_delayed(gradient, X, prev, L, D):
     bearings at once).
     """
     if gradient and X.ndim == 2:
-        return _aoa1_delayed_stack(X, prev, D)
+        h, H = _aoa1_delayed_columns(X, prev, L, D)
+        return h, H[:, :, :NX], H[:, :, NX:]
     single, ops, x = _split(X)
     p = _split(prev)[2]
     rows, c, s = _aoa1_rows((p[0], p[1]), (x[IX], x[IY]), p[2], D, ops, gradient)
@@ -219,10 +224,11 @@ def _aoa1_delayed(gradient, X, prev, L, D):
     return (h, Hn, Hp) if single else (_stacked(h, 1), _stacked(Hn, 2), _stacked(Hp, 2))
 
 
-def _aoa1_delayed_stack(X, prev, D):
-    """:func:`_aoa1_delayed` with its Jacobian on a stack X (k, 6), prev (k, 3): :func:`aoa1_rows`'s formulas
-    with the four points a, b, c, e as one (2, 4, k) array (the IEKF linearises a chunk's stack several times per
-    step, where numpy's per-call cost is most of the cost), the rows written straight into (k, 6, ·) arrays."""
+def _aoa1_delayed_columns(X, prev, L, D):
+    """:func:`_aoa1_delayed` with its Jacobian on a stack X (k, 6), prev (k, 3), as (h (k, 6), [H_now, H_prev]
+    (k, 6, 9)): :func:`aoa1_rows`'s formulas with the four points a, b, c, e as one (2, 4, k) array (the IEKF
+    linearises a chunk's stack several times per step, where numpy's per-call cost is most of the cost), the rows
+    written straight into one array."""
     k = X.shape[0]
     pts = np.empty((2, 4, k))                               # (x, y) of a, b, c, e
     pts[:, 0] = prev[:, :2].T
@@ -238,20 +244,19 @@ def _aoa1_delayed_stack(X, prev, D):
     h = np.empty((k, 6))
     h[:, :4] = theta.T
     h[:, 4], h[:, 5] = np.arctan2(delta[0], delta[1]), dist
-    Hn = np.zeros((k, 6, NX))
-    Hp = np.zeros((k, 6, 3))
-    Hp[:, 0:4:2, 0], Hp[:, 0:4:2, 1] = gx[0::2].T, gy[0::2].T           # θ(a), θ(c) on the clone
-    Hn[:, 1:4:2, IX], Hn[:, 1:4:2, IY] = gx[1::2].T, gy[1::2].T         # θ(b), θ(e) on x_k
-    Hp[:, 2:4, 2] = D * (gy[2:] * cs[0] - gx[2:] * cs[1]).T              # θ(c), θ(e) through ψ_p
-    grad = np.empty((k, 2, 2))                              # α: (δ_y, −δ_x)/s², d_tr: (δ_x, δ_y)/s
+    H = np.zeros((k, 6, NX + 3))                            # columns: x_k, then the clone (x11, y11, ψ)
+    a, p = NX, NX + 2                                       # the clone's (x11, y11) and ψ_p columns
+    H[:, 0:4:2, a], H[:, 0:4:2, a + 1] = gx[0::2].T, gy[0::2].T          # θ(a), θ(c) on the clone
+    H[:, 1:4:2, IX], H[:, 1:4:2, IY] = gx[1::2].T, gy[1::2].T            # θ(b), θ(e) on x_k
+    H[:, 2:4, p] = D * (gy[2:] * cs[0] - gx[2:] * cs[1]).T               # θ(c), θ(e) through ψ_p
+    grad = H[:, 4:, IX:IY + 1]                              # α: (δ_y, −δ_x)/s², d_tr: (δ_x, δ_y)/s
     grad[:, 0] = (delta[::-1] / (sv * sv)).T
     grad[:, 0, 1] *= -1.0
     grad[:, 1] = (delta / sv).T
-    Hn[:, 4:, IX:IY + 1] = grad
-    Hp[:, 4:, 0:2] = -grad
-    return h, Hn, Hp
+    H[:, 4:, a:a + 2] = -grad
+    return h, H
 
 
-AOA1_DELAYED = _kernel(DelayedKernel, _aoa1_delayed)
+AOA1_DELAYED = DelayedKernel(partial(_aoa1_delayed, False), partial(_aoa1_delayed, True), _aoa1_delayed_columns)
 """AoA1 on the delayed state (exact; the clone of a track's first steps equals its state, δ = 0, where α and
 d_tr have no gradient: their rows are 0 and the odometry is invalid there, 000 eq. 13 needs d_tr > 0)."""
