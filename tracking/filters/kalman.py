@@ -292,22 +292,34 @@ class StackIEKF(StackEKF):
         xi = x_prior.copy()
         todo = np.arange(r)
         failed: dict[int, Exception] = {}
-        PC = P if self.columns is None else P[:, :, self.columns]
+        c = self.columns
+        PC = P if c is None else P[:, :, c]
         xc_prior = self.on_columns(x_prior)
+        # with declared columns the iterate moves by P[:, c] (H_cᵀ S⁻¹ y) and S = H_c (P[c, c] H_cᵀ) + R: no
+        # n × q product per iteration, P Hᵀ once for the gain at the last iterate
+        PCC = None if c is None else PC[:, c, :]
 
         def linearise(at, X):
             h, H = self.observe(X, None if offsets is None else offsets[at])
             if cols is not None:
                 h, H = h[:, cols], H[:, cols]
-            PHT, S = self.gain_terms(PC[at], H, R[at])
+            if PCC is None:
+                G, S = self.gain_terms(PC[at], H, R[at])
+            else:
+                G = H.swapaxes(1, 2)
+                S = add_noise(H @ (PCC[at] @ G), R[at])
             dz = z[at] - h
             y = self.residual(dz, cols) - (H @ (xc_prior[at] - self.on_columns(X))[:, :, None])[:, :, 0]
-            return H, PHT, S, y
+            return H, G, S, y
+
+        def move(at, G, step):
+            """P Hᵀ S⁻¹ y from G = P Hᵀ, or from G = H_cᵀ (declared columns)."""
+            return (G @ step)[:, :, 0] if PCC is None else (PC[at] @ (G @ step))[:, :, 0]
 
         for _ in range(IEKF_ITERATIONS):
             at = ALL if todo.size == r else todo          # every run still iterating: views, no gathers
             X = xi[at]
-            H, PHT, S, y = linearise(at, X)
+            H, G, S, y = linearise(at, X)
             try:
                 step = np.linalg.solve(S, y[:, :, None])
             except np.linalg.LinAlgError:
@@ -321,15 +333,15 @@ class StackIEKF(StackEKF):
                             raise np.linalg.LinAlgError("singular innovation covariance S")
                         except (ValueError, np.linalg.LinAlgError) as exc:
                             failed[int(todo[i])] = exc
-            x_new = x_prior[at] + (PHT @ step)[:, :, 0]
+            x_new = x_prior[at] + move(at, G, step)
             done = (np.abs(x_new - X) <= tol[at]).all(axis=1)
             xi[at] = x_new
             todo = todo[~done] if not failed else todo[~done & ~np.isin(todo, list(failed))]
             if not todo.size:
                 break
-        H, PHT, S, y = linearise(ALL, xi)
+        H, G, S, y = linearise(ALL, xi)
         SI = inverse(S, failed)
-        K = PHT @ SI
+        K = (G if PCC is None else PC @ G) @ SI
         x_new = x_prior + (K @ y[:, :, None])[:, :, 0]
         return Update(y, S, SI, x_new, self.posterior(P, K, H, R), failed)
 

@@ -224,37 +224,46 @@ def _aoa1_delayed(gradient, X, prev, L, D):
     return (h, Hn, Hp) if single else (_stacked(h, 1), _stacked(Hn, 2), _stacked(Hp, 2))
 
 
+_ROWS_COLUMNS = (
+    [(0, NX), (1, IX), (2, NX), (3, IX)]                    # ∂θ/∂x of a, b, c, e (a, c: the clone's x11)
+    + [(0, NX + 1), (1, IY), (2, NX + 1), (3, IY)]          # ∂θ/∂y
+    + [(2, NX + 2), (3, NX + 2)]                            # θ(c), θ(e) through ψ_p
+    + [(4, IX), (4, IY), (5, IX), (5, IY)]                  # α, d_tr on b
+    + [(4, NX), (4, NX + 1), (5, NX), (5, NX + 1)])         # … and on a
+_FLAT = np.array([r * (NX + 3) + c for r, c in _ROWS_COLUMNS])
+"""Where the 18 nonzero entries of [H_now, H_prev] (6, 9) sit in its flattened rows (:func:`_aoa1_delayed_columns`)."""
+
+
 def _aoa1_delayed_columns(X, prev, L, D):
     """:func:`_aoa1_delayed` with its Jacobian on a stack X (k, 6), prev (k, 3), as (h (k, 6), [H_now, H_prev]
-    (k, 6, 9)): :func:`aoa1_rows`'s formulas with the four points a, b, c, e as one (2, 4, k) array (the IEKF
-    linearises a chunk's stack several times per step, where numpy's per-call cost is most of the cost), the rows
-    written straight into one array."""
+    (k, 6, 9)): :func:`aoa1_rows`'s formulas with the four points a, b, c, e as one (k, 2, 4) array and the 18
+    nonzero Jacobian entries written in one assignment (the IEKF linearises a chunk's stack several times per
+    step, where numpy's per-call cost is most of the cost)."""
     k = X.shape[0]
-    pts = np.empty((2, 4, k))                               # (x, y) of a, b, c, e
-    pts[:, 0] = prev[:, :2].T
-    pts[:, 1] = X[:, IX:IY + 1].T
-    cs = np.empty((2, k))
-    np.cos(prev[:, 2], out=cs[0])
-    np.sin(prev[:, 2], out=cs[1])
-    pts[:, 2:] = pts[:, :2] + (D * cs)[:, None, :]         # c = a + D (cos ψ_p, sin ψ_p), e = b + D (…)
-    theta, gx, gy = bearing_and_gradient(pts[0], pts[1], 0.0, ARRAY)
-    delta = pts[:, 1] - pts[:, 0]                           # δ = b − a
-    dist = np.hypot(delta[0], delta[1])
-    sv = ARRAY.nonzero(dist)
+    pts = np.empty((k, 2, 4))                               # per run: (x, y) of a, b, c, e
+    pts[:, :, 0] = prev[:, :2]
+    pts[:, :, 1] = X[:, IX:IY + 1]
+    cs = np.empty((k, 2))
+    np.cos(prev[:, 2], out=cs[:, 0])
+    np.sin(prev[:, 2], out=cs[:, 1])
+    pts[:, :, 2:] = pts[:, :, :2] + (D * cs)[:, :, None]   # c = a + D (cos ψ_p, sin ψ_p), e = b + D (…)
+    theta, gx, gy = bearing_and_gradient(pts[:, 0], pts[:, 1], 0.0, ARRAY)
+    delta = pts[:, :, 1] - pts[:, :, 0]                     # δ = b − a
+    dist = np.hypot(delta[:, 0], delta[:, 1])
+    sv = dist + (dist == 0.0)                               # ARRAY.nonzero(dist): s, or 1 where s = 0
     h = np.empty((k, 6))
-    h[:, :4] = theta.T
-    h[:, 4], h[:, 5] = np.arctan2(delta[0], delta[1]), dist
-    H = np.zeros((k, 6, NX + 3))                            # columns: x_k, then the clone (x11, y11, ψ)
-    a, p = NX, NX + 2                                       # the clone's (x11, y11) and ψ_p columns
-    H[:, 0:4:2, a], H[:, 0:4:2, a + 1] = gx[0::2].T, gy[0::2].T          # θ(a), θ(c) on the clone
-    H[:, 1:4:2, IX], H[:, 1:4:2, IY] = gx[1::2].T, gy[1::2].T            # θ(b), θ(e) on x_k
-    H[:, 2:4, p] = D * (gy[2:] * cs[0] - gx[2:] * cs[1]).T               # θ(c), θ(e) through ψ_p
-    grad = H[:, 4:, IX:IY + 1]                              # α: (δ_y, −δ_x)/s², d_tr: (δ_x, δ_y)/s
-    grad[:, 0] = (delta[::-1] / (sv * sv)).T
-    grad[:, 0, 1] *= -1.0
-    grad[:, 1] = (delta / sv).T
-    H[:, 4:, a:a + 2] = -grad
-    return h, H
+    h[:, :4] = theta
+    h[:, 4], h[:, 5] = np.arctan2(delta[:, 0], delta[:, 1]), dist
+    V = np.empty((k, 18))                                   # the entries in the order of _ROWS_COLUMNS
+    V[:, 0:4], V[:, 4:8] = gx, gy
+    V[:, 8:10] = D * (gy[:, 2:] * cs[:, :1] - gx[:, 2:] * cs[:, 1:])
+    V[:, 10:12] = delta[:, ::-1] / (sv * sv)[:, None]       # α: (δ_y, −δ_x)/s²
+    V[:, 11] *= -1.0
+    V[:, 12:14] = delta / sv[:, None]                       # d_tr: (δ_x, δ_y)/s
+    V[:, 14:18] = -V[:, 10:14]                              # ∂/∂a = −∂/∂b
+    H = np.zeros((k, 6 * (NX + 3)))
+    H[:, _FLAT] = V
+    return h, H.reshape(k, 6, NX + 3)
 
 
 AOA1_DELAYED = DelayedKernel(partial(_aoa1_delayed, False), partial(_aoa1_delayed, True), _aoa1_delayed_columns)
