@@ -219,7 +219,13 @@ class StackFilter:
         return wrap_columns(d, angular) if angular.any() else d
 
     def set_state(self, rows, x: np.ndarray, P: np.ndarray) -> None:
-        """x[rows], P[rows] = x, P (the gate's restored prior, a re-initiation)."""
+        """x[rows], P[rows] = x, P (an accepted update, the gate's restored prior, a re-initiation); every run's
+        new stacks in arrays of their own (an update's posterior) are adopted instead of copied."""
+        if (isinstance(rows, slice) and rows == ALL and x.shape == self.x.shape and P.shape == self.P.shape
+                and x.dtype == P.dtype == float and x.flags.owndata and P.flags.owndata
+                and x.flags.c_contiguous and P.flags.c_contiguous and x.flags.writeable and P.flags.writeable):
+            self.x, self.P = x, P
+            return
         self.x[rows], self.P[rows] = x, P
 
 class StackEKF(StackFilter):
