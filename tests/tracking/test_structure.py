@@ -266,3 +266,34 @@ def test_delayed_measurement_information_is_the_per_state_one(rng, correlated):
                 assert not ok[0] and ok[1:].all()
         np.testing.assert_allclose(got[k], want, rtol=1e-10, atol=1e-12 * np.abs(want).max(initial=1.0))
     assert not got[8].any()
+
+
+@pytest.mark.parametrize("kind", [StackEKF, StackIEKF])
+def test_stack_prediction_on_copy_rows_is_the_dense_one(rng, kind):
+    """The delayed-state process (copies declared) against the same F and Q without the declaration, for every
+    run and for a subset of runs; set_state adopts an update's own arrays and copies anything else."""
+    proc = DelayedStateProcess(ProcessModel(q_long=0.1, q_lat=0.02, q_yaw=1e-4), 3, AOA1_CLONE)
+
+    class Dense:
+        F, Q, dt = proc.F, proc.Q, proc.dt
+
+    r = 4
+    x0 = rng.standard_normal((r, proc.nx))
+    P0 = spd_stack(rng, r, proc.nx)
+    obs = Nonlinear(proc.nx, [0, 1, proc.nx - 1], True)
+    a = kind(obs, proc, FilterConfig(kind="ekf"), x0, P0)
+    b = kind(obs, Dense, FilterConfig(kind="ekf"), x0, P0)
+    assert a.copy_predict is not None and b.copy_predict is None
+    u = proc.augment_input(rng.standard_normal((r, 6)))
+    for rows, uu in ((slice(None), u), (np.array([0, 2]), u[[0, 2]]), (slice(None), None)):
+        a.predict(rows, uu)
+        b.predict(rows, uu)
+        assert relative(a.x, b.x) < 1e-14 and relative(a.P, b.P) < 1e-13
+    x_new, P_new = a.x + 1.0, a.P * 2.0
+    a.set_state(slice(None), x_new, P_new)
+    assert a.x is x_new and a.P is P_new
+    view = np.broadcast_to(P0[0], P0.shape)
+    a.set_state(slice(None), x0, view)
+    assert a.P is not view and a.x is not x0                    # a read-only view: both copied in
+    np.testing.assert_array_equal(a.P, view)
+    np.testing.assert_array_equal(a.x, x0)
