@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tracking import StudyConfig
 from tracking.errors import TrackingError
 from tracking.filters.kalman import StackEKF, StackIEKF, joseph
 from tracking.filters.protocol import FilterConfig
@@ -16,6 +17,8 @@ from tracking.methods.observation import observation_function
 from tracking.metrics.pcrlb import pcrlb_covariance
 from tracking.models.delayed import DelayedStateProcess
 from tracking.models.vehicle import ProcessModel
+from tracking.studies.montecarlo import run_monte_carlo
+from tracking.studies.variances import VarianceCache
 
 L, D = 1.6, 1.6
 
@@ -297,3 +300,12 @@ def test_stack_prediction_on_copy_rows_is_the_dense_one(rng, kind):
     assert a.P is not view and a.x is not x0                    # a read-only view: both copied in
     np.testing.assert_array_equal(a.P, view)
     np.testing.assert_array_equal(a.x, x0)
+
+
+def test_delayed_iekf_runs_do_not_depend_on_their_chunk():
+    """The structured products are per run: an AoA1 delayed-state IEKF study's records are equal bit for bit in
+    chunks of 1 and of 3 runs."""
+    config = StudyConfig(scenario="join", method="aoa1", aoa1_dt=0.05, filter="iekf", duration=0.4)
+    cache = VarianceCache()
+    one, three = (run_monte_carlo(config, 4, seed=2, progress=False, cache=cache, chunk_runs=c) for c in (1, 3))
+    assert all(a.arrays_equal(b) for a, b in zip(one.records, three.records))
