@@ -23,6 +23,10 @@ stack, bit for bit:
   points redrawn after the prediction; the angle-aware unscented transform about the central point
   (:func:`tracking.filters.filterpy_adapter.angle_unscented_transform`); x⁺ = x + K y, P⁺ = P − K S Kᵀ.
 
+A model that declares its sparsity — an observation's ``jacobian_columns``, a process's ``copies`` (AoA1's delayed
+state, 9 of 66 Jacobian columns and 60 copy rows) — has the same equations evaluated on the nonzero blocks
+(:mod:`tracking.filters.structure`; equal to rounding); without a declaration the products are the dense ones.
+
 R is per run and step: the observations' variances (r, q) (R diagonal) or full matrices (r, q, q) (AoA1's
 correlated α̂ and d̂_tr). A prior may be positive semi-definite to rounding (a delayed-state prior,
 :mod:`tracking.models.delayed`).

@@ -5,7 +5,10 @@ whose members observe two instants (AoA1, 000 eq. 12-13, 24), on the augmented s
 A member with :attr:`~tracking.methods.spec.MethodSpec.previous_instant` is evaluated on the current block x_k and
 the oldest clone S x_{k−d} (its ``delayed_kernel``, :mod:`tracking.methods.kernels`: h and both Jacobians, exact, no
 back-step); every other member of a fusion on x_k alone (its own kernel), with zero Jacobian columns for the
-clones. The Jacobian of the stacked h with respect to x_aug is therefore H_aug = [H_now, 0, …, 0, H_prev].
+clones. The Jacobian of the stacked h with respect to x_aug is therefore H_aug = [H_now, 0, …, 0, H_prev]: its
+nonzero columns are declared (``jacobian_columns``) and returned alone by :meth:`DelayedObservation.
+h_and_jacobian_columns`, so that the stack filters form P Hᵀ, S and the Joseph form on them
+(:mod:`tracking.filters.structure`).
 
 :class:`DelayedInitiator` adapts a (re)initiator of the current state (:class:`tracking.filters.initiation.
 FixInitiator`) to the augmented state: the returned (x_k⁺, P_kk⁺) replaces the current block and the clones are
