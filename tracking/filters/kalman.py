@@ -23,6 +23,10 @@ stack, bit for bit:
   points redrawn after the prediction; the angle-aware unscented transform about the central point
   (:func:`tracking.filters.filterpy_adapter.angle_unscented_transform`); x⁺ = x + K y, P⁺ = P − K S Kᵀ.
 
+A model that declares its sparsity — an observation's ``jacobian_columns``, a process's ``copies`` (AoA1's delayed
+state, 9 of 66 Jacobian columns and 60 copy rows) — has the same equations evaluated on the nonzero blocks
+(:mod:`tracking.filters.structure`; equal to rounding); without a declaration the products are the dense ones.
+
 R is per run and step: the observations' variances (r, q) (R diagonal) or full matrices (r, q, q) (AoA1's
 correlated α̂ and d̂_tr). A prior may be positive semi-definite to rounding (a delayed-state prior,
 :mod:`tracking.models.delayed`).
@@ -48,6 +52,7 @@ from tracking.errors import TrackingError
 from tracking.filters.filterpy_import import MerweScaledSigmaPoints
 from tracking.filters.iterated import IEKF_ITERATIONS, IEKF_TOLERANCE
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
+from tracking.filters.structure import CopyPredict, as_slice, column_observer, jacobian_columns, joseph_columns
 
 ALL = slice(None)
 """``rows`` selecting every run of a stack (basic slicing: views, no index arrays)."""
@@ -92,6 +97,8 @@ def check_priors(nx: int, x0: np.ndarray, P0: np.ndarray) -> None:
     except np.linalg.LinAlgError:
         pass
     for b in range(B):
+        if b and np.array_equal(P0[b], P0[b - 1]):
+            continue                        # the runs of a study share their prior covariance: one verdict
         if not psd_to_rounding(P0[b]):
             raise TrackingError(f"P0 of run {b} must be positive definite (or semi-definite to rounding), got "
                                 f"eigenvalues {np.linalg.eigvalsh(P0[b]).tolist()!r}")
@@ -190,8 +197,17 @@ class StackFilter:
         self.eye = np.eye(nx)
         self.angular = np.asarray(obs.angular, dtype=bool)
         self.any_angular = bool(self.angular.any())
+        # the angular observations as a slice when they are consecutive (a view, not a masked copy)
+        self.angular_index = as_slice(np.flatnonzero(self.angular)) if 0 < self.angular.sum() < self.angular.size \
+            else None
         batch = getattr(obs, "h_and_jacobian_batch", None)
         self.observe = batch if batch is not None else (lambda X, offsets: observe_each(obs, X, offsets))
+        # declared sparsity (tracking.filters.structure): H's nonzero columns, F's copy rows
+        self.columns = jacobian_columns(obs, nx)
+        if self.columns is not None:
+            self.observe = column_observer(obs, self.columns)
+        copies = getattr(process, "copies", None)
+        self.copy_predict = None if copies is None else CopyPredict(self.F, self.Q, *copies)
         self.x, self.P = x0, P0
         self.cholesky_fallbacks = np.zeros(self.B, dtype=int)
         self.eigen_clips = np.zeros(self.B, dtype=int)
@@ -199,12 +215,21 @@ class StackFilter:
     def residual(self, d: np.ndarray, cols) -> np.ndarray:
         """d (…, q) with its angular entries (of the observations ``cols``, None: all) wrapped to (−π, π]."""
         if cols is None:
+            if self.angular_index is not None:
+                d[..., self.angular_index] = wrap_angle(d[..., self.angular_index])
+                return d
             return wrap_columns(d, self.angular) if self.any_angular else d
         angular = self.angular[cols]
         return wrap_columns(d, angular) if angular.any() else d
 
     def set_state(self, rows, x: np.ndarray, P: np.ndarray) -> None:
-        """x[rows], P[rows] = x, P (the gate's restored prior, a re-initiation)."""
+        """x[rows], P[rows] = x, P (an accepted update, the gate's restored prior, a re-initiation); every run's
+        new stacks in arrays of their own (an update's posterior) are adopted instead of copied."""
+        if (isinstance(rows, slice) and rows == ALL and x.shape == self.x.shape and P.shape == self.P.shape
+                and x.dtype == P.dtype == float and x.flags.owndata and P.flags.owndata
+                and x.flags.c_contiguous and P.flags.c_contiguous and x.flags.writeable and P.flags.writeable):
+            self.x, self.P = x, P
+            return
         self.x[rows], self.P[rows] = x, P
 
 class StackEKF(StackFilter):
@@ -212,12 +237,35 @@ class StackEKF(StackFilter):
 
     def predict(self, rows, u=None) -> dict:
         """x = F x (+ u (r, nx)), P = F P Fᵀ + Q for the runs ``rows``; returns the runs that failed (none: {})."""
+        if self.copy_predict is not None:
+            x, P = self.copy_predict(self.x[rows], self.P[rows], u)
+            if isinstance(rows, slice) and rows == ALL:
+                self.x, self.P = x, P                # new arrays of the stacks' shape: no copy into the old ones
+            else:
+                self.x[rows], self.P[rows] = x, P
+            return {}
         x = (self.x[rows][:, None, :] @ self.FT)[:, 0]       # one (1, n) product per run: no cross-run BLAS
         if u is not None:
             x = x + u
         self.x[rows] = x
         self.P[rows] = (self.F @ self.P[rows]) @ self.FT + self.Q
         return {}
+
+    def posterior(self, P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The Joseph form; H (r, q, nx), or its declared columns (r, q, c) (:mod:`tracking.filters.structure`)."""
+        if self.columns is None:
+            return joseph(P, K, H, R, self.eye)
+        return joseph_columns(P, K, H, self.columns, R)
+
+    def gain_terms(self, PC: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P Hᵀ, S = H P Hᵀ + R) from PC = P (r, nx, nx) and H (r, q, nx), or, with declared columns c,
+        PC = P[:, :, c] and H_c (r, q, c)."""
+        PHT = PC @ H.swapaxes(1, 2)
+        return PHT, add_noise(H @ (PHT if self.columns is None else PHT[:, self.columns]), R)
+
+    def on_columns(self, d: np.ndarray) -> np.ndarray:
+        """A state-space stack (r, nx) on the columns H acts on (all, or the declared ones)."""
+        return d if self.columns is None else d[:, self.columns]
 
     def update(self, rows, z: np.ndarray, R: np.ndarray, cols, offsets=None):
         """Measurement update of the runs ``rows`` with z (r, q) and R (variances (r, q) or matrices (r, q, q)) on
@@ -232,14 +280,13 @@ class StackEKF(StackFilter):
         h, H = self.observe(x, offsets)
         if cols is not None:
             h, H = h[:, cols], H[:, cols]
-        PHT = P @ H.swapaxes(1, 2)
-        S = add_noise(H @ PHT, R)
+        PHT, S = self.gain_terms(P if self.columns is None else P[:, :, self.columns], H, R)
         failed: dict[int, Exception] = {}
         SI = inverse(S, failed)
         K = PHT @ SI
         y = self.residual(z - h, cols)
         x_new = x + (K @ y[:, :, None])[:, :, 0]
-        return Update(y, S, SI, x_new, joseph(P, K, H, R, self.eye), failed)
+        return Update(y, S, SI, x_new, self.posterior(P, K, H, R), failed)
 
 
 class StackIEKF(StackEKF):
@@ -251,22 +298,38 @@ class StackIEKF(StackEKF):
         x_prior, P = self.x[rows], self.P[rows]
         r = x_prior.shape[0]
         scale = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), np.finfo(float).tiny))
+        tol = IEKF_TOLERANCE * scale
         xi = x_prior.copy()
         todo = np.arange(r)
         failed: dict[int, Exception] = {}
+        c = self.columns
+        PC = P if c is None else P[:, :, c]
+        xc_prior = self.on_columns(x_prior)
+        # with declared columns the iterate moves by P[:, c] (H_cᵀ S⁻¹ y) and S = H_c (P[c, c] H_cᵀ) + R: no
+        # n × q product per iteration, P Hᵀ once for the gain at the last iterate
+        PCC = None if c is None else PC[:, c, :]
 
         def linearise(at, X):
             h, H = self.observe(X, None if offsets is None else offsets[at])
             if cols is not None:
                 h, H = h[:, cols], H[:, cols]
-            PHT = P[at] @ H.swapaxes(1, 2)
-            S = add_noise(H @ PHT, R[at])
+            if PCC is None:
+                G, S = self.gain_terms(PC[at], H, R[at])
+            else:
+                G = H.swapaxes(1, 2)
+                S = add_noise(H @ (PCC[at] @ G), R[at])
             dz = z[at] - h
-            y = self.residual(dz, cols) - (H @ (x_prior[at] - X)[:, :, None])[:, :, 0]
-            return H, PHT, S, y
+            y = self.residual(dz, cols) - (H @ (xc_prior[at] - self.on_columns(X))[:, :, None])[:, :, 0]
+            return H, G, S, y
+
+        def move(at, G, step):
+            """P Hᵀ S⁻¹ y from G = P Hᵀ, or from G = H_cᵀ (declared columns)."""
+            return (G @ step)[:, :, 0] if PCC is None else (PC[at] @ (G @ step))[:, :, 0]
 
         for _ in range(IEKF_ITERATIONS):
-            H, PHT, S, y = linearise(todo, xi[todo])
+            at = ALL if todo.size == r else todo          # every run still iterating: views, no gathers
+            X = xi[at]
+            H, G, S, y = linearise(at, X)
             try:
                 step = np.linalg.solve(S, y[:, :, None])
             except np.linalg.LinAlgError:
@@ -280,18 +343,17 @@ class StackIEKF(StackEKF):
                             raise np.linalg.LinAlgError("singular innovation covariance S")
                         except (ValueError, np.linalg.LinAlgError) as exc:
                             failed[int(todo[i])] = exc
-            x_new = x_prior[todo] + (PHT @ step)[:, :, 0]
-            done = np.all(np.abs(x_new - xi[todo]) <= IEKF_TOLERANCE * scale[todo], axis=1)
-            xi[todo] = x_new
+            x_new = x_prior[at] + move(at, G, step)
+            done = (np.abs(x_new - X) <= tol[at]).all(axis=1)
+            xi[at] = x_new
             todo = todo[~done] if not failed else todo[~done & ~np.isin(todo, list(failed))]
             if not todo.size:
                 break
-        every = np.arange(r)
-        H, PHT, S, y = linearise(every, xi)
+        H, G, S, y = linearise(ALL, xi)
         SI = inverse(S, failed)
-        K = PHT @ SI
+        K = (G if PCC is None else PC @ G) @ SI
         x_new = x_prior + (K @ y[:, :, None])[:, :, 0]
-        return Update(y, S, SI, x_new, joseph(P, K, H, R, self.eye), failed)
+        return Update(y, S, SI, x_new, self.posterior(P, K, H, R), failed)
 
 
 class StackUKF(StackFilter):

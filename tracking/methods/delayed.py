@@ -5,7 +5,10 @@ whose members observe two instants (AoA1, 000 eq. 12-13, 24), on the augmented s
 A member with :attr:`~tracking.methods.spec.MethodSpec.previous_instant` is evaluated on the current block x_k and
 the oldest clone S x_{k−d} (its ``delayed_kernel``, :mod:`tracking.methods.kernels`: h and both Jacobians, exact, no
 back-step); every other member of a fusion on x_k alone (its own kernel), with zero Jacobian columns for the
-clones. The Jacobian of the stacked h with respect to x_aug is therefore H_aug = [H_now, 0, …, 0, H_prev].
+clones. The Jacobian of the stacked h with respect to x_aug is therefore H_aug = [H_now, 0, …, 0, H_prev]: its
+nonzero columns are declared (``jacobian_columns``) and returned alone by :meth:`DelayedObservation.
+h_and_jacobian_columns`, so that the stack filters form P Hᵀ, S and the Joseph form on them
+(:mod:`tracking.filters.structure`).
 
 :class:`DelayedInitiator` adapts a (re)initiator of the current state (:class:`tracking.filters.initiation.
 FixInitiator`) to the augmented state: the returned (x_k⁺, P_kk⁺) replaces the current block and the clones are
@@ -55,8 +58,13 @@ class DelayedObservation:
         self.angular = obs.angular
         self.L, self.D, self.dt = obs.L, obs.D, obs.dt
         self.lag = process.lag
+        self.jacobian_columns = np.r_[np.arange(self.n), np.arange(self.nx)[self.prev]]
+        """The columns of x_aug h depends on: x_k and the oldest clone (:mod:`tracking.filters.structure`)."""
         self._members = [(spec, obs.member(spec.name) if len(obs.specs) > 1 else obs, sl)
                          for spec, sl in zip(obs.specs, obs.slices)]
+        # one previous-instant method alone: its kernel's stacked call is the whole of h_and_jacobian_columns
+        one = obs.specs[0] if len(obs.specs) == 1 else None
+        self._columns = one.delayed_kernel.columns if one is not None and one.previous_instant else None
 
     @property
     def n_obs(self) -> int:
@@ -85,6 +93,23 @@ class DelayedObservation:
                 h[..., sl], H[..., sl, :self.n] = member.h_and_jacobian(now)
         return h, H
 
+    def h_and_jacobian_columns(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """(h (k, m), H_aug[:, :, jacobian_columns] = [H_now, H_prev] (k, m, n + c)) on a stack of augmented
+        states (k, nx): :meth:`h_and_jacobian_batch` without its zero columns."""
+        X = np.asarray(X, dtype=float)
+        now, prev = X[:, :self.n], X[:, self.prev]
+        if self._columns is not None:
+            return self._columns(now, prev, self.L, self.D)
+        h = np.empty((X.shape[0], self.n_obs))
+        H = np.zeros((X.shape[0], self.n_obs, self.jacobian_columns.size))
+        for spec, member, sl in self._members:
+            if spec.previous_instant:
+                h[:, sl], H[:, sl, :self.n], H[:, sl, self.n:] = spec.delayed_kernel.h_and_jacobian(
+                    now, prev, self.L, self.D)
+            else:
+                h[:, sl], H[:, sl, :self.n] = member.h_and_jacobian(now)
+        return h, H
+
     def h_and_jacobian_batch(self, X, offsets=None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`h_and_jacobian` on a stack of augmented states (n, nx) (the batched EKF's call)."""
         return self.h_and_jacobian(X)
@@ -105,27 +130,40 @@ class DelayedObservation:
                                 correlations=None) -> np.ndarray:
         """J_z,k = H_aug(x_aug,k)ᵀ R_k⁻¹ H_aug(x_aug,k) on the augmented truth over the observations with a finite,
         positive σ_w², zero at invalid steps, (n, nx, nx) (the PCRLB of the delayed-state model); R_k =
-        diag(σ) ρ_k diag(σ) with ``correlations`` ρ (n, m, m), diag(σ²) if None."""
+        diag(σ) ρ_k diag(σ) with ``correlations`` ρ (n, m, m), diag(σ²) if None.
+
+        The Jacobians of every informative step are one stacked call (:meth:`h_and_jacobian_columns`) and J_z is
+        formed on the columns h depends on (zero elsewhere); an observation whose Jacobian row is not finite there
+        is left out.
+        """
         var = np.where(np.asarray(valid, dtype=bool)[:, None], variances, np.nan)
-        H = np.zeros((X_aug.shape[0], self.n_obs, self.nx))
-        for k in np.flatnonzero(np.any(np.isfinite(var), axis=1)):
+        n, cols = X_aug.shape[0], self.jacobian_columns
+        steps = np.flatnonzero(np.any(np.isfinite(var), axis=1))
+        Hc = np.zeros((n, self.n_obs, cols.size))
+        if steps.size:
             with np.errstate(invalid="ignore", divide="ignore"):
-                Hk = self.h_and_jacobian(X_aug[k])[1]
-            bad = ~np.all(np.isfinite(Hk), axis=1)
-            var[k, bad] = np.nan
-            H[k] = np.where(bad[:, None], 0.0, Hk)
+                Hs = self.h_and_jacobian_columns(np.asarray(X_aug, dtype=float)[steps])[1]
+            bad = ~np.all(np.isfinite(Hs), axis=2)
+            var[steps] = np.where(bad, np.nan, var[steps])
+            Hc[steps] = np.where(bad[..., None], 0.0, Hs)
         if correlations is None:
-            return measurement_information(H, var)
-        J = np.zeros((X_aug.shape[0], self.nx, self.nx))
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(var) & (var > 0)
-        for k in np.flatnonzero(ok.any(axis=1)):
-            o = ok[k]
-            sd = np.sqrt(var[k, o])
-            R = correlations[k][np.ix_(o, o)] * sd[:, None] * sd[None, :]
-            Hk = H[k, o]
-            J[k] = Hk.T @ np.linalg.solve(R, Hk)
-        return 0.5 * (J + np.swapaxes(J, 1, 2))
+            Jc = measurement_information(Hc, var)
+        else:
+            Jc = np.zeros((n, cols.size, cols.size))
+            with np.errstate(invalid="ignore"):
+                ok = np.isfinite(var) & (var > 0)
+            used = np.flatnonzero(ok.any(axis=1))
+            patterns, which = np.unique(ok[used], axis=0, return_inverse=True)
+            for g, o in enumerate(patterns):              # one stacked solve per set of usable observations
+                ks = used[which.ravel() == g]
+                sd = np.sqrt(var[ks][:, o])
+                R = correlations[ks][:, o][:, :, o] * sd[:, :, None] * sd[:, None, :]
+                Ho = Hc[ks][:, o]
+                Jc[ks] = Ho.swapaxes(1, 2) @ np.linalg.solve(R, Ho)
+            Jc = 0.5 * (Jc + np.swapaxes(Jc, 1, 2))
+        J = np.zeros((n, self.nx, self.nx))
+        J[:, cols[:, None], cols] = Jc
+        return J
 
 
 class DelayedInitiator:

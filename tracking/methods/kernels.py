@@ -32,7 +32,7 @@ from functools import partial
 import numpy as np
 
 from measurement.geometry.aoa1 import aoa1_rows
-from measurement.geometry.base import ARRAY, BEARING, RANGE, SCALAR, Link
+from measurement.geometry.base import ARRAY, BEARING, RANGE, SCALAR, Link, bearing_and_gradient
 from measurement.geometry.pdoa import pdoa_rows
 from measurement.geometry.per_link import LINKS
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, IVY, IX, IY, NX
@@ -66,10 +66,14 @@ class DelayedKernel:
     h : callable (X, prev, L, D) -> (m,) or (…, m)
         X (nx,) or (…, nx) the current state, prev (c,) or (…, c) the clone S x_{k−d}.
     h_and_jacobian : callable (X, prev, L, D) -> (h, H_now (…, m, nx), H_prev (…, m, c))
+    columns : callable (X, prev, L, D) -> (h (k, m), [H_now, H_prev] (k, m, nx + c)), optional
+        The same on a stack (k, nx), (k, c), both Jacobians in one array (a delayed-state filter's columns,
+        :meth:`tracking.methods.delayed.DelayedObservation.h_and_jacobian_columns`).
     """
 
     h: Callable
     h_and_jacobian: Callable
+    columns: Callable | None = None
 
 
 def _kernel(cls, evaluate):
@@ -194,7 +198,13 @@ def _aoa1_delayed(gradient, X, prev, L, D):
     * θ12(t+Δt) = θ(e):         ∂/∂b = g(e), ∂/∂ψ_p = g(e)·u;
     * α = atan2(δ_x, δ_y):      ∂/∂b = (δ_y, −δ_x)/s² = −∂/∂a;
     * d_tr = s:                 ∂/∂b = (δ_x, δ_y)/s = −∂/∂a.
+
+    A stack (k, 6) with its Jacobian goes through :func:`_aoa1_delayed_stack` (the same formulas on the four
+    bearings at once).
     """
+    if gradient and X.ndim == 2:
+        h, H = _aoa1_delayed_columns(X, prev, L, D)
+        return h, H[:, :, :NX], H[:, :, NX:]
     single, ops, x = _split(X)
     p = _split(prev)[2]
     rows, c, s = _aoa1_rows((p[0], p[1]), (x[IX], x[IY]), p[2], D, ops, gradient)
@@ -214,6 +224,48 @@ def _aoa1_delayed(gradient, X, prev, L, D):
     return (h, Hn, Hp) if single else (_stacked(h, 1), _stacked(Hn, 2), _stacked(Hp, 2))
 
 
-AOA1_DELAYED = _kernel(DelayedKernel, _aoa1_delayed)
+_ROWS_COLUMNS = (
+    [(0, NX), (1, IX), (2, NX), (3, IX)]                    # ∂θ/∂x of a, b, c, e (a, c: the clone's x11)
+    + [(0, NX + 1), (1, IY), (2, NX + 1), (3, IY)]          # ∂θ/∂y
+    + [(2, NX + 2), (3, NX + 2)]                            # θ(c), θ(e) through ψ_p
+    + [(4, IX), (4, IY), (5, IX), (5, IY)]                  # α, d_tr on b
+    + [(4, NX), (4, NX + 1), (5, NX), (5, NX + 1)])         # … and on a
+_FLAT = np.array([r * (NX + 3) + c for r, c in _ROWS_COLUMNS])
+"""Where the 18 nonzero entries of [H_now, H_prev] (6, 9) sit in its flattened rows (:func:`_aoa1_delayed_columns`)."""
+
+
+def _aoa1_delayed_columns(X, prev, L, D):
+    """:func:`_aoa1_delayed` with its Jacobian on a stack X (k, 6), prev (k, 3), as (h (k, 6), [H_now, H_prev]
+    (k, 6, 9)): :func:`aoa1_rows`'s formulas with the four points a, b, c, e as one (k, 2, 4) array and the 18
+    nonzero Jacobian entries written in one assignment (the IEKF linearises a chunk's stack several times per
+    step, where numpy's per-call cost is most of the cost)."""
+    k = X.shape[0]
+    pts = np.empty((k, 2, 4))                               # per run: (x, y) of a, b, c, e
+    pts[:, :, 0] = prev[:, :2]
+    pts[:, :, 1] = X[:, IX:IY + 1]
+    cs = np.empty((k, 2))
+    np.cos(prev[:, 2], out=cs[:, 0])
+    np.sin(prev[:, 2], out=cs[:, 1])
+    pts[:, :, 2:] = pts[:, :, :2] + (D * cs)[:, :, None]   # c = a + D (cos ψ_p, sin ψ_p), e = b + D (…)
+    theta, gx, gy = bearing_and_gradient(pts[:, 0], pts[:, 1], 0.0, ARRAY)
+    delta = pts[:, :, 1] - pts[:, :, 0]                     # δ = b − a
+    dist = np.hypot(delta[:, 0], delta[:, 1])
+    sv = dist + (dist == 0.0)                               # ARRAY.nonzero(dist): s, or 1 where s = 0
+    h = np.empty((k, 6))
+    h[:, :4] = theta
+    h[:, 4], h[:, 5] = np.arctan2(delta[:, 0], delta[:, 1]), dist
+    V = np.empty((k, 18))                                   # the entries in the order of _ROWS_COLUMNS
+    V[:, 0:4], V[:, 4:8] = gx, gy
+    V[:, 8:10] = D * (gy[:, 2:] * cs[:, :1] - gx[:, 2:] * cs[:, 1:])
+    V[:, 10:12] = delta[:, ::-1] / (sv * sv)[:, None]       # α: (δ_y, −δ_x)/s²
+    V[:, 11] *= -1.0
+    V[:, 12:14] = delta / sv[:, None]                       # d_tr: (δ_x, δ_y)/s
+    V[:, 14:18] = -V[:, 10:14]                              # ∂/∂a = −∂/∂b
+    H = np.zeros((k, 6 * (NX + 3)))
+    H[:, _FLAT] = V
+    return h, H.reshape(k, 6, NX + 3)
+
+
+AOA1_DELAYED = DelayedKernel(partial(_aoa1_delayed, False), partial(_aoa1_delayed, True), _aoa1_delayed_columns)
 """AoA1 on the delayed state (exact; the clone of a track's first steps equals its state, δ = 0, where α and
 d_tr have no gradient: their rows are 0 and the odometry is invalid there, 000 eq. 13 needs d_tr > 0)."""
