@@ -18,8 +18,8 @@ import scenarios
 from tracking.methods.observation import observation_function
 from tracking.studies import chain_growth, method_comparison
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
 from tracking.studies.selection import select_members
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 

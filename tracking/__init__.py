@@ -20,7 +20,7 @@ __version__ = "0.2.0"
 PUBLIC_API = {
     "StudyConfig": "tracking.studies.config",
     "RunResult": "tracking.studies.results",
-    "run_study": "tracking.studies.run",
+    "run_study": "tracking.studies.tracked_run",
     "VarianceCache": "tracking.studies.variances",
     "MonteCarloResult": "tracking.studies.results",
     "run_monte_carlo": "tracking.studies.montecarlo.runner",

@@ -25,7 +25,7 @@ from tests.bench.bare_filterpy import bare_ekf, rtof_problem
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
 from tracking.studies.montecarlo.tasks import child_seed, compute_chunk
-from tracking.studies.run import prepare_study
+from tracking.studies.tracked_run import prepare_study
 from tracking.studies.variances import VarianceCache
 
 STEPS = 1201

@@ -2,9 +2,10 @@
 
 Run: ``pytest tests/bench/bench_recording.py --benchmark-only -n 0 -s``.
 
-For each case the run (tracking.studies.run.run_study, variances cached as in a Monte Carlo study, and also uncached as
-in a fresh ``vlp-track run``) and the in-memory recording of it (tracking.views.rerun.writer.recording_bytes: logging,
-blueprint, encoding; rerun already imported) are timed by CPU time (``time.process_time``, best of ``REPEATS``).
+For each case the run (tracking.studies.tracked_run.run_study, variances cached as in a Monte Carlo study, and also
+uncached as in a fresh ``vlp-track run``) and the in-memory recording of it
+(tracking.views.rerun.writer.recording_bytes: logging, blueprint, encoding; rerun already imported) are timed by CPU
+time (``time.process_time``, best of ``REPEATS``).
 Target (issue 6: "logging must not dominate run time"): the recording costs less than the uncached run it
 records, and at most ``MAX_RATIO_CACHED`` times the cached one.
 """
@@ -17,7 +18,7 @@ import pytest
 
 from scenarios.registry import get
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 from tracking.views import rerun as recording
 

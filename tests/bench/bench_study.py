@@ -1,4 +1,4 @@
-"""Real-time factor of a whole tracked run (tracking.studies.run.run_study) on one core (pytest-benchmark).
+"""Real-time factor of a whole tracked run (tracking.studies.tracked_run.run_study) on one core (pytest-benchmark).
 
 Run: ``pytest tests/bench/bench_study.py --benchmark-only -n 0 -s``.
 
@@ -17,7 +17,7 @@ import time
 import pytest
 
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 REPEATS = 5

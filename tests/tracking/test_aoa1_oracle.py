@@ -1,7 +1,7 @@
 """Where AoA1's over-confidence comes from: a Kalman filter linearised about the *truth* (an oracle, which no real
 filter can be) on the same matched runs as the EKF.
 
-The oracle runs the delayed-state model (:mod:`tracking.models.delayed`), the measurements, R and the track
+The oracle runs the delayed-state model (:mod:`tracking.models.delayed_state`), the measurements, R and the track
 initiation exactly as the EKF does; only its Jacobians and predicted measurements, ẑ = h(x_true) + H(x_true)(x⁻ −
 x_true), are taken at the true augmented state. Its covariance is the PCRLB recursion on the truth, so if it is
 consistent the models (truth, measurement, noise, clones) are right, and what the EKF lacks is a linearisation

@@ -28,7 +28,7 @@ from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo
 from tracking.studies.montecarlo.tasks import child_seed
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 CACHE = VarianceCache()

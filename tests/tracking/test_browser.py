@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.views import rerun as recording
 
 CHROMIUM = Path("/usr/bin/chromium")

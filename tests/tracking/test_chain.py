@@ -14,7 +14,7 @@ from tracking import cli
 from tracking.models.pose_composition import compose_chain, composed_covariance
 from tracking.studies.chain import LINK_SEED_CHILD, link_config, link_seed, run_chain
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 
 @pytest.fixture(autouse=True)

@@ -8,7 +8,7 @@ import pytest
 
 from tracking.studies.chain import run_chain
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.views.rerun.chain_scene import write_chain_recording
 from tracking.views.rerun.writer import write_recording
 

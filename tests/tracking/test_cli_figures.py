@@ -117,15 +117,16 @@ def test_only_writes_the_named_figures(tmp_path):
 
 def test_unavailable_figure_is_skipped_with_its_reason(tmp_path, monkeypatch):
     def missing(quick):
-        raise FigureUnavailableError("tracking.studies.run is not installed")
+        raise FigureUnavailableError("tracking.studies.tracked_run is not installed")
 
     monkeypatch.setitem(figures.FIGURES, "tracking-join-aoa1", missing)
     lines = []
     written = make_all(tmp_path, quick=True, only=["002-fig6", "tracking-join-aoa1"], log=lines.append)
     assert [p.name for p, _ in written] == ["002-fig6.png"]
     index = json.loads((tmp_path / "index.json").read_text())
-    assert index["skipped"] == [{"name": "tracking-join-aoa1", "reason": "tracking.studies.run is not installed"}]
-    assert "tracking-join-aoa1: tracking.studies.run is not installed" in (tmp_path / "captions.md").read_text()
+    reason = "tracking.studies.tracked_run is not installed"
+    assert index["skipped"] == [{"name": "tracking-join-aoa1", "reason": reason}]
+    assert "tracking-join-aoa1: tracking.studies.tracked_run is not installed" in (tmp_path / "captions.md").read_text()
     assert any(line.startswith("skipped tracking-join-aoa1") for line in lines)
 
 

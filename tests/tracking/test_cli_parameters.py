@@ -14,7 +14,7 @@ from tracking.cli.main import main
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo.identity import config_hash
 from tracking.studies.robot_bounds import robot_bound_sweep
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 RUN = ["run", "--no-rrd", "--duration", "0.5"]
 

@@ -12,7 +12,7 @@ import pytest
 from tracking.cli.recorder import ForkedRecorder, idle_cpus
 from tracking.errors import TrackingError
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.views.rerun import write_recording
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")

@@ -287,7 +287,7 @@ def test_consistency_summary_matches_scipy(tmp_path):
     from scipy.stats import chi2
 
     from tracking.studies.config import StudyConfig
-    from tracking.studies.run import run_study
+    from tracking.studies.tracked_run import run_study
     r = run_study(StudyConfig(duration=0.5, trials=8))
     c = run_cmd.consistency(r, 0.9)
     ok = np.isfinite(r.nis) & (r.nis_dof > 0)

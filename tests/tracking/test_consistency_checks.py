@@ -4,9 +4,9 @@ efficient estimator (99.9 %), no divergence.
 
 Design of the checks (all tolerances derived from the number of runs, none tuned):
 
-* truth: the matched study of :mod:`tracking.studies.run` (scenario path + process-model deviation with the scenario's
-  manoeuvre as a known input), measurements from the signal-level procedures (fast path) at the truth geometry, R
-  from K-trial variances sampled at that geometry;
+* truth: the matched study of :mod:`tracking.studies.tracked_run` (scenario path + process-model deviation with the
+  scenario's manoeuvre as a known input), measurements from the signal-level procedures (fast path) at the truth
+  geometry, R from K-trial variances sampled at that geometry;
 * window: the first interval where the method's procedures are valid on the scenario geometry
   (:func:`tracking.studies.vehicle_setup.valid_windows`), so the filter starts with its prior there (a long
   predict-only phase followed by a very informative nonlinear update is a different, known EKF weakness: reported,
@@ -47,7 +47,7 @@ from tracking.methods.observation import observation_function
 from tracking.methods.registry import check_scenario, method_names
 from tracking.metrics.consistency import anees, anis, chi2_interval, efficiency
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 from tracking.studies.vehicle_run import valid_windows
 from tracking.testing import REFERENCE_TRACKERS

@@ -18,10 +18,10 @@ from tracking.filters.iterated import IteratedEKF
 from tracking.filters.loop import run_filter
 from tracking.filters.numerics import RobustSqrt, psd_to_rounding
 from tracking.filters.protocol import FilterConfig
-from tracking.methods.delayed import DelayedInitiator, DelayedObservation
+from tracking.methods.delayed_observation import DelayedInitiator, DelayedObservation
 from tracking.methods.kernels import AOA1_CLONE, AOA1_DELAYED
 from tracking.methods.observation import observation_function
-from tracking.models.delayed import DelayedStateProcess, baseline_steps
+from tracking.models.delayed_state import DelayedStateProcess, baseline_steps
 from tracking.models.vehicle import IX, ProcessModel, sample_trajectory
 
 L, D = 1.6, 1.6

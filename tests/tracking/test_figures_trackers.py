@@ -10,7 +10,7 @@ import pytest
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names, get_filter, register_filter, unregister_filter
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.views.figures.catalogue import FIGURES
 from tracking.views.figures.rendering import CM, png_bytes
 from tracking.views.figures.trackers import TRIALS, tracker_comparison_figure

@@ -128,7 +128,7 @@ def test_tracking_figure_panels_and_png(efficient, rng):
 
 def test_matched_runs_are_reproducible_and_equal_single_runs():
     from tracking.studies.config import StudyConfig
-    from tracking.studies.run import run_study
+    from tracking.studies.tracked_run import run_study
 
     cfg = StudyConfig(scenario="platoon", method="rtof", truth="matched", trials=10, duration=0.1)
     a = matched_runs(cfg, runs=3, seed=5)

@@ -106,7 +106,7 @@ def test_a_filter_without_mask_runs_a_method_that_never_needs_it(registered):
 def test_run_study_refuses_before_the_run_naming_the_method(registered, monkeypatch, config, why):
     def no_run(*args, **kwargs):
         raise AssertionError("a run started")
-    monkeypatch.setattr("tracking.studies.run.platform_of",
+    monkeypatch.setattr("tracking.studies.tracked_run.platform_of",
                         lambda config, registry: Platform("vehicle", no_run, no_run, no_run, no_run))
     with pytest.raises(FilterProtocolError, match=f"mask= keyword, which {why} needs"):
         run_study(StudyConfig(filter="no-mask", duration=0.1, **config))

@@ -9,7 +9,7 @@ from tracking.methods.observation import observation_function
 from tracking.metrics.consistency import anees
 from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 RUNS = 10
 

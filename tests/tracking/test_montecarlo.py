@@ -29,7 +29,7 @@ from tracking.studies.montecarlo import (
     config_hash,
     run_monte_carlo,
 )
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)

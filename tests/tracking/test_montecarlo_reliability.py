@@ -27,8 +27,8 @@ from tracking.studies.montecarlo.cluster import dask_client
 from tracking.studies.montecarlo.resources import CHUNK_BYTES_PER_STEP, machine_memory, record_bytes, study_bytes
 from tracking.studies.montecarlo.store import is_store_temporary
 from tracking.studies.montecarlo.tasks import CHUNK_RUNS, child_seed, compute_chunk
-from tracking.studies.run import StudyConfig, VarianceCache
 from tracking.studies.study_setup import prepare_study
+from tracking.studies.tracked_run import StudyConfig, VarianceCache
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
 MATCHED = CFG.with_(truth="matched")

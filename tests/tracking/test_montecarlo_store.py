@@ -31,7 +31,7 @@ from tracking.studies.montecarlo import MANIFEST, run_monte_carlo
 from tracking.studies.montecarlo.identity import config_hash
 from tracking.studies.montecarlo.records import ARRAYS, InvalidRunFileError, RunRecord
 from tracking.studies.montecarlo.store import StudyStore
-from tracking.studies.run import StudyConfig, VarianceCache
+from tracking.studies.tracked_run import StudyConfig, VarianceCache
 from tracking.studies.variances import SampledVariances, cache_file_bytes, read_cache_file
 
 CFG = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
@@ -70,7 +70,7 @@ _HOLD = """
 import sys
 from tracking.studies.montecarlo.identity import config_hash
 from tracking.studies.montecarlo.store import StudyStore
-from tracking.studies.run import StudyConfig
+from tracking.studies.tracked_run import StudyConfig
 cfg = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.25, trials=20)
 store = StudyStore(sys.argv[1], cfg, 1, 64, config_hash(cfg, 1)).open()
 print("claimed", flush=True)

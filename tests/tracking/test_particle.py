@@ -23,7 +23,7 @@ from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo.identity import config_identity
 from tracking.studies.montecarlo.runner import run_monte_carlo
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from test_filters import LINEAR, P0, X0, kalman_reference, linear_problem  # noqa: E402

@@ -25,7 +25,7 @@ from scenarios.registry import get
 from tracking.errors import TrackingError
 from tracking.models.vehicle import IPSI, IX, IY, tx_from_state
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.views import rerun as recording
 from tracking.views.rerun import writer
 

@@ -18,7 +18,7 @@ from tracking.methods.rss_bounds import snapshot_bounds
 from tracking.metrics.consistency import anees, anis, chi2_interval
 from tracking.studies.config import StudyConfig
 from tracking.studies.robot_run import run_robot_study
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 SIGMA2 = KOKDOGAN_ROOM.sigma2
 

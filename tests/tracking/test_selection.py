@@ -13,7 +13,7 @@ from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, method_specs
 from tracking.methods.selection import ALL_VEHICLE_METHODS, expand_alias
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 KW = dict(scenario="join", duration=0.7, trials=20)
 

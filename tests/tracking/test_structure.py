@@ -11,11 +11,11 @@ from tracking.errors import TrackingError
 from tracking.filters.kalman import StackEKF, StackIEKF, joseph
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.structure import CopyPredict, as_slice, clone_rows, copy_runs, jacobian_columns, joseph_columns
-from tracking.methods.delayed import DelayedObservation
+from tracking.methods.delayed_observation import DelayedObservation
 from tracking.methods.kernels import AOA1_CLONE, AOA1_DELAYED
 from tracking.methods.observation import observation_function
 from tracking.metrics.pcrlb import pcrlb_covariance
-from tracking.models.delayed import DelayedStateProcess
+from tracking.models.delayed_state import DelayedStateProcess
 from tracking.models.vehicle import ProcessModel
 from tracking.studies.montecarlo import run_monte_carlo
 from tracking.studies.variances import VarianceCache

@@ -1,4 +1,4 @@
-"""One tracked run (tracking.studies.run): configuration, determinism, caching, bounds, refusals."""
+"""One tracked run (tracking.studies.tracked_run): configuration, determinism, caching, bounds, refusals."""
 
 from __future__ import annotations
 
@@ -21,8 +21,8 @@ from tracking.metrics.consistency import nees
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, state_from_scenario
 from tracking.studies.config import StudyConfig
 from tracking.studies.results import RunResult
-from tracking.studies.run import run_study
 from tracking.studies.snapshot import snapshot_bound
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache, cached_variances, sampled_variances
 from tracking.studies.vehicle_process import matched_odometry, matched_process
 from tracking.studies.vehicle_run import valid_windows

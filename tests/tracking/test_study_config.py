@@ -12,7 +12,7 @@ import pytest
 
 from tracking.errors import TrackingError
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 
 NOT_A_NUMBER = [None, "0.5", True, [0.5], math.nan, math.inf, 1j]
 NOT_A_FLAG = ["no", "yes", 0, 1, None, 1.0]

@@ -21,8 +21,8 @@ from tracking.studies.montecarlo.tasks import (
     compute_chunk,
     compute_run,
 )
-from tracking.studies.run import run_study
 from tracking.studies.study_setup import prepare_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 BASE = StudyConfig(scenario="platoon", method="rtof", filter="ekf", truth="scenario", duration=0.5, trials=20)

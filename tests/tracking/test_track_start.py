@@ -13,7 +13,7 @@ from tracking.filters.loop import run_filter
 from tracking.filters.protocol import FilterConfig
 from tracking.studies.batch import run_studies_batched
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 CACHE = VarianceCache()

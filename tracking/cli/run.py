@@ -65,8 +65,8 @@ from tracking.filters.registry import filter_names
 from tracking.io import atomic_write_json, check_distinct, check_memory, check_writable, memory_limit
 from tracking.studies.config import StudyConfig
 from tracking.studies.measurement_table import write_measurements
-from tracking.studies.run import run_study
 from tracking.studies.track import ROBOT_REFUSAL, run_with_table
+from tracking.studies.tracked_run import run_study
 
 VEHICLE_SCENARIOS = ("platoon", "join", "lane-change")
 CHAIN_SCENARIOS = ("platoon-chain",)

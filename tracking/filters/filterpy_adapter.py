@@ -138,7 +138,7 @@ class FilterpyAdapter:
         Prior mean at the first step.
     P0 : (nx, nx)
         Prior covariance (symmetric positive definite, or positive semi-definite to rounding: a delayed-state prior,
-        :mod:`tracking.models.delayed`).
+        :mod:`tracking.models.delayed_state`).
     """
 
     def __init__(self, obs, process, config, x0, P0) -> None:

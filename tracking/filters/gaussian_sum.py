@@ -54,7 +54,7 @@ from tracking.filters.mixture import ComponentBank, bank_factory, mix
 
 RANK_TOLERANCE = 1e-9
 """Eigenvalues of P below this fraction of the largest are its null space (a delayed-state prior's clones are
-exact copies of the state: :mod:`tracking.models.delayed`)."""
+exact copies of the state: :mod:`tracking.models.delayed_state`)."""
 
 DEFAULT_N_COMPONENTS = 7
 """Seven components: with τ = 0.35 and ``span`` 2.5 the nodes are 2.2 τ apart, close enough for a unimodal sum

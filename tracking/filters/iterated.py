@@ -15,8 +15,8 @@ Angles are wrapped in the residual (the observation's ``angular`` mask). Everyth
 protocol's names) is :class:`tracking.filters.filterpy_adapter.FilterpyEKF`'s.
 
 Why: AoA1's bearings and displacement (000 eq. 12-13) are nonlinear in the state; after a predict-only gap (the
-first d steps of a delayed-state filter with a baseline of d steps, :mod:`tracking.models.delayed`) the prior is wide
-enough that a single linearisation is off by more than the measurement noise.
+first d steps of a delayed-state filter with a baseline of d steps, :mod:`tracking.models.delayed_state`) the prior is
+wide enough that a single linearisation is off by more than the measurement noise.
 """
 
 from __future__ import annotations

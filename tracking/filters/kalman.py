@@ -29,7 +29,7 @@ state, 9 of 66 Jacobian columns and 60 copy rows) — has the same equations eva
 
 R is per run and step: the observations' variances (r, q) (R diagonal) or full matrices (r, q, q) (AoA1's
 correlated α̂ and d̂_tr). A prior may be positive semi-definite to rounding (a delayed-state prior,
-:mod:`tracking.models.delayed`).
+:mod:`tracking.models.delayed_state`).
 
 A step where a run's linear algebra fails (a non-finite or singular S, an observation kernel that refuses the
 state) is reported for the failing runs with the exception (``failed``), and the loop stops those runs.

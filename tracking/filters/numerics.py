@@ -28,7 +28,7 @@ def psd_to_rounding(P: np.ndarray, tol: float = PSD_TOLERANCE) -> bool:
     """Whether a symmetric P is positive semi-definite up to rounding: its diagonal is >= 0, a zero variance has a zero
     row, and the correlation matrix C = D^{-1/2} P D^{-1/2} (D = diag P) has eigenvalues >= −``tol``.
 
-    A covariance may be singular by construction: a delayed-state filter (:mod:`tracking.models.delayed`) whose
+    A covariance may be singular by construction: a delayed-state filter (:mod:`tracking.models.delayed_state`) whose
     process noise has zero blocks holds components that are exact functions of others. Scaling to correlations
     makes the test independent of the units of the state (m², rad², …).
     """

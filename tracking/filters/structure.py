@@ -1,5 +1,5 @@
 """Sparsity the stack filters exploit when a model declares it: observation Jacobians with few nonzero columns and
-transitions whose rows copy state entries (the clones of a delayed state, :mod:`tracking.models.delayed`).
+transitions whose rows copy state entries (the clones of a delayed state, :mod:`tracking.models.delayed_state`).
 
 Both declarations are optional and leave the equations of :mod:`tracking.filters.kalman` unchanged; only the
 products are evaluated on the nonzero blocks (the results equal the dense products to rounding, ≈ 1e-16 relative;

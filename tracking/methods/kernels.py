@@ -19,8 +19,8 @@ State x = [x11, y11, vx, vy, ψ, ω] (:mod:`tracking.models.vehicle`):
 * AoA1 (000 eq. 12-13, 24) from TX1 at the earlier instant a, TX1 now b and the earlier heading ψ_p, with
   TX2 c = a + D (cos ψ_p, sin ψ_p) and e = b + D (cos ψ_p, sin ψ_p) (constant heading over Δt). Two maps give
   (a, ψ_p): :data:`AOA1` the back-step a = b − v Δt, ψ_p = ψ − ω Δt of the current state (minus a known input's
-  ``offset``), :data:`AOA1_DELAYED` the clone S x_{k−d} of a delayed-state filter (:mod:`tracking.models.delayed`,
-  exact; :mod:`tracking.methods.delayed`).
+  ``offset``), :data:`AOA1_DELAYED` the clone S x_{k−d} of a delayed-state filter (:mod:`tracking.models.delayed_state`,
+  exact; :mod:`tracking.methods.delayed_observation`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ from measurement.geometry.per_link import LINKS
 from tracking.models.vehicle import IOMEGA, IPSI, IVX, IVY, IX, IY, NX
 
 AOA1_CLONE = (IX, IY, IPSI)
-"""The state components AoA1's delayed-state filter clones: TX1 and ψ at t − Δt (:mod:`tracking.models.delayed`)."""
+"""The state components AoA1's delayed-state filter clones: TX1 and ψ at t − Δt
+(:mod:`tracking.models.delayed_state`)."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,7 @@ class DelayedKernel:
     h_and_jacobian : callable (X, prev, L, D) -> (h, H_now (…, m, nx), H_prev (…, m, c))
     columns : callable (X, prev, L, D) -> (h (k, m), [H_now, H_prev] (k, m, nx + c)), optional
         The same on a stack (k, nx), (k, c), both Jacobians in one array (a delayed-state filter's columns,
-        :meth:`tracking.methods.delayed.DelayedObservation.h_and_jacobian_columns`).
+        :meth:`tracking.methods.delayed_observation.DelayedObservation.h_and_jacobian_columns`).
     """
 
     h: Callable

@@ -2,8 +2,8 @@ r"""The robot's method ``rss``: SIMO RSS of 001's receiver, per-photodiode noise
 
 One LED at l_T = (0, 0, 3) m facing down (001 Chapter 4: m = 1, P_T = 3 W), a robot carrying the SIMO receiver of
 001 (N photodiodes of 25 mm², FOV 75°, layout from the scenario, by default N = 12, R = 5 cm, β* = 26.68°).
-:func:`run_robot_study` is the robot counterpart of :func:`tracking.studies.run.run_study` (same arguments, returns a
-:class:`RobotRunResult`, a subclass of :class:`tracking.studies.run.RunResult`).
+:func:`run_robot_study` is the robot counterpart of :func:`tracking.studies.tracked_run.run_study` (same arguments,
+returns a :class:`RobotRunResult`, a subclass of :class:`tracking.studies.tracked_run.RunResult`).
 
 Measurement and noise (the lead's decision, 002 Table 1 applied to 001's receiver)
 --------------------------------------------------------------------------------

@@ -68,7 +68,7 @@ class MethodSpec:
         linearisation, a UKF's sigma points; the model composition G(P(x)), ∂G/∂P · ∂P/∂x is used if None.
     delayed_kernel : tracking.methods.kernels.DelayedKernel, optional
         A method with ``previous_instant``: h on the current state and the clone ``prev`` = S x_{k−d} of the
-        delayed-state filter (:mod:`tracking.models.delayed`), with both Jacobians (``h(X, prev, L, D)``,
+        delayed-state filter (:mod:`tracking.models.delayed_state`), with both Jacobians (``h(X, prev, L, D)``,
         ``h_and_jacobian(X, prev, L, D)`` → (h, H_now, H_prev)).
     clone : tuple[int, ...]
         The state components S that the delayed-state filter clones for this method (AoA1: x11, y11, ψ).

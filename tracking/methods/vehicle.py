@@ -4,7 +4,7 @@ A tracker is *tightly coupled*: its measurement function is the method's observa
 12-13, in :mod:`measurement.geometry`) evaluated at the parameter vector P(x) built from the tracking state x of
 :mod:`tracking.models.vehicle`, so h(x) = G(P(x)) and H = ∂G/∂P · ∂P/∂x. R at each step is diag(σ_w²) from the
 procedure's
-sampled variances (:mod:`tracking.studies.run`).
+sampled variances (:mod:`tracking.studies.tracked_run`).
 
 State → P maps (x = [x11, y11, vx, vy, ψ, ω], TX2 = TX1 + D (cos ψ, sin ψ))
 --------------------------------------------------------------------------
@@ -19,7 +19,7 @@ AoA1 as a delayed-state filter (exact)
 --------------------------------------
 The measurement at step k is a function of two states, h(x_k, x_{k−d}); x_{k−d} given x_k is random (the process
 noise between the instants) and its error is correlated with that of x_k. The tracker therefore runs on the
-shift-register augmentation of :mod:`tracking.models.delayed` (stochastic cloning, Roumeliotis & Burdick 2002):
+shift-register augmentation of :mod:`tracking.models.delayed_state` (stochastic cloning, Roumeliotis & Burdick 2002):
 x_aug = [x_k; S x_{k−1}; …; S x_{k−d}] with S selecting :data:`AOA1_CLONE` = (x11, y11, ψ), and
 :data:`tracking.methods.kernels.AOA1_DELAYED` evaluates 000 eq. (12)-(13) at P = [TX1(t−Δt), TX1(t), TX2(t−Δt)] with
 TX1(t−Δt) = (x11, y11) of the clone, TX2(t−Δt) = TX1(t−Δt) + D (cos ψ_p, sin ψ_p) and TX1(t) from x_k, with both

@@ -103,7 +103,7 @@ def pcrlb_covariance(F, Q, P0, Jz) -> np.ndarray:
     """The bound B_k of :func:`pcrlb` alone, in covariance form, (n, nx, nx).
 
     B_k = (I + B⁻_k J_z,k)⁻¹ B⁻_k with B⁻_k = F B_{k−1} Fᵀ + Q is (B⁻⁻¹ + J_z)⁻¹ without inverting B⁻, so P0 (and
-    B) may be singular: a delayed-state model (:mod:`tracking.models.delayed`) has clones that are exact functions
+    B) may be singular: a delayed-state model (:mod:`tracking.models.delayed_state`) has clones that are exact functions
     of the current state. Its information matrix is then not defined; take the bound of the blocks of interest.
 
     A model with clones (rows of F copying another entry, :func:`tracking.filters.structure.clone_rows`) is

@@ -44,7 +44,7 @@ Cholesky factor used by :func:`sample_trajectory` (exact also for zero q's)::
 
 The relative motion in the rotating ego frame is not exactly nearly-constant-velocity when the ego turns (the
 frame's rotation adds ω_e × p terms); this enters a scenario study as model error, absorbed by the Q tuning of
-:mod:`tracking.studies.run`.
+:mod:`tracking.studies.tracked_run`.
 """
 
 from __future__ import annotations

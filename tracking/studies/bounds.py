@@ -26,7 +26,7 @@ from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, get_method
 from tracking.methods.registry import fusion_members as method_names
-from tracking.models.delayed import baseline_steps
+from tracking.models.delayed_state import baseline_steps
 from tracking.studies.config import DEFAULT_AOA1_DT
 from tracking.studies.config import procedure_options as qrx_options
 from tracking.studies.scenario_input import link_from_scenario

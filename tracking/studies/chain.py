@@ -1,8 +1,9 @@
 """A platoon chain study: every follower tracks its predecessor, and the leader's position is composed along the chain.
 
 A config whose scenario is ``platoon-chain`` (:mod:`scenarios.chain`) is run link by link: link i (ego = vehicle i,
-target = vehicle i − 1) is one :func:`tracking.studies.run.run_study` of the same config with the scenario override
-``link=i`` — the pair scenario, its own measurements, validity, σ_w², filter and bounds, nothing changed. Seeds:
+target = vehicle i − 1) is one :func:`tracking.studies.tracked_run.run_study` of the same config with the scenario
+override ``link=i`` — the pair scenario, its own measurements, validity, σ_w², filter and bounds, nothing changed.
+Seeds:
 link 1 uses the run's seed itself (so with N = 2 the chain is the pair study bit for bit), link i ≥ 2 the child
 ``LINK_SEED_CHILD + i`` of the run's SeedSequence (disjoint from the children 0 … 4 a run draws from).
 
@@ -36,10 +37,10 @@ from tracking.metrics.consistency import anees, chi2_interval
 from tracking.models.pose_composition import compose_chain, composed_covariance
 from tracking.models.vehicle import IPSI, IX, IY
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
 from tracking.studies.scenario_input import scenario_by_name
 from tracking.studies.seeds import seed_sequence
 from tracking.studies.study_setup import StudyShared, prepare_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 
 LINK_SEED_CHILD = 1000

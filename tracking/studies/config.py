@@ -1,6 +1,6 @@
 """What defines a tracked run (:class:`StudyConfig`), and the factor c_K of the filter's R.
 
-:func:`tracking.studies.run.run_study` maps (config, seed) to a :class:`tracking.studies.results.RunResult`; the
+:func:`tracking.studies.tracked_run.run_study` maps (config, seed) to a :class:`tracking.studies.results.RunResult`; the
 pipeline is described in :mod:`tracking.studies.vehicle_run` (vehicles) and :mod:`tracking.studies.robot_run` (the
 robot).
 """
@@ -18,7 +18,7 @@ from tracking.filters.protocol import DEFAULT_PARTICLES, PARTICLES_RANGE, Filter
 from tracking.filters.registry import filter_names
 from tracking.methods.registry import method_specs
 from tracking.methods.rss import ROBOT_NOISE_MODELS
-from tracking.models.delayed import baseline_steps
+from tracking.models.delayed_state import baseline_steps
 from tracking.models.vehicle import DEFAULT_DT, NX
 from tracking.studies import config_checks as checks
 
@@ -157,7 +157,7 @@ class StudyConfig:
     aoa1_dt : float [s]
         AoA1's baseline Δt between its two instants (000 eq. 12-13), a positive multiple of the scenario's step
         (default :data:`DEFAULT_AOA1_DT`); the tracker then holds Δt / step clones of the earlier state
-        (:mod:`tracking.models.delayed`).
+        (:mod:`tracking.models.delayed_state`).
     reinitiate : bool
         Track (re)initiation from the two-step position fix at the start, after a gap that makes the prior useless,
         and after a divergence (:mod:`tracking.filters.initiation`; default True).

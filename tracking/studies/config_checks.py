@@ -4,7 +4,7 @@ A configuration built from Python (a notebook, a script reading its own settings
 caller had: ``"0.9"`` from a text file, ``None`` for a missing value, ``True`` where a number was meant, a numpy
 scalar from an array. Each is either taken in its normal form (numpy scalars are numbers, a path-like ``cache_dir``
 a string) or refused with a :class:`~tracking.errors.TrackingError` naming the field, its value and what is valid;
-never a ``TypeError`` later inside :func:`~tracking.studies.run.run_study`, and never silently reinterpreted
+never a ``TypeError`` later inside :func:`~tracking.studies.tracked_run.run_study`, and never silently reinterpreted
 (a bool is not a number and ``"no"`` is not a bool).
 """
 

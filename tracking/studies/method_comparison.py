@@ -17,8 +17,8 @@ from tracking.errors import TrackingError
 from tracking.methods.registry import check_scenario, method_specs
 from tracking.methods.selection import ALL_VEHICLE_METHODS
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
 from tracking.studies.study_setup import prepare_study
+from tracking.studies.tracked_run import run_study
 
 __all__ = ["MethodTrack", "common_window", "compare_methods", "markdown_table", "scenario_methods"]
 

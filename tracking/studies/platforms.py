@@ -1,6 +1,6 @@
 """What differs between the vehicle and the robot in a run, as one part each (:class:`Platform`), so that the run
 pipeline — set-up once per study, prepare each run from its seed, filter the runs of a chunk together, bound and
-finish each — is written once (:func:`tracking.studies.run.run_study`,
+finish each — is written once (:func:`tracking.studies.tracked_run.run_study`,
 :func:`tracking.studies.batch.run_studies_counted`, :func:`tracking.studies.study_setup.prepare_study`) and chooses
 its platform in one place (:func:`platform_of`).
 

@@ -6,7 +6,7 @@ The robot's part of the one pipeline (:mod:`tracking.studies.platforms`): :func:
 :class:`tracking.studies.prepared.PreparedRun` with a :class:`RobotPart`, :func:`robot_filter` its filter with R at
 the predicted state, :func:`robot_bounds` its bounds; the common finish (:func:`tracking.studies.finish.finish_run`)
 makes the :class:`RobotRunResult` (a subclass of :class:`tracking.studies.results.RunResult`).
-:func:`run_robot_study` is :func:`tracking.studies.run.run_study` with the robot's own options (``window_s``,
+:func:`run_robot_study` is :func:`tracking.studies.tracked_run.run_study` with the robot's own options (``window_s``,
 ``noise``, ``initialise``).
 
 State and process model
@@ -49,9 +49,9 @@ How the filter and the bound treat the state-dependent variance
 Studies
 -------
 ``truth="matched"``: x_k = x̄_k + δ_k with x̄ the scenario's path (a known input u_k = x̄_k − F x̄_{k−1} that the
-filter also applies, as in :mod:`tracking.studies.run`) and δ a draw of the filter's own process model from δ₀ = 0. The
-truth is kept inside the room by construction: the horizontal part of x̄ is scaled towards the room centre by the
-largest s ≤ 1 for which x̄ ± 4 σ_δ(t) (σ_δ(t)² = q_h t³/3, the deviation's variance) keeps every photodiode
+filter also applies, as in :mod:`tracking.studies.tracked_run`) and δ a draw of the filter's own process model
+from δ₀ = 0. The truth is kept inside the room by construction: the horizontal part of x̄ is scaled towards the room
+centre by the largest s ≤ 1 for which x̄ ± 4 σ_δ(t) (σ_δ(t)² = q_h t³/3, the deviation's variance) keeps every photodiode
 (layout radius) inside the walls at every step; s is reported (``matched_scale``; 1 whenever the envelope fits,
 e.g. the loop, or short windows). Nothing is rejected or reflected (that would break the match); a drawn truth that
 still reaches a wall is counted in the notes. Default q_h = q_z = 1e-5 m²/s³ (velocity wander 3 mm/s per √s:
@@ -62,7 +62,7 @@ still reaches a wall is counted in the notes. Default q_h = q_z = 1e-5 m²/s³ (
 velocity). ``robot``: a_peak = 0.785 m/s²
 (raised-cosine ramps), q_h = 0.617; ``robot-loop``: q_h = 0.025; ``robot-3d``: q_h = 0.025, q_z = 0.01.
 
-Configuration mapping (:class:`tracking.studies.run.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
+Configuration mapping (:class:`tracking.studies.tracked_run.StudyConfig` is shared with the vehicles): ``q_long`` → q_h,
 ``q_lat`` → q_z (default: q_h), ``q_yaw`` unused; ``initial_sigma`` left at the vehicle default means
 :data:`ROBOT_INITIAL_SIGMA_2D` / :data:`ROBOT_INITIAL_SIGMA_3D`, otherwise its entries are read in the robot state
 order (2-D: the first four); ``noise`` names the noise model, ``"signal-dependent"`` (the default, the model above)
@@ -181,8 +181,8 @@ class RobotPart:
 def run_robot_study(config, seed=None, cache=None, registry=None, *, window_s: float | None = None,
                     noise: RobotNoise | None = None, initialise: str = "mle") -> RobotRunResult:
     """One tracked robot run with the SIMO RSS tracker (module docstring), with the robot's own options
-    (``window_s``, ``noise``, ``initialise``) that :func:`tracking.studies.run.run_study` leaves at their defaults:
-    :func:`prepare_robot_run`, :func:`robot_filter`, :func:`robot_bounds` and the common finish
+    (``window_s``, ``noise``, ``initialise``) that :func:`tracking.studies.tracked_run.run_study` leaves at their
+    defaults: :func:`prepare_robot_run`, :func:`robot_filter`, :func:`robot_bounds` and the common finish
     (:func:`tracking.studies.finish.finish_run`). Parameters as :func:`prepare_robot_run`.
     """
     prep = prepare_robot_run(config, seed, cache, registry, window_s=window_s, noise=noise, initialise=initialise)
@@ -200,7 +200,7 @@ def prepare_robot_run(config, seed=None, cache=None, registry=None, *, window_s:
         docstring.
     seed : int or numpy.random.SeedSequence, optional
         The run's seed (``config.seed`` if None). Children 0, 1, 2 of its SeedSequence draw the matched deviation,
-        the initial error and the measurement noise (as in :func:`tracking.studies.run.run_study`).
+        the initial error and the measurement noise (as in :func:`tracking.studies.tracked_run.run_study`).
     cache, registry
         Accepted for the common signature; unused (the robot's σ_n² are analytic, its method is fixed).
     window_s : float [s], optional

@@ -40,13 +40,13 @@ from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
 from tracking.filters.loose import filter_fixes
-from tracking.methods.delayed import DelayedInitiator, DelayedObservation
+from tracking.methods.delayed_observation import DelayedInitiator, DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, method_specs
 from tracking.methods.selection import is_alias
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
-from tracking.models.delayed import DelayedStateProcess
+from tracking.models.delayed_state import DelayedStateProcess
 from tracking.models.vehicle import NX, STATE_NAMES, ProcessModel
 from tracking.studies.config import StudyConfig
 from tracking.studies.filter_check import check_study_filter
@@ -106,7 +106,7 @@ def measurement_table(prep: PreparedRun, truth: bool = True) -> MeasurementTable
 
 def run_with_table(config: StudyConfig, seed=None, cache: VarianceCache | None = None,
                    registry: Mapping[str, MethodSpec] = METHODS, truth: bool = True):
-    """One vehicle run of ``config`` (the numbers of :func:`tracking.studies.run.run_study`) and its measurement
+    """One vehicle run of ``config`` (the numbers of :func:`tracking.studies.tracked_run.run_study`) and its measurement
     table (:func:`measurement_table`): ``(RunResult, MeasurementTable)``. A robot method raises TrackingError."""
     if method_specs(config.method, registry)[0].platform != "vehicle":
         raise TrackingError(f"method {config.method!r}: {ROBOT_REFUSAL}")

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tracking.methods.delayed import DelayedObservation
+from tracking.methods.delayed_observation import DelayedObservation
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.pcrlb import pcrlb, pcrlb_batched, pcrlb_covariance
 from tracking.models.vehicle import IX, IY

@@ -3,7 +3,7 @@
 loop (:func:`filter_prepared`); its bounds are :mod:`tracking.studies.vehicle_bounds`, its result the common finish
 (:func:`tracking.studies.finish.finish_run`).
 
-:func:`tracking.studies.run.run_study` is a plain function of (:class:`StudyConfig`, seed) returning a
+:func:`tracking.studies.tracked_run.run_study` is a plain function of (:class:`StudyConfig`, seed) returning a
 :class:`RunResult`, so a Monte Carlo runner can map it over ``SeedSequence.spawn`` children (serially or on Dask):
 everything random comes from the seed, and a run's numbers do not depend on which process computes it.
 
@@ -75,7 +75,7 @@ from tracking.errors import TrackingError
 from tracking.filters.initiation import FixInitiator
 from tracking.filters.loop import run_filters
 from tracking.filters.loose import filter_fixes as loose_fixes
-from tracking.methods.delayed import DelayedInitiator, DelayedObservation
+from tracking.methods.delayed_observation import DelayedInitiator, DelayedObservation
 from tracking.methods.registry import METHODS
 from tracking.methods.selection import is_alias, is_selection
 from tracking.methods.spec import MethodSpec

@@ -29,14 +29,14 @@ from measurement.link import LinkGeometry, link_geometry
 from measurement.presets import vehicle_preset
 from measurement.procedures.qrx_designs import DEFAULT_QRX
 from tracking.errors import TrackingError
-from tracking.methods.delayed import DelayedObservation
+from tracking.methods.delayed_observation import DelayedObservation
 from tracking.methods.observation import observation_function
 from tracking.methods.registry import METHODS, check_scenario, method_specs
 from tracking.methods.selection import is_alias
 from tracking.methods.spec import MethodSpec
 from tracking.methods.vehicle import TX1_NOW
 from tracking.metrics.pcrlb import pcrlb, pcrlb_covariance
-from tracking.models.delayed import DelayedStateProcess
+from tracking.models.delayed_state import DelayedStateProcess
 from tracking.models.vehicle import IX, IY, NX, ProcessModel, state_from_scenario
 from tracking.studies.config import StudyConfig, procedure_options, r_correction_factor
 from tracking.studies.scenario_input import scenario_by_name, scenario_window
@@ -146,7 +146,7 @@ class VehicleSetup:
         Known inputs u_k of the filter's prediction (matched truth with the input).
     delayed : DelayedStateProcess or None
         A method observing an earlier instant (AoA1, tight coupling): the delayed-state process of the filter
-        (stochastic cloning, :mod:`tracking.models.delayed`), with ``lag`` = Δt / step.
+        (stochastic cloning, :mod:`tracking.models.delayed_state`), with ``lag`` = Δt / step.
     offsets : (n, nx) or None
         F⁻¹ u_k of the members observing the previous instant (AoA1), 0 at step 0.
     P0, P0_chol : (nx, nx)
@@ -349,7 +349,7 @@ def prepare_vehicle(config: StudyConfig, cache: VarianceCache,
     delayed = None
     if config.coupling == "tight" and any(spec.previous_instant for spec in obs.specs):
         clone = next(spec.clone for spec in obs.specs if spec.previous_instant)
-        delayed = DelayedStateProcess(process, lag, clone)     # stochastic cloning (tracking.models.delayed)
+        delayed = DelayedStateProcess(process, lag, clone)     # stochastic cloning (tracking.models.delayed_state)
 
     measurement = nominal = None
     if config.truth == "scenario":

@@ -4,12 +4,11 @@ Dask, saved run by run and resumable.
 Seeds and scheduling
 --------------------
 Run i always gets child i of ``numpy.random.SeedSequence(seed).spawn(runs)`` and is computed by
-``tracking.studies.run.run_study(config, child_i, cache=...)``, a plain function of (config, seed): the numbers of a
-run do
-not depend on where or when it is computed (serially in this process, on a local Dask cluster of single-threaded
-worker processes, or on an existing cluster), and the aggregates are always taken over the runs in index order, so
-a study gives bitwise identical arrays whichever way it is scheduled. Children of ``spawn(k)`` are the first k of
-``spawn(M)`` (their spawn key is (i,)), so a study can be extended from k to M runs.
+``tracking.studies.tracked_run.run_study(config, child_i, cache=...)``, a plain function of (config, seed): the numbers
+of a run do not depend on where or when it is computed (serially in this process, on a local Dask cluster of
+single-threaded worker processes, or on an existing cluster), and the aggregates are always taken over the runs in index
+order, so a study gives bitwise identical arrays whichever way it is scheduled. Children of ``spawn(k)`` are the first k
+of ``spawn(M)`` (their spawn key is (i,)), so a study can be extended from k to M runs.
 
 Saved runs and resuming (``out_dir``)
 -------------------------------------

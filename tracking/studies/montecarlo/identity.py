@@ -48,7 +48,7 @@ def identity_differences(stored: dict, current: dict) -> list[str]:
 
 def shares_variances(config) -> bool:
     """Whether all runs of the study use the same sampled variances (scenario truth or nominal matched
-    variances, :mod:`tracking.studies.run`); the robot's variances are analytic (nothing to share)."""
+    variances, :mod:`tracking.studies.tracked_run`); the robot's variances are analytic (nothing to share)."""
     if scenario_platform(config.scenario) == "robot":
         return False
     return config.truth == "scenario" or config.matched_variances == "nominal"

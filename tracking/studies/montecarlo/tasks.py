@@ -19,7 +19,7 @@ import numpy as np
 
 import scenarios  # noqa: F401  (imported with the pipeline on every worker: see preload)
 from tracking.errors import TrackingError
-from tracking.studies import run as study
+from tracking.studies import tracked_run as study
 from tracking.studies.batch import run_studies_counted
 from tracking.studies.montecarlo.records import RunRecord
 

@@ -16,7 +16,7 @@ in ``platoon`` y11 is never estimable (TX1 moves along its own bearing: the sing
 1-2.4 cm (low noise) for Δt ≤ 200 ms; at 500 ms no step of ``platoon`` keeps a constant heading over Δt.
 The recommended :data:`RECOMMENDED_AOA1_DT` = 100 ms (``--aoa1-dt 0.1``) is the shortest Δt of the grid at which
 ``join``'s 2-D bound meets 000's "≤ 30 cm" (000 Sec. IV-B) in low noise, with x11 at cm level in both scenarios;
-the delayed-state filter then holds 20 clones (66 states, :mod:`tracking.models.delayed`). Doubling Δt to 200 ms
+the delayed-state filter then holds 20 clones (66 states, :mod:`tracking.models.delayed_state`). Doubling Δt to 200 ms
 gains a factor 1.5 for twice the state (126 states) and fewer valid steps; 000's high-noise claim needs ≈ 500 ms.
 The CLI default stays one step (:data:`tracking.studies.config.DEFAULT_AOA1_DT`): at 100 ms the default EKF is
 not consistent (use ``--filter iekf`` or ``ukf``).

@@ -21,7 +21,7 @@ from tracking.filters.imm import mode_labels
 from tracking.filters.registry import filter_names, get_filter
 from tracking.methods.registry import method_specs
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 from tracking.views.figures.rendering import CM, FigureResult, attach_caption, fmt
 

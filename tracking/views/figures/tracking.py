@@ -11,8 +11,9 @@ The plotting functions take plain arrays, so they draw any Monte Carlo study (ou
   filter M·ANEES_k ~ χ²(M n_x), so ANEES_k ∈ χ²_{α/2, 1−α/2}(M_k n_x)/M_k with M_k the runs with a finite NEES at
   step k (Bar-Shalom, Li & Kirubarajan 2001, §5.4; :func:`tracking.metrics.consistency.chi2_interval`).
 
-:func:`matched_runs` is the small driver: M runs of :func:`tracking.studies.run.run_study` (serially) with per-run seeds
-from ``SeedSequence(seed).spawn(M)``, stacked into :class:`MonteCarloTracks`; :func:`method_tracking_figure` draws
+:func:`matched_runs` is the small driver: M runs of :func:`tracking.studies.tracked_run.run_study` (serially) with
+per-run seeds from ``SeedSequence(seed).spawn(M)``, stacked into :class:`MonteCarloTracks`;
+:func:`method_tracking_figure` draws
 one method's figure from it.
 """
 
@@ -30,7 +31,7 @@ from tracking.errors import TrackingError
 from tracking.methods.registry import method_specs
 from tracking.metrics.consistency import efficiency, per_step_interval
 from tracking.studies.config import StudyConfig
-from tracking.studies.run import run_study
+from tracking.studies.tracked_run import run_study
 from tracking.studies.variances import VarianceCache
 from tracking.views.figures.rendering import CM, FigureResult, FigureUnavailableError, attach_caption, fmt
 
@@ -231,7 +232,7 @@ class MonteCarloTracks:
 
     Attributes
     ----------
-    config : tracking.studies.run.StudyConfig
+    config : tracking.studies.tracked_run.StudyConfig
     seed : int
         Root seed; run i uses ``SeedSequence(seed).spawn(M)[i]``.
     t : (n,) [s]
@@ -270,7 +271,7 @@ class MonteCarloTracks:
 
 
 def matched_runs(config, runs: int, seed: int = 0) -> MonteCarloTracks:
-    """Run :func:`tracking.studies.run.run_study` ``runs`` (M >= 2) times serially from the root ``seed`` (>= 0,
+    """Run :func:`tracking.studies.tracked_run.run_study` ``runs`` (M >= 2) times serially from the root ``seed`` (>= 0,
     child i of its SeedSequence for run i) and stack the results of ``config`` (a
     :class:`~tracking.studies.config.StudyConfig`)."""
     if isinstance(runs, bool) or int(runs) != runs or int(runs) < 2:
@@ -307,7 +308,7 @@ def method_tracking_figure(scenario: str, method: str, quick: bool = False, nois
     """RMSE vs √PCRLB vs √CRLB and NEES of one method over M matched Monte Carlo runs.
 
     Matched truth (the filter's own process model around the scenario's path, the manoeuvre a known input;
-    :mod:`tracking.studies.run`), so a consistent, efficient filter should sit inside both bands.
+    :mod:`tracking.studies.tracked_run`), so a consistent, efficient filter should sit inside both bands.
 
     Raises
     ------

@@ -1,6 +1,6 @@
 """Rerun recordings (.rrd) of one tracked run: what a researcher opens to look at a run.
 
-:func:`write_recording` builds the recording of a :class:`tracking.studies.run.RunResult` in memory (an explicit
+:func:`write_recording` builds the recording of a :class:`tracking.studies.tracked_run.RunResult` in memory (an explicit
 ``rerun.RecordingStream`` with ``memory_recording()``), stores the layout (a blueprint, :func:`run_blueprint`) in
 the same file and writes it atomically (:func:`tracking.io.atomic_write_bytes`), so an interrupted run leaves no
 half file. Opening the file (``rerun FILE``) shows, on the timeline ``time`` (seconds, one row per filter step,

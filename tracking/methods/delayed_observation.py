@@ -1,6 +1,6 @@
 """The measurement function of a delayed-state (stochastic cloning) filter: h(x_aug) for a vehicle method or a fusion
 whose members observe two instants (AoA1, 000 eq. 12-13, 24), on the augmented state of
-:class:`tracking.models.delayed.DelayedStateProcess`.
+:class:`tracking.models.delayed_state.DelayedStateProcess`.
 
 A member with :attr:`~tracking.methods.spec.MethodSpec.previous_instant` is evaluated on the current block x_k and
 the oldest clone S x_{k−d} (its ``delayed_kernel``, :mod:`tracking.methods.kernels`: h and both Jacobians, exact, no
@@ -31,7 +31,7 @@ class DelayedObservation:
     ----------
     obs : tracking.methods.observation.ObservationFunction
         The method on one state (its ``dt`` is the methods' Δt).
-    process : tracking.models.delayed.DelayedStateProcess
+    process : tracking.models.delayed_state.DelayedStateProcess
         The augmentation (its ``clone`` must be the previous-instant members' ``clone``).
     """
 

@@ -30,8 +30,9 @@ their covariance Cov(S x_{k−j}) and the cross-covariances Cov(x_k, S x_{k−j}
 between, which is precisely what the back-step x_{k−d} ≈ F^{−d} x_k of a plain state drops. The model is linear
 and time-invariant, with a known input on the first block only, so every registered filter (EKF, UKF, a batched
 filter generic in n_x) runs it unchanged; the observation function evaluates h on (x_k, S x_{k−d})
-(:class:`tracking.methods.delayed.DelayedObservation`). The explicit clone / marginalise scheme of Roumeliotis &
-Burdick (clone at k − d, update at k, drop the clone) costs the same here: with a measurement at every step, d
+(:class:`tracking.methods.delayed_observation.DelayedObservation`). The explicit clone / marginalise scheme of
+Roumeliotis & Burdick (clone at k − d, update at k, drop the clone) costs the same here: with a measurement at every
+step, d
 clones are pending at any time, which is this register.
 
 P_aug is positive *semi*-definite in general: when Q has zero blocks (a matched AoA1 model: no lateral or yaw
