@@ -15,7 +15,9 @@ Stacks
 The one filter loop (:func:`tracking.filters.loop.run_filters`) advances B runs at once through a filter on
 stacks, :func:`stack_factory`: the built-ins are written on stacks (:mod:`tracking.filters.kalman`, paired with
 their per-run factory in :data:`STACK_FILTERS`, used only while the name still maps to that factory); any other
-registered factory is built once per run and wrapped (:class:`tracking.filters.per_run.PerRunStack`).
+registered factory is built once per run and wrapped (:class:`tracking.filters.per_run.PerRunStack`), unless it
+names its own class on stacks in a ``stack_class`` attribute (a filter registered by a study, such as
+:class:`tracking.filters.particle_cloud.CloudParticleFilter`).
 """
 
 from __future__ import annotations
@@ -103,6 +105,9 @@ def stack_factory(name: str):
     """``factory(obs, process, config, x0 (B, nx), P0 (B, nx, nx))`` of filter ``name`` on stacks (module
     docstring): a built-in's stacked class, or the registered per-run factory wrapped once per run."""
     factory = get_filter(name)
+    stacked = getattr(factory, "stack_class", None)
+    if stacked is not None:
+        return stacked
     try:
         return STACK_FILTERS[factory]
     except (KeyError, TypeError):
