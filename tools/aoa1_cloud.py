@@ -7,7 +7,8 @@ Usage::
 
 prints, per filter, the time-averaged ANEES (6 degrees of freedom) against its M-run interval, the ANEES at the last
 step, the time-averaged ANIS, the family-wise check's √mean(e²/PCRLB) of x and y, the ratio of the time-averaged
-RMSE to √PCRLB and the CPU time per run (the whole study's process time over M, measurement simulation included).
+RMSE to √PCRLB, the median and the largest of the runs' time-averaged NEES, the runs the loop's divergence test
+flagged and the CPU time per run (the whole study's process time over M, measurement simulation included).
 Each cloud filter is registered for the study as ``cpf`` (``cloud_filter(jitter)``) and unregistered afterwards.
 
 ``--diagnose``: on the first ``--runs`` matched runs with ``run_study``, the cloud's health after each update (ESS,
@@ -54,7 +55,8 @@ def study(scenario: str, runs: int, seed: int, filt: str, particles: int, jitter
     ratio = [check.get(k, np.nan) for k in check if k.startswith("RMSE")]
     return {"anees": a.anees, "interval": (a.anees_interval.lower, a.anees_interval.upper), "final": a.anees_final,
             "anis": a.anis, "check_ratio": ratio, "ratio": (a.rmse_x / a.sqrt_pcrlb_x, a.rmse_y / a.sqrt_pcrlb_y),
-            "diverged": a.diverged, "cpu": cpu, "passed": res.consistent}
+            "diverged": a.diverged, "cpu": cpu, "passed": res.consistent,
+            "per_run": np.array([np.nanmean(r.nees) for r in res.records])}
 
 
 def fifths(values: np.ndarray) -> list[float]:
@@ -152,7 +154,8 @@ def main() -> None:
         print(f"{args.scenario} seed {args.seed} {label:<22} ANEES {r['anees']:8.3f} [{lo:.3f}, {hi:.3f}]  last "
               f"{r['final']:8.3f}  ANIS {r['anis']:.3f}  check RMSE/√PCRLB "
               + ", ".join(f"{v:.3f}" for v in r["check_ratio"])
-              + f"  RMSE/√PCRLB {r['ratio'][0]:.3f}, {r['ratio'][1]:.3f}  diverged {r['diverged']}  "
+              + f"  RMSE/√PCRLB {r['ratio'][0]:.3f}, {r['ratio'][1]:.3f}  per-run NEES median "
+              f"{np.median(r['per_run']):.2f} max {np.max(r['per_run']):.4g}  diverged {r['diverged']}  "
               f"CPU/run {r['cpu']:.2f} s  {'consistent' if r['passed'] else 'not consistent'}", flush=True)
 
 

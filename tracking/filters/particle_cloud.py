@@ -167,6 +167,8 @@ class StackCloudParticleFilter:
     def predict(self, rows, u=None) -> dict:
         """Each particle of the runs ``rows`` through F (+ u (r, nx)) plus its own process noise; returns {}."""
         rows = as_index(rows, self.B)
+        if not rows.size:                                   # every run stopped
+            return {}
         base = self.X[rows] @ self.FT
         if u is not None:
             base = base + u[:, None, :]
