@@ -15,7 +15,8 @@ Each cloud filter is registered for the study as ``cpf`` (``cloud_filter(jitter)
 resampling rate, Metropolis-Hastings acceptance, distinct values of (ψ, ω), the states without process noise), its
 spread and shape along the range-heading direction δ = (0, −D, 0, 0, 1, 0) (whitened by the cloud's variance along
 δ: skewness and excess kurtosis, 0 for a Gaussian), and by fifth of the run the NEES, the heading's σ_ψ against
-the EKF's on the same runs and e_ψ² / σ_ψ². Measured: docs/TRACKERS.md, "Cloud
+the EKF's on the same runs and e_ψ² / σ_ψ². ``--pf-shape``: the same shape of the Gaussian particle filter
+``pf``'s posterior at each update (what its re-projection onto a Gaussian discards). Measured: docs/TRACKERS.md, "Cloud
 particle filter".
 """
 
@@ -27,7 +28,9 @@ import time
 import numpy as np
 
 from tracking import StudyConfig, run_monte_carlo, run_study
+from tracking.filters.particle import ParticleFilter, StackParticleFilter
 from tracking.filters.particle_cloud import cloud_filter
+from tracking.filters.particle_moves import effective_sample_size
 from tracking.filters.registry import register_filter, unregister_filter
 
 NAME = "cpf"
@@ -127,6 +130,55 @@ def diagnose(scenario: str, runs: int, seed: int, particles: int, jitter: float,
             print(f"by fifth of the run, {name:<18}" + " ".join(f"{v:10.3g}" for v in row))
 
 
+def shape_along_delta(X: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
+    """σ, skewness and excess kurtosis of a weighted cloud X (N, ≥ 6), w (N,) along δ (module docstring)."""
+    delta = np.zeros(X.shape[1])
+    delta[1], delta[4] = -LAMP_SPACING, 1.0
+    s = X @ delta
+    m = w @ s
+    v = w @ (s - m) ** 2
+    u = (s - m) / np.sqrt(max(v, 1e-300))
+    return float(np.sqrt(v)), float(w @ u**3), float(w @ u**4 - 3.0)
+
+
+def pf_shape(scenario: str, runs: int, seed: int, particles: int, duration) -> None:
+    """The shape along δ of the Gaussian particle filter ``pf``'s posterior at each update (its tempered
+    resample-move sample of the exact posterior given its Gaussian prior): what its re-projection onto a Gaussian
+    discards."""
+    rows: list = []
+
+    class Watched(StackParticleFilter):
+        def update(self, rows_, z, R, cols, offsets=None):
+            up = super().update(rows_, z, R, cols, offsets)
+            if self.nx > 6:
+                _, X, w = self.posterior
+                rows.append((len(done),) + shape_along_delta(X[0], w[0]) + (float(effective_sample_size(w)[0]),))
+            return up
+
+    class Factory(ParticleFilter):
+        stack_class = Watched
+
+    done: list = []
+    register_filter(NAME, Factory)
+    try:
+        config = StudyConfig(scenario=scenario, method="aoa1", filter=NAME, truth="matched", particles=particles,
+                             **({} if duration is None else {"duration": duration}))
+        for child in np.random.SeedSequence(seed).spawn(runs):
+            run_study(config, seed=child)
+            done.append(child)
+    finally:
+        unregister_filter(NAME)
+    d = np.array(rows)
+    first = [np.flatnonzero(d[:, 0] == i) for i in range(runs)]
+    for q in (0, 1, 2, 5, 10, 50, 100, 200, 400, 800):
+        at = np.array([d[f[q]] for f in first if f.size > q])
+        if at.size:
+            print(f"pf update {q:4d}: σ along δ {at[:, 1].mean():.3e}, skewness {at[:, 2].mean():+.3f}, excess "
+                  f"kurtosis {at[:, 3].mean():+.3f}, ESS/N {at[:, 4].mean() / particles:.3f}")
+    print(f"pf, all {len(d)} updates: |skewness| mean {np.abs(d[:, 2]).mean():.3f}, max {np.abs(d[:, 2]).max():.3f}; "
+          f"excess kurtosis mean {d[:, 3].mean():+.3f}, range {d[:, 3].min():+.3f} … {d[:, 3].max():+.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="join")
@@ -137,9 +189,15 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=None, help="[s] (default: the scenario's)")
     ap.add_argument("--no-ekf", action="store_true", help="leave out the EKF on the same runs")
     ap.add_argument("--diagnose", action="store_true")
+    ap.add_argument("--pf-shape", action="store_true", help="the shape along δ of pf's posterior at each update")
     args = ap.parse_args()
     Ns = [int(n) for n in args.particles.split(",")]
     hs = [float(h) for h in args.jitter.split(",")]
+    if args.pf_shape:
+        for n in Ns:
+            print(f"--- {args.scenario} seed {args.seed} pf N = {n} ({args.runs} runs)")
+            pf_shape(args.scenario, args.runs, args.seed, n, args.duration)
+        return
     if args.diagnose:
         for n in Ns:
             for h in hs:
