@@ -6,6 +6,9 @@ Why: the Gaussian particle filter ``pf`` (:mod:`tracking.filters.particle`) draw
 prior N(x, P) at every update and projects the posterior back onto a Gaussian, so whatever non-Gaussian shape the
 posterior takes along a weakly observed direction (AoA1's range-heading direction, 000 Section III-D) is forgotten
 at the next step. Here the particles are the filter's state: the posterior at step k is the weighted cloud itself.
+Measured on AoA1 alone (docs/TRACKERS.md, "What was tried for AoA1: a particle filter that carries its cloud"): with
+no process noise on ψ and ω (matched truth) the cloud collapses onto a few headings unless regularised, and
+regularised it is more over-confident than the EKF at N ≤ 4000; it is not in the default registry.
 
 One step (a sequential importance resampling filter with tempered resample-move updates), run by run
 -----------------------------------------------------------------------------------------------------------------
@@ -31,7 +34,7 @@ update(z, R)
     circle about the heaviest particle), for NEES, NIS, the gate and an initiator. The loop's gate keeps the prior
     by not applying an update: the prior cloud stays. Any assignment other than the update's own moments (a track
     (re)initiation, a covariance repair) re-draws the cloud from N(x, P) with equal weights; its first update then
-    moves in that Gaussian's whitened coordinates (m_i = x, A A ᵀ = P).
+    moves in that Gaussian's whitened coordinates (m_i = x, A Aᵀ = P).
 
 Regularisation (optional, :attr:`StackCloudParticleFilter.jitter` h² > 0, 0 by default; :func:`cloud_filter`):
 after an update that resampled, the current blocks are shrunk to the cloud's weighted mean and jittered,
