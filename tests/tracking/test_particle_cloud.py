@@ -16,7 +16,7 @@ from tracking.filters.particle_cloud import StackCloudParticleFilter, cloud_filt
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import filter_names, register_filter, stack_factory, unregister_filter
 from tracking.methods.observation import observation_function
-from tracking.models.delayed import DelayedStateProcess
+from tracking.models.delayed_state import DelayedStateProcess
 from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])

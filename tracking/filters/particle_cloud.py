@@ -15,7 +15,7 @@ One step (a sequential importance resampling filter with tempered resample-move 
 predict
     Every particle through the process model exactly, x_k^i = F x_{k−1}^i (+ u) + A_Q ε^i, ε^i ~ N(0, I),
     A_Q A_Qᵀ = Q on range(Q) (:func:`tracking.filters.particle_moves.covariance_factor`): noise only where Q has
-    some. On a delayed state (:mod:`tracking.models.delayed`) the clone rows of F copy the particle's current
+    some. On a delayed state (:mod:`tracking.models.delayed_state`) the clone rows of F copy the particle's current
     block and Q is zero there, so each particle's clones are its own past values, exactly (no sampling of the
     augmented state). The weights are carried.
 update(z, R)
