@@ -13,6 +13,7 @@ import pytest
 from tracking import cli
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FilterpyEKF, FilterpyUKF
+from tracking.filters.gaussian_sum import GsfConfig
 from tracking.filters.imm import ImmConfig
 from tracking.filters.loop import run_filter
 from tracking.filters.mixture import moment_match
@@ -217,3 +218,16 @@ def test_a_gated_update_leaves_the_modes_as_a_missing_measurement(rng):
     np.testing.assert_array_equal(gated.x, skipped.x)
     np.testing.assert_array_equal(gated.P, skipped.P)
     np.testing.assert_array_equal(gated.mode_probability, skipped.mode_probability)
+
+
+@pytest.mark.parametrize("field", ["imm", "gsf"])
+def test_a_bank_refuses_components_that_draw_at_random(field):
+    """A bank builds its components once per run without the run's seed: a particle filter there would give every
+    run the same draws, so it is refused, naming the field and the filters it accepts."""
+    bank = {"imm": dict(imm=ImmConfig(mode_filter="pf")), "gsf": dict(gsf=GsfConfig(component_filter="pf"))}[field]
+    name = "imm.mode_filter" if field == "imm" else "gsf.component_filter"
+    with pytest.raises(TrackingError, match=rf"{name} must be one of .*ekf.*got 'pf': it draws from a generator"):
+        FilterConfig(kind=field, **bank)
+    with pytest.raises(TrackingError, match=rf"{name} must be one of"):
+        FilterConfig(kind=field, **{"imm": dict(imm=ImmConfig(mode_filter="nope")),
+                                    "gsf": dict(gsf=GsfConfig(component_filter="nope"))}[field])

@@ -30,7 +30,7 @@ import numpy as np
 from tracking.errors import TrackingError
 from tracking.filters.gaussian_sum import GsfConfig
 from tracking.filters.imm import ImmConfig
-from tracking.filters.registry import filter_names
+from tracking.filters.registry import draws_at_random, filter_names
 
 DEFAULT_PARTICLES = 500
 """Particles of ``pf`` by default (docs/TRACKERS.md: consistent on platoon / RToF matched at this N, ≤ 20× an EKF)."""
@@ -128,14 +128,23 @@ class FilterConfig:
             raise TrackingError(f"particles must be an integer in [{lo}, {hi}], got {self.particles!r}")
         if not isinstance(self.imm, ImmConfig):
             raise TrackingError(f"imm must be an ImmConfig, got {type(self.imm).__name__}")
-        if self.imm.mode_filter not in filter_names():
-            raise TrackingError(f"imm.mode_filter must be one of {', '.join(n for n in filter_names() if n != 'imm')}, "
-                                f"got {self.imm.mode_filter!r}")
+        check_bank_member("imm.mode_filter", self.imm.mode_filter, "imm")
         if not isinstance(self.gsf, GsfConfig):
             raise TrackingError(f"gsf must be a GsfConfig, got {type(self.gsf).__name__}")
-        if self.gsf.component_filter not in filter_names():
-            valid = ", ".join(n for n in filter_names() if n != "gsf")
-            raise TrackingError(f"gsf.component_filter must be one of {valid}, got {self.gsf.component_filter!r}")
+        check_bank_member("gsf.component_filter", self.gsf.component_filter, "gsf")
+
+
+def check_bank_member(field: str, name: str, bank: str) -> None:
+    """Refuse a bank's (the IMM's, the GSF's) component filter ``name`` that is not registered, or that draws at
+    random: a bank builds its components itself, once per run, and cannot give each run's components their own
+    generator, so every run would repeat the same draws."""
+    valid = [n for n in filter_names() if n != bank and not draws_at_random(n)]
+    if name not in filter_names():
+        raise TrackingError(f"{field} must be one of {', '.join(valid)}, got {name!r}")
+    if draws_at_random(name):
+        raise TrackingError(f"{field} must be one of {', '.join(valid)}, got {name!r}: it draws from a generator of "
+                            f"its own, which a bank's components cannot be given per run (every run would repeat "
+                            f"the same draws)")
 
 
 

@@ -101,6 +101,12 @@ STACK_FILTERS: dict = {FilterpyEKF: StackEKF, FilterpyUKF: StackUKF, IteratedEKF
 """Per-run factory → the same filter on stacks, ``cls(obs, process, config, x0 (B, nx), P0 (B, nx, nx))``."""
 
 
+def draws_at_random(name: str) -> bool:
+    """Whether filter ``name`` draws from a generator of its own (its class on stacks sets ``takes_seeds``: the
+    particle filters), which the one loop seeds per run (:func:`tracking.filters.loop.run_filters`)."""
+    return bool(getattr(stack_factory(name), "takes_seeds", False))
+
+
 def stack_factory(name: str):
     """``factory(obs, process, config, x0 (B, nx), P0 (B, nx, nx))`` of filter ``name`` on stacks (module
     docstring): a built-in's stacked class, or the registered per-run factory wrapped once per run."""
