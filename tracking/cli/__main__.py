@@ -1,5 +1,5 @@
 """``python -m tracking.cli``: the ``vlp-track`` command."""
 
-from tracking.cli.main import entry
+from tracking.cli import entry
 
 entry()
