@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.tracking.per_run_reference import run_filter as reference_run_filter
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.errors import TrackingError
 from tracking.filters.filterpy_adapter import FastSigmaPoints, FilterpyEKF
 from tracking.filters.initiation import FixInitiator

@@ -13,7 +13,7 @@ import json
 import pytest
 
 from tracking import StudyConfig
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.cli.mc import EXIT_INCONSISTENT
 from tracking.testing import consistency_report, matched_runs
 

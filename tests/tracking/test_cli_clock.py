@@ -79,7 +79,7 @@ def test_run_reads_the_process_start_once(tmp_path, monkeypatch):
     shorter than its own parts. ``run`` reads it once: a start that moves 10 ms later at every reading (the worst
     case) changes nothing, and total ≥ the sum of the parts."""
     import tracking.cli.run as run_cmd
-    from tracking.cli.main import main
+    from tracking.cli.commands import main
 
     base = time.time() - 1.0
     calls = []

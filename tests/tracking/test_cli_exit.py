@@ -1,4 +1,4 @@
-"""The ``vlp-track`` console script's fast exit (tracking.cli.main.entry): after ``run`` the process leaves with
+"""The ``vlp-track`` console script's fast exit (tracking.cli.commands.entry): after ``run`` the process leaves with
 ``os._exit``, so nothing it prints or writes may be lost — stdout through a pipe complete, the exit status kept
 (0, and 2 for bad input with its one line on stderr), the JSON and the .rrd complete and readable."""
 

@@ -9,7 +9,7 @@ import re
 import pytest
 
 import scenarios
-from tracking.cli.main import COMMANDS, main
+from tracking.cli.commands import COMMANDS, main
 from tracking.filters.filterpy_adapter import FilterpyEKF
 from tracking.filters.registry import filter_names, register_filter, unregister_filter
 from tracking.methods.registry import method_names

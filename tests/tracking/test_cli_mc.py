@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.cli.mc import JSON_KEYS
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo import run_monte_carlo

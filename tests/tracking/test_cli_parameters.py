@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import scenarios
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.studies.config import StudyConfig
 from tracking.studies.montecarlo.identity import config_hash
 from tracking.studies.robot_bounds import robot_bound_sweep

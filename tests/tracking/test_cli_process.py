@@ -41,7 +41,7 @@ os.fsync = stall
 import tracking.cli.run
 if os.environ.get("FORK") == "1":
     tracking.cli.run.can_fork = lambda: True
-from tracking.cli.main import main
+from tracking.cli.commands import main
 sys.exit(main(sys.argv[1:], fork_recording=os.environ.get("FORK") == "1"))
 """
 
@@ -167,7 +167,7 @@ def test_a_unicode_error_is_not_bad_input(monkeypatch, capsys):
 def test_a_closed_or_full_stderr_does_not_stop_the_work(tmp_path, stderr):
     code = "import os, sys; os.close(2)" if stderr == "closed" else \
         "import os, sys; f = os.open('/dev/full', os.O_WRONLY); os.dup2(f, 2)"
-    script = f"{code}\nfrom tracking.cli.main import main\nsys.exit(main(sys.argv[1:]))"
+    script = f"{code}\nfrom tracking.cli.commands import main\nsys.exit(main(sys.argv[1:]))"
     proc = subprocess.run([sys.executable, "-c", script, *TINY_MC, "--out", "study", "--json", "s.json"],
                           cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout

@@ -1,8 +1,8 @@
 """``vlp-track run``: the default run (summary, JSON keys, recording), every method / fusion / filter / scenario,
 and bad input (exit 2, one stderr line, nothing written, nothing computed).
 
-Most cases call ``tracking.cli.main.main`` in-process (fast); one runs the console entry point in a subprocess to see
-exit status and stderr exactly as a shell does. The matrix uses ``--duration`` windows and few variance trials in
+Most cases call ``tracking.cli.commands.main`` in-process (fast); one runs the console entry point in a subprocess to
+see exit status and stderr exactly as a shell does. The matrix uses ``--duration`` windows and few variance trials in
 the default run; the full-length matrix is marked ``slow``.
 """
 

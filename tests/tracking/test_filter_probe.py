@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tracking import StudyConfig, register_filter, run_study
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.errors import FilterProtocolError
 from tracking.filters.filterpy_adapter import FilterpyEKF
 from tracking.filters.probe import probe_filter

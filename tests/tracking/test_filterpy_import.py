@@ -24,7 +24,7 @@ def _fresh(code: str) -> dict:
 
 def test_run_path_does_not_import_the_heavy_scipy_subpackages(tmp_path):
     doc = _fresh("import contextlib, io, json, sys\n"
-                 "from tracking.cli.main import main\n"
+                 "from tracking.cli.commands import main\n"
                  "with contextlib.redirect_stdout(io.StringIO()):\n"
                  f"    main(['run', '--rrd', {str(tmp_path / 'r.rrd')!r}])\n"
                  f"print(json.dumps({{m: type(sys.modules[m]).__name__ if m in sys.modules else None "

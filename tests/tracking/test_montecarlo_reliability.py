@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.errors import TrackingError
 from tracking.studies.montecarlo import MANIFEST, check_study_size, memory_limit, run_monte_carlo
 from tracking.studies.montecarlo.cluster import dask_client
@@ -187,7 +187,7 @@ def test_json_inside_a_new_out_dir_is_accepted(tmp_path, capsys):
 _WARM_MAIN = """
 import gc, json, sys, time
 import distributed, tracking.studies.montecarlo          # imports done before the clock starts
-from tracking.cli.main import main
+from tracking.cli.commands import main
 t = time.perf_counter()
 rc = main(sys.argv[1:])
 wall = time.perf_counter() - t

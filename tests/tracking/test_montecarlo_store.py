@@ -25,7 +25,7 @@ from unittest import mock
 import numpy as np
 import pytest
 
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.errors import TrackingError
 from tracking.studies.montecarlo import MANIFEST, run_monte_carlo
 from tracking.studies.montecarlo.identity import config_hash

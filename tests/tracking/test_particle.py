@@ -166,7 +166,7 @@ def test_aoa1_delayed_state_runs_with_pf():
 def test_cli_run_pf_writes_the_particle_cloud(tmp_path):
     """``vlp-track run --filter pf --particles N`` end to end: the JSON, and the recording's particle cloud (100
     points per step of TX1, in the ego frame and in the error plane)."""
-    from tracking.cli.main import main
+    from tracking.cli.commands import main
     rrd, out = tmp_path / "pf.rrd", tmp_path / "pf.json"
     assert main(["run", "--scenario", "platoon", "--method", "rtof", "--filter", "pf", "--particles", "200",
                  "--truth", "matched", "--duration", "0.2", "--trials", "10", "--rrd", str(rrd), "--json",

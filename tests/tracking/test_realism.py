@@ -12,7 +12,7 @@ from scipy.stats import chi2
 from measurement.procedures import get_procedure
 from measurement.procedures.base import observation_validity
 from tracking import StudyConfig, run_study
-from tracking.cli.main import main
+from tracking.cli.commands import main
 from tracking.filters.initiation import FixInitiator, iterated_fix_update
 from tracking.filters.loop import run_filter
 from tracking.filters.numerics import DivergenceMonitor

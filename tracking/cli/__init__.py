@@ -6,7 +6,7 @@ states, AoA1's 66 × 66 delayed state, stacks of a Monte Carlo chunk), where Ope
 working. Measured on this 2-core machine: ``eigvalsh`` of a 66 × 66 matrix 8 ms of CPU with the default 2 threads
 against 0.12 ms with one; ``vlp-track mc --scenario join --method aoa1 --aoa1-dt 0.1 --filter iekf --runs 30``
 2.25 s of user CPU against 1.54 s, at the same wall time. A local Dask cluster's workers inherit the setting.
-:func:`main` and :func:`build_parser` (``tracking.cli.main``) are imported on first use, so that the console script
+:func:`main` and :func:`build_parser` (``tracking.cli.commands``) are imported on first use, so that the console script
 sets the threads first.
 """
 
@@ -23,13 +23,13 @@ BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THR
 
 def entry() -> None:
     """The ``vlp-track`` console script: one BLAS thread unless the environment says otherwise (module docstring),
-    then :func:`tracking.cli.main.entry`."""
+    then :func:`tracking.cli.commands.entry`."""
     for name in BLAS_THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
-    importlib.import_module("tracking.cli.main").entry()
+    importlib.import_module("tracking.cli.commands").entry()
 
 
 def __getattr__(name: str):
     if name in ("build_parser", "main"):
-        return getattr(importlib.import_module("tracking.cli.main"), name)
+        return getattr(importlib.import_module("tracking.cli.commands"), name)
     raise AttributeError(f"module 'tracking.cli' has no attribute {name!r}")

@@ -17,7 +17,7 @@ recording written in-process. Forking at process start instead, before the study
 (1.32-1.80 s): the child then has to import them itself (:mod:`tracking.views.rerun` pulls in most of the package
 and scipy, 0.36 s alone), on the core the parent is importing on.
 
-Used only by the console script (``tracking.cli.main.entry``) on Linux (``os.fork``), when rerun is not yet
+Used only by the console script (``tracking.cli.commands.entry``) on Linux (``os.fork``), when rerun is not yet
 imported and a CPU is idle (:func:`can_fork`); elsewhere, and when the fork fails, the recording is written
 in-process. ``import_time`` of the returned
 info is the child's rerun import, which overlapped the study; ``wall_time`` is what the parent waited for.
