@@ -15,10 +15,10 @@ import scenarios
 from scenarios.highway import RATE_HZ
 from tracking.cli.choices import method_help, noise_choice, scenario_help
 from tracking.cli.options import (
-    HelpFormatter,
     add_aoa1_dt_option,
     add_qrx_option,
     add_set_option,
+    command_parser,
     int_range,
     scenario_overrides,
 )
@@ -46,14 +46,12 @@ def check_trials_memory(trials: int, path: str = "fast") -> None:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(
-        "bounds", help="per-step sqrt(CRLB) of the tracked position over a scenario (000 Figs. 4-6; the robot: 001)",
-        description="Driving scenarios: simulate the method's parameter measurement K times at every step, sample "
-                    "the variances sigma_w^2 of its observations, and evaluate the snapshot CRLB of 000 eq. "
-                    "(15)/(17) of x11, y11 at the true geometry. Robot scenarios: the snapshot CRLB of the "
-                    "receiver position from the SIMO RSS Fisher information (001 eq. 3.4-3.10, with the variance "
-                    "term of a signal-dependent noise), analytic (no draws).",
-        formatter_class=HelpFormatter)
+    p = command_parser(sub, "bounds",
+                       "Driving scenarios: simulate the method's parameter measurement K times at every step, sample "
+                       "the variances sigma_w^2 of its observations, and evaluate the snapshot CRLB of 000 eq. "
+                       "(15)/(17) of x11, y11 at the true geometry. Robot scenarios: the snapshot CRLB of the "
+                       "receiver position from the SIMO RSS Fisher information (001 eq. 3.4-3.10, with the variance "
+                       "term of a signal-dependent noise), analytic (no draws).")
     p.add_argument("--scenario", required=True, choices=scenarios.names(), metavar="S", help=scenario_help())
     p.add_argument("--method", required=True, choices=method_names(), metavar="M",
                    help=method_help(fusion=False) + " (a registered method of the scenario's platform)")

@@ -21,7 +21,7 @@ import os
 import time
 from pathlib import Path
 
-from tracking.cli.options import HelpFormatter
+from tracking.cli.options import command_parser
 from tracking.errors import TrackingError
 from tracking.io import atomic_write_json, check_writable, check_writable_dir
 from tracking.views.figures.catalogue import check_names, figure_names, make_all
@@ -29,15 +29,13 @@ from tracking.views.figures.catalogue import check_names, figure_names, make_all
 
 def add_parser(sub) -> argparse.ArgumentParser:
 
-    p = sub.add_parser(
-        "figures", help="every reproduced seed figure and the tracking figures (PNG + captions.md + index.json)",
-        description="Recompute the figures of the three seeds (000 Figs. 4-6: per-step sqrt(CRLB) of each vehicle "
-                    "method; 001 Figs. 4.1, 4.3-4.6: SIMO RSS bounds and the MLE; 002 Figs. 2-6: RSS ranging with "
-                    "received-signal shot noise) and the tracking figures (RMSE vs sqrt(PCRLB) vs sqrt(CRLB), NEES "
-                    "with chi-square bounds), write them as PNG files with a caption saying which seed figure each "
-                    "reproduces, its set-up and where our numbers differ, and list them in captions.md and "
-                    "index.json.",
-        formatter_class=HelpFormatter)
+    p = command_parser(sub, "figures",
+                       "Recompute the figures of the three seeds (000 Figs. 4-6: per-step sqrt(CRLB) of each vehicle "
+                       "method; 001 Figs. 4.1, 4.3-4.6: SIMO RSS bounds and the MLE; 002 Figs. 2-6: RSS ranging with "
+                       "received-signal shot noise) and the tracking figures (RMSE vs sqrt(PCRLB) vs sqrt(CRLB), NEES "
+                       "with chi-square bounds), write them as PNG files with a caption saying which seed figure each "
+                       "reproduces, its set-up and where our numbers differ, and list them in captions.md and "
+                       "index.json.")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory (created if needed; must be writable, checked before any work)")
     p.add_argument("--quick", action="store_true",

@@ -46,7 +46,7 @@ import numpy as np
 import scenarios
 from tracking.cli.chain import mc_chain
 from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
-from tracking.cli.options import HelpFormatter, add_study_options, scenario_overrides
+from tracking.cli.options import add_study_options, command_parser, scenario_overrides
 from tracking.cli.run import check_duration, check_run_numbers, check_trials_memory
 from tracking.errors import TrackingError
 from tracking.filters.registry import filter_names
@@ -68,17 +68,14 @@ JSON_KEYS = ("scenario", "method", "filter", "truth", "runs", "anees", "anees_in
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    p = sub.add_parser(
-        "mc", help="Monte Carlo consistency study: NEES / NIS with chi-square intervals, RMSE vs sqrt(PCRLB); "
-                   "serial or on Dask, resumable",
-        description="Run R tracked runs of one configuration (seeds from one SeedSequence), then test their "
-                    "consistency: ANEES at the last step, time-averaged ANIS and RMSE/sqrt(PCRLB) per axis against "
-                    "family-wise 95 % intervals (the test of tracking.testing.assert_consistent; --check makes an "
-                    "inconsistent study exit 3), besides the time-averaged ANEES and the number of diverged "
-                    "runs. Serial by default, on a "
-                    "local Dask cluster with --workers, or on an existing one with --scheduler; identical numbers "
-                    "either way. With --out, finished runs are saved as they finish and a rerun resumes.",
-        formatter_class=HelpFormatter)
+    p = command_parser(sub, "mc",
+                       "Run R tracked runs of one configuration (seeds from one SeedSequence), then test their "
+                       "consistency: ANEES at the last step, time-averaged ANIS and RMSE/sqrt(PCRLB) per axis against "
+                       "family-wise 95 % intervals (the test of tracking.testing.assert_consistent; --check makes an "
+                       "inconsistent study exit 3), besides the time-averaged ANEES and the number of diverged "
+                       "runs. Serial by default, on a "
+                       "local Dask cluster with --workers, or on an existing one with --scheduler; identical numbers "
+                       "either way. With --out, finished runs are saved as they finish and a rerun resumes.")
     p.add_argument("--scenario", required=True, metavar="S", help=scenario_help())
     p.add_argument("--method", required=True, metavar="M", help=method_help())
     p.add_argument("--filter", required=True, metavar="F", help=filter_help())

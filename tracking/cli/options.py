@@ -14,6 +14,7 @@ import textwrap
 
 from measurement.procedures.qrx_designs import DEFAULT_QRX, QRX_DESIGNS
 from scenarios.registry import parse_overrides
+from tracking.cli.commands import COMMANDS
 from tracking.filters.protocol import DEFAULT_PARTICLES, PARTICLES_RANGE
 from tracking.studies.config import DEFAULT_AOA1_DT
 from tracking.studies.scenario_input import scenario_by_name
@@ -165,3 +166,11 @@ class HelpFormatter(argparse.HelpFormatter):
     def _split_lines(self, text, width):
         # names like "platoon-chain" or a user's "my-user-filter" stay whole: no break at their hyphens
         return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+
+def command_parser(sub, name: str, description: str) -> argparse.ArgumentParser:
+    """The parser of subcommand ``name`` in ``sub`` (the subparsers of :func:`tracking.cli.commands.build_parser`):
+    its one line for ``vlp-track --help`` from :data:`tracking.cli.commands.COMMANDS` (written there once, for the
+    stubs of the commands not run too), its ``description`` for ``vlp-track NAME --help``, and
+    :class:`HelpFormatter`."""
+    return sub.add_parser(name, help=COMMANDS[name], description=description, formatter_class=HelpFormatter)

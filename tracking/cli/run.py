@@ -57,7 +57,7 @@ from scenarios.highway import RATE_HZ
 from tracking.cli.chain import run_chain_command
 from tracking.cli.choices import check_method, choice, filter_help, method_help, noise_choice, scenario_help
 from tracking.cli.clock import process_start_time
-from tracking.cli.options import HelpFormatter, add_study_options, int_range, scenario_overrides
+from tracking.cli.options import add_study_options, command_parser, int_range, scenario_overrides
 from tracking.cli.recorder import add_n_sigma_option, add_recording_options, recorded, recording_output
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
 from tracking.errors import TrackingError
@@ -79,13 +79,11 @@ DEFAULT_RRD = "vlp-track-run.rrd"
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    p = sub.add_parser(
-        "run", help="one tracked run: summary table, rerun recording (.rrd), optional JSON",
-        description="Simulate a scenario's VLP measurements at 200 Hz, track them with the --filter whose R "
-                    "comes from the same sampled variances that set each step's CRLB, print RMSE against the "
-                    "filter's sigma, sqrt(CRLB) and sqrt(PCRLB), NEES/NIS against their chi-square intervals, and "
-                    "write a rerun recording with a stored layout (open it with: rerun PATH).",
-        formatter_class=HelpFormatter)
+    p = command_parser(sub, "run",
+                       "Simulate a scenario's VLP measurements at 200 Hz, track them with the --filter whose R "
+                       "comes from the same sampled variances that set each step's CRLB, print RMSE against the "
+                       "filter's sigma, sqrt(CRLB) and sqrt(PCRLB), NEES/NIS against their chi-square intervals, and "
+                       "write a rerun recording with a stored layout (open it with: rerun PATH).")
     p.add_argument("--scenario", default="platoon", metavar="NAME", help=scenario_help())
     p.add_argument("--method", default=None, metavar="M", help=method_help() + " (default: rtof; robot: rss)")
     p.add_argument("--noise", default=None, metavar="LEVEL",

@@ -33,20 +33,18 @@ from scenarios.indoor import CustomLayout, RobotScenario, UniformCircular
 from scenarios.plotting import plot_scenario
 from scenarios.registry import names, parameter_table
 from scenarios.vehicles import VehicleScenario
-from tracking.cli.options import HelpFormatter, add_set_option, scenario_overrides
+from tracking.cli.options import add_set_option, command_parser, scenario_overrides
 from tracking.io import atomic_write_bytes, atomic_write_json, check_distinct, check_writable
 from tracking.studies.scenario_input import scenario_by_name
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     valid = ", ".join(names())
-    p = subparsers.add_parser(
-        "scenario", help="ground truth and per-step geometry of a scenario",
-        description="Build a scenario's ground truth at its sampling rate (200 Hz by default), print a summary "
-                    "(duration, steps, gap and relative-heading ranges, validity counts) and optionally export "
-                    "it as JSON and PNG. Files are written atomically (temporary name, then rename); an "
-                    "unwritable path fails before any work.",
-        formatter_class=HelpFormatter)
+    p = command_parser(subparsers, "scenario",
+                       "Build a scenario's ground truth at its sampling rate (200 Hz by default), print a summary "
+                       "(duration, steps, gap and relative-heading ranges, validity counts) and optionally export "
+                       "it as JSON and PNG. Files are written atomically (temporary name, then rename); an "
+                       "unwritable path fails before any work.")
     p.add_argument("name", metavar="NAME", help=f"scenario name, one of: {valid}")
     p.add_argument("--params", action="store_true",
                    help="list the scenario's parameters (for --set here and in bounds, run, mc): name, default, "

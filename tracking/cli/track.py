@@ -22,7 +22,7 @@ import numpy as np
 
 from tracking.cli.choices import choice, filter_help, method_help
 from tracking.cli.clock import process_start_time
-from tracking.cli.options import HelpFormatter
+from tracking.cli.options import command_parser
 from tracking.cli.recorder import add_n_sigma_option, add_recording_options, recorded, recording_output
 from tracking.cli.run import spawn_viewer, wall_split
 from tracking.cli.run_summary import CONFIDENCE, consistency, summary_json, summary_table
@@ -35,13 +35,11 @@ DEFAULT_RRD = "vlp-track-track.rrd"
 
 
 def add_parser(sub):
-    p = sub.add_parser(
-        "track", help="a tracker on a measurement table: summary table, recording, NIS and whiteness",
-        description="Track the measurements of a table (t, one column per observation, its variance, optional "
-                    "truth; docs/MEASUREMENTS.md) with a registered filter, and print the summary of vlp-track "
-                    "run: RMSE and NEES where the table has the truth, NIS and the whiteness of the innovations "
-                    "(no truth needed) against their intervals.",
-        formatter_class=HelpFormatter)
+    p = command_parser(sub, "track",
+                       "Track the measurements of a table (t, one column per observation, its variance, optional "
+                       "truth; docs/MEASUREMENTS.md) with a registered filter, and print the summary of vlp-track "
+                       "run: RMSE and NEES where the table has the truth, NIS and the whiteness of the innovations "
+                       "(no truth needed) against their intervals.")
     p.add_argument("--measurements", required=True, metavar="FILE",
                    help="the measurement table: FILE.csv or FILE.parquet (vlp-track run --measurements-out writes one)")
     p.add_argument("--method", required=True, metavar="M", help=method_help() + "; must match the file's")
