@@ -16,11 +16,11 @@ update(z, R)
     delayed state are exact functions of the current state), standardised to sample mean 0 and covariance I.
     ℓ(u) = N(z; h(x(u)), R) with the R the loop passes (diagonal or full, AoA1's correlated α̂, d̂_tr), angular
     entries of z − h wrapped, the known previous-state ``offsets`` forwarded to ``h_batch``. Tempered from φ = 0 to
-    1 in increments that keep the ESS ≥ :data:`ESS_FRACTION` N; after each intermediate increment, and after the last
-    if its ESS is below :data:`RESAMPLE_FRACTION` N, systematic resampling and :data:`MH_MOVES` random-walk
-    Metropolis-Hastings steps that leave ℓ^φ N(0, I) invariant (the move that keeps static and weakly observed
-    states alive). ``y``, ``S``: the predicted measurement's mean and covariance under the prior draws, plus R, so
-    NIS, the χ² gate and the recordings read the same names as for the Kalman filters.
+    1 by :func:`~tracking.filters.particle_moves.tempered_resample_move` (increments that keep the ESS ≥ half of N;
+    after each intermediate increment, and after the last if its ESS is below half of N, systematic resampling and
+    five random-walk Metropolis-Hastings steps that leave ℓ^φ N(0, I) invariant: the move that keeps static and
+    weakly observed states alive). ``y``, ``S``: the predicted measurement's mean and covariance under the prior
+    draws, plus R, so NIS, the χ² gate and the recordings read the same names as for the Kalman filters.
 moments
     From the posterior particles and ∇ log ℓ at each (the observation's ``h_and_jacobian_batch`` where it has one,
     else forward differences in u), by Stein's identities for the N(0, I) prior
@@ -56,26 +56,10 @@ from tracking.filters.forwarding import first_row
 from tracking.filters.kalman import ALL, Update, as_index, check_priors, inverse
 from tracking.filters.particle_moves import (
     covariance_factor,
-    effective_sample_size,
-    metropolis_move,
-    next_exponent,
     normalised,
     regression_moments,
-    systematic_resample,
+    tempered_resample_move,
 )
-
-ESS_FRACTION = 0.5
-"""Each tempering increment keeps ESS ≥ this × N."""
-
-RESAMPLE_FRACTION = 0.5
-"""Resample (and move) after the last increment when its ESS is below this × N."""
-
-MH_MOVES = 5
-"""Metropolis-Hastings steps after each resampling."""
-
-MAX_STAGES = 60
-"""Tempering increments per update at most; the last takes the rest of the exponent at once (a prior so wrong
-that 60 increments at ESS = N/2 do not reach φ = 1 would otherwise advance by the search's floor, 1e-16)."""
 
 GRADIENT_STEP = 1e-6
 """Forward-difference step of ∇ log ℓ in the whitened prior coordinates (prior standard deviations)."""
@@ -239,38 +223,7 @@ class StackParticleFilter:
         e = self.residual(z[:, None, :] - Z, angular) @ LiT
         ll = -0.5 * np.einsum("rnq,rnq->rn", e, e)
         log_w = np.full((r, N), -np.log(N))
-        phi = np.zeros(r)
-        stages = np.zeros(r, dtype=int)
-        acc_sum, acc_n = np.zeros(r), np.zeros(r)
-        active = np.arange(r)
-        while active.size:
-            new = next_exponent(log_w[active], ll[active], phi[active], ESS_FRACTION)
-            new[stages[active] >= MAX_STAGES - 1] = 1.0
-            log_w[active] += (new - phi[active])[:, None] * ll[active]
-            phi[active] = new
-            stages[active] += 1
-            w = normalised(log_w[active])
-            move = (new < 1.0) | (effective_sample_size(w) < RESAMPLE_FRACTION * N)
-            if move.any():
-                mv = active[move]
-                uni = np.array([self.rngs[b].random() for b in rows[mv].tolist()])
-                idx = systematic_resample(w[move], uni)
-                Um = np.take_along_axis(U[mv], idx[:, :, None], axis=1)
-                f = phi[mv]
-
-                def target(V, f=f, mv=mv):
-                    return f[:, None] * loglik(V, mv) - 0.5 * np.einsum("rnx,rnx->rn", V, V)
-
-                draws = [self.rngs[b].standard_normal((MH_MOVES, N, nx)) for b in rows[mv].tolist()]
-                tests = [self.rngs[b].random((MH_MOVES, N)) for b in rows[mv].tolist()]
-                Um, _, acc = metropolis_move(Um, target(Um), target, np.stack(draws, axis=1),
-                                             np.stack(tests, axis=1))
-                U[mv] = Um
-                acc_sum[mv] += acc
-                acc_n[mv] += 1
-                log_w[mv] = -np.log(N)
-                ll[mv] = loglik(Um, mv)
-            active = active[new < 1.0]
+        done = tempered_resample_move(U, log_w, ll, loglik, [self.rngs[b] for b in rows.tolist()])
         w = normalised(log_w)
         X = states(U, at)
         if self.jacobian is not None:                       # ∇_u log ℓ = Aᵀ Hᵀ R⁻¹ (z − h), H at each particle
@@ -295,8 +248,8 @@ class StackParticleFilter:
         for i in np.flatnonzero(bad).tolist():
             failed[i] = TrackingError(f"particle update gave a non-finite posterior (N = {N})")
         self.posterior = (rows, X, w)                      # the last update's whole cloud, for inspection
-        self.stages[rows] = stages
-        self.acceptance[rows] = np.where(acc_n > 0, acc_sum / np.maximum(acc_n, 1), np.nan)
+        self.stages[rows] = done.stages
+        self.acceptance[rows] = done.acceptance
         for i, b in enumerate(rows.tolist()):
             self.pending[b] = (x_new[i].copy(), X[i, self.thin].copy())
         return Update(y, S, SI, x_new, P_new, failed)

@@ -21,10 +21,10 @@ predict
 update(z, R)
     The target is the path posterior's marginal at k, ∝ Σ_i w_i N(ε; 0, I) ℓ(z | m_i + A ε) over the pairs
     (parent i, noise ε) with m_i = F x_{k−1}^i (+ u) and ℓ(z | x) = N(z; h(x), R) (angles of z − h wrapped, the
-    loop's R, diagonal or full, the ``offsets`` forwarded to ``h_batch``). Tempered from φ = 0 to 1 in increments
-    that keep ESS ≥ :data:`ESS_FRACTION` N; after each intermediate increment, and after the last if its ESS is
-    below :data:`RESAMPLE_FRACTION` N, systematic resampling of the pairs and :data:`MH_MOVES` random-walk
-    Metropolis-Hastings steps on each particle's ε with its parent held, which leave
+    loop's R, diagonal or full, the ``offsets`` forwarded to ``h_batch``). Tempered from φ = 0 to 1 by ``pf``'s
+    :func:`~tracking.filters.particle_moves.tempered_resample_move`: increments that keep ESS ≥ half of N; after
+    each intermediate increment, and after the last if its ESS is below half of N, systematic resampling of the
+    pairs and five random-walk Metropolis-Hastings steps on each particle's ε with its parent held, which leave
     N(ε; 0, I) ℓ^φ(z | m_i + A ε) invariant: the move targets p(x_k | x_{k−1}^i, z_k), the current block only
     (Gilks & Berzuini, "Following a moving target — Monte Carlo inference for dynamic Bayesian models", JRSS B
     2001). ``y``, ``S``: the predicted cloud's weighted measurement mean and covariance, plus R (NIS, the χ² gate
@@ -55,21 +55,13 @@ import numpy as np
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
 from tracking.filters.kalman import ALL, Update, as_index, check_priors, inverse
-from tracking.filters.particle import CLOUD_POINTS, MAX_STAGES, MH_MOVES, seed_generators
+from tracking.filters.particle import CLOUD_POINTS, seed_generators
 from tracking.filters.particle_moves import (
     covariance_factor,
     effective_sample_size,
-    metropolis_move,
-    next_exponent,
     normalised,
-    systematic_resample,
+    tempered_resample_move,
 )
-
-ESS_FRACTION = 0.5
-"""Each tempering increment keeps ESS ≥ this × N."""
-
-RESAMPLE_FRACTION = 0.5
-"""Resample (and move) after the last increment when its ESS is below this × N."""
 
 
 def cloud_moments(X: np.ndarray, w: np.ndarray, angular) -> tuple[np.ndarray, np.ndarray]:
@@ -276,41 +268,8 @@ class StackCloudParticleFilter:
         SI = inverse(S, failed)
 
         ll = loglik_of(Z, at)
-        phi = np.zeros(r)
-        stages = np.zeros(r, dtype=int)
-        resamples = np.zeros(r, dtype=int)
-        acc_sum, acc_n = np.zeros(r), np.zeros(r)
-        active = np.arange(r)
-        while active.size:
-            new = next_exponent(log_w[active], ll[active], phi[active], ESS_FRACTION)
-            new[stages[active] >= MAX_STAGES - 1] = 1.0
-            log_w[active] += (new - phi[active])[:, None] * ll[active]
-            phi[active] = new
-            stages[active] += 1
-            w = normalised(log_w[active])
-            move = (new < 1.0) | (effective_sample_size(w) < RESAMPLE_FRACTION * N)
-            if move.any():
-                mv = active[move]
-                uni = np.array([self.rngs[b].random() for b in rows[mv].tolist()])
-                idx = systematic_resample(w[move], uni)
-                base[mv] = np.take_along_axis(base[mv], idx[:, :, None], axis=1)
-                Em = np.take_along_axis(eps[mv], idx[:, :, None], axis=1)
-                f = phi[mv]
-
-                def target(V, f=f, mv=mv):
-                    return f[:, None] * loglik(V, mv) - 0.5 * np.einsum("rnx,rnx->rn", V, V)
-
-                draws = [self.rngs[b].standard_normal((MH_MOVES, N, self.nx)) for b in rows[mv].tolist()]
-                tests = [self.rngs[b].random((MH_MOVES, N)) for b in rows[mv].tolist()]
-                Em, _, acc = metropolis_move(Em, target(Em), target, np.stack(draws, axis=1),
-                                             np.stack(tests, axis=1))
-                eps[mv] = Em
-                acc_sum[mv] += acc
-                acc_n[mv] += 1
-                resamples[mv] += 1
-                log_w[mv] = -np.log(N)
-                ll[mv] = loglik(Em, mv)
-            active = active[new < 1.0]
+        done = tempered_resample_move(eps, log_w, ll, loglik, [self.rngs[b] for b in rows.tolist()], (base,))
+        stages, resamples = done.stages, done.resamples
         w = normalised(log_w)
         X = states(eps, at)
         if self.jitter > 0.0:                               # the runs whose update resampled
@@ -325,7 +284,7 @@ class StackCloudParticleFilter:
         self.stages[rows] = stages
         self.resamples[rows] += resamples
         self.ess[rows] = effective_sample_size(w)
-        self.acceptance[rows] = np.where(acc_n > 0, acc_sum / np.maximum(acc_n, 1), np.nan)
+        self.acceptance[rows] = done.acceptance
         for i, b in enumerate(rows.tolist()):
             self.pending[b] = (x_new[i].copy(), P_new[i].copy(), X[i], np.log(np.maximum(w[i], 1e-300)))
         return Update(y, S, SI, x_new, P_new, failed)

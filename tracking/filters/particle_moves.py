@@ -27,11 +27,26 @@ target's spread, unlike a bootstrap filter's copies.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 RANK_TOLERANCE = 1e-10
 """Eigenvalues of the correlation matrix below this (relative to the largest) are the exactly-determined
 directions of a covariance (the delayed-state clones)."""
+
+ESS_FRACTION = 0.5
+"""Each tempering increment keeps ESS ≥ this × N."""
+
+RESAMPLE_FRACTION = 0.5
+"""Resample (and move) after the last increment when its ESS is below this × N."""
+
+MH_MOVES = 5
+"""Metropolis-Hastings steps after each resampling."""
+
+MAX_STAGES = 60
+"""Tempering increments per update at most; the last takes the rest of the exponent at once (a prior so wrong
+that 60 increments at ESS = N/2 do not reach φ = 1 would otherwise advance by the search's floor, 1e-16)."""
 
 BISECTIONS = 16
 """Bisections of log δ in :func:`next_exponent` (to a factor exp(36.8 / 2¹⁶) ≈ 1 + 6e-4 of the increment: any
@@ -205,3 +220,95 @@ def regression_moments(U: np.ndarray, w: np.ndarray, g: np.ndarray, step: float 
     rhs = gbar + 0.5 * step * np.diagonal(J, axis1=1, axis2=2) + (J @ mean_s[:, :, None])[:, :, 0]
     mean = (C @ rhs[:, :, None])[:, :, 0]
     return mean, 0.5 * (C + C.swapaxes(1, 2))
+
+
+@dataclass(frozen=True)
+class TemperedCloud:
+    """The result of :func:`tempered_resample_move` for r runs of N particles.
+
+    Attributes
+    ----------
+    U : (r, N, nx)
+        The particles after the last increment (moved where a run resampled).
+    log_w : (r, N)
+        Their log weights (not normalised; equal after a resampling).
+    loglik : (r, N)
+        log ℓ at each particle.
+    stages : (r,) int
+        Tempering increments taken.
+    acceptance : (r,)
+        Mean acceptance rate of the run's moves (NaN: no move).
+    resamples : (r,) int
+        Resamplings (each followed by :data:`MH_MOVES` moves).
+    """
+
+    U: np.ndarray
+    log_w: np.ndarray
+    loglik: np.ndarray
+    stages: np.ndarray
+    acceptance: np.ndarray
+    resamples: np.ndarray
+
+
+def tempered_resample_move(U: np.ndarray, log_w: np.ndarray, ll: np.ndarray, loglik, generators,
+                           carried=()) -> TemperedCloud:
+    """The tempered update of r runs' weighted clouds in whitened coordinates (module docstring, "Targets"): from
+    φ = 0 to 1 in the increments :func:`next_exponent` chooses (ESS ≥ :data:`ESS_FRACTION` N, at most
+    :data:`MAX_STAGES`); after every intermediate increment, and after the last when its ESS is below
+    :data:`RESAMPLE_FRACTION` N, :func:`systematic_resample` and :data:`MH_MOVES` steps of :func:`metropolis_move`
+    for ℓ^φ N(0, I).
+
+    Parameters
+    ----------
+    U : (r, N, nx)
+        The particles, whitened (prior N(0, I) in the moves' target).
+    log_w : (r, N)
+        Their log weights at φ = 0 (updated in place).
+    ll : (r, N)
+        log ℓ at U (updated in place).
+    loglik : callable (V (k, N, nx), positions (k,)) -> (k, N)
+        log ℓ of particles V of the runs at those positions of the stack.
+    generators : sequence of r numpy.random.Generator
+        Each run's; per increment that resamples, each moving run draws, in this order, one uniform (the
+        resampling), its normals and its uniforms of the moves, so its stream does not depend on the other runs.
+    carried : sequence of (r, N, ...) arrays
+        Arrays resampled with the particles (in place): what a particle carries besides U (its parent).
+    """
+    r, N, nx = U.shape
+    phi = np.zeros(r)
+    stages = np.zeros(r, dtype=int)
+    resamples = np.zeros(r, dtype=int)
+    acc_sum, acc_n = np.zeros(r), np.zeros(r)
+    active = np.arange(r)
+    while active.size:
+        new = next_exponent(log_w[active], ll[active], phi[active], ESS_FRACTION)
+        new[stages[active] >= MAX_STAGES - 1] = 1.0
+        log_w[active] += (new - phi[active])[:, None] * ll[active]
+        phi[active] = new
+        stages[active] += 1
+        w = normalised(log_w[active])
+        move = (new < 1.0) | (effective_sample_size(w) < RESAMPLE_FRACTION * N)
+        if move.any():
+            mv = active[move]
+            gens = [generators[i] for i in mv.tolist()]
+            idx = systematic_resample(w[move], np.array([g.random() for g in gens]))
+            for a in carried:
+                a[mv] = np.take_along_axis(a[mv], idx.reshape(idx.shape + (1,) * (a.ndim - 2)), axis=1)
+            Um = np.take_along_axis(U[mv], idx[:, :, None], axis=1)
+            f = phi[mv]
+
+            def target(V, f=f, mv=mv):
+                return f[:, None] * loglik(V, mv) - 0.5 * np.einsum("rnx,rnx->rn", V, V)
+
+            draws = [g.standard_normal((MH_MOVES, N, nx)) for g in gens]
+            tests = [g.random((MH_MOVES, N)) for g in gens]
+            Um, _, acc = metropolis_move(Um, target(Um), target, np.stack(draws, axis=1), np.stack(tests, axis=1))
+            U[mv] = Um
+            acc_sum[mv] += acc
+            acc_n[mv] += 1
+            resamples[mv] += 1
+            log_w[mv] = -np.log(N)
+            ll[mv] = loglik(Um, mv)
+        active = active[new < 1.0]
+    acceptance = np.where(acc_n > 0, acc_sum / np.maximum(acc_n, 1), np.nan)
+    return TemperedCloud(U, log_w, ll, stages, acceptance, resamples)
