@@ -79,7 +79,54 @@ def seed_generators(seeds, B: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in seeds]
 
 
-class StackParticleFilter:
+class ParticleStack:
+    """What the particle filters on stacks share (``pf``'s :class:`StackParticleFilter`, the cloud filter of
+    :mod:`tracking.filters.particle_cloud`): the checked priors as the Gaussian ``x`` (B, nx), ``P`` (B, nx, nx),
+    N particles per run, one generator per run from ``seeds`` (:func:`seed_generators`), the counters the loop
+    reads, the thinning of a recorded cloud, and h and the wrapped residual on (r, K, nx) particle stacks.
+    """
+
+    takes_seeds = True
+    """:func:`tracking.filters.loop.run_filters` passes its ``seeds``."""
+
+    stacked_observation = True
+    """The particles are a stack whatever B: the loop's single-state linearisation does not apply."""
+
+    def __init__(self, obs, process, config, x0, P0, seeds=None) -> None:
+        self.nx = int(np.shape(process.F)[0])
+        x0 = np.array(x0, dtype=float)
+        P0 = np.array(P0, dtype=float)
+        check_priors(self.nx, x0, P0)
+        self.B = B = x0.shape[0]
+        self.obs = obs
+        self.N = int(config.particles)
+        self.angular = np.asarray(obs.angular, dtype=bool)
+        self.rngs = seed_generators(seeds, B)
+        self.x, self.P = x0, 0.5 * (P0 + P0.swapaxes(1, 2))
+        self.cholesky_fallbacks = np.zeros(B, dtype=int)
+        self.eigen_clips = np.zeros(B, dtype=int)
+        self.stages = np.zeros(B, dtype=int)
+        self.acceptance = np.full(B, np.nan)
+        self.thin = np.linspace(0, self.N - 1, min(CLOUD_POINTS, self.N)).round().astype(int)
+        self.pending: list = [None] * B
+        self.posterior = None
+
+    def observe(self, X: np.ndarray, offsets, cols) -> np.ndarray:
+        """h at particles X (r, K, nx) → (r, K, q); ``offsets`` (r, nx) of each run, or None."""
+        r, K, nx = X.shape
+        flat = X.reshape(r * K, nx)
+        h = self.obs.h_batch(flat) if offsets is None else self.obs.h_batch(flat, np.repeat(offsets, K, axis=0))
+        h = np.asarray(h, dtype=float).reshape(r, K, -1)
+        return h if cols is None else h[:, :, cols]
+
+    def residual(self, d: np.ndarray, angular: np.ndarray) -> np.ndarray:
+        """d with its ``angular`` entries wrapped to (−π, π], in place."""
+        if angular.any():
+            d[..., angular] = wrap_angle(d[..., angular])
+        return d
+
+
+class StackParticleFilter(ParticleStack):
     """The ``pf`` filter on stacks (module docstring), with the stack interface of :mod:`tracking.filters.kalman`.
 
     Parameters
@@ -97,38 +144,15 @@ class StackParticleFilter:
         Each run's generator (:func:`seed_generators`).
     """
 
-    takes_seeds = True
-    """:func:`tracking.filters.loop.run_filters` passes its ``seeds``."""
-
-    stacked_observation = True
-    """The particles are a stack whatever B: the loop's single-state linearisation does not apply."""
-
     def __init__(self, obs, process, config, x0, P0, seeds=None) -> None:
-        self.nx = nx = int(np.shape(process.F)[0])
-        x0 = np.array(x0, dtype=float)
-        P0 = np.array(P0, dtype=float)
-        check_priors(nx, x0, P0)
-        self.B = B = x0.shape[0]
-        self.obs = obs
-        self.N = int(config.particles)
+        super().__init__(obs, process, config, x0, P0, seeds)
         self.F = np.asarray(process.F, dtype=float)
         self.FT = np.ascontiguousarray(self.F.T)
         self.Q = np.asarray(process.Q, dtype=float)
-        self.angular = np.asarray(obs.angular, dtype=bool)
         self.jacobian = getattr(obs, "h_and_jacobian_batch", None)
-        self.rngs = seed_generators(seeds, B)
-        self.x, self.P = x0, 0.5 * (P0 + P0.swapaxes(1, 2))
-        self.cholesky_fallbacks = np.zeros(B, dtype=int)
-        self.eigen_clips = np.zeros(B, dtype=int)
-        self.stages = np.zeros(B, dtype=int)
-        self.acceptance = np.full(B, np.nan)
         # the recorded cloud: the last accepted posterior particles, or None (then the Gaussian's points)
-        k = min(CLOUD_POINTS, self.N)
-        self.thin = np.linspace(0, self.N - 1, k).round().astype(int)
-        self.cloud_units = np.random.default_rng(0).standard_normal((k, nx))   # fixed: drawn from no run's stream
-        self.cloud: list = [None] * B
-        self.pending: list = [None] * B
-        self.posterior = None
+        self.cloud_units = np.random.default_rng(0).standard_normal((self.thin.size, self.nx))   # from no run's stream
+        self.cloud: list = [None] * self.B
 
     def predict(self, rows, u=None) -> dict:
         """x = F x (+ u (r, nx)), P = F P Fᵀ + Q for the runs ``rows``; returns {} (nothing fails)."""
@@ -163,19 +187,6 @@ class StackParticleFilter:
             if self.cloud[b] is not None:
                 out[b] = self.cloud[b]
         return out
-
-    def observe(self, X: np.ndarray, offsets, cols) -> np.ndarray:
-        """h at particles X (r, K, nx) → (r, K, q); ``offsets`` (r, nx) of each run, or None."""
-        r, K, nx = X.shape
-        flat = X.reshape(r * K, nx)
-        h = self.obs.h_batch(flat) if offsets is None else self.obs.h_batch(flat, np.repeat(offsets, K, axis=0))
-        h = np.asarray(h, dtype=float).reshape(r, K, -1)
-        return h if cols is None else h[:, :, cols]
-
-    def residual(self, d: np.ndarray, angular: np.ndarray) -> np.ndarray:
-        if angular.any():
-            d[..., angular] = wrap_angle(d[..., angular])
-        return d
 
     def update(self, rows, z: np.ndarray, R: np.ndarray, cols, offsets=None) -> Update:
         """The tempered resample-move update and the regression moments (module docstring) of the runs ``rows``
@@ -269,9 +280,12 @@ class ParticleFilter:
         The run's generator (None: as :func:`seed_generators`).
     """
 
+    stack_class = StackParticleFilter
+    """The class on stacks (:func:`tracking.filters.registry.stack_factory`); a subclass names its own."""
+
     def __init__(self, obs, process, config, x0, P0, seed=None) -> None:
-        self.stack = StackParticleFilter(obs, process, config, np.asarray(x0, dtype=float)[None],
-                                         np.asarray(P0, dtype=float)[None], None if seed is None else [seed])
+        self.stack = self.stack_class(obs, process, config, np.asarray(x0, dtype=float)[None],
+                                      np.asarray(P0, dtype=float)[None], None if seed is None else [seed])
         self.y = self.S = self.SI = None
 
     x = first_row("stack", "x")

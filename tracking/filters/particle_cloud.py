@@ -54,8 +54,8 @@ import numpy as np
 
 from measurement.angles import wrap_angle
 from tracking.errors import TrackingError
-from tracking.filters.kalman import ALL, Update, as_index, check_priors, inverse
-from tracking.filters.particle import CLOUD_POINTS, seed_generators
+from tracking.filters.kalman import ALL, Update, as_index, inverse
+from tracking.filters.particle import ParticleFilter, ParticleStack
 from tracking.filters.particle_moves import (
     covariance_factor,
     effective_sample_size,
@@ -85,7 +85,7 @@ def clone_back_map(process, nx: int) -> np.ndarray | None:
     return None if back is None or getattr(process, "n_base", nx) == nx else np.asarray(back(), dtype=float)
 
 
-class StackCloudParticleFilter:
+class StackCloudParticleFilter(ParticleStack):
     """The cloud-carrying particle filter on stacks (module docstring), with the stack interface of
     :mod:`tracking.filters.kalman` and the seeds of :class:`tracking.filters.particle.StackParticleFilter`.
 
@@ -104,38 +104,20 @@ class StackCloudParticleFilter:
         Each run's generator.
     """
 
-    takes_seeds = True
-    """:func:`tracking.filters.loop.run_filters` passes its ``seeds``."""
-
-    stacked_observation = True
-    """The particles are a stack whatever B."""
-
     jitter = 0.0
     """h² of the Liu-West regularisation after each resampling (module docstring); 0: none. A subclass sets it."""
 
     def __init__(self, obs, process, config, x0, P0, seeds=None) -> None:
-        self.nx = nx = int(np.shape(process.F)[0])
-        x0 = np.array(x0, dtype=float)
-        P0 = np.array(P0, dtype=float)
-        check_priors(nx, x0, P0)
         if not 0.0 <= self.jitter < 1.0:
             raise TrackingError(f"jitter must lie in [0, 1), got {self.jitter!r}")
-        self.B = B = x0.shape[0]
-        self.obs = obs
-        self.N = N = int(config.particles)
+        super().__init__(obs, process, config, x0, P0, seeds)
+        nx, B, N = self.nx, self.B, self.N
         self.FT = np.ascontiguousarray(np.asarray(process.F, dtype=float).T)
         self.AQ = covariance_factor(np.asarray(process.Q, dtype=float)[None])[0]
         ang = getattr(process, "angular_state", None)
         self.state_angular = None if ang is None else np.asarray(ang, dtype=bool)
-        self.angular = np.asarray(obs.angular, dtype=bool)
         self.back = clone_back_map(process, nx)
         self.n_current = nx if self.back is None else self.back.shape[1]
-        self.rngs = seed_generators(seeds, B)
-        self.x, self.P = x0, 0.5 * (P0 + P0.swapaxes(1, 2))
-        self.cholesky_fallbacks = np.zeros(B, dtype=int)
-        self.eigen_clips = np.zeros(B, dtype=int)
-        self.stages = np.zeros(B, dtype=int)
-        self.acceptance = np.full(B, np.nan)
         self.ess = np.full(B, float(N))
         self.resamples = np.zeros(B, dtype=int)
         # the predicted cloud as base + ε Aᵀ: base the parents' predictions, A the noise factor, ε its whitened draw
@@ -144,9 +126,6 @@ class StackCloudParticleFilter:
         self.eps = np.empty((B, N, nx))
         self.X = np.empty((B, N, nx))
         self.log_w = np.full((B, N), -np.log(N))
-        self.pending: list = [None] * B
-        self.thin = np.linspace(0, N - 1, min(CLOUD_POINTS, N)).round().astype(int)
-        self.posterior = None
         self.redraw(np.arange(B))
 
     def redraw(self, rows: np.ndarray) -> None:
@@ -196,19 +175,6 @@ class StackCloudParticleFilter:
     def particle_cloud(self) -> np.ndarray:
         """(B, k, nx): a systematic thinning of each run's current cloud (weights not shown)."""
         return self.X[:, self.thin].copy()
-
-    def observe(self, X: np.ndarray, offsets, cols) -> np.ndarray:
-        """h at particles X (r, K, nx) → (r, K, q); ``offsets`` (r, nx) of each run, or None."""
-        r, K, nx = X.shape
-        flat = X.reshape(r * K, nx)
-        h = self.obs.h_batch(flat) if offsets is None else self.obs.h_batch(flat, np.repeat(offsets, K, axis=0))
-        h = np.asarray(h, dtype=float).reshape(r, K, -1)
-        return h if cols is None else h[:, :, cols]
-
-    def residual(self, d: np.ndarray, angular: np.ndarray) -> np.ndarray:
-        if angular.any():
-            d[..., angular] = wrap_angle(d[..., angular])
-        return d
 
     def regularise(self, X: np.ndarray, w: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Liu-West shrinkage and jitter of the current blocks of clouds X (r, N, nx) with normalised weights w
@@ -290,26 +256,16 @@ class StackCloudParticleFilter:
         return Update(y, S, SI, x_new, P_new, failed)
 
 
-class CloudParticleFilter:
+class CloudParticleFilter(ParticleFilter):
     """The cloud particle filter of one run with filterpy's names (``x``, ``P``, ``predict(u)``, ``update(z, R,
     mask, offset)``, then ``y``, ``S``, ``SI``): a :class:`StackCloudParticleFilter` of one, the factory to
     register; the one loop runs the stacked class (``stack_class``, :func:`tracking.filters.registry.stack_factory`).
-
-    Parameters
-    ----------
-    obs, process, config
-        As for :class:`StackCloudParticleFilter`.
-    x0 : (nx,), P0 : (nx, nx)
-    seed : int or numpy.random.SeedSequence, optional
+    As ``pf``'s per-run filter (:class:`tracking.filters.particle.ParticleFilter`, and its parameters), except that
+    an assigned mean or covariance re-draws the cloud from N(x, P).
     """
 
     stack_class = StackCloudParticleFilter
     """The class on stacks that :func:`tracking.filters.registry.stack_factory` returns for this factory."""
-
-    def __init__(self, obs, process, config, x0, P0, seed=None) -> None:
-        self.stack = self.stack_class(obs, process, config, np.asarray(x0, dtype=float)[None],
-                                      np.asarray(P0, dtype=float)[None], None if seed is None else [seed])
-        self.y = self.S = self.SI = None
 
     @property
     def x(self) -> np.ndarray:
@@ -328,22 +284,6 @@ class CloudParticleFilter:
     def P(self, value) -> None:
         """An assigned covariance: the cloud is re-drawn from N(x, P)."""
         self.stack.set_state(ALL, self.stack.x[:1].copy(), np.asarray(value, dtype=float)[None])
-
-    def predict(self, u=None) -> None:
-        """Every particle through the process model."""
-        self.stack.predict(ALL, None if u is None else np.asarray(u, dtype=float)[None])
-
-    def update(self, z, R=None, mask=None, offset=None) -> None:
-        """The cloud update with z (m,) and R (m, m) (restricted to ``mask``); ``offset`` (nx,) the known
-        previous-state offset. Raises where the run's linear algebra fails."""
-        z = np.asarray(z, dtype=float)
-        R = np.atleast_2d(np.asarray(R, dtype=float))
-        cols = None if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
-        up = self.stack.update(ALL, z[None], R[None], cols, None if offset is None else np.asarray(offset)[None])
-        if up.failed:
-            raise up.failed[0]
-        self.y, self.S, self.SI = up.y[0], up.S[0], up.SI[0]
-        self.stack.set_state(ALL, up.x, up.P)
 
 
 def cloud_filter(jitter: float = 0.0) -> type:
