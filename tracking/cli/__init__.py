@@ -5,7 +5,7 @@ thread each, unless the environment already sets them: the command's linear alge
 states, AoA1's 66 × 66 delayed state, stacks of a Monte Carlo chunk), where OpenBLAS's extra threads spin instead of
 working. Measured on this 2-core machine: ``eigvalsh`` of a 66 × 66 matrix 8 ms of CPU with the default 2 threads
 against 0.12 ms with one; ``vlp-track mc --scenario join --method aoa1 --aoa1-dt 0.1 --filter iekf --runs 30``
-2.25 s of user CPU against 1.54 s, at the same wall time. A local Dask cluster's workers inherit the setting.
+2.15 s of user CPU against 1.54 s (wall 1.94 s against 1.64 s). A local Dask cluster's workers inherit the setting.
 :func:`main` and :func:`build_parser` (``tracking.cli.commands``) are imported on first use, so that the console script
 sets the threads first.
 """
