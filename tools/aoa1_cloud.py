@@ -23,6 +23,7 @@ particle filter".
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import numpy as np
@@ -40,19 +41,31 @@ LAMP_SPACING = 1.6
 """D [m], the lamp spacing of the scenarios: δ = (0, −D, 0, 0, 1, 0)."""
 
 
+@contextlib.contextmanager
+def registered(factory):
+    """``factory`` registered as :data:`NAME` for the block, unregistered after it (None: nothing registered)."""
+    if factory is not None:
+        register_filter(NAME, factory)
+    try:
+        yield
+    finally:
+        if factory is not None:
+            unregister_filter(NAME)
+
+
+def matched_config(scenario: str, filt: str, particles: int, duration) -> StudyConfig:
+    """The study of AoA1 alone with matched truth in ``scenario`` with filter ``filt`` (``duration`` None: the
+    scenario's)."""
+    return StudyConfig(scenario=scenario, method="aoa1", filter=filt, truth="matched", particles=particles,
+                       **({} if duration is None else {"duration": duration}))
+
+
 def study(scenario: str, runs: int, seed: int, filt: str, particles: int, jitter: float, duration) -> dict:
     """One Monte Carlo study of ``filt`` (``cpf``: the cloud filter with ``jitter``) and its numbers."""
-    if filt == NAME:
-        register_filter(NAME, cloud_filter(jitter))
-    try:
-        config = StudyConfig(scenario=scenario, method="aoa1", filter=filt, truth="matched", particles=particles,
-                             **({} if duration is None else {"duration": duration}))
+    with registered(cloud_filter(jitter) if filt == NAME else None):
         t0 = time.process_time()
-        res = run_monte_carlo(config, runs, seed=seed, progress=False)
+        res = run_monte_carlo(matched_config(scenario, filt, particles, duration), runs, seed=seed, progress=False)
         cpu = (time.process_time() - t0) / runs
-    finally:
-        if filt == NAME:
-            unregister_filter(NAME)
     a = res.aggregates
     check = {s.name: s.value for s in a.consistency.statistics} if a.consistency is not None else {}
     ratio = [check.get(k, np.nan) for k in check if k.startswith("RMSE")]
@@ -72,31 +85,22 @@ def diagnose(scenario: str, runs: int, seed: int, particles: int, jitter: float,
     EKF's and the actual error on the same runs (module docstring)."""
     base = cloud_filter(jitter)
     rows: list = []
-    delta = np.zeros(6)
-    delta[1], delta[4] = -LAMP_SPACING, 1.0
 
     class Watched(base.stack_class):
         def update(self, rows_, z, R, cols, offsets=None):
             up = super().update(rows_, z, R, cols, offsets)
             if self.nx > 6:                              # the delayed state (not the initiation's filter)
                 X, w = self.posterior[1][0], self.posterior[2][0]
-                s = X[:, :6] @ delta
-                m = w @ s
-                v = w @ (s - m) ** 2
-                u = (s - m) / np.sqrt(max(v, 1e-300))
                 rows.append((len(fifth_rows), float(self.ess[0]), int(self.stages[0]), float(self.acceptance[0]),
-                             len(np.unique(X[:, 4:6], axis=0)), float(np.sqrt(v)), float(w @ u**3),
-                             float(w @ u**4 - 3.0)))
+                             len(np.unique(X[:, 4:6], axis=0))) + shape_along_delta(X, w))
             return up
 
     class Factory(base):
         stack_class = Watched
 
     fifth_rows: list = []
-    register_filter(NAME, Factory)
-    try:
-        config = StudyConfig(scenario=scenario, method="aoa1", filter=NAME, truth="matched", particles=particles,
-                             **({} if duration is None else {"duration": duration}))
+    with registered(Factory):
+        config = matched_config(scenario, NAME, particles, duration)
         for child in np.random.SeedSequence(seed).spawn(runs):
             ekf = run_study(config.with_(filter="ekf"), seed=child)
             try:
@@ -109,8 +113,6 @@ def diagnose(scenario: str, runs: int, seed: int, particles: int, jitter: float,
             fifth_rows.append((fifths(r.nees), fifths(np.sqrt(r.P_est[:, 4, 4])),
                                fifths(np.sqrt(ekf.P_est[:, 4, 4])), fifths(e2 / r.P_est[:, 4, 4]),
                                fifths(ekf.nees)))
-    finally:
-        unregister_filter(NAME)
     d = np.array(rows)
     resampled = np.isfinite(d[:, 3])
     print(f"{len(d)} updates: ESS/N mean {d[:, 1].mean() / particles:.3f} (min {d[:, 1].min() / particles:.3f}), "
@@ -159,15 +161,11 @@ def pf_shape(scenario: str, runs: int, seed: int, particles: int, duration) -> N
         stack_class = Watched
 
     done: list = []
-    register_filter(NAME, Factory)
-    try:
-        config = StudyConfig(scenario=scenario, method="aoa1", filter=NAME, truth="matched", particles=particles,
-                             **({} if duration is None else {"duration": duration}))
+    with registered(Factory):
+        config = matched_config(scenario, NAME, particles, duration)
         for child in np.random.SeedSequence(seed).spawn(runs):
             run_study(config, seed=child)
             done.append(child)
-    finally:
-        unregister_filter(NAME)
     d = np.array(rows)
     first = [np.flatnonzero(d[:, 0] == i) for i in range(runs)]
     for q in (0, 1, 2, 5, 10, 50, 100, 200, 400, 800):

@@ -112,6 +112,11 @@ def test_particles_converge_to_the_kalman_posterior_as_one_over_sqrt_n(rng):
 def test_a_run_does_not_depend_on_its_stack(rng):
     """Three runs filtered together equal each filtered alone (per-run generators, per-run reductions): bit for
     bit."""
+    assert_independent_of_stack(FilterConfig(kind="pf", particles=64), rng)
+
+
+def assert_independent_of_stack(config, rng) -> None:
+    """Three RToF runs filtered together by ``config``'s filter equal each run filtered alone, bit for bit."""
     process = ProcessModel(q_long=0.5, q_lat=0.2, q_yaw=1e-3)
     obs = observation_function("rtof", 1.6, 1.6, process.dt)
     X = np.stack([sample_trajectory(np.array([0.2, 8.0 + i, 0.1, 1.5, 0.02, 0.0]), 15, rng, process)
@@ -122,7 +127,6 @@ def test_a_run_does_not_depend_on_its_stack(rng):
     seeds = [np.random.SeedSequence([3, b]) for b in range(3)]
     x0 = X[:, 0] + 0.05
     P = np.broadcast_to(np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2, (3, NX, NX))
-    config = FilterConfig(kind="pf", particles=64)
     together = run_filters(obs, process, config, x0, P, z, var, seeds=seeds)
     for b in range(3):
         alone = run_filters(obs, process, config, x0[b:b + 1], P[b:b + 1], z[b:b + 1], var[b:b + 1],

@@ -15,12 +15,12 @@ from tracking.filters.loop import run_filters
 from tracking.filters.particle_cloud import StackCloudParticleFilter, cloud_filter
 from tracking.filters.protocol import FilterConfig
 from tracking.filters.registry import filter_names, register_filter, stack_factory, unregister_filter
-from tracking.methods.observation import observation_function
 from tracking.models.delayed_state import DelayedStateProcess
-from tracking.models.vehicle import NX, ProcessModel, sample_trajectory
+from tracking.models.vehicle import NX, ProcessModel
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from test_filters import P0, X0, kalman_reference, linear_problem  # noqa: E402
+from test_particle import assert_independent_of_stack  # noqa: E402
 
 NAME = "cpf-test"
 
@@ -71,27 +71,8 @@ def test_cloud_approaches_the_kalman_filter_at_the_monte_carlo_rate(rng, registe
 
 def test_a_run_does_not_depend_on_its_stack(rng, registered):
     """Three runs filtered together equal each filtered alone, bit for bit, with and without regularisation."""
-    process = ProcessModel(q_long=0.5, q_lat=0.2, q_yaw=1e-3)
-    obs = observation_function("rtof", 1.6, 1.6, process.dt)
-    X = np.stack([sample_trajectory(np.array([0.2, 8.0 + i, 0.1, 1.5, 0.02, 0.0]), 15, rng, process)
-                  for i in range(3)])
-    h = np.array([obs.h_batch(X[b]) for b in range(3)])
-    var = np.full(h.shape, 1e-4)
-    z = h + 1e-2 * rng.standard_normal(h.shape)
-    seeds = [np.random.SeedSequence([3, b]) for b in range(3)]
-    x0 = X[:, 0] + 0.05
-    P = np.broadcast_to(np.diag([0.1, 0.1, 0.3, 0.3, 0.02, 0.01]) ** 2, (3, NX, NX))
     for name in (NAME, NAME + "-h"):
-        config = FilterConfig(kind=name, particles=64)
-        together = run_filters(obs, process, config, x0, P, z, var, seeds=seeds)
-        for b in range(3):
-            alone = run_filters(obs, process, config, x0[b:b + 1], P[b:b + 1], z[b:b + 1], var[b:b + 1],
-                                seeds=seeds[b:b + 1])[0]
-            assert np.array_equal(together[b].x, alone.x) and np.array_equal(together[b].P, alone.P)
-            assert np.array_equal(together[b].nis, alone.nis, equal_nan=True)
-        other = run_filters(obs, process, config, x0, P, z, var, seeds=[np.random.SeedSequence([4, b])
-                                                                          for b in range(3)])
-        assert not np.array_equal(other[0].x, together[0].x)
+        assert_independent_of_stack(FilterConfig(kind=name, particles=64), rng)
 
 
 class CloneObservation:
