@@ -138,13 +138,13 @@ def check_bank_member(field: str, name: str, bank: str) -> None:
     """Refuse a bank's (the IMM's, the GSF's) component filter ``name`` that is not registered, or that draws at
     random: a bank builds its components itself, once per run, and cannot give each run's components their own
     generator, so every run would repeat the same draws."""
-    valid = [n for n in filter_names() if n != bank and not draws_at_random(n)]
+    if name in filter_names() and not draws_at_random(name):
+        return
+    valid = ", ".join(n for n in filter_names() if n != bank and not draws_at_random(n))
     if name not in filter_names():
-        raise TrackingError(f"{field} must be one of {', '.join(valid)}, got {name!r}")
-    if draws_at_random(name):
-        raise TrackingError(f"{field} must be one of {', '.join(valid)}, got {name!r}: it draws from a generator of "
-                            f"its own, which a bank's components cannot be given per run (every run would repeat "
-                            f"the same draws)")
+        raise TrackingError(f"{field} must be one of {valid}, got {name!r}")
+    raise TrackingError(f"{field} must be one of {valid}, got {name!r}: it draws from a generator of its own, which "
+                        f"a bank's components cannot be given per run (every run would repeat the same draws)")
 
 
 
