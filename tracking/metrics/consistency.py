@@ -124,6 +124,18 @@ def per_step_interval(dof, count, confidence: float = 0.95) -> tuple[np.ndarray,
     return lo, hi
 
 
+def state_difference(x_true, x_est, angular=None) -> np.ndarray:
+    """x − x̂ per step with the ``angular`` entries wrapped to (−π, π] (the e of NEES); ``angular`` as for
+    :func:`nees`."""
+    e = np.asarray(x_true, dtype=float) - np.asarray(x_est, dtype=float)
+    if angular is None:
+        angular = ANGULAR_STATE if e.shape[-1] == ANGULAR_STATE.size else np.zeros(e.shape[-1], dtype=bool)
+    angular = np.asarray(angular, dtype=bool)
+    if angular.any():
+        e[..., angular] = wrap(e[..., angular])
+    return e
+
+
 def nees(x_true, x_est, P, angular=None) -> np.ndarray:
     """NEES eᵀ P⁻¹ e per step (angle errors wrapped); NaN where the estimate or P is not finite.
 
@@ -139,12 +151,13 @@ def nees(x_true, x_est, P, angular=None) -> np.ndarray:
     -------
     ndarray, (n,) or (..., n)
     """
-    e = np.asarray(x_true, dtype=float) - np.asarray(x_est, dtype=float)
-    if angular is None:
-        angular = ANGULAR_STATE if e.shape[-1] == ANGULAR_STATE.size else np.zeros(e.shape[-1], dtype=bool)
-    angular = np.asarray(angular, dtype=bool)
-    if angular.any():
-        e[..., angular] = wrap(e[..., angular])
+    return nees_of(state_difference(x_true, x_est, angular), P)
+
+
+def nees_of(e, P) -> np.ndarray:
+    """eᵀ P⁻¹ e per step of state differences e (n, nx) (:func:`state_difference`); NaN where e or P is not
+    finite."""
+    e = np.asarray(e, dtype=float)
     P = np.asarray(P, dtype=float)
     out = np.full(e.shape[:-1], np.nan)
     ok = np.all(np.isfinite(e), axis=-1) & np.all(np.isfinite(P), axis=(-2, -1))

@@ -12,23 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from measurement.angles import wrap_angle
-from tracking.metrics.consistency import nees as nees_fn
+from tracking.metrics.consistency import nees_of, state_difference
 from tracking.metrics.whiteness import filter_whitened
 from tracking.studies.prepared import FilteredRun, PreparedRun, RunBounds
 from tracking.studies.results import RunResult
 
-__all__ = ["estimate_error", "finish_run", "result_fields"]
-
-
-def estimate_error(X_true: np.ndarray, x_est: np.ndarray, angular: np.ndarray) -> np.ndarray:
-    """x̂ − x per step, the ``angular`` entries' errors wrapped (as −wrap(x − x̂): a heading error of exactly ±π
-    keeps the sign the state error gives it)."""
-    e = np.asarray(X_true, dtype=float) - np.asarray(x_est, dtype=float)
-    angular = np.asarray(angular, dtype=bool)
-    if angular.any():
-        e[..., angular] = wrap_angle(e[..., angular])
-    return -e
+__all__ = ["finish_run", "result_fields"]
 
 
 def result_fields(prep: PreparedRun, filtered: FilteredRun, bounds: RunBounds) -> dict[str, Any]:
@@ -38,11 +27,13 @@ def result_fields(prep: PreparedRun, filtered: FilteredRun, bounds: RunBounds) -
     n = prep.t.shape[0]
     axes = list(part.axes)
     reinit = fr.reinitialised if fr.reinitialised is not None else np.zeros(n, dtype=bool)
-    err = estimate_error(prep.X_true, fr.x, part.angular_states)
+    # x − x̂ (angles wrapped) once, for the NEES and, negated, for the errors (x̂ − x: an error of exactly ±π keeps
+    # the sign the state difference gives it)
+    diff = state_difference(prep.X_true, fr.x, part.angular_states)
     common = dict(
         config=prep.config, seed_entropy=ss.entropy, seed_spawn_key=tuple(ss.spawn_key), t=prep.t,
-        x_true=prep.X_true, x_est=fr.x, P_est=fr.P, nees=nees_fn(prep.X_true, fr.x, fr.P, angular=part.angular_states),
-        nis=fr.nis, nis_dof=fr.nis_dof, axis_names=part.axis_names, error=err[:, axes],
+        x_true=prep.X_true, x_est=fr.x, P_est=fr.P, nees=nees_of(diff, fr.P),
+        nis=fr.nis, nis_dof=fr.nis_dof, axis_names=part.axis_names, error=-diff[:, axes],
         sigma=np.sqrt(fr.P[:, axes, axes]), sqrt_crlb=bounds.sqrt_crlb, sqrt_pcrlb=bounds.sqrt_pcrlb,
         pcrlb=bounds.pcrlb, z=prep.z, R=filtered.R, sigma_w2=prep.sigma_w2, bias=prep.bias,
         residual=filtered.residual, residual_var=filtered.residual_var,
