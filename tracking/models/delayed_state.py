@@ -25,15 +25,14 @@ vehicle: x11, y11, ψ, so that TX1 and TX2 at t − Δt are defined; c = 3 per c
              …              ]
 
 i.e. x_{k+1} = F x_k + u_k + w_k, the newest clone is S x_k and every clone moves down one slot; the oldest
-(S x_{k−d}) drops out. This is exact: the clones are copies, so P_aug = F_aug P_aug F_augᵀ + Q_aug propagates
-their covariance Cov(S x_{k−j}) and the cross-covariances Cov(x_k, S x_{k−j}) = F^j … with the process noise in
-between, which is precisely what the back-step x_{k−d} ≈ F^{−d} x_k of a plain state drops. The model is linear
-and time-invariant, with a known input on the first block only, so every registered filter (EKF, UKF, a batched
-filter generic in n_x) runs it unchanged; the observation function evaluates h on (x_k, S x_{k−d})
+(S x_{k−d}) drops out. This is exact: the clones are copies, so P_aug = F_aug P_aug F_augᵀ + Q_aug propagates their
+covariance Cov(S x_{k−j}) and the cross-covariances Cov(x_k, S x_{k−j}) = F^j … with the process noise in between, which
+is precisely what the back-step x_{k−d} ≈ F^{−d} x_k of a plain state drops. The model is linear and time-invariant,
+with a known input on the first block only, so every registered filter (EKF, UKF, a batched filter generic in n_x) runs
+it unchanged; the observation function evaluates h on (x_k, S x_{k−d})
 (:class:`tracking.methods.delayed_observation.DelayedObservation`). The explicit clone / marginalise scheme of
 Roumeliotis & Burdick (clone at k − d, update at k, drop the clone) costs the same here: with a measurement at every
-step, d
-clones are pending at any time, which is this register.
+step, d clones are pending at any time, which is this register.
 
 P_aug is positive *semi*-definite in general: when Q has zero blocks (a matched AoA1 model: no lateral or yaw
 noise) the lateral position and heading at k − d are exact functions of x_k, and P_aug is singular in those

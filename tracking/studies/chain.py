@@ -3,8 +3,7 @@
 A config whose scenario is ``platoon-chain`` (:mod:`scenarios.chain`) is run link by link: link i (ego = vehicle i,
 target = vehicle i − 1) is one :func:`tracking.studies.tracked_run.run_study` of the same config with the scenario
 override ``link=i`` — the pair scenario, its own measurements, validity, σ_w², filter and bounds, nothing changed.
-Seeds:
-link 1 uses the run's seed itself (so with N = 2 the chain is the pair study bit for bit), link i ≥ 2 the child
+Seeds: link 1 uses the run's seed itself (so with N = 2 the chain is the pair study bit for bit), link i ≥ 2 the child
 ``LINK_SEED_CHILD + i`` of the run's SeedSequence (disjoint from the children 0 … 4 a run draws from).
 
 Composed quantity of follower k: the leader's TX1 in follower k's ego frame, Q_k, composed over links 1 … k

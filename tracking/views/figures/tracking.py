@@ -13,8 +13,7 @@ The plotting functions take plain arrays, so they draw any Monte Carlo study (ou
 
 :func:`matched_runs` is the small driver: M runs of :func:`tracking.studies.tracked_run.run_study` (serially) with
 per-run seeds from ``SeedSequence(seed).spawn(M)``, stacked into :class:`MonteCarloTracks`;
-:func:`method_tracking_figure` draws
-one method's figure from it.
+:func:`method_tracking_figure` draws one method's figure from it.
 """
 
 from __future__ import annotations
